@@ -1,0 +1,20 @@
+# The formation task (formation/env.py). Schema: formation.config.EnvConfig.
+num_envs: 64              # batched sub-environments E stepped together
+max_steps: 100            # time limit; reaching it sets `truncated` (never `terminated`)
+dt: 0.1                   # integration step: p <- p + clip(a, -v_max, v_max) * dt
+v_max: 2.0                # action bound: a_High = -a_Low = v_max (paper Table 1: 2)
+goal_distance_min: 4.0    # goal drawn at a uniform distance in [min, max] from the start centroid ...
+goal_distance_max: 8.0    # ... in a uniform random direction, anew every episode
+start_grid: 0             # random starts on a G x G jittered grid of pitch 2 d_safe; 0 = ceil(sqrt(2 N))
+observation: paper        # paper: absolute [p_i, p_g, p_j...] + one-hot | relative: the same relative to p_i
+obs_noise: 0.0            # std of Gaussian noise added to every observed position
+noncooperative: []        # agent indices flown by the paper's script (straight to the goal, constant speed)
+noncoop_speed: 1.0        # speed of non-cooperative agents
+failed_agents: []         # agent indices that stop for good at `fail_step`
+fail_step: -1             # step of the failure; -1 = never
+obstacles:
+  count: 0                # circular obstacles per episode (the paper draws them but gives no sensor)
+  radius_min: 0.3
+  radius_max: 0.8
+  observed: 0             # k nearest obstacles appended to each observation as (dx, dy, radius)
+  penalty: 0.0            # reward per step per touched obstacle (0 = not penalised; e.g. -50)

@@ -1,0 +1,9 @@
+# Diamond formation (paper Fig. 6): agents evenly spaced on a rhombus outline around the goal; even N >= 4.
+# Schema: formation.config.FormationConfig. A_FM = pairwise slot distances, A_GFM = slot distances to the goal.
+name: diamond        # built-in shape (formation/shapes.py)
+n_agents: 10        # number of agents; the shape says which counts it takes
+spacing: 2.0       # distance between the two closest slots (>= d_safe; default 2 d_safe)
+points: null       # custom shapes only
+a_fm: null         # custom shapes only
+a_gfm: null        # custom shapes only
+edges: null        # formation-graph edges [[i, j], ...]; null = complete graph (the paper's sum over j != i)

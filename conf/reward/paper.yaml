@@ -1,0 +1,11 @@
+# The paper's reward, eq. 4-7, constants of Table 1, and its end of episode. Schema: RewardConfig.
+# Kept for reproduction: taken literally it does not teach the formation (see README).
+name: paper
+r_goal: 10.0              # r_goal: paid every step an agent is within d_wp of its goal distance
+r_collision: -50.0        # r_collision: per pair closer than d_safe
+d_wp: 0.5                 # d_wap: waypoint tolerance on the goal distance (and formation edges)
+d_safe: 1.0               # d_safe: collision distance
+c_f: -0.1                 # C_f: formation-error weight (divided by N)
+c_g: -0.1                 # C_g: goal-distance weight (divided by N)
+goal_bonus: ring          # ring: eq. 5 as written | team: r_goal once the whole formation holds
+termination: ring         # ring: all cooperative agents on their rings | ring_and_formation | never

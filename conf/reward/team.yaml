@@ -1,0 +1,11 @@
+# The variant that learns (README, "Why the paper's reward fails"). Schema: RewardConfig.
+# Same eq. 6-7; eq. 5 loses its per-agent ring bonus; one team bonus ends the episode.
+name: team
+r_goal: 10.0              # paid to every agent on the step rings AND formation edges hold
+r_collision: -50.0        # per pair closer than d_safe (paper)
+d_wp: 0.5                 # tolerance on goal distances and formation edges (paper)
+d_safe: 1.0               # collision distance (paper)
+c_f: -1.0                 # formation shaping, 10x the paper's: the paper's -0.1 barely matters
+c_g: -1.0                 # goal-distance shaping, 10x the paper's
+goal_bonus: team          # no reward for sitting on one's own ring
+termination: ring_and_formation   # the episode ends when the team condition holds

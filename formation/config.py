@@ -1,0 +1,132 @@
+"""Typed configuration schema, registered with Hydra's ConfigStore.
+
+Each group of ``conf/`` has a dataclass here; the YAML files in ``conf/<group>/`` mirror them key
+for key with a comment each. Because ``conf/config.yaml`` starts from the registered root schema,
+Hydra rejects unknown keys and wrongly typed values before any work starts; :func:`validate`
+checks the values that a type cannot (ranges, indices, combinations).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import List, Optional
+
+from hydra.core.config_store import ConfigStore
+
+__all__ = [
+    "ObservationMode",
+    "Termination",
+    "GoalBonus",
+    "FormationConfig",
+    "ObstacleConfig",
+    "EnvConfig",
+    "RewardConfig",
+    "Config",
+    "ConfigError",
+    "register_configs",
+]
+
+
+class ConfigError(ValueError):
+    """A configuration value that is well typed but not usable."""
+
+
+class ObservationMode(str, Enum):
+    paper = "paper"  # absolute positions [p_i, p_g, p_j (j != i)] + one-hot of i
+    relative = "relative"  # the same relative to p_i (p_i itself dropped) + one-hot of i
+
+
+class Termination(str, Enum):
+    ring = "ring"  # the paper's: every cooperative agent within d_wp of its goal distance
+    ring_and_formation = "ring_and_formation"  # ... and every formation edge within d_wp
+    never = "never"  # hold the formation until the time limit (truncation only)
+
+
+class GoalBonus(str, Enum):
+    ring = "ring"  # the paper's eq. 5: r_goal for every step an agent sits on its own ring
+    team = "team"  # r_goal to every agent on steps where the whole team holds rings + formation
+
+
+@dataclass
+class FormationConfig:
+    name: str = "v"
+    n_agents: Optional[int] = 3
+    spacing: float = 2.0
+    points: Optional[List[List[float]]] = None
+    a_fm: Optional[List[List[float]]] = None
+    a_gfm: Optional[List[float]] = None
+    edges: Optional[List[List[int]]] = None
+
+
+@dataclass
+class ObstacleConfig:
+    count: int = 0
+    radius_min: float = 0.3
+    radius_max: float = 0.8
+    observed: int = 0  # k nearest obstacles in each agent's observation (relative x, y, radius)
+    penalty: float = 0.0  # reward per step per obstacle an agent touches (0 = not penalised)
+
+
+@dataclass
+class EnvConfig:
+    num_envs: int = 64
+    max_steps: int = 100
+    dt: float = 0.1
+    v_max: float = 2.0
+    goal_distance_min: float = 4.0
+    goal_distance_max: float = 8.0
+    start_grid: int = 0  # start cells per side (cell = 2 d_safe); 0 = ceil(sqrt(2 N))
+    observation: ObservationMode = ObservationMode.paper
+    obs_noise: float = 0.0
+    noncooperative: List[int] = field(default_factory=list)
+    noncoop_speed: float = 1.0
+    failed_agents: List[int] = field(default_factory=list)
+    fail_step: int = -1  # step at which failed_agents stop for good (-1 = never)
+    obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
+
+
+@dataclass
+class RewardConfig:
+    name: str = "paper"
+    r_goal: float = 10.0
+    r_collision: float = -50.0
+    d_wp: float = 0.5
+    d_safe: float = 1.0
+    c_f: float = -0.1
+    c_g: float = -0.1
+    goal_bonus: GoalBonus = GoalBonus.ring
+    termination: Termination = Termination.ring
+
+
+@dataclass
+class Config:
+    formation: FormationConfig = field(default_factory=FormationConfig)
+    env: EnvConfig = field(default_factory=EnvConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    seed: int = 0
+    device: str = "cpu"
+
+
+def register_configs() -> None:
+    """Register the schemas with Hydra's ConfigStore (idempotent)."""
+    cs = ConfigStore.instance()
+    cs.store(name="base_config", node=Config)
+    cs.store(group="formation", name="base_formation", node=FormationConfig)
+    cs.store(group="env", name="base_env", node=EnvConfig)
+    cs.store(group="reward", name="base_reward", node=RewardConfig)
+
+
+def as_config(cfg) -> Config:
+    """A ``Config`` dataclass from a Hydra ``DictConfig`` (or a ``Config``, returned as is).
+
+    Unknown keys and wrongly typed values raise here, naming the key.
+    """
+    from omegaconf import DictConfig, OmegaConf
+
+    if isinstance(cfg, Config):
+        return cfg
+    if isinstance(cfg, DictConfig):
+        merged = OmegaConf.merge(OmegaConf.structured(Config), cfg)
+        return OmegaConf.to_object(merged)
+    raise TypeError(f"expected a Config or DictConfig, got {type(cfg).__name__}")

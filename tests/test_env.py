@@ -1,0 +1,257 @@
+"""FormationEnv: specs, dynamics, episodes, resets, seeding, scripted agents, config errors."""
+
+import math
+
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from tensordict import TensorDict
+from torchrl.envs.utils import check_env_specs
+
+from formation.config import ConfigError, EnvConfig, ObstacleConfig, RewardConfig
+from formation.env import FormationEnv, observation_dim
+from formation.reward import formation_reward
+from formation.shapes import BUILTIN_SHAPES, make_formation
+
+TEAM = RewardConfig(name="team", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation")
+
+
+def v3_env(**kw):
+    return FormationEnv(make_formation("v"), seed=kw.pop("seed", 0), **kw)
+
+
+def place(env, positions, goal=None):
+    """Put every sub-env in the given state: positions (N, 2) or (E, N, 2)."""
+    env._positions = torch.as_tensor(positions, dtype=torch.float32).expand_as(env._positions).clone()
+    if goal is not None:
+        env._goal = torch.as_tensor(goal, dtype=torch.float32).expand_as(env._goal).clone()
+
+
+def zero_action(env):
+    return TensorDict({("agents", "action"): torch.zeros(*env.batch_size, env.n_agents, 2)}, env.batch_size)
+
+
+@pytest.mark.parametrize("name", sorted(BUILTIN_SHAPES))
+@pytest.mark.parametrize("mode", ["paper", "relative"])
+@pytest.mark.parametrize("num_envs", [1, 64])
+def test_check_env_specs(name, mode, num_envs):
+    env = FormationEnv(make_formation(name), num_envs=num_envs, observation=mode, seed=1)
+    check_env_specs(env, seed=0)
+    n = env.n_agents
+    assert env.full_observation_spec["agents", "observation"].shape == (num_envs, n, observation_dim(n, mode))
+    assert env.full_action_spec["agents", "action"].shape == (num_envs, n, 2)
+    assert env.full_reward_spec["agents", "reward"].shape == (num_envs, n, 1)
+    assert env.full_done_spec["done"].shape == (num_envs, 1)
+    action = env.full_action_spec["agents", "action"]
+    assert action.space.low.min().item() == -2.0 and action.space.high.max().item() == 2.0  # Table 1
+
+
+def test_check_env_specs_with_observed_obstacles_and_noise():
+    env = v3_env(num_envs=8, obs_noise=0.1, obstacles=ObstacleConfig(count=4, observed=2, penalty=-50.0))
+    check_env_specs(env, seed=0)
+    assert env.obs_dim == observation_dim(3, "paper") + 6
+
+
+def test_paper_observation_layout():
+    env = v3_env(num_envs=2)
+    td = env.reset()
+    p, g = td["agents", "position"], td["goal"]
+    obs = td["agents", "observation"]
+    # agent 1 sees [p_1, p_g, p_0, p_2, one_hot(1)]
+    expected = torch.cat([p[:, 1], g, p[:, 0], p[:, 2], torch.tensor([0.0, 1.0, 0.0]).expand(2, 3)], dim=-1)
+    torch.testing.assert_close(obs[:, 1], expected)
+
+
+def test_relative_observation_is_translation_invariant():
+    env = FormationEnv(make_formation("x"), num_envs=3, observation="relative", seed=0)
+    env.reset()
+    obs = env._observe(env._positions, env._goal)
+    shifted = env._observe(env._positions + torch.tensor([5.0, -3.0]), env._goal + torch.tensor([5.0, -3.0]))
+    torch.testing.assert_close(obs, shifted)
+    p, g = env._positions, env._goal
+    torch.testing.assert_close(obs[:, 0, :2], g - p[:, 0])
+
+
+def test_reward_in_env_is_the_papers_function():
+    env = v3_env(num_envs=16)
+    td = env.rollout(3)
+    pos, goal = td["next", "agents", "position"], td["next", "goal"]
+    f = env.formation
+    expected = formation_reward(pos, goal, f.a_fm, f.a_gfm)
+    torch.testing.assert_close(td["next", "agents", "reward"].squeeze(-1), expected)
+    info = td["next", "agents", "info"]
+    torch.testing.assert_close(
+        (info["r_goal"] + info["r_formation"] + info["r_collision"]).squeeze(-1), expected
+    )
+
+
+def test_starts_are_collision_free_and_goals_in_range():
+    env = FormationEnv(make_formation("diamond"), num_envs=512, seed=3, goal_distance_min=5, goal_distance_max=6)
+    td = env.reset()
+    p = td["agents", "position"]
+    d = torch.cdist(p, p) + torch.eye(10) * 100
+    assert d.min() >= 1.0 - 1e-6
+    r = (td["goal"] - p.mean(1)).norm(dim=-1)
+    assert r.min() >= 5 - 1e-4 and r.max() <= 6 + 1e-4
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.floats(-2.0, 2.0, width=32), min_size=6, max_size=6), st.floats(0.01, 0.5))
+def test_positions_integrate_exactly(action, dt):
+    env = v3_env(num_envs=1, dt=dt)
+    td = env.reset()
+    a = torch.tensor(action).reshape(1, 3, 2)
+    td["agents", "action"] = a
+    out = env.step(td)
+    torch.testing.assert_close(out["next", "agents", "position"], td["agents", "position"] + a * dt)
+
+
+def test_actions_are_clipped_to_v_max():
+    env = v3_env(num_envs=1)
+    td = env.reset()
+    td["agents", "action"] = torch.full((1, 3, 2), 100.0)
+    out = env.step(td)
+    torch.testing.assert_close(out["next", "agents", "position"], td["agents", "position"] + 2.0 * 0.1)
+
+
+def test_time_out_is_truncated_not_terminated():
+    env = v3_env(num_envs=4, max_steps=5)
+    td = env.reset()
+    place(env, [[0.0, 0.0], [10.0, 0.0], [20.0, 0.0]], goal=[50.0, 50.0])
+    for t in range(5):
+        td = env.step(zero_action(env))["next"]
+        assert bool(td["truncated"].any()) == (t == 4)
+    assert td["truncated"].all() and not td["terminated"].any() and td["done"].all()
+
+
+def test_goal_terminates_on_rings_the_paper_way():
+    env = v3_env(num_envs=2)
+    env.reset()
+    # rings hold (distances 0, 2, 2 to the goal) but the formation is wrong (wings 4 apart, not 2 sqrt 2)
+    place(env, [[0.0, 0.0], [0.0, 2.0], [0.0, -2.0]], goal=[0.0, 0.0])
+    out = env.step(zero_action(env))["next"]
+    assert out["terminated"].all() and not out["truncated"].any()
+    assert out["rings_reached"].all() and not out["formation_reached"].any()
+    torch.testing.assert_close(out["agents", "info", "r_goal"], torch.full((2, 3, 1), 10.0))
+
+
+def test_team_reward_terminates_on_formation_and_pays_once():
+    env = FormationEnv(make_formation("v"), reward=TEAM, num_envs=2, seed=0)
+    env.reset()
+    place(env, [[0.0, 0.0], [0.0, 2.0], [0.0, -2.0]], goal=[0.0, 0.0])
+    out = env.step(zero_action(env))["next"]
+    assert not out["terminated"].any()  # rings alone no longer end the episode
+    assert (out["agents", "info", "r_goal"] <= 0).all()  # and earn nothing
+    place(env, env.formation.offsets, goal=[0.0, 0.0])
+    out = env.step(zero_action(env))["next"]
+    assert out["terminated"].all()
+    torch.testing.assert_close(out["agents", "reward"], torch.full((2, 3, 1), 10.0))
+
+
+def test_partial_reset_touches_only_masked_envs():
+    env = v3_env(num_envs=6)
+    td = env.reset()
+    td = env.rand_step(td)["next"]
+    before_pos, before_goal, before_steps = env._positions.clone(), env._goal.clone(), env._steps.clone()
+    mask = torch.tensor([True, False, False, True, False, False]).unsqueeze(-1)
+    td["_reset"] = mask  # as a collector does: the last step's data plus the mask
+    out = env.reset(td)
+    keep = ~mask.squeeze(-1)
+    torch.testing.assert_close(env._positions[keep], before_pos[keep])
+    torch.testing.assert_close(out["agents", "position"][keep], before_pos[keep])
+    torch.testing.assert_close(out["goal"][keep], before_goal[keep])
+    assert (env._steps[keep] == before_steps[keep]).all() and (env._steps[~keep] == 0).all()
+    assert not torch.allclose(out["agents", "position"][~keep], before_pos[~keep])
+
+
+def test_same_seed_same_rollout_different_seed_different():
+    def rollout(seed):
+        env = FormationEnv(make_formation("x"), num_envs=8, seed=seed, max_steps=10)
+        torch.manual_seed(123)  # the random actions come from torch's global RNG
+        return env.rollout(25, break_when_any_done=False)
+
+    a, b, c = rollout(7), rollout(7), rollout(8)
+    torch.testing.assert_close(a["next", "agents", "position"], b["next", "agents", "position"])
+    torch.testing.assert_close(a["next", "agents", "reward"], b["next", "agents", "reward"])
+    assert not torch.allclose(a["agents", "position"][:, 0], c["agents", "position"][:, 0])
+
+
+def test_noncooperative_agents_ignore_actions_and_fly_straight_at_constant_speed():
+    env = FormationEnv(make_formation("x"), num_envs=2, noncooperative=[1, 3], noncoop_speed=1.5, seed=0)
+    env.reset()
+    goal = torch.tensor([10.0, 0.0])
+    start = torch.tensor([[0.0, 0.0], [0.0, 5.0], [3.0, 3.0], [4.0, -3.0], [-3.0, -3.0]])
+    place(env, start, goal=goal)
+    positions = [start[[1, 3]]]
+    for _ in range(90):
+        td = TensorDict({("agents", "action"): torch.full((2, 5, 2), -2.0)}, [2])
+        positions.append(env.step(td)["next", "agents", "position"][0, [1, 3]])
+    path = torch.stack(positions)  # (T, 2 agents, 2)
+    steps = (path[1:] - path[:-1]).norm(dim=-1)
+    remaining = (start[[1, 3]] - goal).norm(dim=-1)
+    for k in range(2):  # constant speed 1.5 * dt = 0.15 per step until the goal, then stopped on it
+        full = int(remaining[k] / 0.15)
+        torch.testing.assert_close(steps[:full, k], torch.full((full,), 0.15), atol=1e-4, rtol=0)
+        assert steps[full, k].item() == pytest.approx(remaining[k].item() - 0.15 * full, abs=1e-4)
+        assert (steps[full + 1 :, k] < 1e-6).all()
+    torch.testing.assert_close(path[-1], goal.expand(2, 2))
+    # straight line: every point is on the segment start -> goal
+    direction = (goal - start[[1, 3]]) / remaining.unsqueeze(-1)
+    offset = path - start[[1, 3]]
+    cross = offset[..., 0] * direction[:, 1] - offset[..., 1] * direction[:, 0]
+    assert cross.abs().max() < 1e-4
+
+
+def test_noncooperative_agents_are_excluded_from_termination():
+    env = FormationEnv(make_formation("v"), num_envs=1, noncooperative=[2], seed=0)
+    env.reset()
+    place(env, [[0.0, 0.0], [0.0, 2.0], [30.0, 30.0]], goal=[0.0, 0.0])
+    env._goal = torch.zeros(1, 2)
+    out = env.step(zero_action(env))["next"]
+    assert out["terminated"].all()
+
+
+def test_failed_agent_stops_at_fail_step():
+    env = v3_env(num_envs=1, failed_agents=[0], fail_step=3)
+    env.reset()
+    moves = []
+    for _ in range(6):
+        before = env._positions.clone()
+        td = TensorDict({("agents", "action"): torch.ones(1, 3, 2)}, [1])
+        env.step(td)
+        moves.append((env._positions - before).norm(dim=-1)[0])
+    moves = torch.stack(moves)
+    assert (moves[:3, 0] > 0).all() and (moves[3:, 0] == 0).all() and (moves[:, 1:] > 0).all()
+
+
+def test_obstacles_are_placed_clear_of_starts_and_penalised():
+    env = v3_env(num_envs=64, goal_distance_min=8, goal_distance_max=10, obstacles=ObstacleConfig(count=2, observed=1, penalty=-50.0))
+    td = env.reset()
+    obs, p = td["obstacles"], td["agents", "position"]
+    placed = obs[..., 0] < 1e3
+    assert placed.float().mean() > 0.9
+    gap = torch.cdist(obs[..., :2], p) - obs[..., 2:]
+    assert (gap[placed] > 1.0).all()
+    # put agent 0 on obstacle 0: it is penalised, and sees it as its nearest obstacle
+    place(env, env._positions)
+    env._positions[:, 0] = env._obstacles[:, 0, :2]
+    out = env.step(zero_action(env))["next"]
+    assert (out["agents", "info", "r_obstacle"][placed[:, 0], 0] <= -50).all()
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (dict(noncooperative=[5]), "env.noncooperative = [5] names agents [5] outside 0..2"),
+        (dict(noncooperative=[0, 1, 2]), "at least one agent must be cooperative"),
+        (dict(num_envs=0), "env.num_envs must be >= 1, got 0"),
+        (dict(goal_distance_min=5.0, goal_distance_max=1.0), "goal_distance_min <= env.goal_distance_max"),
+        (dict(start_grid=1), "env.start_grid = 1 has 1 start cells for 3 agents"),
+        (dict(obstacles=ObstacleConfig(count=1, observed=2)), "env.obstacles.observed = 2 must lie in 0..obstacles.count = 1"),
+    ],
+)
+def test_bad_env_configs_raise_clear_errors(overrides, message):
+    with pytest.raises(ConfigError) as err:
+        v3_env(**overrides)
+    assert message in str(err.value)
