@@ -22,6 +22,12 @@ __all__ = [
     "ObstacleConfig",
     "EnvConfig",
     "RewardConfig",
+    "CriticKind",
+    "LoggerBackend",
+    "AlgoConfig",
+    "ModelConfig",
+    "RunConfig",
+    "LoggerConfig",
     "Config",
     "ConfigError",
     "register_configs",
@@ -99,13 +105,85 @@ class RewardConfig:
     termination: Termination = Termination.ring
 
 
+class CriticKind(str, Enum):
+    local = "local"  # the paper's Q(o_i, a_i), shared by all agents
+    centralized = "centralized"  # MATD3: all observations and actions in, one value per agent
+
+
+class LoggerBackend(str, Enum):
+    csv = "csv"
+    wandb = "wandb"
+    tensorboard = "tensorboard"
+    none = "none"
+
+
+@dataclass
+class AlgoConfig:
+    name: str = "td3"
+    gamma: float = 0.99
+    lr_actor: float = 1.0e-4
+    lr_critic: float = 1.0e-3
+    polyak: float = 0.995
+    buffer_size: int = 1_000_000  # agent transitions
+    batch_size: int = 1000  # agent transitions per gradient step
+    exploration_noise: float = 0.1  # std of the Gaussian exploration noise, times v_max
+    exploration_noise_end: float = 0.1  # annealed linearly to this over exploration_anneal_frames
+    exploration_anneal_frames: int = 0
+    policy_noise: float = 0.2  # target-policy smoothing std, times v_max (TD3's default; not in the paper)
+    noise_clip: float = 0.5  # clip of the smoothing noise, times v_max
+    policy_delay: int = 2  # critic steps per actor step
+    critic: CriticKind = CriticKind.local
+    updates_per_step: float = 1.0  # gradient steps per batched env step
+    warmup_frames: int = 5_000  # sub-env steps with uniform random actions before learning
+    reward_scale: float = 1.0  # rewards are multiplied by this in the critic's targets
+    loss_function: str = "l2"
+    max_grad_norm: Optional[float] = None
+    memmap: bool = False  # replay storage on disk (LazyMemmapStorage) instead of memory
+    bf16: bool = False  # bf16 autocast of the networks in the update (CPU AMX / GPU)
+
+
+@dataclass
+class ModelConfig:
+    actor_cells: List[int] = field(default_factory=lambda: [128, 128])
+    critic_cells: List[int] = field(default_factory=lambda: [128, 128])
+    activation: str = "relu"
+
+
+@dataclass
+class RunConfig:
+    total_frames: int = 1_000_000  # sub-env steps
+    steps_per_batch: int = 10  # batched env steps per collection
+    time_limit_minutes: float = 0.0  # stop after this wall time (0 = no limit)
+    eval_every_frames: int = 50_000
+    eval_episodes: int = 200
+    eval_seed: int = 12345
+    keep_checkpoints: int = 3  # periodic checkpoints kept besides last and best
+    checkpoint_every_frames: int = 200_000
+    save_buffer: bool = True  # keep the replay buffer with last.pt for exact resumes
+    progress: bool = True
+    threads: int = 0  # torch threads (0 = torch's default)
+
+
+@dataclass
+class LoggerConfig:
+    backend: LoggerBackend = LoggerBackend.csv
+    project: str = "formation"
+    wandb_mode: str = "offline"
+    log_every_frames: int = 10_000
+
+
 @dataclass
 class Config:
     formation: FormationConfig = field(default_factory=FormationConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
+    algo: AlgoConfig = field(default_factory=AlgoConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
     seed: int = 0
-    device: str = "cpu"
+    device: str = "cpu"  # cpu | cuda | cuda:K | auto
+    resume: Optional[str] = None  # run directory or checkpoint file to continue
 
 
 def register_configs() -> None:
@@ -115,6 +193,9 @@ def register_configs() -> None:
     cs.store(group="formation", name="base_formation", node=FormationConfig)
     cs.store(group="env", name="base_env", node=EnvConfig)
     cs.store(group="reward", name="base_reward", node=RewardConfig)
+    cs.store(group="algo", name="base_algo", node=AlgoConfig)
+    cs.store(group="model", name="base_model", node=ModelConfig)
+    cs.store(group="logger", name="base_logger", node=LoggerConfig)
 
 
 def as_config(cfg) -> Config:

@@ -340,26 +340,56 @@ class FormationEnv(EnvBase):
             out["obstacles"] = self._obstacles
         return out
 
+    # ------------------------------------------------------------------------------ checkpoints
+    def get_state(self) -> dict[str, Tensor]:
+        """The simulation state and RNG, for exact resumes."""
+        return {
+            "positions": self._positions, "goal": self._goal, "obstacles": self._obstacles,
+            "steps": self._steps, "rng": self._rng.get_state(),
+        }
+
+    def restore_state_on_next_reset(self, state: dict[str, Tensor]) -> None:
+        """Make the next full ``reset()`` return ``state`` instead of new episodes.
+
+        A collector resets its env when it is built; this lets a resumed run's collector start
+        from the interrupted episodes rather than fresh ones.
+        """
+        self._pending_state = state
+
     # ------------------------------------------------------------------------------ EnvBase API
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         reset = None if tensordict is None else tensordict.get("_reset", None)
-        starts = self._sample_starts()
-        goal = self._sample_goals(starts)
-        obstacles = self._sample_obstacles(starts, goal) if self.n_obstacles else self._obstacles
-        if reset is None:
-            self._positions, self._goal, self._obstacles = starts, goal, obstacles
-            self._steps = torch.zeros_like(self._steps)
+        pending = getattr(self, "_pending_state", None)
+        if pending is not None and reset is None:
+            self._pending_state = None
+            self._load_state(pending)
         else:
-            mask = reset.reshape(-1)
-            self._positions = torch.where(mask[:, None, None], starts, self._positions)
-            self._goal = torch.where(mask[:, None], goal, self._goal)
-            self._obstacles = torch.where(mask[:, None, None], obstacles, self._obstacles)
-            self._steps = torch.where(mask, 0, self._steps)
+            self._start_episodes(None if reset is None else reset.reshape(-1))
         info, _, rings, formation = self._measure(self._positions, self._goal)
         out = self._output(info, rings, formation)
         no = torch.zeros(self.batch_size[0], 1, dtype=torch.bool, device=self.device)
         out.update({"done": no, "terminated": no.clone(), "truncated": no.clone()})
         return out
+
+    def _load_state(self, state: dict[str, Tensor]) -> None:
+        dev = self.device
+        self._positions, self._goal = state["positions"].to(dev), state["goal"].to(dev)
+        self._obstacles, self._steps = state["obstacles"].to(dev), state["steps"].to(dev)
+        self._rng.set_state(state["rng"])
+
+    def _start_episodes(self, mask: Tensor | None) -> None:
+        """New random episodes in the sub-envs where ``mask`` ``(E,)`` is True (all if None)."""
+        starts = self._sample_starts()
+        goal = self._sample_goals(starts)
+        obstacles = self._sample_obstacles(starts, goal) if self.n_obstacles else self._obstacles
+        if mask is None:
+            self._positions, self._goal, self._obstacles = starts, goal, obstacles
+            self._steps = torch.zeros_like(self._steps)
+        else:
+            self._positions = torch.where(mask[:, None, None], starts, self._positions)
+            self._goal = torch.where(mask[:, None], goal, self._goal)
+            self._obstacles = torch.where(mask[:, None, None], obstacles, self._obstacles)
+            self._steps = torch.where(mask, 0, self._steps)
 
     def _scripted_velocity(self, positions: Tensor, goal: Tensor) -> Tensor:
         """``(E, N, 2)`` the non-cooperative script: straight to the goal at constant speed, stopping there."""

@@ -1,0 +1,12 @@
+# TD3 tuned to learn in minutes on a 2-core CPU (README, "Training"). Schema: AlgoConfig.
+# Differences from Table 1 (algo/td3.yaml) are marked with *.
+defaults:
+  - td3
+  - _self_
+batch_size: 256                # * agent transitions per step: updates stay cheap on a CPU
+updates_per_step: 2.0          # * two gradient steps per batched env step
+reward_scale: 0.1              # * keeps Q targets O(1-10) with r_goal = 10 and r_collision = -50
+exploration_noise: 0.2         # * more exploration early ...
+exploration_noise_end: 0.05    # * ... annealed down for precise formations
+exploration_anneal_frames: 600000
+warmup_frames: 6400            # 100 batched steps of 64 envs

@@ -1,0 +1,38 @@
+# Root config of train.py / evaluate.py. Schema: formation.config.Config (typed: a wrong key or type
+# is rejected before any work starts). Every group below has a commented YAML in conf/<group>/.
+defaults:
+  - base_config
+  - formation: v
+  - env: default
+  - reward: team          # the variant that learns; reward=paper for eq. 4-7 as written
+  - algo: td3_fast        # Table 1 values in algo/td3.yaml; td3_fast = tuned for minutes on a CPU
+  - model: mlp
+  - logger: csv
+  - experiment: null      # presets: paper_v3, paper_x5, paper_diamond10, fast_x5, fast_diamond10
+  - _self_
+
+seed: 0                   # fixes everything: networks, noise, buffer sampling, episodes
+device: cpu               # cpu | cuda | cuda:K | auto
+resume: null              # a run directory or checkpoint to continue (its config is reused)
+
+run:
+  total_frames: 2000000   # sub-env steps (E parallel envs x env steps)
+  steps_per_batch: 10     # batched env steps collected between update phases
+  time_limit_minutes: 10  # stop after this wall time, whatever the frames (0 = no limit)
+  eval_every_frames: 32000
+  eval_episodes: 200      # seeded evaluation episodes, batched in one env
+  eval_seed: 12345        # the same scenarios at every evaluation
+  keep_checkpoints: 3     # periodic checkpoints kept besides last.pt and best.pt
+  checkpoint_every_frames: 320000
+  save_buffer: true       # dump the replay buffer with last.pt, for exact resumes
+  progress: true          # tqdm bar: frames, rate, ETA, latest success
+  threads: 0              # torch threads; 0 = torch's default
+
+hydra:
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}   # each job's overrides are in <subdir>/.hydra/overrides.yaml
+  job:
+    chdir: false

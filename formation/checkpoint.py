@@ -1,0 +1,92 @@
+"""Checkpoints: written atomically, loaded with ``weights_only=True``, checked against the config.
+
+A checkpoint is a plain dict of tensors, numbers, strings and nested dicts (no pickled objects),
+so ``torch.load(..., weights_only=True)`` can read it and a checkpoint can never run code.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+__all__ = ["CheckpointError", "save_checkpoint", "load_checkpoint", "find_checkpoint", "config_mismatches"]
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint that is missing, corrupt, or from another configuration."""
+
+
+def save_checkpoint(state: dict[str, Any], path: str | Path) -> Path:
+    """Write ``state`` to ``path`` atomically: a temporary file in the same folder, then a rename.
+
+    A crash mid-write leaves the previous checkpoint intact, never a half-written one.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(state, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
+    """Load a checkpoint written by :func:`save_checkpoint`, tensors only (``weights_only=True``)."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist")
+    try:
+        state = torch.load(path, map_location=map_location, weights_only=True)
+    except (pickle.UnpicklingError, zipfile.BadZipFile, RuntimeError, EOFError, ValueError, OSError) as err:
+        first_line = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise CheckpointError(f"checkpoint {path} is corrupt or not a formation checkpoint: {first_line}") from None
+    if not isinstance(state, dict) or "config" not in state or "actor" not in state:
+        raise CheckpointError(f"checkpoint {path} is not a formation checkpoint (no actor/config inside)")
+    return state
+
+
+def find_checkpoint(run_or_file: str | Path, prefer: tuple[str, ...] = ("best.pt", "last.pt")) -> Path:
+    """A checkpoint file from a file path, or from a run directory (``checkpoints/best.pt`` else ``last.pt``)."""
+    path = Path(run_or_file)
+    if path.is_file():
+        return path
+    if not path.exists():
+        raise CheckpointError(f"{path} does not exist")
+    for name in prefer:
+        for candidate in (path / "checkpoints" / name, path / name):
+            if candidate.is_file():
+                return candidate
+    raise CheckpointError(f"no checkpoint ({' or '.join(prefer)}) in {path}/checkpoints")
+
+
+def _flatten(d: dict, prefix: str = "") -> dict[str, Any]:
+    out = {}
+    for key, value in d.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(_flatten(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def config_mismatches(saved: dict, current: dict, keys: tuple[str, ...]) -> list[str]:
+    """``'key: saved -> current'`` for each of ``keys`` (dotted prefixes) whose values differ."""
+    a, b = _flatten(saved), _flatten(current)
+    diffs = []
+    for name in sorted(set(a) | set(b)):
+        if any(name == k or name.startswith(k + ".") for k in keys) and a.get(name) != b.get(name):
+            diffs.append(f"{name}: {a.get(name)!r} in the checkpoint, {b.get(name)!r} requested")
+    return diffs

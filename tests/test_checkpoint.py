@@ -1,0 +1,72 @@
+"""Checkpoints are atomic, tensor-only, and bad files give clear errors."""
+
+import os
+
+import pytest
+import torch
+
+from formation.checkpoint import CheckpointError, config_mismatches, find_checkpoint, load_checkpoint, save_checkpoint
+
+
+def test_roundtrip_and_atomic_replace(tmp_path):
+    path = tmp_path / "checkpoints" / "last.pt"
+    save_checkpoint({"actor": {"w": torch.ones(2)}, "config": {"seed": 1}}, path)
+    save_checkpoint({"actor": {"w": torch.zeros(2)}, "config": {"seed": 2}}, path)
+    state = load_checkpoint(path)
+    assert state["config"]["seed"] == 2 and state["actor"]["w"].sum() == 0
+    assert os.listdir(path.parent) == ["last.pt"]  # no temporary file left behind
+
+
+def test_failed_write_keeps_the_previous_checkpoint(tmp_path):
+    path = tmp_path / "last.pt"
+    save_checkpoint({"actor": {}, "config": {"seed": 1}}, path)
+
+    class Boom:
+        def __reduce__(self):
+            raise RuntimeError("interrupted mid-write")
+
+    with pytest.raises(RuntimeError, match="interrupted"):
+        save_checkpoint({"actor": {}, "config": {}, "bad": Boom()}, path)
+    assert load_checkpoint(path)["config"]["seed"] == 1
+    assert os.listdir(tmp_path) == ["last.pt"]
+
+
+def test_corrupt_missing_and_foreign_files(tmp_path):
+    bad = tmp_path / "corrupt.pt"
+    bad.write_bytes(b"definitely not a zip file")
+    with pytest.raises(CheckpointError, match="corrupt.pt is corrupt"):
+        load_checkpoint(bad)
+    with pytest.raises(CheckpointError, match="does not exist"):
+        load_checkpoint(tmp_path / "nope.pt")
+    other = tmp_path / "other.pt"
+    torch.save({"weights": torch.ones(1)}, other)
+    with pytest.raises(CheckpointError, match="not a formation checkpoint"):
+        load_checkpoint(other)
+
+
+def test_pickled_code_is_refused(tmp_path):
+    class Evil:
+        def __reduce__(self):
+            return (os.system, ("echo pwned",))
+
+    path = tmp_path / "evil.pt"
+    torch.save({"actor": Evil(), "config": {}}, path)
+    with pytest.raises(CheckpointError, match="corrupt or not a formation checkpoint"):
+        load_checkpoint(path)
+
+
+def test_find_checkpoint_prefers_best_then_last(tmp_path):
+    (tmp_path / "checkpoints").mkdir()
+    save_checkpoint({"actor": {}, "config": {}}, tmp_path / "checkpoints" / "last.pt")
+    assert find_checkpoint(tmp_path).name == "last.pt"
+    save_checkpoint({"actor": {}, "config": {}}, tmp_path / "checkpoints" / "best.pt")
+    assert find_checkpoint(tmp_path).name == "best.pt"
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        find_checkpoint(tmp_path / "checkpoints" / "..", prefer=("missing.pt",))
+
+
+def test_config_mismatches_name_the_keys():
+    saved = {"formation": {"name": "v", "n_agents": 3}, "model": {"actor_cells": [128, 128]}, "seed": 0}
+    current = {"formation": {"name": "v", "n_agents": 5}, "model": {"actor_cells": [128, 128]}, "seed": 1}
+    diffs = config_mismatches(saved, current, ("formation", "model"))
+    assert diffs == ["formation.n_agents: 3 in the checkpoint, 5 requested"]

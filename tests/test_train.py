@@ -1,0 +1,106 @@
+"""train.py end to end: smoke runs, resume equality, config errors, multirun."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+from formation.checkpoint import load_checkpoint
+from formation.config import as_config, register_configs
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = [
+    "env.num_envs=8",
+    "run.steps_per_batch=5",
+    "algo.warmup_frames=80",
+    "algo.batch_size=32",
+    "run.eval_episodes=4",
+    "run.eval_every_frames=200",
+    "run.checkpoint_every_frames=200",
+    "run.progress=false",
+    "run.threads=1",
+    "model.actor_cells=[32,32]",
+    "model.critic_cells=[32,32]",
+    "logger.log_every_frames=40",
+]
+register_configs()
+
+
+def compose_config(overrides):
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        return as_config(compose("config", overrides=overrides))
+
+
+def run_train(*overrides, check=True):
+    proc = subprocess.run(
+        [sys.executable, "train.py", *overrides],
+        cwd=ROOT, capture_output=True, text=True, timeout=300, env={"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline"},
+    )
+    if check and proc.returncode != 0:
+        raise AssertionError(proc.stdout[-3000:] + proc.stderr[-3000:])
+    return proc
+
+
+@pytest.mark.parametrize("critic", ["local", "centralized"])
+def test_smoke_run_writes_checkpoints_and_logs(tmp_path, critic):
+    run_train(*TINY, "run.total_frames=400", f"algo.critic={critic}", f"hydra.run.dir={tmp_path}")
+    for name in ("last.pt", "best.pt"):
+        assert (tmp_path / "checkpoints" / name).is_file()
+    assert (tmp_path / ".hydra" / "config.yaml").is_file()
+    scalars = tmp_path / "logs" / "train" / "scalars"
+    assert (scalars / "eval" / "success.csv").is_file() and (scalars / "train" / "loss_qvalue.csv").is_file()
+    state = load_checkpoint(tmp_path / "checkpoints" / "last.pt")
+    assert state["counters"]["frames"] == 400 and state["config"]["algo"]["critic"] == critic
+    assert state["counters"]["updates"] > 0
+
+
+def test_resumed_run_continues_exactly_where_it_stopped(tmp_path):
+    from formation.trainer import Trainer
+
+    common = TINY + ["logger=none", "run.eval_every_frames=400"]
+    straight = Trainer(compose_config(common + ["run.total_frames=800"]), tmp_path / "straight")
+    straight.train()
+    first = Trainer(compose_config(common + ["run.total_frames=400"]), tmp_path / "resumed")
+    first.train()
+    state = load_checkpoint(tmp_path / "resumed" / "checkpoints" / "last.pt")
+    second = Trainer(compose_config(common + ["run.total_frames=800"]), tmp_path / "resumed", resume_state=state)
+    second.train()
+    assert second.frames == straight.frames == 800
+    assert second.updates == straight.updates
+    assert second.loss_history == straight.loss_history[len(first.loss_history):]
+    assert len(second.loss_history) > 0
+
+
+def test_resume_through_the_command_line(tmp_path):
+    run_train(*TINY, "run.total_frames=200", f"hydra.run.dir={tmp_path}")
+    run_train(f"resume={tmp_path}", "run.total_frames=400", f"hydra.run.dir={tmp_path}/ignored")
+    assert load_checkpoint(tmp_path / "checkpoints" / "last.pt")["counters"]["frames"] == 400
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("algo.gamma=2", "algo.gamma = 2.0 must lie in (0, 1]"),
+        ("formation.n_agents=4", "formation 'v' cannot take n_agents = 4; it takes odd N >= 3"),
+        ("env.noncooperative=[7]", "env.noncooperative = [7] names agents [7] outside 0..2"),
+        ("algo.bogus=1", "bogus"),
+        ("algo.batch_size=many", "batch_size"),
+        ("formation=star", "formation/star"),
+        ("env.observation=radar", "radar"),
+    ],
+)
+def test_bad_configs_are_rejected_before_work_starts(tmp_path, override, message):
+    proc = run_train(override, f"hydra.run.dir={tmp_path}", check=False)
+    assert proc.returncode != 0
+    assert message in proc.stdout + proc.stderr
+    assert not (tmp_path / "checkpoints").exists()
+
+
+def test_two_job_multirun(tmp_path):
+    run_train("-m", *TINY, "run.total_frames=120", "seed=0,1", f"hydra.sweep.dir={tmp_path}")
+    jobs = sorted(p for p in tmp_path.iterdir() if p.is_dir() and not p.name.startswith("."))
+    assert len(jobs) == 2
+    seeds = [load_checkpoint(j / "checkpoints" / "last.pt")["config"]["seed"] for j in jobs]
+    assert sorted(seeds) == [0, 1]
