@@ -28,6 +28,7 @@ __all__ = [
     "ModelConfig",
     "RunConfig",
     "LoggerConfig",
+    "EvalConfig",
     "Config",
     "ConfigError",
     "register_configs",
@@ -173,6 +174,22 @@ class LoggerConfig:
 
 
 @dataclass
+class EvalConfig:
+    run: Optional[str] = None  # a run directory (or a sweep directory: every run in it)
+    checkpoint: Optional[str] = None  # a checkpoint file instead of run (default: best.pt, else last.pt)
+    policy: str = "rl"  # rl | classical | random
+    episodes: int = 1000
+    seed: int = 2024
+    name: Optional[str] = None  # results go to <run>/eval/<name> (default: the policy's name)
+    noncooperative: Optional[List[int]] = None  # shortcut for env.noncooperative
+    gif: bool = True
+    k_f: float = 0.03  # classical controller gains (formation/baselines.py)
+    k_g: float = 0.1
+    k_r: float = 10.0
+    r_rep: float = 1.5
+
+
+@dataclass
 class Config:
     formation: FormationConfig = field(default_factory=FormationConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -184,6 +201,7 @@ class Config:
     seed: int = 0
     device: str = "cpu"  # cpu | cuda | cuda:K | auto
     resume: Optional[str] = None  # run directory or checkpoint file to continue
+    eval: EvalConfig = field(default_factory=EvalConfig)
 
 
 def register_configs() -> None:

@@ -141,3 +141,127 @@ def run_episodes(env, policy=None, seed: int | None = None) -> TensorDictBase:
         env.set_seed(seed)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         return env.rollout(env.config.max_steps, policy, break_when_any_done=False, auto_reset=True)
+
+
+# ------------------------------------------------------------------------------------ the CLI's work
+
+_SCENARIO_PREFIXES = ("env.", "formation.", "reward.", "seed=")
+
+
+def _markdown(rows: list[tuple[str, dict[str, dict[str, float]]]], names=METRICS) -> str:
+    header = "| policy | " + " | ".join(names) + " |\n|---|" + "---:|" * len(names) + "\n"
+    lines = []
+    for label, summary in rows:
+        cells = [f"{summary[n]['mean']:.3g} [{summary[n]['ci_low']:.3g}, {summary[n]['ci_high']:.3g}]" for n in names]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return header + "\n".join(lines) + "\n"
+
+
+def evaluate_policy(config, policy_kind: str, actor_state=None, out_dir=None, label: str = ""):
+    """Run ``config.eval.episodes`` seeded episodes of one policy; write metrics.json, summary.md, PNG, GIF."""
+    import json
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    from formation.baselines import ClassicalGains, make_classical_policy
+    from formation.env import make_env
+    from formation.models import make_actor
+    from formation.plots import animate_episode, plot_trajectories
+
+    ev = config.eval
+    env = make_env(config, num_envs=ev.episodes, seed=ev.seed)
+    if policy_kind == "rl":
+        policy = make_actor(env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"], config.model, env.device)
+        policy.load_state_dict(actor_state)
+    elif policy_kind == "classical":
+        policy = make_classical_policy(env.formation, env.config.v_max, ClassicalGains(ev.k_f, ev.k_g, ev.k_r, ev.r_rep))
+    elif policy_kind == "random":
+        policy = None
+    else:
+        raise ValueError(f"eval.policy = {policy_kind!r}; known: rl, classical, random")
+    rollout = run_episodes(env, policy, seed=ev.seed)
+    metrics = episode_metrics(rollout, env.formation.a_fm, env._active, env.reward_config.d_safe, env._edges)
+    summary = summarize(metrics)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    scenario = OmegaConf.to_container(OmegaConf.structured(config), resolve=True, enum_to_str=True)
+    (out / "metrics.json").write_text(json.dumps({"policy": policy_kind, "summary": summary, "config": scenario}, indent=2))
+    table = _markdown([(label or policy_kind, summary)])
+    (out / "summary.md").write_text(table)
+    noncoop = list(config.env.noncooperative)
+    plot_trajectories(rollout, env.formation, out / "trajectories.png", noncooperative=noncoop,
+                      d_safe=env.reward_config.d_safe, title=f"{label or policy_kind}: {env.formation.name}-{env.n_agents}")
+    if ev.gif:
+        animate_episode(rollout, env.formation, out / "episode.gif", noncooperative=noncoop, d_safe=env.reward_config.d_safe)
+    return out, table, summary
+
+
+def evaluate_from_config(cfg):
+    """Everything ``evaluate.py`` does: yields ``(out_dir, markdown table)`` per evaluation."""
+    from pathlib import Path
+
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import OmegaConf
+
+    from formation.checkpoint import CheckpointError, config_mismatches, find_checkpoint, load_checkpoint
+    from formation.cli import validate
+    from formation.config import Config, ConfigError, as_config
+
+    try:
+        task = list(HydraConfig.get().overrides.task)
+    except ValueError:  # called outside a Hydra app
+        task = []
+    scenario = [o for o in task if o.startswith(_SCENARIO_PREFIXES)]
+    ev = cfg.eval
+
+    def with_eval(config_dict):
+        merged = OmegaConf.merge(OmegaConf.structured(Config), config_dict, OmegaConf.from_dotlist(scenario))
+        merged.eval = ev
+        if ev.noncooperative is not None:
+            merged.env.noncooperative = list(ev.noncooperative)
+        return as_config(merged)
+
+    try:
+        if ev.policy != "rl" and not (ev.run or ev.checkpoint):
+            config = with_eval(OmegaConf.to_container(cfg, resolve=True))
+            validate(config)
+            out, table, _ = evaluate_policy(config, ev.policy, out_dir=Path(HydraConfig.get().runtime.output_dir) / (ev.name or ev.policy))
+            yield out, table
+            return
+        if not (ev.run or ev.checkpoint):
+            raise ConfigError("eval.policy = rl needs eval.run=<run dir> or eval.checkpoint=<file>")
+        if ev.checkpoint:
+            checkpoints = [find_checkpoint(ev.checkpoint)]
+        else:
+            root = Path(ev.run)
+            try:
+                checkpoints = [find_checkpoint(root)]
+            except CheckpointError:
+                checkpoints = sorted(find_checkpoint(d) for d in root.iterdir() if (d / "checkpoints").is_dir())
+                if not checkpoints:
+                    raise
+        rows = []
+        for path in checkpoints:
+            state = load_checkpoint(path)
+            config = with_eval(state["config"])
+            current = OmegaConf.to_container(OmegaConf.structured(config), resolve=True, enum_to_str=True)
+            from formation.trainer import ARCHITECTURE_KEYS
+
+            diffs = config_mismatches(state["config"], current, ARCHITECTURE_KEYS)
+            if diffs:
+                raise CheckpointError(f"checkpoint {path} does not fit the requested scenario:\n  " + "\n  ".join(diffs))
+            validate(config)
+            run_dir = path.parent.parent if path.parent.name == "checkpoints" else path.parent
+            name = ev.name or ev.policy
+            policy_kind = ev.policy
+            out, table, summary = evaluate_policy(config, policy_kind, state["actor"], run_dir / "eval" / name, label=f"{policy_kind} {run_dir.name}")
+            rows.append((f"{policy_kind} {run_dir.name}", summary))
+            yield out, table
+        if len(rows) > 1:
+            comparison = Path(ev.run) / "eval" / (ev.name or ev.policy)
+            comparison.mkdir(parents=True, exist_ok=True)
+            (comparison / "comparison.md").write_text(_markdown(rows))
+            yield comparison, _markdown(rows)
+    except (ConfigError, CheckpointError, ValueError) as err:
+        raise SystemExit(f"error: {err}") from None

@@ -6,7 +6,7 @@ v_max: 2.0                # action bound: a_High = -a_Low = v_max (paper Table 1
 goal_distance_min: 4.0    # goal drawn at a uniform distance in [min, max] from the start centroid ...
 goal_distance_max: 8.0    # ... in a uniform random direction, anew every episode
 start_grid: 0             # random starts on a G x G jittered grid of pitch 2 d_safe; 0 = ceil(sqrt(2 N))
-observation: paper        # paper: absolute [p_i, p_g, p_j...] + one-hot | relative: the same relative to p_i
+observation: relative     # relative: [p_g, p_j...] - p_i + one-hot (learns ~4x faster) | paper: absolute positions
 obs_noise: 0.0            # std of Gaussian noise added to every observed position
 noncooperative: []        # agent indices flown by the paper's script (straight to the goal, constant speed)
 noncoop_speed: 1.0        # speed of non-cooperative agents

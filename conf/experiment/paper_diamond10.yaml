@@ -8,3 +8,4 @@ formation:
   n_agents: 10
 env:
   max_steps: 150
+  observation: paper        # the paper's absolute positions (section 4.1.1)

@@ -6,3 +6,5 @@ defaults:
   - override /algo: td3
 formation:
   n_agents: 5
+env:
+  observation: paper        # the paper's absolute positions (section 4.1.1)

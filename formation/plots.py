@@ -1,0 +1,151 @@
+"""Pictures: trajectories (paper Figs. 4-7), an animated episode, learning curves (Fig. 3), formations."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")  # no display needed
+import matplotlib.pyplot as plt  # noqa: E402
+import torch  # noqa: E402
+from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
+from matplotlib.patches import Circle  # noqa: E402
+
+from formation.evaluation import first_episode_mask  # noqa: E402
+from formation.shapes import Formation  # noqa: E402
+
+__all__ = ["plot_trajectories", "animate_episode", "plot_learning_curves", "plot_formation", "read_scalar"]
+
+
+def _episode(rollout, index: int):
+    """Positions ``(T+1, N, 2)``, goal ``(2,)`` and obstacles ``(M, 3)`` of sub-env ``index``'s first episode."""
+    mask = first_episode_mask(rollout["next", "done"][index].squeeze(-1))
+    length = int(mask.sum())
+    path = torch.cat([rollout["agents", "position"][index, :1], rollout["next", "agents", "position"][index, :length]])
+    obstacles = rollout["obstacles"][index, 0] if "obstacles" in rollout.keys() else torch.zeros(0, 3)
+    return path.cpu(), rollout["goal"][index, 0].cpu(), obstacles.cpu()
+
+
+def _draw_scene(ax, path, goal, obstacles, formation: Formation, noncooperative: Sequence[int], d_safe: float, upto: int | None = None):
+    t = path.shape[0] - 1 if upto is None else upto
+    final = path[t]
+    ax.add_patch(Circle(goal.tolist(), 0.25, color="red", zorder=3))
+    for x, y, r in obstacles.tolist():
+        if abs(x) < 1e3:
+            ax.add_patch(Circle((x, y), r, color="black", zorder=2))
+    edges = formation.edge_mask.cpu()
+    n = formation.n_agents
+    for i in range(n):
+        for j in range(i + 1, n):
+            if edges[i, j] and i not in noncooperative and j not in noncooperative:
+                ax.plot(*final[[i, j]].T, color="tab:gray", lw=0.6, alpha=0.6, zorder=1)
+    for i in range(n):
+        ax.plot(path[: t + 1, i, 0], path[: t + 1, i, 1], lw=1, color="tab:orange" if i in noncooperative else "tab:blue", alpha=0.7)
+        marker = "s" if i in noncooperative else "o"
+        ax.plot(*final[i], marker=marker, ms=9, color="tab:orange" if i in noncooperative else "tab:blue", zorder=4)
+        ax.add_patch(Circle(final[i].tolist(), d_safe / 2, fill=False, lw=0.5, color="tab:blue"))
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+
+
+def plot_trajectories(rollout, formation: Formation, path: str | Path, episodes: Sequence[int] = (0, 1, 2, 3),
+                      noncooperative: Sequence[int] = (), d_safe: float = 1.0, title: str = "") -> Path:
+    """A grid of episodes: agents blue circles with their paths, goal red, obstacles black,
+    non-cooperative agents orange squares, the final formation's edges grey (PNG)."""
+    episodes = [e for e in episodes if e < rollout.batch_size[0]]
+    fig, axes = plt.subplots(1, len(episodes), figsize=(4 * len(episodes), 4), squeeze=False)
+    for ax, e in zip(axes[0], episodes):
+        positions, goal, obstacles = _episode(rollout, e)
+        _draw_scene(ax, positions, goal, obstacles, formation, noncooperative, d_safe)
+        ax.set_title(f"episode {e} ({positions.shape[0] - 1} steps)", fontsize=9)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def animate_episode(rollout, formation: Formation, path: str | Path, episode: int = 0,
+                    noncooperative: Sequence[int] = (), d_safe: float = 1.0, fps: int = 15) -> Path:
+    """An animated GIF of one episode."""
+    positions, goal, obstacles = _episode(rollout, episode)
+    fig, ax = plt.subplots(figsize=(5, 5))
+    lo = torch.minimum(positions.flatten(0, 1).min(0).values, goal) - 1.5
+    hi = torch.maximum(positions.flatten(0, 1).max(0).values, goal) + 1.5
+
+    def draw(t):
+        ax.clear()
+        _draw_scene(ax, positions, goal, obstacles, formation, noncooperative, d_safe, upto=t)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_title(f"step {t}")
+
+    anim = FuncAnimation(fig, draw, frames=positions.shape[0], interval=1000 / fps)
+    anim.save(path, writer=PillowWriter(fps=fps))
+    plt.close(fig)
+    return Path(path)
+
+
+def read_scalar(run_dir: str | Path, name: str) -> tuple[list[float], list[float]]:
+    """``(frames, values)`` of scalar ``name`` (e.g. ``eval/success``) from a run's CSV logs."""
+    file = Path(run_dir) / "logs" / "train" / "scalars" / f"{name}.csv"
+    steps, values = [], []
+    if file.is_file():
+        with open(file) as f:
+            for row in csv.reader(f):
+                if len(row) >= 2:
+                    steps.append(float(row[0]))
+                    values.append(float(row[1]))
+    return steps, values
+
+
+def plot_learning_curves(run_dirs: Sequence[str | Path], path: str | Path, names: Sequence[str] = ("eval/success", "eval/episode_return"),
+                         x: str = "frames") -> Path:
+    """Metrics against frames (or ``x="minutes"``) for several runs: each run thin, their mean bold with a min-max band."""
+    fig, axes = plt.subplots(1, len(names), figsize=(5 * len(names), 3.6), squeeze=False)
+    for ax, name in zip(axes[0], names):
+        curves = []
+        for run in run_dirs:
+            steps, values = read_scalar(run, name)
+            if x == "minutes":
+                t_steps, minutes = read_scalar(run, "time/minutes")
+                lookup = dict(zip(t_steps, minutes))
+                steps = [lookup.get(s, float("nan")) for s in steps]
+            if values:
+                ax.plot(steps, values, lw=0.8, alpha=0.4)
+                curves.append((steps, values))
+        if len(curves) > 1:
+            length = min(len(v) for _, v in curves)
+            stack = torch.tensor([v[:length] for _, v in curves])
+            xs = curves[0][0][:length]
+            ax.plot(xs, stack.mean(0), lw=2, color="black", label=f"mean of {len(curves)}")
+            ax.fill_between(xs, stack.min(0).values, stack.max(0).values, alpha=0.15, color="black")
+            ax.legend()
+        ax.set_xlabel(x)
+        ax.set_title(name)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_formation(formation: Formation, ax) -> None:
+    """The slots of a formation with its A_FM edges, the goal in red."""
+    p = formation.offsets
+    n = formation.n_agents
+    for i in range(n):
+        for j in range(i + 1, n):
+            if formation.edge_mask[i, j]:
+                ax.plot(*p[[i, j]].T, color="tab:gray", lw=0.5, alpha=0.5)
+    ax.scatter(p[:, 0], p[:, 1], s=120, color="tab:blue", zorder=3)
+    for i in range(n):
+        ax.annotate(str(i), p[i].tolist(), ha="center", va="center", color="white", fontsize=7, zorder=4)
+    ax.scatter([0], [0], marker="x", color="red", zorder=5)
+    ax.set_aspect("equal")
+    ax.set_title(f"{formation.name} (N = {n})")
+    ax.margins(0.2)

@@ -1,0 +1,159 @@
+"""Metrics on hand-built trajectories, the classical baseline, and evaluate.py end to end."""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from formation.baselines import make_classical_policy
+from formation.config import RewardConfig
+from formation.env import FormationEnv
+from formation.evaluation import episode_metrics, first_episode_mask, run_episodes, summarize
+from formation.shapes import make_formation
+
+ROOT = Path(__file__).resolve().parents[1]
+TEAM = RewardConfig(name="team", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation")
+
+
+def hand_rollout(start, steps, done_at, reached_at=None, rewards=None):
+    """One episode of 2 agents: positions (T, 2, 2) after each step, done at step index done_at."""
+    t = steps.shape[0]
+    done = torch.zeros(1, t, 1, dtype=torch.bool)
+    done[0, done_at] = True
+    reached = torch.zeros(1, t, 1, dtype=torch.bool)
+    if reached_at is not None:
+        reached[0, reached_at:] = True
+    reward = torch.ones(1, t, 2, 1) if rewards is None else rewards
+    return TensorDict(
+        {
+            ("agents", "position"): torch.cat([start.unsqueeze(0), steps[:-1]]).unsqueeze(0),
+            ("next", "agents", "position"): steps.unsqueeze(0),
+            ("next", "agents", "reward"): reward,
+            ("next", "done"): done,
+            ("next", "formation_reached"): reached,
+            ("next", "rings_reached"): reached,
+        },
+        batch_size=[1, t],
+    )
+
+
+def test_first_episode_mask():
+    done = torch.tensor([[False, True, False, True], [False, False, False, True]])
+    assert first_episode_mask(done).tolist() == [[True, True, False, False], [True, True, True, True]]
+
+
+def test_metrics_of_a_hand_built_episode():
+    a_fm = torch.tensor([[0.0, 2.0], [2.0, 0.0]])
+    start = torch.tensor([[0.0, 0.0], [3.0, 0.0]])
+    # agent 1 walks left 0.5 per step: distances 2.5, 2.0, 1.5 (error 0.5, 0, 0.5), then the episode ends;
+    # the step after the done belongs to the next episode and must be ignored
+    steps = torch.tensor([[[0.0, 0.0], [2.5, 0.0]], [[0.0, 0.0], [2.0, 0.0]], [[0.0, 0.0], [1.5, 0.0]], [[0.0, 0.0], [0.1, 0.0]]])
+    m = episode_metrics(hand_rollout(start, steps, done_at=2, reached_at=1), a_fm, torch.tensor([True, True]), d_safe=1.0)
+    assert m["final_formation_error"].item() == pytest.approx(0.5)
+    assert m["mean_formation_error"].item() == pytest.approx((0.5 + 0.0 + 0.5) / 3)
+    assert m["time_to_goal"].item() == 2  # formation first held after the 2nd step
+    assert m["min_distance"].item() == pytest.approx(1.5)
+    assert m["collisions"].item() == 0 and m["success"].item() == 1.0
+    assert m["episode_return"].item() == pytest.approx(3.0)  # 3 steps of mean reward 1
+    # path ratio: agent 0 never moves (0 / clamp), agent 1 walked 1.5 in a straight line
+    assert m["path_ratio"].item() == pytest.approx((0.0 + 1.0) / 2)
+
+
+def test_collisions_are_counted_once_per_contact_and_spoil_success():
+    a_fm = torch.tensor([[0.0, 2.0], [2.0, 0.0]])
+    start = torch.tensor([[0.0, 0.0], [2.0, 0.0]])
+    xs = [0.9, 0.8, 2.0, 0.5, 2.0]  # contact, same contact, apart, new contact, apart
+    steps = torch.tensor([[[0.0, 0.0], [x, 0.0]] for x in xs])
+    m = episode_metrics(hand_rollout(start, steps, done_at=4, reached_at=4), a_fm, torch.tensor([True, True]))
+    assert m["collisions"].item() == 2
+    assert m["success"].item() == 0.0 and m["min_distance"].item() == pytest.approx(0.5)
+
+
+def test_never_reached_gives_nan_time_and_summary_ignores_it():
+    a_fm = torch.tensor([[0.0, 2.0], [2.0, 0.0]])
+    start = torch.tensor([[0.0, 0.0], [5.0, 0.0]])
+    steps = torch.tensor([[[0.0, 0.0], [5.0, 0.0]]] * 3)
+    m = episode_metrics(hand_rollout(start, steps, done_at=2), a_fm, torch.tensor([True, True]))
+    assert math.isnan(m["time_to_goal"].item()) and m["success"].item() == 0
+    s = summarize({"x": torch.tensor([1.0, float("nan"), 3.0]), "y": torch.ones(50)})
+    assert s["x"]["mean"] == 2.0 and s["x"]["n"] == 2
+    assert s["y"]["ci_low"] == s["y"]["ci_high"] == 1.0
+
+
+def test_classical_controller_reaches_v3_from_easy_starts():
+    env = FormationEnv(make_formation("v"), reward=TEAM, num_envs=64, seed=0, goal_distance_min=3, goal_distance_max=4)
+    policy = make_classical_policy(env.formation, env.config.v_max)
+    m = episode_metrics(run_episodes(env, policy, seed=0), env.formation.a_fm, env._active, 1.0)
+    assert m["success"].mean() > 0.9
+    random = episode_metrics(run_episodes(env, None, seed=0), env.formation.a_fm, env._active, 1.0)
+    assert random["success"].mean() < 0.1
+
+
+def test_same_seed_same_metrics():
+    def once():
+        env = FormationEnv(make_formation("x"), reward=TEAM, num_envs=16, seed=5)
+        r = run_episodes(env, make_classical_policy(env.formation, 2.0), seed=3)
+        return episode_metrics(r, env.formation.a_fm, env._active)
+
+    a, b = once(), once()
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], equal_nan=True)
+
+
+def run_evaluate(*overrides, check=True):
+    proc = subprocess.run(
+        [sys.executable, "evaluate.py", *overrides], cwd=ROOT, capture_output=True, text=True, timeout=300,
+        env={"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline", "MPLBACKEND": "Agg"},
+    )
+    if check and proc.returncode != 0:
+        raise AssertionError(proc.stdout[-3000:] + proc.stderr[-3000:])
+    return proc
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    from tests.test_train import TINY, run_train
+
+    run = tmp_path_factory.mktemp("run")
+    run_train(*TINY, "run.total_frames=200", f"hydra.run.dir={run}")
+    return run
+
+
+def test_evaluate_end_to_end(tiny_run, tmp_path):
+    run_evaluate(f"eval.run={tiny_run}", "eval.episodes=8", f"hydra.run.dir={tmp_path}")
+    out = tiny_run / "eval" / "rl"
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics["summary"]) >= {"success", "collisions", "time_to_goal", "path_ratio"}
+    assert (out / "summary.md").read_text().startswith("| policy |")
+    assert (out / "trajectories.png").read_bytes()[:4] == b"\x89PNG"
+    assert (out / "episode.gif").read_bytes()[:3] == b"GIF"
+    # the same seed gives the same metrics; a scenario override changes the scenario, not the policy
+    run_evaluate(f"eval.run={tiny_run}", "eval.episodes=8", "eval.gif=false", "eval.name=again", f"hydra.run.dir={tmp_path}")
+    again = json.loads((tiny_run / "eval" / "again" / "metrics.json").read_text())
+    assert again["summary"] == metrics["summary"]
+    run_evaluate(f"eval.run={tiny_run}", "eval.episodes=8", "eval.gif=false", "eval.name=noncoop", "eval.noncooperative=[2]", f"hydra.run.dir={tmp_path}")
+    noncoop = json.loads((tiny_run / "eval" / "noncoop" / "metrics.json").read_text())
+    assert noncoop["config"]["env"]["noncooperative"] == [2]
+
+
+def test_baselines_without_a_checkpoint(tmp_path):
+    for policy in ("classical", "random"):
+        run_evaluate(f"eval.policy={policy}", "formation=x", "eval.episodes=8", "eval.gif=false", f"hydra.run.dir={tmp_path}")
+        assert json.loads((tmp_path / policy / "metrics.json").read_text())["policy"] == policy
+
+
+def test_mismatched_and_corrupt_checkpoints_give_clear_errors(tiny_run, tmp_path):
+    proc = run_evaluate(f"eval.run={tiny_run}", "formation=x", "formation.n_agents=5", f"hydra.run.dir={tmp_path}", check=False)
+    assert proc.returncode != 0 and "formation.n_agents: 3 in the checkpoint, 5 requested" in proc.stderr
+    proc = run_evaluate(f"eval.run={tiny_run}", "env.observation=paper", f"hydra.run.dir={tmp_path}", check=False)
+    assert proc.returncode != 0 and "env.observation" in proc.stderr
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"garbage")
+    proc = run_evaluate(f"eval.checkpoint={bad}", f"hydra.run.dir={tmp_path}", check=False)
+    assert proc.returncode != 0 and "is corrupt" in proc.stderr
+    assert "Traceback" not in proc.stderr
