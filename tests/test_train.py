@@ -104,3 +104,22 @@ def test_two_job_multirun(tmp_path):
     assert len(jobs) == 2
     seeds = [load_checkpoint(j / "checkpoints" / "last.pt")["config"]["seed"] for j in jobs]
     assert sorted(seeds) == [0, 1]
+
+
+def test_short_training_really_learns(tmp_path):
+    """A fixed frame budget (not a time) on an easy task: success rises far above a random policy's."""
+    from formation.evaluation import episode_metrics, run_episodes
+    from formation.trainer import Trainer
+
+    easy = [
+        "formation=line", "formation.n_agents=2", "env.goal_distance_min=1", "env.goal_distance_max=2",
+        "env.max_steps=40", "env.num_envs=32", "run.total_frames=80000", "run.eval_every_frames=20000",
+        "run.eval_episodes=100", "algo.warmup_frames=2000", "algo.exploration_anneal_frames=60000",
+        "run.threads=1", "logger=none", "run.progress=false", "run.save_buffer=false",
+    ]
+    trainer = Trainer(compose_config(easy), tmp_path)
+    env = trainer.eval_env
+    random = episode_metrics(run_episodes(env, None, seed=1), env.formation.a_fm, env._active)["success"].mean().item()
+    result = trainer.train()
+    assert random < 0.15
+    assert result["best_success"] > 0.8, result
