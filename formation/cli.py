@@ -37,12 +37,18 @@ def validate(config: Config) -> None:
             raise ConfigError(message)
 
 
+def _is_plain_value_override(override: str) -> bool:
+    """``run.total_frames=4000000`` or ``seed=1``: yes; ``formation=x``, ``+a=b``, ``~a``: no."""
+    key = override.split("=", 1)[0]
+    return "=" in override and not key.startswith(("+", "~")) and ("." in key or key in ("seed", "device"))
+
+
 def _resumed_config(cfg: DictConfig) -> tuple[DictConfig, Path, dict[str, Any]]:
     """The checkpoint's own config, with this command line's plain ``key=value`` overrides on top."""
     path = find_checkpoint(cfg.resume, prefer=("last.pt", "best.pt"))
     state = load_checkpoint(path)
     overrides = [o for o in HydraConfig.get().overrides.task if not o.startswith("resume=")]
-    bad = [o for o in overrides if "=" not in o or o.startswith(("+", "~")) or "/" in o.split("=")[0] or "." not in o.split("=")[0] and o.split("=")[0] not in ("seed", "device")]
+    bad = [o for o in overrides if not _is_plain_value_override(o)]
     if bad:
         raise ConfigError(f"a resumed run keeps its config groups; only key=value overrides can change it, not {bad}")
     merged = OmegaConf.merge(OmegaConf.structured(Config), state["config"], OmegaConf.from_dotlist(overrides))

@@ -116,7 +116,8 @@ def plot_learning_curves(run_dirs: Sequence[str | Path], path: str | Path, names
                 lookup = dict(zip(t_steps, minutes))
                 steps = [lookup.get(s, float("nan")) for s in steps]
             if values:
-                ax.plot(steps, values, lw=0.8, alpha=0.4)
+                ax.plot(steps, values, lw=0.8 if len(run_dirs) > 1 else 1.5, alpha=0.4 if len(run_dirs) > 1 else 1.0,
+                        label=None if len(run_dirs) > 1 else Path(run).name)
                 curves.append((steps, values))
         if len(curves) > 1:
             length = min(len(v) for _, v in curves)
@@ -148,4 +149,6 @@ def plot_formation(formation: Formation, ax) -> None:
     ax.scatter([0], [0], marker="x", color="red", zorder=5)
     ax.set_aspect("equal")
     ax.set_title(f"{formation.name} (N = {n})")
-    ax.margins(0.2)
+    r = float(p.abs().max()) + 1.0
+    ax.set_xlim(-r, r)
+    ax.set_ylim(-r, r)

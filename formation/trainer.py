@@ -77,38 +77,10 @@ class Trainer:
         self.actor = make_actor(self.n_agents, base_env.obs_dim, action_spec, cfg.model, self.device)
         critic = make_critic(self.n_agents, base_env.obs_dim, cfg.model, CriticKind(algo.critic).value, self.device)
         frames_per_batch = base_env.batch_size[0] * cfg.run.steps_per_batch
-        self.exploration = AdditiveGaussianModule(
-            spec=action_spec,
-            sigma_init=float(algo.exploration_noise * v_max),
-            sigma_end=float(min(algo.exploration_noise_end, algo.exploration_noise) * v_max),
-            # annealed once per collected batch: AdditiveGaussianModule.step(n) loops n times in Python
-            annealing_num_steps=max(1, algo.exploration_anneal_frames // frames_per_batch),
-            action_key=("agents", "action"),
-            device=self.device,
-        )
+        self.exploration = make_exploration(algo, action_spec, v_max, frames_per_batch, self.device)
         self.policy = TensorDictSequential(self.actor, self.exploration)
 
-        self.loss = TD3Loss(
-            self.actor,  # without the exploration module: its noise would leak into the targets
-            critic,
-            action_spec=action_spec,  # the leaf spec, (N, 2): the composite is misread by the constructor
-            num_qvalue_nets=2,
-            policy_noise=algo.policy_noise * v_max,
-            noise_clip=algo.noise_clip * v_max,
-            loss_function=algo.loss_function,
-            delay_actor=True,
-            delay_qvalue=True,
-            deactivate_vmap=CriticKind(algo.critic) is CriticKind.centralized,
-        )
-        self.loss.set_keys(
-            action=("agents", "action"),
-            state_action_value=("agents", "state_action_value"),
-            reward=("agents", "reward"),
-            done=("agents", "done"),
-            terminated=("agents", "terminated"),
-            priority=("agents", "td_error"),
-        )
-        self.loss.make_value_estimator(ValueEstimators.TD0, gamma=algo.gamma)
+        self.loss = make_td3_loss(self.actor, critic, action_spec, algo, v_max)
         self.target_updater = SoftUpdate(self.loss, eps=algo.polyak)
         # The loss trains its own copy of the critic parameters, not `critic`'s.
         self.critic_params = list(self.loss.qvalue_network_params.values(True, True))
@@ -116,14 +88,8 @@ class Trainer:
         self.optim_actor = torch.optim.Adam(self.actor_params, lr=algo.lr_actor)
         self.optim_critic = torch.optim.Adam(self.critic_params, lr=algo.lr_critic)
 
-        # The paper's B and D count agent transitions; one stored item holds N of them.
-        self.batch_env_steps = max(1, math.ceil(algo.batch_size / self.n_agents))
-        capacity = max(self.batch_env_steps, algo.buffer_size // self.n_agents)
-        if algo.memmap:
-            storage = LazyMemmapStorage(capacity, scratch_dir=self.run_dir / "replay_buffer_memmap")
-        else:
-            storage = LazyTensorStorage(capacity, device=self.device)
-        self.buffer = TensorDictReplayBuffer(storage=storage, batch_size=self.batch_env_steps)
+        self.buffer = make_replay_buffer(algo, self.n_agents, self.device, self.run_dir)
+        self.batch_env_steps = self.buffer.batch_size
 
         self.frames = self.updates = self.iteration = 0
         self.best = (-math.inf, -math.inf)  # (success rate, return) of the best evaluation
@@ -157,8 +123,9 @@ class Trainer:
             return None
         kwargs: dict[str, Any] = {}
         if backend is LoggerBackend.wandb:
-            kwargs = dict(project=self.cfg.logger.project, offline=self.cfg.logger.wandb_mode == "offline",
-                          save_dir=str(self.run_dir), config=OmegaConf.to_container(OmegaConf.structured(self.cfg), resolve=True))
+            config = OmegaConf.to_container(OmegaConf.structured(self.cfg), resolve=True, enum_to_str=True)
+            kwargs["wandb_kwargs"] = dict(project=self.cfg.logger.project, offline=self.cfg.logger.wandb_mode == "offline",
+                                          mode=self.cfg.logger.wandb_mode, config=config)
         return get_logger(backend.value, logger_name=str(self.run_dir / "logs"), experiment_name="train", **kwargs)
 
     def _log(self, values: dict[str, float]) -> None:
@@ -338,3 +305,54 @@ class Trainer:
                 print(f"{self._stop_signal}: wrote {self.ckpt_dir / 'last.pt'}")
         return {"frames": self.frames, "updates": self.updates, **last_eval,
                 "best_success": self.best[0], "minutes": (time.perf_counter() - start) / 60}
+
+
+def make_exploration(algo, action_spec, v_max: float, frames_per_batch: int, device) -> AdditiveGaussianModule:
+    """Gaussian exploration noise of std ``exploration_noise * v_max``, annealed linearly."""
+    return AdditiveGaussianModule(
+        spec=action_spec,
+        sigma_init=float(algo.exploration_noise * v_max),
+        sigma_end=float(min(algo.exploration_noise_end, algo.exploration_noise) * v_max),
+        # annealed once per collected batch: AdditiveGaussianModule.step(n) loops n times in Python
+        annealing_num_steps=max(1, algo.exploration_anneal_frames // frames_per_batch),
+        action_key=("agents", "action"),
+        device=device,
+    )
+
+
+def make_td3_loss(actor, critic, action_spec, algo, v_max: float) -> TD3Loss:
+    """TorchRL's TD3Loss wired for per-agent keys, with TD(0) targets and discount gamma."""
+    loss = TD3Loss(
+        actor,  # without the exploration module: its noise would leak into the targets
+        critic,
+        action_spec=action_spec,  # the leaf spec, (N, 2): the composite is misread by the constructor
+        num_qvalue_nets=2,
+        policy_noise=algo.policy_noise * v_max,
+        noise_clip=algo.noise_clip * v_max,
+        loss_function=algo.loss_function,
+        delay_actor=True,
+        delay_qvalue=True,
+        deactivate_vmap=CriticKind(algo.critic) is CriticKind.centralized,  # per-agent nets vmap themselves
+    )
+    loss.set_keys(
+        action=("agents", "action"),
+        state_action_value=("agents", "state_action_value"),
+        reward=("agents", "reward"),
+        done=("agents", "done"),
+        terminated=("agents", "terminated"),
+        priority=("agents", "td_error"),
+    )
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=algo.gamma)
+    return loss
+
+
+def make_replay_buffer(algo, n_agents: int, device, run_dir: Path) -> TensorDictReplayBuffer:
+    """The paper's B and D count agent transitions; one stored item (an env step) holds N of them,
+    so the buffer holds D / N items and a batch is ceil(B / N) items."""
+    batch = max(1, math.ceil(algo.batch_size / n_agents))
+    capacity = max(batch, algo.buffer_size // n_agents)
+    if algo.memmap:
+        storage = LazyMemmapStorage(capacity, scratch_dir=Path(run_dir) / "replay_buffer_memmap")
+    else:
+        storage = LazyTensorStorage(capacity, device=device)
+    return TensorDictReplayBuffer(storage=storage, batch_size=batch)

@@ -56,6 +56,12 @@ def test_smoke_run_writes_checkpoints_and_logs(tmp_path, critic):
     assert state["counters"]["updates"] > 0
 
 
+@pytest.mark.parametrize("logger, marker", [("wandb", "wandb"), ("tensorboard", "events.out.tfevents")])
+def test_other_loggers_write_inside_the_run_directory(tmp_path, logger, marker):
+    run_train(*TINY, "run.total_frames=200", f"logger={logger}", f"hydra.run.dir={tmp_path}")
+    assert any(marker in str(p) for p in (tmp_path / "logs").rglob("*")), list((tmp_path / "logs").rglob("*"))
+
+
 def test_resumed_run_continues_exactly_where_it_stopped(tmp_path):
     from formation.trainer import Trainer
 
@@ -123,3 +129,23 @@ def test_short_training_really_learns(tmp_path):
     result = trainer.train()
     assert random < 0.15
     assert result["best_success"] > 0.8, result
+
+
+def test_sigterm_writes_a_last_checkpoint(tmp_path):
+    import signal
+    import time
+
+    proc = subprocess.Popen(
+        [sys.executable, "train.py", *TINY, "run.total_frames=10000000", "logger=none", f"hydra.run.dir={tmp_path}"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        env={"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline"},
+    )
+    deadline = time.time() + 120
+    while not (tmp_path / "checkpoints" / "best.pt").exists() and time.time() < deadline:
+        time.sleep(0.2)  # best.pt appears at the first evaluation: training is under way
+    proc.send_signal(signal.SIGTERM)
+    output, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 0, output[-2000:]
+    assert "SIGTERM: wrote" in output
+    frames = load_checkpoint(tmp_path / "checkpoints" / "last.pt")["counters"]["frames"]
+    assert 0 < frames < 10_000_000
