@@ -155,6 +155,17 @@ class FormationEnv(EnvBase):
 
     # ------------------------------------------------------------------------------ specs
     @property
+    def active_agents(self) -> Tensor:
+        """``(N,)`` bool: the agents whose rings and edges decide the end of an episode and success
+        (neither non-cooperative nor failing)."""
+        return self._active
+
+    @property
+    def formation_edges(self) -> Tensor:
+        """``(N, N)`` bool: the formation-graph edges, diagonal excluded."""
+        return self._edges
+
+    @property
     def obs_dim(self) -> int:
         return observation_dim(self.n_agents, self.observation_mode, self.config.obstacles.observed)
 

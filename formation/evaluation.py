@@ -181,7 +181,7 @@ def evaluate_policy(config, policy_kind: str, actor_state=None, out_dir=None, la
     else:
         raise ValueError(f"eval.policy = {policy_kind!r}; known: rl, classical, random")
     rollout = run_episodes(env, policy, seed=ev.seed)
-    metrics = episode_metrics(rollout, env.formation.a_fm, env._active, env.reward_config.d_safe, env._edges)
+    metrics = episode_metrics(rollout, env.formation.a_fm, env.active_agents, env.reward_config.d_safe, env.formation_edges)
     summary = summarize(metrics)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

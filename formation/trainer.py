@@ -139,33 +139,31 @@ class Trainer:
         algo = self.cfg.algo
         if algo.reward_scale != 1.0:
             batch.set(("next", "agents", "reward"), batch.get(("next", "agents", "reward")) * algo.reward_scale)
-        autocast = torch.autocast(self.device.type, dtype=torch.bfloat16) if algo.bf16 else nullcontext()
-        with autocast:
-            value_loss, _ = self.loss.value_loss(batch)
-        self.optim_critic.zero_grad(set_to_none=True)
-        value_loss.backward()
-        if algo.max_grad_norm:
-            torch.nn.utils.clip_grad_norm_(self.critic_params, algo.max_grad_norm)
-        self.optim_critic.step()
-        out = {"loss_qvalue": value_loss.item()}
+        value_loss = self._descend(self.loss.value_loss, batch, self.optim_critic, self.critic_params)
+        out = {"loss_qvalue": value_loss}
         self.updates += 1
         if self.updates % algo.policy_delay == 0:
-            with autocast:
-                actor_loss, _ = self.loss.actor_loss(batch)
-            self.optim_actor.zero_grad(set_to_none=True)
-            actor_loss.backward()
-            if algo.max_grad_norm:
-                torch.nn.utils.clip_grad_norm_(self.actor_params, algo.max_grad_norm)
-            self.optim_actor.step()
+            out["loss_actor"] = self._descend(self.loss.actor_loss, batch, self.optim_actor, self.actor_params)
             self.target_updater.step()
-            out["loss_actor"] = actor_loss.item()
         return out
+
+    def _descend(self, loss_fn, batch, optimizer, params) -> float:
+        """One optimizer step on ``loss_fn(batch)`` (bf16 autocast and gradient clipping as configured)."""
+        algo = self.cfg.algo
+        with torch.autocast(self.device.type, dtype=torch.bfloat16) if algo.bf16 else nullcontext():
+            loss, _ = loss_fn(batch)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if algo.max_grad_norm:
+            torch.nn.utils.clip_grad_norm_(params, algo.max_grad_norm)
+        optimizer.step()
+        return loss.item()
 
     def evaluate(self) -> dict[str, float]:
         """Deterministic policy on the fixed, seeded evaluation scenarios."""
         env = self.eval_env
         rollout = run_episodes(env, self.actor, seed=self.cfg.run.eval_seed)
-        metrics = episode_metrics(rollout, env.formation.a_fm, env._active, env.reward_config.d_safe, env._edges)
+        metrics = episode_metrics(rollout, env.formation.a_fm, env.active_agents, env.reward_config.d_safe, env.formation_edges)
         return {name: float(values.nanmean()) for name, values in metrics.items()}
 
     # ---------------------------------------------------------------------------------- checkpoints

@@ -88,9 +88,9 @@ def test_never_reached_gives_nan_time_and_summary_ignores_it():
 def test_classical_controller_reaches_v3_from_easy_starts():
     env = FormationEnv(make_formation("v"), reward=TEAM, num_envs=64, seed=0, goal_distance_min=3, goal_distance_max=4)
     policy = make_classical_policy(env.formation, env.config.v_max)
-    m = episode_metrics(run_episodes(env, policy, seed=0), env.formation.a_fm, env._active, 1.0)
+    m = episode_metrics(run_episodes(env, policy, seed=0), env.formation.a_fm, env.active_agents, 1.0)
     assert m["success"].mean() > 0.9
-    random = episode_metrics(run_episodes(env, None, seed=0), env.formation.a_fm, env._active, 1.0)
+    random = episode_metrics(run_episodes(env, None, seed=0), env.formation.a_fm, env.active_agents, 1.0)
     assert random["success"].mean() < 0.1
 
 
@@ -98,7 +98,7 @@ def test_same_seed_same_metrics():
     def once():
         env = FormationEnv(make_formation("x"), reward=TEAM, num_envs=16, seed=5)
         r = run_episodes(env, make_classical_policy(env.formation, 2.0), seed=3)
-        return episode_metrics(r, env.formation.a_fm, env._active)
+        return episode_metrics(r, env.formation.a_fm, env.active_agents)
 
     a, b = once(), once()
     for k in a:

@@ -125,7 +125,7 @@ def test_short_training_really_learns(tmp_path):
     ]
     trainer = Trainer(compose_config(easy), tmp_path)
     env = trainer.eval_env
-    random = episode_metrics(run_episodes(env, None, seed=1), env.formation.a_fm, env._active)["success"].mean().item()
+    random = episode_metrics(run_episodes(env, None, seed=1), env.formation.a_fm, env.active_agents)["success"].mean().item()
     result = trainer.train()
     assert random < 0.15
     assert result["best_success"] > 0.8, result
