@@ -17,7 +17,7 @@ from matplotlib.patches import Circle  # noqa: E402
 from formation.evaluation import first_episode_mask  # noqa: E402
 from formation.shapes import Formation  # noqa: E402
 
-__all__ = ["plot_trajectories", "animate_episode", "plot_learning_curves", "plot_formation", "read_scalar"]
+__all__ = ["plot_trajectories", "animate_episode", "plot_learning_curves", "plot_formation", "read_scalar", "time_to_threshold", "plot_time_vs_agents"]
 
 
 def _episode(rollout, index: int):
@@ -152,3 +152,55 @@ def plot_formation(formation: Formation, ax) -> None:
     r = float(p.abs().max()) + 1.0
     ax.set_xlim(-r, r)
     ax.set_ylim(-r, r)
+
+
+def time_to_threshold(run_dir: str | Path, threshold: float = 0.9, metric: str = "eval/success") -> tuple[float, float]:
+    """``(frames, minutes)`` at which ``metric`` first reached ``threshold`` in a run (NaN if never)."""
+    steps, values = read_scalar(run_dir, metric)
+    t_steps, minutes = read_scalar(run_dir, "time/minutes")
+    at = dict(zip(t_steps, minutes))
+    for step, value in zip(steps, values):
+        if value >= threshold:
+            return step, at.get(step, float("nan"))
+    return float("nan"), float("nan")
+
+
+def plot_time_vs_agents(run_dirs: Sequence[str | Path], path: str | Path, threshold: float = 0.9) -> Path:
+    """Training time to a success threshold against the number of agents (paper Fig. 2), one point per run."""
+    from omegaconf import OmegaConf
+
+    points = []
+    for run in run_dirs:
+        n = OmegaConf.load(Path(run) / ".hydra" / "config.yaml").formation.n_agents
+        points.append((n, time_to_threshold(run, threshold)[1]))
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    ax.plot(*zip(*sorted(points)), "o-")
+    ax.set_xlabel("agents N")
+    ax.set_ylabel(f"minutes to {threshold:.0%} success")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """``python -m formation.plots curves|time-vs-agents RUN [RUN ...] --out FILE``."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m formation.plots", description=main.__doc__)
+    parser.add_argument("kind", choices=["curves", "time-vs-agents"])
+    parser.add_argument("runs", nargs="+", help="run directories (outputs/<date>/<time>)")
+    parser.add_argument("--out", required=True)
+    parser.add_argument("--x", default="frames", choices=["frames", "minutes"])
+    parser.add_argument("--threshold", type=float, default=0.9)
+    parser.add_argument("--metrics", nargs="+", default=["eval/success", "eval/episode_return"])
+    args = parser.parse_args(argv)
+    if args.kind == "curves":
+        print(plot_learning_curves(args.runs, args.out, names=args.metrics, x=args.x))
+    else:
+        print(plot_time_vs_agents(args.runs, args.out, threshold=args.threshold))
+
+
+if __name__ == "__main__":
+    main()

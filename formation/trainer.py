@@ -114,6 +114,8 @@ class Trainer:
         if resume_state is not None:
             # building the collector drew random numbers; put the RNG back where the run stopped
             torch.set_rng_state(resume_state["rng"]["torch"])
+            if "cuda" in resume_state["rng"] and self.device.type == "cuda":
+                torch.cuda.set_rng_state(resume_state["rng"]["cuda"], self.device)
         self.logger = self._make_logger()
 
     # ---------------------------------------------------------------------------------- pieces
@@ -177,7 +179,8 @@ class Trainer:
             "counters": {"frames": self.frames, "updates": self.updates, "iteration": self.iteration,
                          "best_success": self.best[0], "best_return": self.best[1], "update_credit": self._update_credit},
             "periodic": list(self.periodic),
-            "rng": {"torch": torch.get_rng_state()},
+            "rng": {"torch": torch.get_rng_state(),
+                    **({"cuda": torch.cuda.get_rng_state(self.device)} if self.device.type == "cuda" else {})},
             "config": OmegaConf.to_container(OmegaConf.structured(self.cfg), resolve=True, enum_to_str=True),
         }
         if with_env:

@@ -1,0 +1,28 @@
+"""Learning-curve helpers on synthetic run logs (the CSV layout TorchRL's CSVLogger writes)."""
+
+import math
+
+from formation.plots import main, plot_learning_curves, time_to_threshold
+
+
+def fake_run(root, name, n_agents, success):
+    run = root / name
+    scalars = run / "logs" / "train" / "scalars"
+    (scalars / "eval").mkdir(parents=True)
+    (scalars / "time").mkdir(parents=True)
+    (scalars / "eval" / "success.csv").write_text("".join(f"{1000 * (i + 1)},{v}\n" for i, v in enumerate(success)))
+    (scalars / "time" / "minutes.csv").write_text("".join(f"{1000 * (i + 1)},{0.5 * (i + 1)}\n" for i in range(len(success))))
+    (run / ".hydra").mkdir()
+    (run / ".hydra" / "config.yaml").write_text(f"formation:\n  n_agents: {n_agents}\n")
+    return run
+
+
+def test_time_to_threshold_and_figures(tmp_path):
+    a = fake_run(tmp_path, "a", 3, [0.0, 0.5, 0.95, 0.7])
+    b = fake_run(tmp_path, "b", 5, [0.0, 0.1, 0.2, 0.3])
+    assert time_to_threshold(a, 0.9) == (3000.0, 1.5)
+    assert all(math.isnan(x) for x in time_to_threshold(b, 0.9))
+    out = plot_learning_curves([a, b], tmp_path / "curves.png", names=("eval/success",), x="minutes")
+    assert out.read_bytes()[:4] == b"\x89PNG"
+    main(["time-vs-agents", str(a), str(b), "--out", str(tmp_path / "fig2.png")])
+    assert (tmp_path / "fig2.png").read_bytes()[:4] == b"\x89PNG"
