@@ -8,8 +8,8 @@ defaults:
   - algo: td3_fast        # Table 1 values in algo/td3.yaml; td3_fast = tuned for minutes on a CPU
   - model: mlp
   - logger: csv
-  - experiment: null      # presets: paper_v3, paper_x5, paper_diamond10, fast_x5, fast_diamond10
   - _self_
+  - experiment: null      # presets: paper_v3, paper_x5, paper_diamond10, fast_x5, fast_diamond10 (after _self_: they win)
 
 seed: 0                   # fixes everything: networks, noise, buffer sampling, episodes
 device: cpu               # cpu | cuda | cuda:K | auto
@@ -18,7 +18,7 @@ resume: null              # a run directory or checkpoint to continue (its confi
 run:
   total_frames: 2000000   # sub-env steps (E parallel envs x env steps)
   steps_per_batch: 10     # batched env steps collected between update phases
-  time_limit_minutes: 10  # stop after this wall time, whatever the frames (0 = no limit)
+  time_limit_minutes: 10  # stop after this much training wall time (summed over resumes; 0 = no limit)
   eval_every_frames: 32000
   eval_episodes: 200      # seeded evaluation episodes, batched in one env
   eval_seed: 12345        # the same scenarios at every evaluation

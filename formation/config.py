@@ -154,7 +154,7 @@ class ModelConfig:
 class RunConfig:
     total_frames: int = 1_000_000  # sub-env steps
     steps_per_batch: int = 10  # batched env steps per collection
-    time_limit_minutes: float = 0.0  # stop after this wall time (0 = no limit)
+    time_limit_minutes: float = 0.0  # stop after this much training wall time, summed over resumes (0 = no limit)
     eval_every_frames: int = 50_000
     eval_episodes: int = 200
     eval_seed: int = 12345

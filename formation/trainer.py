@@ -96,6 +96,7 @@ class Trainer:
         self.periodic: list[str] = []
         self.loss_history: list[tuple[int, float]] = []  # (frames, mean critic loss) per update phase
         self._update_credit = 0.0
+        self.minutes = 0.0  # training wall time, summed over resumes
         self._stop_signal: str | None = None
         if resume_state is not None:
             self._load(resume_state)
@@ -177,7 +178,8 @@ class Trainer:
             "optim_actor": self.optim_actor.state_dict(),
             "optim_critic": self.optim_critic.state_dict(),
             "counters": {"frames": self.frames, "updates": self.updates, "iteration": self.iteration,
-                         "best_success": self.best[0], "best_return": self.best[1], "update_credit": self._update_credit},
+                         "best_success": self.best[0], "best_return": self.best[1], "update_credit": self._update_credit,
+                         "minutes": self.minutes},
             "periodic": list(self.periodic),
             "rng": {"torch": torch.get_rng_state(),
                     **({"cuda": torch.cuda.get_rng_state(self.device)} if self.device.type == "cuda" else {})},
@@ -200,6 +202,7 @@ class Trainer:
         c = state["counters"]
         self.frames, self.updates, self.iteration = int(c["frames"]), int(c["updates"]), int(c["iteration"])
         self.best, self._update_credit = (c["best_success"], c["best_return"]), float(c["update_credit"])
+        self.minutes = float(c.get("minutes", 0.0))
         self.periodic = list(state.get("periodic", []))
         if "env" in state:
             self.env.base_env.restore_state_on_next_reset(state["env"])
@@ -240,7 +243,7 @@ class Trainer:
         """Collect, store, update, evaluate, checkpoint until the frame budget or time limit."""
         cfg, run = self.cfg, self.cfg.run
         previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-        start, start_frames, last_eval = time.perf_counter(), self.frames, {}
+        start, start_frames, start_minutes, last_eval = time.perf_counter(), self.frames, self.minutes, {}
         next_eval = (self.frames // run.eval_every_frames + 1) * run.eval_every_frames
         next_ckpt = (self.frames // run.checkpoint_every_frames + 1) * run.checkpoint_every_frames
         next_log = self.frames + cfg.logger.log_every_frames
@@ -282,7 +285,8 @@ class Trainer:
                         self.best = score
                         self.save("best.pt")
                 elapsed = time.perf_counter() - start
-                logs["time/minutes"] = elapsed / 60
+                self.minutes = start_minutes + elapsed / 60
+                logs["time/minutes"] = self.minutes
                 logs["time/fps"] = (self.frames - start_frames) / max(elapsed, 1e-9)
                 if self.frames >= next_log or "eval/success" in logs:
                     next_log += cfg.logger.log_every_frames
@@ -293,7 +297,7 @@ class Trainer:
 
                 bar.update(frames)
                 bar.set_postfix(success=f"{last_eval.get('success', float('nan')):.2f}", updates=self.updates, refresh=False)
-                out_of_time = run.time_limit_minutes and elapsed > 60 * run.time_limit_minutes
+                out_of_time = run.time_limit_minutes and self.minutes > run.time_limit_minutes
                 if self._stop_signal or out_of_time or self.frames >= run.total_frames:
                     break
         finally:
@@ -305,7 +309,7 @@ class Trainer:
             if self._stop_signal:
                 print(f"{self._stop_signal}: wrote {self.ckpt_dir / 'last.pt'}")
         return {"frames": self.frames, "updates": self.updates, **last_eval,
-                "best_success": self.best[0], "minutes": (time.perf_counter() - start) / 60}
+                "best_success": self.best[0], "minutes": self.minutes}
 
 
 def make_exploration(algo, action_spec, v_max: float, frames_per_batch: int, device) -> AdditiveGaussianModule:

@@ -149,3 +149,14 @@ def test_sigterm_writes_a_last_checkpoint(tmp_path):
     assert "SIGTERM: wrote" in output
     frames = load_checkpoint(tmp_path / "checkpoints" / "last.pt")["counters"]["frames"]
     assert 0 < frames < 10_000_000
+
+
+def test_experiment_presets_win_over_the_root_config():
+    paper = compose_config(["experiment=paper_v3"])
+    assert (paper.reward.name, paper.reward.c_g, paper.reward.goal_bonus.value, paper.reward.termination.value) == ("paper", -0.1, "ring", "ring")
+    algo = paper.algo  # Table 1
+    assert (algo.batch_size, algo.gamma, algo.lr_actor, algo.lr_critic, algo.polyak, algo.buffer_size, algo.exploration_noise, algo.noise_clip) == (
+        1000, 0.99, 1e-4, 1e-3, 0.995, 1_000_000, 0.1, 0.5)
+    assert paper.env.observation.value == "paper"
+    fast = compose_config(["experiment=fast_diamond10"])
+    assert (fast.formation.name, fast.formation.n_agents, fast.env.max_steps, fast.run.time_limit_minutes) == ("diamond", 10, 150, 60)
