@@ -213,10 +213,14 @@ def evaluate_from_config(cfg):
     except ValueError:  # called outside a Hydra app
         task = []
     scenario = [o for o in task if o.startswith(_SCENARIO_PREFIXES)]
+    groups = [o.split("=", 1)[0] for o in task if o.startswith(("formation=", "env=", "reward="))]
     ev = cfg.eval
 
     def with_eval(config_dict):
-        merged = OmegaConf.merge(OmegaConf.structured(Config), config_dict, OmegaConf.from_dotlist(scenario))
+        merged = OmegaConf.merge(OmegaConf.structured(Config), config_dict)
+        for group in groups:  # a whole group chosen on the command line replaces the run's
+            merged[group] = cfg[group]
+        merged = OmegaConf.merge(merged, OmegaConf.from_dotlist(scenario))
         merged.eval = ev
         if ev.noncooperative is not None:
             merged.env.noncooperative = list(ev.noncooperative)

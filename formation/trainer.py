@@ -39,8 +39,8 @@ from formation.models import make_actor, make_critic
 
 __all__ = ["Trainer", "ARCHITECTURE_KEYS"]
 
-# Config keys a checkpoint's networks depend on: a resume or evaluation must agree on them.
-ARCHITECTURE_KEYS = ("formation.n_agents", "env.observation", "env.obstacles.observed", "model", "algo.critic")
+# Config keys a checkpoint's networks (and their meaning) depend on: a resume or evaluation must agree on them.
+ARCHITECTURE_KEYS = ("formation.name", "formation.n_agents", "env.observation", "env.obstacles.observed", "model", "algo.critic")
 
 # Keys the loss reads; the buffer stores nothing else.
 _BUFFER_KEYS = [
@@ -191,7 +191,7 @@ class Trainer:
 
     def _load(self, state: dict[str, Any]) -> None:
         current = OmegaConf.to_container(OmegaConf.structured(self.cfg), resolve=True, enum_to_str=True)
-        diffs = config_mismatches(state["config"], current, ARCHITECTURE_KEYS + ("formation.name",))
+        diffs = config_mismatches(state["config"], current, ARCHITECTURE_KEYS)
         if diffs:
             raise CheckpointError("checkpoint was trained with another configuration:\n  " + "\n  ".join(diffs))
         self.actor.load_state_dict(state["actor"])
