@@ -17,10 +17,14 @@ __all__ = ["prepare_run", "validate"]
 def validate(config: Config) -> None:
     """Build the formation and a one-env environment: every value error surfaces here, early."""
     from formation.env import make_env
+    from formation.models import ACTIVATIONS
 
     make_env(config, num_envs=1)
     algo = config.algo
     checks = [
+        (config.model.activation in ACTIVATIONS, f"model.activation = {config.model.activation!r}; known: {', '.join(ACTIVATIONS)}"),
+        (algo.loss_function in ("l1", "l2", "smooth_l1"), f"algo.loss_function = {algo.loss_function!r}; known: l1, l2, smooth_l1"),
+        (config.eval.policy in ("rl", "classical", "random"), f"eval.policy = {config.eval.policy!r}; known: rl, classical, random"),
         (0 < algo.gamma <= 1, f"algo.gamma = {algo.gamma} must lie in (0, 1]"),
         (0 <= algo.polyak < 1, f"algo.polyak = {algo.polyak} must lie in [0, 1)"),
         (algo.batch_size >= 1, f"algo.batch_size = {algo.batch_size} must be >= 1"),

@@ -95,6 +95,7 @@ def test_resume_through_the_command_line(tmp_path):
         ("algo.batch_size=many", "batch_size"),
         ("formation=star", "formation/star"),
         ("env.observation=radar", "radar"),
+        ("model.activation=swish", "model.activation = 'swish'; known: relu, tanh, elu"),
     ],
 )
 def test_bad_configs_are_rejected_before_work_starts(tmp_path, override, message):
