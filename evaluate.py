@@ -1,6 +1,8 @@
 """Evaluate logged checkpoints (or the classical / random baselines) offline on seeded scenarios.
 
-    python evaluate.py eval.run=outputs/<date>/<time>                       # best.pt, 1000 episodes
+    python evaluate.py run=outputs/<date>/<time>                            # best.pt, 1000 episodes
+    python evaluate.py checkpoint=<file> policy=classical episodes=200      # run/checkpoint/policy/episodes
+                                                                            #   are short for eval.<key>
     python evaluate.py eval.run=<run> eval.noncooperative=[8,9] eval.name=noncoop
     python evaluate.py eval.run=<run> env.obs_noise=0.1 env.failed_agents=[0] env.fail_step=20
     python evaluate.py eval.policy=classical formation=x                    # the baseline
@@ -8,8 +10,17 @@
 """
 
 import os
+import sys
 
 os.environ.setdefault("WANDB_MODE", "offline")
+
+# `run=...` would collide with the training config's `run` group (the loop settings), so these
+# evaluation keys live under `eval.`; accept the short forms on the command line too.
+_SHORT_KEYS = ("run", "checkpoint", "policy", "episodes")
+
+
+def _expand_short_keys(argv: list[str]) -> list[str]:
+    return [f"eval.{a}" if "=" in a and a.split("=", 1)[0] in _SHORT_KEYS else a for a in argv]
 
 import hydra
 from omegaconf import DictConfig
@@ -29,4 +40,5 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
+    sys.argv = [sys.argv[0], *_expand_short_keys(sys.argv[1:])]
     main()

@@ -24,9 +24,9 @@ from formation.shapes import make_formation
 warnings.filterwarnings("ignore")
 
 
-def formation_env(n: int, e: int):
+def formation_env(n: int, e: int, compile: bool = False):
     shape = "v" if n % 2 else "diamond"
-    return FormationEnv(make_formation(shape, n), num_envs=e, seed=0)
+    return FormationEnv(make_formation(shape, n), num_envs=e, seed=0, compile=compile)
 
 
 def vmas_env(n: int, e: int):
@@ -54,15 +54,21 @@ def main() -> None:
     parser.add_argument("--agents", type=int, nargs="+", default=[3, 10])
     parser.add_argument("--envs", type=int, nargs="+", default=[1, 64, 1024, 4096])
     parser.add_argument("--seconds", type=float, default=2.0)
+    parser.add_argument("--compile", action="store_true", help="also FormationEnv with env.compile=true")
     args = parser.parse_args()
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
-    print("| N | E | FormationEnv agent-steps/s | VMAS navigation agent-steps/s | ratio |")
-    print("|---|---|---:|---:|---:|")
+    extra = " FormationEnv compiled | ratio |" if args.compile else ""
+    print("| N | E | FormationEnv agent-steps/s | VMAS navigation agent-steps/s | ratio |" + extra)
+    print("|---|---|---:|---:|---:|" + ("---:|---:|" if args.compile else ""))
     for n in args.agents:
         for e in args.envs:
             ours = env_steps_per_second(formation_env(n, e), args.seconds) * n
             theirs = env_steps_per_second(vmas_env(n, e), args.seconds) * n
-            print(f"| {n} | {e} | {ours:,.0f} | {theirs:,.0f} | {ours / theirs:.1f}x |", flush=True)
+            row = f"| {n} | {e} | {ours:,.0f} | {theirs:,.0f} | {ours / theirs:.1f}x |"
+            if args.compile:
+                compiled = env_steps_per_second(formation_env(n, e, compile=True), args.seconds) * n
+                row += f" {compiled:,.0f} | {compiled / theirs:.1f}x |"
+            print(row, flush=True)
 
 
 if __name__ == "__main__":

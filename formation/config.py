@@ -91,6 +91,7 @@ class EnvConfig:
     failed_agents: List[int] = field(default_factory=list)
     fail_step: int = -1  # step at which failed_agents stop for good (-1 = never)
     obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
+    compile: bool = False  # torch.compile the step's maths (pays for long runs at large E; ~20 s to compile)
 
 
 @dataclass

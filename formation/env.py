@@ -150,6 +150,8 @@ class FormationEnv(EnvBase):
         self._goal = torch.zeros(e, 2, device=dev)
         self._obstacles = torch.zeros(e, self.n_obstacles, 3, device=dev)
         self._steps = torch.zeros(e, dtype=torch.long, device=dev)
+        # torch.compile of the per-step maths: ~1.6x on it at E = 1024, N = 10, after ~20 s of compiling
+        self._compute = torch.compile(self._compute_eager, dynamic=False) if config.compile else self._compute_eager
         self._make_specs()
         self.set_seed(int(torch.empty((), dtype=torch.int64).random_().item()) if seed is None else seed)
 
@@ -327,11 +329,16 @@ class FormationEnv(EnvBase):
             parts.append(relative.flatten(-2))
         return torch.cat(parts, dim=-1)
 
-    def _output(self, info, rings, formation) -> TensorDict:
+    def _compute_eager(self, positions: Tensor, goal: Tensor):
+        """Everything a step computes from the new state: ``(info, reward, rings, formation, observation)``."""
+        info, reward, rings, formation = self._measure(positions, goal)
+        return info, reward, rings, formation, self._observe(positions, goal)
+
+    def _output(self, info, rings, formation, observation) -> TensorDict:
         e, n = self.batch_size[0], self.n_agents
         agents = TensorDict(
             {
-                "observation": self._observe(self._positions, self._goal),
+                "observation": observation,
                 "position": self._positions,  # state tensors are replaced each step, never mutated: no copy
                 "info": TensorDict({k: v.unsqueeze(-1) for k, v in info.items()}, batch_size=(e, n)),
             },
@@ -376,8 +383,8 @@ class FormationEnv(EnvBase):
             self._load_state(pending)
         else:
             self._start_episodes(None if reset is None else reset.reshape(-1))
-        info, _, rings, formation = self._measure(self._positions, self._goal)
-        out = self._output(info, rings, formation)
+        info, _, rings, formation, observation = self._compute(self._positions, self._goal)
+        out = self._output(info, rings, formation, observation)
         no = torch.zeros(self.batch_size[0], 1, dtype=torch.bool, device=self.device)
         out.update({"done": no, "terminated": no.clone(), "truncated": no.clone()})
         return out
@@ -422,7 +429,7 @@ class FormationEnv(EnvBase):
         self._positions = self._positions + velocity * self.config.dt
         self._steps = self._steps + 1
 
-        info, reward, rings, formation = self._measure(self._positions, self._goal)
+        info, reward, rings, formation, observation = self._compute(self._positions, self._goal)
         if self.termination is Termination.ring:
             terminated = rings
         elif self.termination is Termination.ring_and_formation:
@@ -431,7 +438,7 @@ class FormationEnv(EnvBase):
             terminated = torch.zeros_like(rings)
         truncated = (self._steps >= self.config.max_steps) & ~terminated
 
-        out = self._output(info, rings, formation)
+        out = self._output(info, rings, formation, observation)
         out.set(("agents", "reward"), reward.unsqueeze(-1))
         out.update(
             {

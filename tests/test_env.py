@@ -255,3 +255,14 @@ def test_bad_env_configs_raise_clear_errors(overrides, message):
     with pytest.raises(ConfigError) as err:
         v3_env(**overrides)
     assert message in str(err.value)
+
+
+def test_compiled_step_matches_eager():
+    eager = v3_env(num_envs=4, seed=3)
+    compiled = v3_env(num_envs=4, seed=3, compile=True)
+    torch.manual_seed(0)
+    a = eager.rollout(5)
+    torch.manual_seed(0)
+    b = compiled.rollout(5)
+    torch.testing.assert_close(a["next", "agents", "observation"], b["next", "agents", "observation"])
+    torch.testing.assert_close(a["next", "agents", "reward"], b["next", "agents", "reward"])

@@ -125,7 +125,7 @@ def tiny_run(tmp_path_factory):
 
 
 def test_evaluate_end_to_end(tiny_run, tmp_path):
-    run_evaluate(f"eval.run={tiny_run}", "eval.episodes=8", f"hydra.run.dir={tmp_path}")
+    run_evaluate(f"run={tiny_run}", "episodes=8", f"hydra.run.dir={tmp_path}")  # short for eval.run / eval.episodes
     out = tiny_run / "eval" / "rl"
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics["summary"]) >= {"success", "collisions", "time_to_goal", "path_ratio"}

@@ -18,3 +18,4 @@ obstacles:
   radius_max: 0.8
   observed: 0             # k nearest obstacles appended to each observation as (dx, dy, radius)
   penalty: 0.0            # reward per step per touched obstacle (0 = not penalised; e.g. -50)
+compile: false            # torch.compile the per-step maths (~1.6x on it at E = 1024; ~20 s to compile)
