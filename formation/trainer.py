@@ -170,8 +170,9 @@ class Trainer:
         return {name: float(values.nanmean()) for name, values in metrics.items()}
 
     # ---------------------------------------------------------------------------------- checkpoints
-    def state(self, with_env: bool = True) -> dict[str, Any]:
-        state = {
+    def state(self) -> dict[str, Any]:
+        """Everything a resume needs except the replay buffer (see :meth:`save`)."""
+        return {
             "actor": self.actor.state_dict(),
             "exploration": self.exploration.state_dict(),
             "loss": self.loss.state_dict(),
@@ -184,10 +185,8 @@ class Trainer:
             "rng": {"torch": torch.get_rng_state(),
                     **({"cuda": torch.cuda.get_rng_state(self.device)} if self.device.type == "cuda" else {})},
             "config": OmegaConf.to_container(OmegaConf.structured(self.cfg), resolve=True, enum_to_str=True),
+            "env": self.env.base_env.get_state(),
         }
-        if with_env:
-            state["env"] = self.env.base_env.get_state()
-        return state
 
     def _load(self, state: dict[str, Any]) -> None:
         current = OmegaConf.to_container(OmegaConf.structured(self.cfg), resolve=True, enum_to_str=True)
