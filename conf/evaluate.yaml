@@ -1,5 +1,5 @@
 # Config of evaluate.py: the training config's schema plus `eval`. With eval.run / eval.checkpoint,
-# the run's saved config is rebuilt and only the env.*, formation.*, reward.* and seed overrides of
+# the run's saved config is rebuilt and only the env.*, formation.* and reward.* overrides of
 # this command line are applied on top of it (a new scenario, same policy).
 defaults:
   - config

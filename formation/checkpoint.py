@@ -15,7 +15,7 @@ from typing import Any
 
 import torch
 
-__all__ = ["CheckpointError", "save_checkpoint", "load_checkpoint", "find_checkpoint", "config_mismatches"]
+__all__ = ["CheckpointError", "save_checkpoint", "load_checkpoint", "find_checkpoint", "run_dir_of", "config_mismatches"]
 
 
 class CheckpointError(RuntimeError):
@@ -69,6 +69,12 @@ def find_checkpoint(run_or_file: str | Path, prefer: tuple[str, ...] = ("best.pt
             if candidate.is_file():
                 return candidate
     raise CheckpointError(f"no checkpoint ({' or '.join(prefer)}) in {path}/checkpoints")
+
+
+def run_dir_of(checkpoint: str | Path) -> Path:
+    """The run directory a checkpoint belongs to (``<run>/checkpoints/x.pt`` -> ``<run>``)."""
+    path = Path(checkpoint)
+    return path.parent.parent if path.parent.name == "checkpoints" else path.parent
 
 
 def _flatten(d: dict, prefix: str = "") -> dict[str, Any]:

@@ -8,7 +8,7 @@ from typing import Any
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from formation.checkpoint import CheckpointError, find_checkpoint, load_checkpoint
+from formation.checkpoint import CheckpointError, find_checkpoint, load_checkpoint, run_dir_of
 from formation.config import Config, ConfigError, as_config
 
 __all__ = ["prepare_run", "validate"]
@@ -56,8 +56,7 @@ def _resumed_config(cfg: DictConfig) -> tuple[DictConfig, Path, dict[str, Any]]:
     if bad:
         raise ConfigError(f"a resumed run keeps its config groups; only key=value overrides can change it, not {bad}")
     merged = OmegaConf.merge(OmegaConf.structured(Config), state["config"], OmegaConf.from_dotlist(overrides))
-    run_dir = path.parent.parent if path.parent.name == "checkpoints" else path.parent
-    return merged, run_dir, state
+    return merged, run_dir_of(path), state
 
 
 def prepare_run(cfg: DictConfig) -> tuple[Config, Path, dict[str, Any] | None]:

@@ -145,7 +145,7 @@ def run_episodes(env, policy=None, seed: int | None = None) -> TensorDictBase:
 
 # ------------------------------------------------------------------------------------ the CLI's work
 
-_SCENARIO_PREFIXES = ("env.", "formation.", "reward.", "seed=")
+_SCENARIO_PREFIXES = ("env.", "formation.", "reward.")
 
 
 def _markdown(rows: list[tuple[str, dict[str, dict[str, float]]]], names=METRICS) -> str:
@@ -204,9 +204,10 @@ def evaluate_from_config(cfg):
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import OmegaConf
 
-    from formation.checkpoint import CheckpointError, config_mismatches, find_checkpoint, load_checkpoint
+    from formation.checkpoint import CheckpointError, config_mismatches, find_checkpoint, load_checkpoint, run_dir_of
     from formation.cli import validate
     from formation.config import Config, ConfigError, as_config
+    from formation.trainer import ARCHITECTURE_KEYS
 
     try:
         task = list(HydraConfig.get().overrides.task)
@@ -250,22 +251,20 @@ def evaluate_from_config(cfg):
             state = load_checkpoint(path)
             config = with_eval(state["config"])
             current = OmegaConf.to_container(OmegaConf.structured(config), resolve=True, enum_to_str=True)
-            from formation.trainer import ARCHITECTURE_KEYS
-
             diffs = config_mismatches(state["config"], current, ARCHITECTURE_KEYS)
             if diffs:
                 raise CheckpointError(f"checkpoint {path} does not fit the requested scenario:\n  " + "\n  ".join(diffs))
             validate(config)
-            run_dir = path.parent.parent if path.parent.name == "checkpoints" else path.parent
-            name = ev.name or ev.policy
-            policy_kind = ev.policy
-            out, table, summary = evaluate_policy(config, policy_kind, state["actor"], run_dir / "eval" / name, label=f"{policy_kind} {run_dir.name}")
-            rows.append((f"{policy_kind} {run_dir.name}", summary))
+            run_dir = run_dir_of(path)
+            label = f"{ev.policy} {run_dir.name}"
+            out, table, summary = evaluate_policy(config, ev.policy, state["actor"], run_dir / "eval" / (ev.name or ev.policy), label=label)
+            rows.append((label, summary))
             yield out, table
         if len(rows) > 1:
             comparison = Path(ev.run) / "eval" / (ev.name or ev.policy)
             comparison.mkdir(parents=True, exist_ok=True)
-            (comparison / "comparison.md").write_text(_markdown(rows))
-            yield comparison, _markdown(rows)
+            table = _markdown(rows)
+            (comparison / "comparison.md").write_text(table)
+            yield comparison, table
     except (ConfigError, CheckpointError, ValueError) as err:
         raise SystemExit(f"error: {err}") from None

@@ -20,7 +20,6 @@ __all__ = [
     "goal_distances",
     "formation_reward",
     "formation_reward_terms",
-    "reward_terms_from_distances",
     "reward_terms_from_errors",
     "formation_reached_from_errors",
     "rings_reached_from_errors",
@@ -61,27 +60,6 @@ def _off_diagonal(n: int, device, edge_mask: Tensor | None) -> Tensor:
     return ~eye if edge_mask is None else (edge_mask.to(device=device, dtype=torch.bool) & ~eye)
 
 
-def reward_terms_from_distances(
-    pair_dist: Tensor,
-    goal_dist: Tensor,
-    a_fm: Tensor,
-    a_gfm: Tensor,
-    *,
-    r_goal: float = 10.0,
-    r_collision: float = -50.0,
-    d_wp: float = 0.5,
-    d_safe: float = 1.0,
-    c_f: float = -0.1,
-    c_g: float = -0.1,
-    edge_mask: Tensor | None = None,
-) -> RewardTerms:
-    """Eq. 5-7 from precomputed distances ``pair_dist`` ``(..., N, N)`` and ``goal_dist`` ``(..., N)``."""
-    return reward_terms_from_errors(
-        pair_dist, (pair_dist - a_fm).abs(), (goal_dist - a_gfm).abs(),
-        r_goal=r_goal, r_collision=r_collision, d_wp=d_wp, d_safe=d_safe, c_f=c_f, c_g=c_g, edge_mask=edge_mask,
-    )
-
-
 def reward_terms_from_errors(
     pair_dist: Tensor,
     edge_error: Tensor,
@@ -99,9 +77,9 @@ def reward_terms_from_errors(
     and ``ring_error`` = |d_g - A_GFM_i| ``(..., N)`` (the environment computes them once per step)."""
     n = pair_dist.shape[-1]
     r_g = torch.where(ring_error < d_wp, torch.full_like(ring_error, r_goal), (c_g / n) * ring_error)
-    edges = _off_diagonal(n, pair_dist.device, edge_mask)
-    r_f = (c_f / n) * (edge_error * edges).sum(-1)
     eye = torch.eye(n, dtype=torch.bool, device=pair_dist.device)
+    edges = ~eye if edge_mask is None else edge_mask.to(device=pair_dist.device, dtype=torch.bool) & ~eye
+    r_f = (c_f / n) * (edge_error * edges).sum(-1)
     r_c = r_collision * ((pair_dist < d_safe) & ~eye).sum(-1).to(pair_dist.dtype)
     return RewardTerms(r_g, r_f, r_c)
 
@@ -121,11 +99,11 @@ def formation_reward_terms(
     edge_mask: Tensor | None = None,
 ) -> RewardTerms:
     """The terms r_G, r_F, r_C of eq. 4-7, each ``(..., N)``; see :func:`formation_reward`."""
-    return reward_terms_from_distances(
-        pairwise_distances(positions),
-        goal_distances(positions, goal),
-        a_fm,
-        a_gfm,
+    pair_dist = pairwise_distances(positions)
+    return reward_terms_from_errors(
+        pair_dist,
+        (pair_dist - a_fm).abs(),
+        (goal_distances(positions, goal) - a_gfm).abs(),
         r_goal=r_goal,
         r_collision=r_collision,
         d_wp=d_wp,
