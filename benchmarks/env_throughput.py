@@ -2,7 +2,8 @@
 
     .venv/bin/python benchmarks/env_throughput.py [--agents 3 10] [--envs 1 64 1024 4096] [--seconds 2]
 
-Both environments are driven by the same `torchrl.collectors.Collector` with a `RandomPolicy`
+Both environments are driven by the same `torchrl.collectors.Collector` (`return_same_td=True`,
+as in the trainer) with a `RandomPolicy`
 over the env's action spec, interleaved in one run (host noise is large here: compare within a
 run). A "frame" is one sub-environment step; agent-steps = frames x N. Prints a Markdown table.
 """
@@ -37,7 +38,10 @@ def env_steps_per_second(env, seconds: float) -> float:
     """Sub-environment steps per second of a Collector over ``env`` (median of timed batches)."""
     e = env.batch_size[0]
     steps_per_batch = max(1, min(100, 4096 // e))
-    collector = Collector(env, RandomPolicy(env.full_action_spec), frames_per_batch=e * steps_per_batch, total_frames=-1)
+    # return_same_td: the trainer's setting (each batch is consumed before the next), no clone per batch
+    collector = Collector(
+        env, RandomPolicy(env.full_action_spec), frames_per_batch=e * steps_per_batch, total_frames=-1, return_same_td=True
+    )
     rates, start = [], time.perf_counter()
     it = iter(collector)
     next(it)  # warm-up

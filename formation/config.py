@@ -18,6 +18,7 @@ __all__ = [
     "ObservationMode",
     "Termination",
     "GoalBonus",
+    "SlotFrame",
     "FormationConfig",
     "ObstacleConfig",
     "EnvConfig",
@@ -53,6 +54,11 @@ class Termination(str, Enum):
 class GoalBonus(str, Enum):
     ring = "ring"  # the paper's eq. 5: r_goal for every step an agent sits on its own ring
     team = "team"  # r_goal to every agent on steps where the whole team holds rings + formation
+
+
+class SlotFrame(str, Enum):
+    fit = "fit"  # slots rotated about the goal to best fit the agents (orientation free, as the paper's)
+    world = "world"  # slots at goal + offset (orientation fixed in the world frame)
 
 
 @dataclass
@@ -105,6 +111,8 @@ class RewardConfig:
     c_g: float = -0.1
     goal_bonus: GoalBonus = GoalBonus.ring
     termination: Termination = Termination.ring
+    c_slot: float = 0.0  # beyond the paper: weight of each agent's distance to its slot (0 = off)
+    slot_frame: SlotFrame = SlotFrame.fit
 
 
 class CriticKind(str, Enum):

@@ -36,6 +36,7 @@ from formation.config import (
     GoalBonus,
     ObservationMode,
     RewardConfig,
+    SlotFrame,
     Termination,
 )
 from formation.shapes import Formation
@@ -52,6 +53,14 @@ def observation_dim(n_agents: int, mode: ObservationMode, observed_obstacles: in
     """Length of one agent's observation vector."""
     positions = 2 * (n_agents + 1) if ObservationMode(mode) is ObservationMode.paper else 2 * n_agents
     return positions + n_agents + 3 * observed_obstacles
+
+
+def _drop_diagonal(pairs: Tensor) -> Tensor:
+    """``(E, N, N, D)`` -> ``(E, N, N - 1, D)``: row i keeps entries j != i in index order (the paper's
+    observation layout). Reshape trick, no gather: the N*N - 1 entries after [0, 0] fall into N - 1
+    rows of N + 1 whose last entry is the next diagonal one; 1.7-2x faster than advanced indexing here."""
+    e, n, _, d = pairs.shape
+    return pairs.reshape(e, n * n, d)[:, 1:].reshape(e, n - 1, n + 1, d)[:, :, :n].reshape(e, n, n - 1, d)
 
 
 def validate_env_config(config: EnvConfig, reward: RewardConfig, n_agents: int) -> None:
@@ -93,6 +102,7 @@ def validate_env_config(config: EnvConfig, reward: RewardConfig, n_agents: int) 
         f"env.obstacles.observed = {obstacles.observed} must lie in 0..obstacles.count = {obstacles.count}",
     )
     check(reward.d_wp > 0 and reward.d_safe >= 0, f"reward.d_wp must be > 0 and reward.d_safe >= 0, got {reward.d_wp}, {reward.d_safe}")
+    SlotFrame(reward.slot_frame)
 
 
 class FormationEnv(EnvBase):
@@ -122,6 +132,11 @@ class FormationEnv(EnvBase):
         reward = reward or RewardConfig()
         n = formation.n_agents
         validate_env_config(config, reward, n)
+        if reward.c_slot and formation.offsets is None:
+            raise ConfigError(
+                f"reward.c_slot = {reward.c_slot} needs slot offsets, and formation {formation.name!r} "
+                "was given only by its matrices: set reward.c_slot=0 or give formation.points"
+            )
         super().__init__(device=device, batch_size=torch.Size([config.num_envs]))
         self.config, self.reward_config = config, reward
         self.formation = formation.to(self.device)
@@ -129,6 +144,7 @@ class FormationEnv(EnvBase):
         self.observation_mode = ObservationMode(config.observation)
         self.termination = Termination(reward.termination)
         self.goal_bonus = GoalBonus(reward.goal_bonus)
+        self.slot_frame = SlotFrame(reward.slot_frame)
         self.n_obstacles = config.obstacles.count
         self.start_grid = config.start_grid or math.ceil(math.sqrt(2 * n))
 
@@ -138,8 +154,7 @@ class FormationEnv(EnvBase):
         self._fails = torch.isin(agent, torch.tensor(list(config.failed_agents), dtype=torch.long, device=dev))
         # agents whose rings and edges decide the end of the episode
         self._active = ~(self._noncoop | self._fails)
-        # others[i] = [j for j != i] in index order: the observation layout of the paper
-        self._others = torch.stack([torch.cat([agent[:i], agent[i + 1 :]]) for i in range(n)])
+        self._observed_positions = observation_dim(n, self.observation_mode) - n  # position entries, before the one-hot
         self._one_hot = torch.eye(n, device=dev)
         self._eye = torch.eye(n, dtype=torch.bool, device=dev)
         self._edges = self.formation.edge_mask & ~self._eye
@@ -278,11 +293,17 @@ class FormationEnv(EnvBase):
         ring_error = (R.goal_distances(positions, goal) - self.formation.a_gfm).abs()
         rings = R.rings_reached_from_errors(ring_error, self._active, rc.d_wp)
         formation = R.formation_reached_from_errors(edge_error, ring_error, self._active, rc.d_wp, self._edges)
-        constants = dict(r_goal=rc.r_goal, r_collision=rc.r_collision, d_safe=rc.d_safe, c_f=rc.c_f, c_g=rc.c_g, edge_mask=self._edges)
-        if self.goal_bonus is GoalBonus.ring:
-            terms = R.reward_terms_from_errors(pair_dist, edge_error, ring_error, d_wp=rc.d_wp, **constants)
-        else:
-            terms = R.team_reward_terms_from_errors(pair_dist, edge_error, ring_error, formation, **constants)
+        edge_error_sum = R.edge_error_sums(edge_error, self._edges)
+        collisions = R.collision_counts(pair_dist, rc.d_safe)
+        terms = R.reward_terms_from_sums(
+            ring_error, edge_error_sum, collisions, r_goal=rc.r_goal, r_collision=rc.r_collision, d_wp=rc.d_wp,
+            c_f=rc.c_f, c_g=rc.c_g, team_done=formation if self.goal_bonus is GoalBonus.team else None,
+        )
+        if rc.c_slot:
+            slot_error = R.slot_errors(
+                positions, goal, self.formation.offsets, self._active, self.slot_frame is SlotFrame.fit
+            )
+            terms = terms._replace(formation=terms.formation + rc.c_slot * slot_error)
         reward = terms.total()
 
         r_obstacle = torch.zeros_like(reward)
@@ -293,8 +314,8 @@ class FormationEnv(EnvBase):
 
         info = {
             "goal_error": ring_error,
-            "formation_error": (edge_error * self._edges).sum(-1) / self._edge_count,
-            "collisions": ((pair_dist < rc.d_safe) & ~self._eye).sum(-1).to(reward.dtype),
+            "formation_error": edge_error_sum / self._edge_count,
+            "collisions": collisions,
             "r_goal": terms.goal,
             "r_formation": terms.formation,
             "r_collision": terms.collision,
@@ -309,16 +330,12 @@ class FormationEnv(EnvBase):
     def _observe(self, positions: Tensor, goal: Tensor) -> Tensor:
         """``(E, N, obs_dim)`` observation of every agent (section 4.1.1, plus slot one-hot)."""
         e, n = positions.shape[:2]
-        others = positions[:, self._others]  # (E, N, N-1, 2)
         goal_b = goal.unsqueeze(1).expand(e, n, 2)
         if self.observation_mode is ObservationMode.paper:
-            parts = [positions, goal_b, others.flatten(-2)]
+            parts = [positions, goal_b, _drop_diagonal(positions.unsqueeze(1).expand(e, n, n, 2)).flatten(-2)]
         else:
-            parts = [goal_b - positions, (others - positions.unsqueeze(2)).flatten(-2)]
-        observed = torch.cat(parts, dim=-1)
-        if self.config.obs_noise > 0:
-            observed = observed + self.config.obs_noise * self._randn(*observed.shape)
-        parts = [observed, self._one_hot.expand(e, n, n)]
+            parts = [goal_b - positions, _drop_diagonal(positions.unsqueeze(1) - positions.unsqueeze(2)).flatten(-2)]
+        parts.append(self._one_hot.expand(e, n, n))
         k = self.config.obstacles.observed
         if k:
             dist = self._obstacle_distances(positions)  # (E, N, M)
@@ -327,7 +344,11 @@ class FormationEnv(EnvBase):
             chosen = obstacles.gather(2, nearest.unsqueeze(-1).expand(e, n, k, 3))
             relative = torch.cat([chosen[..., :2] - positions.unsqueeze(2), chosen[..., 2:]], dim=-1)
             parts.append(relative.flatten(-2))
-        return torch.cat(parts, dim=-1)
+        observed = torch.cat(parts, dim=-1)
+        if self.config.obs_noise > 0:  # on the observed positions only (not the one-hot or obstacles)
+            p = observed[..., : self._observed_positions]
+            observed[..., : self._observed_positions] = p + self.config.obs_noise * self._randn(*p.shape)
+        return observed
 
     def _compute_eager(self, positions: Tensor, goal: Tensor):
         """Everything a step computes from the new state: ``(info, reward, rings, formation, observation)``."""

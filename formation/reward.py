@@ -20,13 +20,16 @@ __all__ = [
     "goal_distances",
     "formation_reward",
     "formation_reward_terms",
-    "reward_terms_from_errors",
+    "edge_error_sums",
+    "collision_counts",
+    "reward_terms_from_sums",
     "formation_reached_from_errors",
     "rings_reached_from_errors",
-    "team_reward_terms_from_errors",
     "rings_reached",
     "formation_reached",
     "team_reward_terms",
+    "slot_targets",
+    "slot_errors",
 ]
 
 
@@ -60,28 +63,48 @@ def _off_diagonal(n: int, device, edge_mask: Tensor | None) -> Tensor:
     return ~eye if edge_mask is None else (edge_mask.to(device=device, dtype=torch.bool) & ~eye)
 
 
-def reward_terms_from_errors(
-    pair_dist: Tensor,
-    edge_error: Tensor,
+def edge_error_sums(edge_error: Tensor, edge_mask: Tensor | None = None) -> Tensor:
+    """``(..., N, N)`` edge errors | |p_i - p_j| - A_FM_ij | -> ``(..., N)`` their sum over the
+    formation-graph edges j != i of each agent (eq. 6 without its weight)."""
+    n = edge_error.shape[-1]
+    edges = _off_diagonal(n, edge_error.device, edge_mask).to(edge_error.dtype)
+    return (edge_error * edges).sum(-1)
+
+
+def collision_counts(pair_dist: Tensor, d_safe: float = 1.0) -> Tensor:
+    """``(..., N, N)`` pairwise distances -> ``(..., N)`` number of others closer than d_safe (float)."""
+    n = pair_dist.shape[-1]
+    others = ~torch.eye(n, dtype=torch.bool, device=pair_dist.device)
+    return ((pair_dist < d_safe) & others).sum(-1).to(pair_dist.dtype)
+
+
+def reward_terms_from_sums(
     ring_error: Tensor,
+    edge_error_sum: Tensor,
+    collision_count: Tensor,
     *,
     r_goal: float = 10.0,
     r_collision: float = -50.0,
     d_wp: float = 0.5,
-    d_safe: float = 1.0,
     c_f: float = -0.1,
     c_g: float = -0.1,
-    edge_mask: Tensor | None = None,
+    team_done: Tensor | None = None,
 ) -> RewardTerms:
-    """Eq. 5-7 from ``pair_dist`` ``(..., N, N)``, ``edge_error`` = | |p_i - p_j| - A_FM_ij | ``(..., N, N)``
-    and ``ring_error`` = |d_g - A_GFM_i| ``(..., N)`` (the environment computes them once per step)."""
-    n = pair_dist.shape[-1]
-    r_g = torch.where(ring_error < d_wp, torch.full_like(ring_error, r_goal), (c_g / n) * ring_error)
-    eye = torch.eye(n, dtype=torch.bool, device=pair_dist.device)
-    edges = ~eye if edge_mask is None else edge_mask.to(device=pair_dist.device, dtype=torch.bool) & ~eye
-    r_f = (c_f / n) * (edge_error * edges).sum(-1)
-    r_c = r_collision * ((pair_dist < d_safe) & ~eye).sum(-1).to(pair_dist.dtype)
-    return RewardTerms(r_g, r_f, r_c)
+    """Eq. 5-7 from per-agent quantities, each ``(..., N)``: ``ring_error`` = |d_g - A_GFM_i|,
+    ``edge_error_sum`` (:func:`edge_error_sums`), ``collision_count`` (:func:`collision_counts`).
+
+    With ``team_done`` ``(...)`` bool, the team variant that learns: eq. 5 loses its per-agent ring
+    bonus (the shaping (c_g / N) |d_g - A_GFM_i| applies everywhere), and every agent gets r_goal
+    on a step where ``team_done`` holds (typically :func:`formation_reached`). With the episode
+    ending on that condition the bonus is paid exactly once.
+    """
+    n = ring_error.shape[-1]
+    shaping = (c_g / n) * ring_error
+    if team_done is None:
+        r_g = torch.where(ring_error < d_wp, torch.full_like(ring_error, r_goal), shaping)
+    else:
+        r_g = shaping + r_goal * team_done.to(ring_error.dtype).unsqueeze(-1)
+    return RewardTerms(r_g, (c_f / n) * edge_error_sum, r_collision * collision_count)
 
 
 def formation_reward_terms(
@@ -100,17 +123,11 @@ def formation_reward_terms(
 ) -> RewardTerms:
     """The terms r_G, r_F, r_C of eq. 4-7, each ``(..., N)``; see :func:`formation_reward`."""
     pair_dist = pairwise_distances(positions)
-    return reward_terms_from_errors(
-        pair_dist,
-        (pair_dist - a_fm).abs(),
+    return reward_terms_from_sums(
         (goal_distances(positions, goal) - a_gfm).abs(),
-        r_goal=r_goal,
-        r_collision=r_collision,
-        d_wp=d_wp,
-        d_safe=d_safe,
-        c_f=c_f,
-        c_g=c_g,
-        edge_mask=edge_mask,
+        edge_error_sums((pair_dist - a_fm).abs(), edge_mask),
+        collision_counts(pair_dist, d_safe),
+        r_goal=r_goal, r_collision=r_collision, d_wp=d_wp, c_f=c_f, c_g=c_g,
     )
 
 
@@ -184,8 +201,8 @@ def formation_reached_from_errors(
     """:func:`formation_reached` from ``edge_error`` ``(..., N, N)`` and ``ring_error`` ``(..., N)``."""
     n = edge_error.shape[-1]
     edges = _off_diagonal(n, edge_error.device, edge_mask) & active.unsqueeze(-1) & active.unsqueeze(-2)
-    edge_ok = (edge_error < d_wp) | ~edges
-    return rings_reached_from_errors(ring_error, active, d_wp) & edge_ok.flatten(-2).all(-1)
+    worst_edge = (edge_error * edges.to(edge_error.dtype)).flatten(-2).amax(-1)
+    return rings_reached_from_errors(ring_error, active, d_wp) & (worst_edge < d_wp)
 
 
 def team_reward_terms(
@@ -202,37 +219,42 @@ def team_reward_terms(
     c_g: float = -0.1,
     edge_mask: Tensor | None = None,
 ) -> RewardTerms:
-    """The variant that learns: eq. 5 without its per-agent ring bonus, plus a team bonus.
-
-    r_G = (c_g / N) |d_g - A_GFM_i| everywhere (no reward for sitting on one's own ring), plus
-    r_goal for every agent on a step where ``team_done`` ``(...)`` holds (typically
-    :func:`formation_reached`). r_F and r_C are the paper's eq. 6 and 7. With the episode ending on
-    the team condition, the bonus is paid exactly once.
-    """
-    return team_reward_terms_from_errors(
-        pair_dist, (pair_dist - a_fm).abs(), (goal_dist - a_gfm).abs(), team_done,
-        r_goal=r_goal, r_collision=r_collision, d_safe=d_safe, c_f=c_f, c_g=c_g, edge_mask=edge_mask,
+    """The variant that learns (see :func:`reward_terms_from_sums`) from ``pair_dist`` ``(..., N, N)``,
+    ``goal_dist`` ``(..., N)`` and ``team_done`` ``(...)``; r_F and r_C are the paper's eq. 6 and 7."""
+    return reward_terms_from_sums(
+        (goal_dist - a_gfm).abs(),
+        edge_error_sums((pair_dist - a_fm).abs(), edge_mask),
+        collision_counts(pair_dist, d_safe),
+        r_goal=r_goal, r_collision=r_collision, c_f=c_f, c_g=c_g, team_done=team_done,
     )
 
 
-def team_reward_terms_from_errors(
-    pair_dist: Tensor,
-    edge_error: Tensor,
-    ring_error: Tensor,
-    team_done: Tensor,
-    *,
-    r_goal: float = 10.0,
-    r_collision: float = -50.0,
-    d_safe: float = 1.0,
-    c_f: float = -0.1,
-    c_g: float = -0.1,
-    edge_mask: Tensor | None = None,
-) -> RewardTerms:
-    """:func:`team_reward_terms` from precomputed errors (see :func:`reward_terms_from_errors`)."""
-    n = pair_dist.shape[-1]
-    paper = reward_terms_from_errors(
-        pair_dist, edge_error, ring_error, r_goal=r_goal, r_collision=r_collision,
-        d_wp=0.0, d_safe=d_safe, c_f=c_f, c_g=c_g, edge_mask=edge_mask,
-    )  # d_wp = 0: the ring branch of eq. 5 never fires, leaving the shaping term everywhere
-    bonus = r_goal * team_done.to(pair_dist.dtype).unsqueeze(-1).expand(*team_done.shape, n)
-    return RewardTerms(paper.goal + bonus, paper.formation, paper.collision)
+def slot_targets(positions: Tensor, goal: Tensor, offsets: Tensor, active: Tensor | None = None, fit_rotation: bool = True) -> Tensor:
+    """``(..., N, 2)`` slot positions g + R(theta) o_i of the formation around the goal.
+
+    ``positions`` ``(..., N, 2)``, ``goal`` ``(..., 2)``, ``offsets`` o ``(N, 2)``, ``active`` ``(N,)`` bool.
+    With ``fit_rotation``, theta is the rotation about the goal that best fits the slots to the
+    active agents' current positions in least squares (2-D Procrustes, closed form: theta =
+    atan2(sum o x q, sum o . q) with q = p - g): the formation's orientation stays free, as in the
+    paper's distance-only A_FM / A_GFM. Without it theta = 0 (orientation fixed in the world frame).
+    """
+    if not fit_rotation:
+        return goal.unsqueeze(-2) + offsets
+    q = positions - goal.unsqueeze(-2)
+    weight = torch.ones_like(q[..., 0]) if active is None else active.to(q.dtype).expand_as(q[..., 0])
+    cross = (weight * (offsets[:, 0] * q[..., 1] - offsets[:, 1] * q[..., 0])).sum(-1)
+    dot = (weight * (offsets[:, 0] * q[..., 0] + offsets[:, 1] * q[..., 1])).sum(-1)
+    theta = torch.atan2(cross, dot)
+    cos, sin = theta.cos().unsqueeze(-1), theta.sin().unsqueeze(-1)
+    rotated = torch.stack([cos * offsets[:, 0] - sin * offsets[:, 1], sin * offsets[:, 0] + cos * offsets[:, 1]], dim=-1)
+    return goal.unsqueeze(-2) + rotated
+
+
+def slot_errors(positions: Tensor, goal: Tensor, offsets: Tensor, active: Tensor | None = None, fit_rotation: bool = True) -> Tensor:
+    """``(..., N)`` distance of each agent to its slot (:func:`slot_targets`).
+
+    A shaping signal beyond the paper: every agent's error depends on its own position (the
+    fitted rotation only weakly on the others'), where eq. 6's pairwise sum depends on N - 1 others.
+    All slot errors below d_wp / 2 imply every edge of A_FM and every ring of A_GFM within d_wp.
+    """
+    return torch.linalg.vector_norm(positions - slot_targets(positions, goal, offsets, active, fit_rotation), dim=-1)

@@ -12,7 +12,8 @@ Built-in shapes are given as slot offsets relative to the goal, ``(N, 2)``, from
 that its closest two slots are exactly ``spacing`` apart.
 
 The matrices only constrain distances, so a formation is defined up to rotation and reflection
-about the goal: the offsets' orientation is only used for drawing.
+about the goal: the offsets' orientation is only used for drawing and by the optional slot
+shaping (``reward.c_slot``), which by default fits it to the agents.
 """
 
 from __future__ import annotations

@@ -110,6 +110,7 @@ class Trainer:
             init_random_frames=max(0, algo.warmup_frames - self.frames),
             postproc=DoneTransform(reward_key=("agents", "reward"), done_keys=["done", "terminated"]),
             auto_register_policy_transforms=False,  # the policy is stateless: no InitTracker needed
+            return_same_td=True,  # each batch is consumed (copied into the buffer) before the next: no clone
             device=self.device,
         )
         if resume_state is not None:

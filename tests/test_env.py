@@ -11,7 +11,7 @@ from torchrl.envs.utils import check_env_specs
 
 from formation.config import ConfigError, EnvConfig, ObstacleConfig, RewardConfig
 from formation.env import FormationEnv, observation_dim
-from formation.reward import formation_reward
+from formation.reward import formation_reward, slot_errors
 from formation.shapes import BUILTIN_SHAPES, make_formation
 
 TEAM = RewardConfig(name="team", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation")
@@ -84,6 +84,27 @@ def test_reward_in_env_is_the_papers_function():
     torch.testing.assert_close(
         (info["r_goal"] + info["r_formation"] + info["r_collision"]).squeeze(-1), expected
     )
+
+
+def test_slot_shaping_adds_c_slot_times_slot_error_to_the_formation_term():
+    slots = RewardConfig(**{**TEAM.__dict__, "name": "slots", "c_slot": -2.0})
+    plain, shaped = (FormationEnv(make_formation("x"), reward=r, num_envs=8, seed=1) for r in (TEAM, slots))
+    torch.manual_seed(0)
+    a = plain.rollout(3)
+    torch.manual_seed(0)  # the same random actions
+    b = shaped.rollout(3)
+    torch.testing.assert_close(a["next", "agents", "position"], b["next", "agents", "position"])
+    f = shaped.formation
+    error = slot_errors(b["next", "agents", "position"], b["next", "goal"], f.offsets)
+    delta = b["next", "agents", "info", "r_formation"] - a["next", "agents", "info", "r_formation"]
+    torch.testing.assert_close(delta.squeeze(-1), -2.0 * error)
+
+
+def test_slot_shaping_needs_slot_offsets():
+    formation = make_formation("v")
+    no_offsets = type(formation)("custom", formation.a_fm, formation.a_gfm, formation.edge_mask, None)
+    with pytest.raises(ConfigError, match="reward.c_slot = -1.0 needs slot offsets"):
+        FormationEnv(no_offsets, reward=RewardConfig(c_slot=-1.0))
 
 
 def test_starts_are_collision_free_and_goals_in_range():

@@ -14,6 +14,8 @@ from formation.reward import (
     goal_distances,
     pairwise_distances,
     rings_reached,
+    slot_errors,
+    slot_targets,
     team_reward_terms,
 )
 
@@ -118,3 +120,33 @@ def test_reward_is_finite_and_collision_term_is_symmetric(points, rnd):
     perm = torch.tensor(perm)
     permuted = formation_reward_terms(pos[perm], torch.zeros(2), a_fm[perm][:, perm], a_gfm[perm])
     torch.testing.assert_close(permuted.collision, terms.collision[perm])
+
+
+def _rotate(points, theta):
+    c, s = math.cos(theta), math.sin(theta)
+    return torch.stack([c * points[..., 0] - s * points[..., 1], s * points[..., 0] + c * points[..., 1]], -1)
+
+
+def test_slot_targets_fit_the_rotation_and_world_frame_does_not():
+    offsets = torch.tensor([[0.0, 0.0], [-1.0, 1.0], [-1.0, -1.0]])
+    goal = torch.tensor([3.0, -1.0])
+    on_slots = goal + _rotate(offsets, 0.9)  # the formation, turned 0.9 rad about the goal
+    assert slot_errors(on_slots, goal, offsets).max() < 1e-5
+    # world frame: slot 1 sits at goal + (-1, 1), sqrt(2) from the goal like the rotated agent
+    expected = torch.linalg.vector_norm(on_slots - (goal + offsets), dim=-1)
+    torch.testing.assert_close(slot_errors(on_slots, goal, offsets, fit_rotation=False), expected)
+    assert expected[1] > 0.8  # 2 sqrt(2) sin(0.45)
+
+
+def test_slot_fit_is_least_squares_and_ignores_inactive_agents():
+    offsets = torch.tensor([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
+    goal = torch.zeros(2)
+    positions = _rotate(offsets, 0.3) + torch.tensor([[0.0, 0.0], [0.0, 0.0], [5.0, 5.0]])  # agent 2 astray
+    active = torch.tensor([True, True, False])
+    targets = slot_targets(positions, goal, offsets, active)
+    torch.testing.assert_close(targets[:2], positions[:2])  # the fit follows the two active agents only
+    # the fitted angle minimises the squared slot errors: small turns only increase them
+    best = (slot_errors(positions, goal, offsets) ** 2).sum()
+    for turn in (-0.01, 0.01):
+        moved = (torch.linalg.vector_norm(positions - _rotate(slot_targets(positions, goal, offsets), turn), dim=-1) ** 2).sum()
+        assert moved > best

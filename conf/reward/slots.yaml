@@ -1,0 +1,9 @@
+# The team variant plus slot shaping (README, "Diamond-10"). Schema: RewardConfig.
+# Eq. 6's pairwise sum makes each agent's reward depend on N - 1 others: at N = 10 the shared
+# critic never found the formation. Here each agent also pays its own distance to its slot.
+defaults:
+  - team
+  - _self_
+name: slots
+c_slot: -1.0              # per unit of distance to one's slot, per step (not divided by N)
+slot_frame: fit           # fit: slots rotated about the goal to best fit the agents (orientation free) | world
