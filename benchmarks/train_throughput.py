@@ -1,6 +1,7 @@
 """Collection FPS and TD3 gradient updates/s at the default sizes, against the CPU's matmul rate.
 
     .venv/bin/python benchmarks/train_throughput.py [overrides ...]      # e.g. formation=diamond
+    .venv/bin/python benchmarks/train_throughput.py --grid               # batch x width x bf16 table
 
 Builds the default training setup (conf/config.yaml plus the given Hydra overrides), then measures
 in one run, interleaved: a 1024^3 fp32 matmul (the machine's ceiling), collection with the actor
@@ -39,7 +40,8 @@ def matmul_gflops(n: int = 1024, reps: int = 10) -> float:
     return 2 * n**3 * reps / (time.perf_counter() - t) / 1e9
 
 
-def main(overrides: list[str]) -> None:
+def measure(overrides: list[str], repeats: int = 5, updates_per_repeat: int = 50) -> dict:
+    """Collection frames/s, updates/s, FLOPs per update and the same-run matmul rate (medians)."""
     from formation.config import as_config, register_configs
     from formation.trainer import Trainer, _BUFFER_KEYS
 
@@ -56,33 +58,80 @@ def main(overrides: list[str]) -> None:
     flops_per_update = 8 * fc + fa + (3 * fa + 4 * fc) / algo.policy_delay
 
     it = iter(trainer.collector)
-    for _ in range(5):
-        batch = next(it)
-        trainer.buffer.extend(batch.select(*_BUFFER_KEYS).reshape(-1))
+    while len(trainer.buffer) < trainer.batch_env_steps:
+        trainer.buffer.extend(next(it).select(*_BUFFER_KEYS).reshape(-1))
     collect, updates, ceiling = [], [], []
-    for _ in range(5):
+    for _ in range(repeats):
         ceiling.append(matmul_gflops())
         t = time.perf_counter()
         batch = next(it)
         collect.append(batch.numel() / (time.perf_counter() - t))
         trainer.buffer.extend(batch.select(*_BUFFER_KEYS).reshape(-1))
+        trainer.update(trainer.buffer.sample())  # warm
         t = time.perf_counter()
-        for _ in range(50):
+        for _ in range(updates_per_repeat):
             trainer.update(trainer.buffer.sample())
-        updates.append(50 / (time.perf_counter() - t))
+        updates.append(updates_per_repeat / (time.perf_counter() - t))
     trainer.collector.shutdown()
-    ups, gf = statistics.median(updates), statistics.median(ceiling)
-    achieved = ups * flops_per_update / 1e9
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; {cfg.formation.name}-{n}, "
-          f"{env.batch_size[0]} envs, batch {rows} agent rows, actor {cfg.model.actor_cells}, critic {cfg.model.critic_cells} ({algo.critic.value})")
+    ups = statistics.median(updates)
+    return dict(
+        cfg=cfg, n=n, envs=env.batch_size[0], rows=rows, collect=statistics.median(collect), updates=ups,
+        flops=flops_per_update, achieved=ups * flops_per_update / 1e9, ceiling=statistics.median(ceiling),
+        bf16_error=bf16_critic_error(trainer) if algo.bf16 else None,
+    )
+
+
+def bf16_critic_error(trainer) -> tuple[float, float]:
+    """Numerics of bf16 autocast on one batch: relative error of the critic loss and cosine
+    similarity of the critic gradient, against fp32."""
+    batch = trainer.buffer.sample()
+    params = [p for p in trainer.loss.parameters() if p.requires_grad]
+    losses, grads = [], []
+    for bf16 in (False, True):
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            loss, _ = trainer.loss.value_loss(batch.clone())
+        grads.append(torch.cat([g.flatten() for g in torch.autograd.grad(loss, params, allow_unused=True, materialize_grads=True)]))
+        losses.append(loss.item())
+    cosine = torch.nn.functional.cosine_similarity(grads[0], grads[1], dim=0).item()
+    return abs(losses[1] - losses[0]) / abs(losses[0]), cosine
+
+
+def main(overrides: list[str]) -> None:
+    m = measure(overrides)
+    cfg, algo = m["cfg"], m["cfg"].algo
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; {cfg.formation.name}-{m['n']}, "
+          f"{m['envs']} envs, batch {m['rows']} agent rows, actor {cfg.model.actor_cells}, critic {cfg.model.critic_cells} ({algo.critic.value})")
     print("| measure | median of 5 |\n|---|---:|")
-    print(f"| collection (actor in the loop, exploration noise) | {statistics.median(collect):,.0f} frames/s |")
-    print(f"| TD3 updates (TD3Loss, policy_delay {algo.policy_delay}) | {ups:,.1f} updates/s |")
-    print(f"| FLOPs per update | {flops_per_update / 1e6:,.2f} MFLOP |")
-    print(f"| achieved in updates | {achieved:,.1f} GFLOP/s |")
-    print(f"| fp32 matmul 1024^3 (same run) | {gf:,.1f} GFLOP/s |")
-    print(f"| fraction of the matmul rate | {100 * achieved / gf:.1f} % |")
+    print(f"| collection (actor in the loop, exploration noise) | {m['collect']:,.0f} frames/s |")
+    print(f"| TD3 updates (TD3Loss, policy_delay {algo.policy_delay}) | {m['updates']:,.1f} updates/s |")
+    print(f"| FLOPs per update | {m['flops'] / 1e6:,.2f} MFLOP |")
+    print(f"| achieved in updates | {m['achieved']:,.1f} GFLOP/s |")
+    print(f"| fp32 matmul 1024^3 (same run) | {m['ceiling']:,.1f} GFLOP/s |")
+    print(f"| fraction of the matmul rate | {100 * m['achieved'] / m['ceiling']:.1f} % |")
+
+
+def grid(overrides: list[str]) -> None:
+    """Updates/s and the fraction of the matmul rate against batch rows, network width and bf16."""
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
+    print("| batch (agent rows) | cells | bf16 | updates/s | agent rows/s | GFLOP/s | of matmul rate | bf16 loss error, grad cosine |")
+    print("|---:|---:|---|---:|---:|---:|---:|---|")
+    for cells in (128, 256):
+        for batch in (256, 1024, 4096, 16384):
+            for bf16 in (False, True):
+                net = f"[{cells},{cells}]"
+                m = measure(
+                    [*overrides, f"algo.batch_size={batch}", f"model.actor_cells={net}", f"model.critic_cells={net}",
+                     f"algo.bf16={bf16}"],
+                    repeats=3, updates_per_repeat=max(5, 20_000 // batch),
+                )
+                numerics = "" if m["bf16_error"] is None else f"{100 * m['bf16_error'][0]:.2f} %, {m['bf16_error'][1]:.4f}"
+                print(f"| {m['rows']} | {cells} | {'yes' if bf16 else 'no'} | {m['updates']:,.1f} | {m['updates'] * m['rows']:,.0f} "
+                      f"| {m['achieved']:,.1f} | {100 * m['achieved'] / m['ceiling']:.0f} % | {numerics} |", flush=True)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    args = sys.argv[1:]
+    if "--grid" in args:
+        grid([a for a in args if a != "--grid"])
+    else:
+        main(args)

@@ -32,6 +32,8 @@ def validate(config: Config) -> None:
         (algo.policy_delay >= 1, f"algo.policy_delay = {algo.policy_delay} must be >= 1"),
         (algo.updates_per_step >= 0, f"algo.updates_per_step = {algo.updates_per_step} must be >= 0"),
         (algo.lr_actor > 0 and algo.lr_critic > 0, "algo.lr_actor and algo.lr_critic must be > 0"),
+        (0 < algo.lr_end_fraction <= 1, f"algo.lr_end_fraction = {algo.lr_end_fraction} must lie in (0, 1]"),
+        (algo.lr_anneal_frames >= 0, f"algo.lr_anneal_frames = {algo.lr_anneal_frames} must be >= 0"),
         (config.run.total_frames >= 1, f"run.total_frames = {config.run.total_frames} must be >= 1"),
         (config.run.steps_per_batch >= 1, f"run.steps_per_batch = {config.run.steps_per_batch} must be >= 1"),
         (config.run.eval_episodes >= 1, f"run.eval_episodes = {config.run.eval_episodes} must be >= 1"),

@@ -91,6 +91,7 @@ class EnvConfig:
     goal_distance_max: float = 8.0
     start_grid: int = 0  # start cells per side (cell = 2 d_safe); 0 = ceil(sqrt(2 N))
     observation: ObservationMode = ObservationMode.paper
+    observed_neighbours: int = 0  # beyond the paper: the k nearest other agents again, nearest first (x, y)
     obs_noise: float = 0.0
     noncooperative: List[int] = field(default_factory=list)
     noncoop_speed: float = 1.0
@@ -113,6 +114,8 @@ class RewardConfig:
     termination: Termination = Termination.ring
     c_slot: float = 0.0  # beyond the paper: weight of each agent's distance to its slot (0 = off)
     slot_frame: SlotFrame = SlotFrame.fit
+    c_near: float = 0.0  # beyond the paper: per pair, times the near-miss ramp (0 at d_near, 1 at d_safe); 0 = off
+    d_near: float = 1.5  # where the near-miss ramp starts (> d_safe)
 
 
 class CriticKind(str, Enum):
@@ -133,6 +136,8 @@ class AlgoConfig:
     gamma: float = 0.99
     lr_actor: float = 1.0e-4
     lr_critic: float = 1.0e-3
+    lr_anneal_frames: int = 0  # both learning rates fall linearly to lr_end_fraction of their value over this many frames (0 = constant)
+    lr_end_fraction: float = 0.1
     polyak: float = 0.995
     buffer_size: int = 1_000_000  # agent transitions
     batch_size: int = 1000  # agent transitions per gradient step

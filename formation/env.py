@@ -49,10 +49,10 @@ INFO_KEYS = ("goal_error", "formation_error", "collisions", "r_goal", "r_formati
 _FAR_AWAY = 1.0e4  # where obstacles that found no free spot are parked (effectively absent)
 
 
-def observation_dim(n_agents: int, mode: ObservationMode, observed_obstacles: int = 0) -> int:
+def observation_dim(n_agents: int, mode: ObservationMode, observed_obstacles: int = 0, observed_neighbours: int = 0) -> int:
     """Length of one agent's observation vector."""
     positions = 2 * (n_agents + 1) if ObservationMode(mode) is ObservationMode.paper else 2 * n_agents
-    return positions + n_agents + 3 * observed_obstacles
+    return positions + 2 * observed_neighbours + n_agents + 3 * observed_obstacles
 
 
 def _drop_diagonal(pairs: Tensor) -> Tensor:
@@ -91,6 +91,10 @@ def validate_env_config(config: EnvConfig, reward: RewardConfig, n_agents: int) 
     )
     grid = config.start_grid or math.ceil(math.sqrt(2 * n_agents))
     check(grid * grid >= n_agents, f"env.start_grid = {grid} has {grid * grid} start cells for {n_agents} agents")
+    check(
+        0 <= config.observed_neighbours <= n_agents - 1,
+        f"env.observed_neighbours = {config.observed_neighbours} must lie in 0..{n_agents - 1} (the other agents)",
+    )
     obstacles = config.obstacles
     check(obstacles.count >= 0, f"env.obstacles.count must be >= 0, got {obstacles.count}")
     check(
@@ -102,7 +106,10 @@ def validate_env_config(config: EnvConfig, reward: RewardConfig, n_agents: int) 
         f"env.obstacles.observed = {obstacles.observed} must lie in 0..obstacles.count = {obstacles.count}",
     )
     check(reward.d_wp > 0 and reward.d_safe >= 0, f"reward.d_wp must be > 0 and reward.d_safe >= 0, got {reward.d_wp}, {reward.d_safe}")
-    SlotFrame(reward.slot_frame)
+    check(
+        not reward.c_near or reward.d_near > reward.d_safe,
+        f"reward.d_near = {reward.d_near} must exceed reward.d_safe = {reward.d_safe} when reward.c_near != 0",
+    )
 
 
 class FormationEnv(EnvBase):
@@ -154,10 +161,10 @@ class FormationEnv(EnvBase):
         self._fails = torch.isin(agent, torch.tensor(list(config.failed_agents), dtype=torch.long, device=dev))
         # agents whose rings and edges decide the end of the episode
         self._active = ~(self._noncoop | self._fails)
-        self._observed_positions = observation_dim(n, self.observation_mode) - n  # position entries, before the one-hot
+        # position entries of an observation, before the one-hot: obs_noise applies to these
+        self._observed_positions = observation_dim(n, self.observation_mode, 0, config.observed_neighbours) - n
         self._one_hot = torch.eye(n, device=dev)
-        self._eye = torch.eye(n, dtype=torch.bool, device=dev)
-        self._edges = self.formation.edge_mask & ~self._eye
+        self._edges = self.formation.edge_mask & ~torch.eye(n, dtype=torch.bool, device=dev)
         self._edge_count = self._edges.sum(-1).clamp_min(1)
 
         e = config.num_envs
@@ -184,7 +191,7 @@ class FormationEnv(EnvBase):
 
     @property
     def obs_dim(self) -> int:
-        return observation_dim(self.n_agents, self.observation_mode, self.config.obstacles.observed)
+        return observation_dim(self.n_agents, self.observation_mode, self.config.obstacles.observed, self.config.observed_neighbours)
 
     def _make_specs(self) -> None:
         e, n = self.batch_size[0], self.n_agents
@@ -304,6 +311,9 @@ class FormationEnv(EnvBase):
                 positions, goal, self.formation.offsets, self._active, self.slot_frame is SlotFrame.fit
             )
             terms = terms._replace(formation=terms.formation + rc.c_slot * slot_error)
+        if rc.c_near:
+            near = R.proximity_sums(pair_dist, rc.d_safe, rc.d_near)
+            terms = terms._replace(collision=terms.collision + rc.c_near * near)
         reward = terms.total()
 
         r_obstacle = torch.zeros_like(reward)
@@ -335,6 +345,8 @@ class FormationEnv(EnvBase):
             parts = [positions, goal_b, _drop_diagonal(positions.unsqueeze(1).expand(e, n, n, 2)).flatten(-2)]
         else:
             parts = [goal_b - positions, _drop_diagonal(positions.unsqueeze(1) - positions.unsqueeze(2)).flatten(-2)]
+        if self.config.observed_neighbours:
+            parts.append(self._nearest_neighbours(positions).flatten(-2))
         parts.append(self._one_hot.expand(e, n, n))
         k = self.config.obstacles.observed
         if k:
@@ -349,6 +361,17 @@ class FormationEnv(EnvBase):
             p = observed[..., : self._observed_positions]
             observed[..., : self._observed_positions] = p + self.config.obs_noise * self._randn(*p.shape)
         return observed
+
+    def _nearest_neighbours(self, positions: Tensor) -> Tensor:
+        """``(E, N, k, 2)`` the k nearest other agents of each agent, nearest first: relative to it
+        (``relative`` mode) or absolute (``paper``). A collision is a matter of one's nearest
+        neighbours, which the index-ordered block hides behind a min over N - 1 entries."""
+        e, n = positions.shape[:2]
+        k = self.config.observed_neighbours
+        dist = R.pairwise_distances(positions).masked_fill(torch.eye(n, dtype=torch.bool, device=positions.device), math.inf)
+        nearest = dist.topk(k, dim=-1, largest=False).indices  # (E, N, k)
+        chosen = positions.unsqueeze(1).expand(e, n, n, 2).gather(2, nearest.unsqueeze(-1).expand(e, n, k, 2))
+        return chosen - positions.unsqueeze(2) if self.observation_mode is ObservationMode.relative else chosen
 
     def _compute_eager(self, positions: Tensor, goal: Tensor):
         """Everything a step computes from the new state: ``(info, reward, rings, formation, observation)``."""

@@ -30,6 +30,7 @@ __all__ = [
     "team_reward_terms",
     "slot_targets",
     "slot_errors",
+    "proximity_sums",
 ]
 
 
@@ -258,3 +259,17 @@ def slot_errors(positions: Tensor, goal: Tensor, offsets: Tensor, active: Tensor
     All slot errors below d_wp / 2 imply every edge of A_FM and every ring of A_GFM within d_wp.
     """
     return torch.linalg.vector_norm(positions - slot_targets(positions, goal, offsets, active, fit_rotation), dim=-1)
+
+
+def proximity_sums(pair_dist: Tensor, d_safe: float = 1.0, d_near: float = 1.5) -> Tensor:
+    """``(..., N, N)`` pairwise distances -> ``(..., N)`` sum over others j of how far inside the
+    margin d_near agent j is, as a fraction of the margin: clamp((d_near - d_ij) / (d_near - d_safe), 0, 1).
+
+    A shaping signal beyond the paper: eq. 7 is a cliff at d_safe that a critic must learn
+    exactly; this ramp starts before it, so the action gradient points away from a collision
+    while it can still be avoided. It is 1 per pair at d_safe and stays 1 inside it.
+    """
+    n = pair_dist.shape[-1]
+    others = ~torch.eye(n, dtype=torch.bool, device=pair_dist.device)
+    ramp = ((d_near - pair_dist) / (d_near - d_safe)).clamp(0.0, 1.0)
+    return (ramp * others).sum(-1)

@@ -40,7 +40,10 @@ from formation.models import make_actor, make_critic
 __all__ = ["Trainer", "ARCHITECTURE_KEYS"]
 
 # Config keys a checkpoint's networks (and their meaning) depend on: a resume or evaluation must agree on them.
-ARCHITECTURE_KEYS = ("formation.name", "formation.n_agents", "env.observation", "env.obstacles.observed", "model", "algo.critic")
+ARCHITECTURE_KEYS = (
+    "formation.name", "formation.n_agents", "env.observation", "env.observed_neighbours", "env.obstacles.observed",
+    "model", "algo.critic",
+)
 
 # Keys the loss reads; the buffer stores nothing else.
 _BUFFER_KEYS = [
@@ -87,6 +90,13 @@ class Trainer:
         self.actor_params = list(self.actor.parameters())
         self.optim_actor = torch.optim.Adam(self.actor_params, lr=algo.lr_actor)
         self.optim_critic = torch.optim.Adam(self.critic_params, lr=algo.lr_critic)
+        # stepped once per collected batch: the learning rates follow frames, as the exploration noise does
+        anneal_batches = max(1, math.ceil(algo.lr_anneal_frames / frames_per_batch))
+        end = algo.lr_end_fraction if algo.lr_anneal_frames else 1.0
+        self.schedulers = [
+            torch.optim.lr_scheduler.LinearLR(optim, start_factor=1.0, end_factor=end, total_iters=anneal_batches)
+            for optim in (self.optim_actor, self.optim_critic)
+        ]
 
         self.buffer = make_replay_buffer(algo, self.n_agents, self.device, self.run_dir)
         self.batch_env_steps = self.buffer.batch_size
@@ -179,6 +189,7 @@ class Trainer:
             "loss": self.loss.state_dict(),
             "optim_actor": self.optim_actor.state_dict(),
             "optim_critic": self.optim_critic.state_dict(),
+            "schedulers": [scheduler.state_dict() for scheduler in self.schedulers],
             "counters": {"frames": self.frames, "updates": self.updates, "iteration": self.iteration,
                          "best_success": self.best[0], "best_return": self.best[1], "update_credit": self._update_credit,
                          "minutes": self.minutes},
@@ -199,6 +210,8 @@ class Trainer:
         self.loss.load_state_dict(state["loss"])
         self.optim_actor.load_state_dict(state["optim_actor"])
         self.optim_critic.load_state_dict(state["optim_critic"])
+        for scheduler, saved in zip(self.schedulers, state.get("schedulers", [])):
+            scheduler.load_state_dict(saved)
         c = state["counters"]
         self.frames, self.updates, self.iteration = int(c["frames"]), int(c["updates"]), int(c["iteration"])
         self.best, self._update_credit = (c["best_success"], c["best_return"]), float(c["update_credit"])
@@ -263,6 +276,8 @@ class Trainer:
                         for k, v in self.update(self.buffer.sample()).items():
                             losses.setdefault(k, []).append(v)
                     self.exploration.step(1)
+                    for scheduler in self.schedulers:
+                        scheduler.step()
                 self.collector.update_policy_weights_()
 
                 logs = {f"train/{k}": sum(v) / len(v) for k, v in losses.items()}

@@ -53,6 +53,17 @@ def test_check_env_specs_with_observed_obstacles_and_noise():
     assert env.obs_dim == observation_dim(3, "paper") + 6
 
 
+def test_observed_neighbours_are_the_k_nearest_nearest_first():
+    env = FormationEnv(make_formation("x"), num_envs=2, seed=0, observation="relative", observed_neighbours=2, obs_noise=0.0)
+    check_env_specs(env)
+    place(env, [[0.0, 0.0], [5.0, 0.0], [0.0, -1.5], [9.0, 9.0], [1.0, 0.0]], goal=[3.0, 3.0])
+    obs = env.step(zero_action(env))["next", "agents", "observation"][0]
+    assert obs.shape[-1] == observation_dim(5, "relative", observed_neighbours=2) == 2 * 5 + 4 + 5
+    # agent 0: nearest agent 4 at (1, 0), then agent 2 at (0, -1.5); the block follows the index-ordered one
+    torch.testing.assert_close(obs[0, 10:14], torch.tensor([1.0, 0.0, 0.0, -1.5]))
+    torch.testing.assert_close(obs[0, 14:], torch.eye(5)[0])
+
+
 def test_paper_observation_layout():
     env = v3_env(num_envs=2)
     td = env.reset()
@@ -98,6 +109,14 @@ def test_slot_shaping_adds_c_slot_times_slot_error_to_the_formation_term():
     error = slot_errors(b["next", "agents", "position"], b["next", "goal"], f.offsets)
     delta = b["next", "agents", "info", "r_formation"] - a["next", "agents", "info", "r_formation"]
     torch.testing.assert_close(delta.squeeze(-1), -2.0 * error)
+
+
+def test_near_miss_ramp_adds_to_the_collision_term():
+    near = RewardConfig(c_near=-10.0, d_near=1.5)
+    env = v3_env(reward=near)
+    place(env, [[0.0, 0.0], [1.2, 0.0], [0.0, 5.0]], goal=[9.0, 9.0])
+    info = env.step(zero_action(env))["next", "agents", "info"]
+    torch.testing.assert_close(info["r_collision"][0].squeeze(-1), torch.tensor([-6.0, -6.0, 0.0]))
 
 
 def test_slot_shaping_needs_slot_offsets():
@@ -270,6 +289,7 @@ def test_obstacles_are_placed_clear_of_starts_and_penalised():
         (dict(goal_distance_min=5.0, goal_distance_max=1.0), "goal_distance_min <= env.goal_distance_max"),
         (dict(start_grid=1), "env.start_grid = 1 has 1 start cells for 3 agents"),
         (dict(obstacles=ObstacleConfig(count=1, observed=2)), "env.obstacles.observed = 2 must lie in 0..obstacles.count = 1"),
+        (dict(reward=RewardConfig(c_near=-1.0, d_near=0.5)), "reward.d_near = 0.5 must exceed reward.d_safe = 1.0"),
     ],
 )
 def test_bad_env_configs_raise_clear_errors(overrides, message):

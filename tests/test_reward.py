@@ -13,6 +13,7 @@ from formation.reward import (
     formation_reward_terms,
     goal_distances,
     pairwise_distances,
+    proximity_sums,
     rings_reached,
     slot_errors,
     slot_targets,
@@ -150,3 +151,10 @@ def test_slot_fit_is_least_squares_and_ignores_inactive_agents():
     for turn in (-0.01, 0.01):
         moved = (torch.linalg.vector_norm(positions - _rotate(slot_targets(positions, goal, offsets), turn), dim=-1) ** 2).sum()
         assert moved > best
+
+
+def test_near_miss_ramp_is_zero_outside_d_near_one_at_d_safe_and_linear_between():
+    positions = torch.tensor([[0.0, 0.0], [1.2, 0.0], [0.0, 3.0], [0.0, 3.5]])  # 0-1 at 1.2, 2-3 at 0.5
+    near = proximity_sums(pairwise_distances(positions), d_safe=1.0, d_near=1.5)
+    # (1.5 - 1.2) / 0.5 = 0.6 for the pair 0-1; the pair 2-3 is inside d_safe: capped at 1
+    torch.testing.assert_close(near, torch.tensor([0.6, 0.6, 1.0, 1.0]))

@@ -65,7 +65,8 @@ def test_other_loggers_write_inside_the_run_directory(tmp_path, logger, marker):
 def test_resumed_run_continues_exactly_where_it_stopped(tmp_path):
     from formation.trainer import Trainer
 
-    common = TINY + ["logger=none", "run.eval_every_frames=400"]
+    # with the learning rates annealing over 600 frames (15 batches of 40), so the schedule must resume too
+    common = TINY + ["logger=none", "run.eval_every_frames=400", "algo.lr_anneal_frames=600"]
     straight = Trainer(compose_config(common + ["run.total_frames=800"]), tmp_path / "straight")
     straight.train()
     first = Trainer(compose_config(common + ["run.total_frames=400"]), tmp_path / "resumed")
@@ -77,6 +78,10 @@ def test_resumed_run_continues_exactly_where_it_stopped(tmp_path):
     assert second.updates == straight.updates
     assert second.loss_history == straight.loss_history[len(first.loss_history):]
     assert len(second.loss_history) > 0
+    lr = lambda trainer: trainer.optim_actor.param_groups[0]["lr"]  # noqa: E731
+    base = first.cfg.algo.lr_actor
+    assert lr(first) == pytest.approx(base * (1 - 0.9 * 8 / 15))  # 8 batches of learning after the warm-up
+    assert lr(second) == lr(straight) == pytest.approx(base * 0.1)
 
 
 def test_resume_through_the_command_line(tmp_path):
@@ -96,10 +101,12 @@ def test_resume_through_the_command_line(tmp_path):
         ("formation=star", "formation/star"),
         ("env.observation=radar", "radar"),
         ("model.activation=swish", "model.activation = 'swish'; known: relu, tanh, elu"),
+        ("algo.lr_end_fraction=0", "algo.lr_end_fraction = 0.0 must lie in (0, 1]"),
+        ("reward.d_near=0.5 reward.c_near=-1", "reward.d_near = 0.5 must exceed reward.d_safe = 1.0"),
     ],
 )
 def test_bad_configs_are_rejected_before_work_starts(tmp_path, override, message):
-    proc = run_train(override, f"hydra.run.dir={tmp_path}", check=False)
+    proc = run_train(*override.split(), f"hydra.run.dir={tmp_path}", check=False)
     assert proc.returncode != 0
     assert message in proc.stdout + proc.stderr
     assert not (tmp_path / "checkpoints").exists()

@@ -3,6 +3,8 @@ name: td3
 gamma: 0.99                    # gamma (Table 1)
 lr_actor: 1.0e-4               # lr_theta (Table 1)
 lr_critic: 1.0e-3              # lr_phi (Table 1)
+lr_anneal_frames: 0            # both rates fall linearly to lr_end_fraction over this many frames (0: constant, the paper)
+lr_end_fraction: 0.1
 polyak: 0.995                  # rho (Table 1): target <- rho target + (1 - rho) online
 buffer_size: 1000000           # D (Table 1), counted in agent transitions
 batch_size: 1000               # B (Table 1), counted in agent transitions (ceil(B / N) env steps)

@@ -7,6 +7,7 @@ goal_distance_min: 4.0    # goal drawn at a uniform distance in [min, max] from 
 goal_distance_max: 8.0    # ... in a uniform random direction, anew every episode
 start_grid: 0             # random starts on a G x G jittered grid of pitch 2 d_safe; 0 = ceil(sqrt(2 N))
 observation: relative     # relative: [p_g, p_j...] - p_i + one-hot (learns ~4x faster) | paper: absolute positions
+observed_neighbours: 0    # beyond the paper: also the k nearest other agents, nearest first (relative like the rest)
 obs_noise: 0.0            # std of Gaussian noise added to every observed position
 noncooperative: []        # agent indices flown by the paper's script (straight to the goal, constant speed)
 noncoop_speed: 1.0        # speed of non-cooperative agents

@@ -7,6 +7,7 @@ formation:
   n_agents: 10
 env:
   max_steps: 150            # the diamond is 10 units across: more time to fly into place
+  observed_neighbours: 4    # the 4 nearest agents again, nearest first: collisions are a nearest-neighbour matter
 run:
   total_frames: 100000000   # the time limit ends the run
   time_limit_minutes: 60
