@@ -82,18 +82,20 @@ def measure(overrides: list[str], repeats: int = 5, updates_per_repeat: int = 50
 
 
 def bf16_critic_error(trainer) -> tuple[float, float]:
-    """Numerics of bf16 autocast on one batch: relative error of the critic loss and cosine
-    similarity of the critic gradient, against fp32."""
+    """Numerics of bf16 autocast on one batch, against fp32: the relative error of the twin
+    critics' Q-values, and the cosine similarity of the critic-loss gradient (the same seed for
+    the target-smoothing noise in both, so only the precision differs)."""
     batch = trainer.buffer.sample()
     params = [p for p in trainer.loss.parameters() if p.requires_grad]
-    losses, grads = [], []
+    q_values, grads = [], []
     for bf16 in (False, True):
+        torch.manual_seed(0)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
             loss, _ = trainer.loss.value_loss(batch.clone())
+            q_values.append(trainer.loss.qvalue_network(batch.clone())["agents", "state_action_value"].float())
         grads.append(torch.cat([g.flatten() for g in torch.autograd.grad(loss, params, allow_unused=True, materialize_grads=True)]))
-        losses.append(loss.item())
-    cosine = torch.nn.functional.cosine_similarity(grads[0], grads[1], dim=0).item()
-    return abs(losses[1] - losses[0]) / abs(losses[0]), cosine
+    error = (torch.linalg.vector_norm(q_values[1] - q_values[0]) / torch.linalg.vector_norm(q_values[0])).item()
+    return error, torch.nn.functional.cosine_similarity(grads[0], grads[1], dim=0).item()
 
 
 def main(overrides: list[str]) -> None:
@@ -113,7 +115,7 @@ def main(overrides: list[str]) -> None:
 def grid(overrides: list[str]) -> None:
     """Updates/s and the fraction of the matmul rate against batch rows, network width and bf16."""
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
-    print("| batch (agent rows) | cells | bf16 | updates/s | agent rows/s | GFLOP/s | of matmul rate | bf16 loss error, grad cosine |")
+    print("| batch (agent rows) | cells | bf16 | updates/s | agent rows/s | GFLOP/s | of matmul rate | bf16: Q rel. error, grad cosine |")
     print("|---:|---:|---|---:|---:|---:|---:|---|")
     for cells in (128, 256):
         for batch in (256, 1024, 4096, 16384):

@@ -89,10 +89,20 @@ def _flatten(d: dict, prefix: str = "") -> dict[str, Any]:
 
 
 def config_mismatches(saved: dict, current: dict, keys: tuple[str, ...]) -> list[str]:
-    """``'key: saved -> current'`` for each of ``keys`` (dotted prefixes) whose values differ."""
+    """``'key: saved -> current'`` for each of ``keys`` (dotted prefixes) whose values differ.
+
+    A key that the checkpoint lacks was added to the schema after it was written: it is compared
+    at its schema default, the behaviour the checkpoint was trained with.
+    """
+    from omegaconf import OmegaConf
+
+    from formation.config import Config
+
+    defaults = _flatten(OmegaConf.to_container(OmegaConf.structured(Config), resolve=True, enum_to_str=True))
     a, b = _flatten(saved), _flatten(current)
     diffs = []
     for name in sorted(set(a) | set(b)):
-        if any(name == k or name.startswith(k + ".") for k in keys) and a.get(name) != b.get(name):
-            diffs.append(f"{name}: {a.get(name)!r} in the checkpoint, {b.get(name)!r} requested")
+        old, new = a.get(name, defaults.get(name)), b.get(name, defaults.get(name))
+        if any(name == k or name.startswith(k + ".") for k in keys) and old != new:
+            diffs.append(f"{name}: {old!r} in the checkpoint, {new!r} requested")
     return diffs

@@ -104,9 +104,14 @@ def read_scalar(run_dir: str | Path, name: str) -> tuple[list[float], list[float
 
 
 def plot_learning_curves(run_dirs: Sequence[str | Path], path: str | Path, names: Sequence[str] = ("eval/success", "eval/episode_return"),
-                         x: str = "frames") -> Path:
-    """Metrics against frames (or ``x="minutes"``) for several runs: each run thin, their mean bold with a min-max band."""
+                         x: str = "frames", compare: bool = False) -> Path:
+    """Metrics against frames (or ``x="minutes"``) for several runs.
+
+    Seeds of one configuration (default): each run thin, their mean bold with a min-max band
+    (over frames). ``compare``: different configurations, each run its own labelled line.
+    """
     fig, axes = plt.subplots(1, len(names), figsize=(5 * len(names), 3.6), squeeze=False)
+    seeds = len(run_dirs) > 1 and not compare
     for ax, name in zip(axes[0], names):
         curves = []
         for run in run_dirs:
@@ -116,16 +121,17 @@ def plot_learning_curves(run_dirs: Sequence[str | Path], path: str | Path, names
                 lookup = dict(zip(t_steps, minutes))
                 steps = [lookup.get(s, float("nan")) for s in steps]
             if values:
-                ax.plot(steps, values, lw=0.8 if len(run_dirs) > 1 else 1.5, alpha=0.4 if len(run_dirs) > 1 else 1.0,
-                        label=None if len(run_dirs) > 1 else Path(run).name)
+                ax.plot(steps, values, lw=0.8 if seeds else 1.2, alpha=0.4 if seeds else 1.0,
+                        label=None if seeds else Path(run).name)
                 curves.append((steps, values))
-        if len(curves) > 1:
+        if seeds and len(curves) > 1:
             length = min(len(v) for _, v in curves)
             stack = torch.tensor([v[:length] for _, v in curves])
             xs = curves[0][0][:length]
             ax.plot(xs, stack.mean(0), lw=2, color="black", label=f"mean of {len(curves)}")
             ax.fill_between(xs, stack.min(0).values, stack.max(0).values, alpha=0.15, color="black")
-            ax.legend()
+        if curves:
+            ax.legend(fontsize=7)
         ax.set_xlabel(x)
         ax.set_title(name)
         ax.grid(alpha=0.3)
@@ -195,9 +201,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--x", default="frames", choices=["frames", "minutes"])
     parser.add_argument("--threshold", type=float, default=0.9)
     parser.add_argument("--metrics", nargs="+", default=["eval/success", "eval/episode_return"])
+    parser.add_argument("--compare", action="store_true", help="runs of different configurations: one labelled line each, no mean")
     args = parser.parse_args(argv)
     if args.kind == "curves":
-        print(plot_learning_curves(args.runs, args.out, names=args.metrics, x=args.x))
+        print(plot_learning_curves(args.runs, args.out, names=args.metrics, x=args.x, compare=args.compare))
     else:
         print(plot_time_vs_agents(args.runs, args.out, threshold=args.threshold))
 

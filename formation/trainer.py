@@ -289,6 +289,7 @@ class Trainer:
                     logs["train/episode_length"] = batch["next", "step_count"].squeeze(-1)[ended].float().mean().item()
                     logs["train/formation_reached"] = batch["next", "formation_reached"].squeeze(-1)[ended].float().mean().item()
                 logs["train/exploration_sigma"] = self.exploration.sigma.item()
+                logs["train/lr_actor"] = self.optim_actor.param_groups[0]["lr"]
                 logs["train/updates"] = float(self.updates)
 
                 if self.frames >= next_eval or self.frames >= run.total_frames:

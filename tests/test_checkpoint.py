@@ -70,3 +70,10 @@ def test_config_mismatches_name_the_keys():
     current = {"formation": {"name": "v", "n_agents": 5}, "model": {"actor_cells": [128, 128]}, "seed": 1}
     diffs = config_mismatches(saved, current, ("formation", "model"))
     assert diffs == ["formation.n_agents: 3 in the checkpoint, 5 requested"]
+
+
+def test_a_key_newer_than_the_checkpoint_is_compared_at_its_default():
+    saved = {"env": {"observation": "relative"}}  # written before env.observed_neighbours existed
+    assert config_mismatches(saved, {"env": {"observation": "relative", "observed_neighbours": 0}}, ("env",)) == []
+    diffs = config_mismatches(saved, {"env": {"observation": "relative", "observed_neighbours": 4}}, ("env",))
+    assert diffs == ["env.observed_neighbours: 0 in the checkpoint, 4 requested"]

@@ -26,3 +26,5 @@ def test_time_to_threshold_and_figures(tmp_path):
     assert out.read_bytes()[:4] == b"\x89PNG"
     main(["time-vs-agents", str(a), str(b), "--out", str(tmp_path / "fig2.png")])
     assert (tmp_path / "fig2.png").read_bytes()[:4] == b"\x89PNG"
+    main(["curves", str(a), str(b), "--compare", "--x", "minutes", "--metrics", "eval/success", "--out", str(tmp_path / "cmp.png")])
+    assert (tmp_path / "cmp.png").read_bytes()[:4] == b"\x89PNG"
