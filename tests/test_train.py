@@ -168,3 +168,16 @@ def test_experiment_presets_win_over_the_root_config():
     assert paper.env.observation.value == "paper"
     fast = compose_config(["experiment=fast_diamond10"])
     assert (fast.formation.name, fast.formation.n_agents, fast.env.max_steps, fast.run.time_limit_minutes) == ("diamond", 10, 150, 60)
+    assert (fast.reward.name, fast.reward.c_slot, fast.reward.c_near, fast.reward.termination.value) == ("slots", -1.0, -10.0, "ring_and_formation")
+    assert (fast.env.observed_neighbours, fast.env.num_envs) == (4, 24)
+
+
+@pytest.mark.parametrize("preset", sorted(p.stem for p in (ROOT / "conf" / "experiment").glob("*.yaml")))
+def test_every_experiment_preset_builds_its_env(preset):
+    from formation.cli import validate
+    from formation.env import make_env
+
+    config = compose_config([f"experiment={preset}"])
+    validate(config)
+    env = make_env(config, num_envs=2)
+    assert env.rollout(3)["next", "agents", "reward"].isfinite().all()
