@@ -9,6 +9,7 @@ Uses the same env config as training (conf/config.yaml plus formation=<shape>, a
 import argparse
 import itertools
 import warnings
+from pathlib import Path
 
 from hydra import compose, initialize_config_dir
 
@@ -30,7 +31,7 @@ def main() -> None:
     register_configs()
     for shape in args.shapes:
         overrides = [f"formation={shape}"] + (["env.max_steps=150"] if shape == "diamond" else [])
-        with initialize_config_dir(config_dir=str(__import__("pathlib").Path(__file__).resolve().parents[1] / "conf"), version_base="1.3"):
+        with initialize_config_dir(config_dir=str(Path(__file__).resolve().parents[1] / "conf"), version_base="1.3"):
             cfg = as_config(compose("config", overrides=overrides))
         env = make_env(cfg, num_envs=args.episodes, seed=args.seed)
         results = []

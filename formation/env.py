@@ -288,14 +288,13 @@ class FormationEnv(EnvBase):
         return torch.cat([xy, radius.unsqueeze(-1)], dim=-1)
 
     # ------------------------------------------------------------------------------ measures
-    def _measure(self, positions: Tensor, goal: Tensor) -> tuple[dict[str, Tensor], Tensor, Tensor, Tensor]:
+    def _measure(self, positions: Tensor, goal: Tensor, pair_dist: Tensor) -> tuple[dict[str, Tensor], Tensor, Tensor, Tensor]:
         """Reward and diagnostics of a state.
 
         Returns ``(info, reward, rings, formation)``: ``info`` maps INFO_KEYS to ``(E, N)``,
         ``reward`` ``(E, N)``, the team conditions ``rings`` and ``formation`` ``(E,)`` bool.
         """
         rc = self.reward_config
-        pair_dist = R.pairwise_distances(positions)
         edge_error = (pair_dist - self.formation.a_fm).abs()
         ring_error = (R.goal_distances(positions, goal) - self.formation.a_gfm).abs()
         rings = R.rings_reached_from_errors(ring_error, self._active, rc.d_wp)
@@ -337,8 +336,10 @@ class FormationEnv(EnvBase):
         """``(E, N, M)`` distance from each agent to each obstacle's centre."""
         return torch.linalg.vector_norm(positions.unsqueeze(2) - self._obstacles[..., :2].unsqueeze(1), dim=-1)
 
-    def _observe(self, positions: Tensor, goal: Tensor) -> Tensor:
-        """``(E, N, obs_dim)`` observation of every agent (section 4.1.1, plus slot one-hot)."""
+    def _observe(self, positions: Tensor, goal: Tensor, pair_dist: Tensor | None = None) -> Tensor:
+        """``(E, N, obs_dim)`` observation of every agent (section 4.1.1, plus slot one-hot).
+
+        ``pair_dist`` ``(E, N, N)``: the step's pairwise distances, if already computed."""
         e, n = positions.shape[:2]
         goal_b = goal.unsqueeze(1).expand(e, n, 2)
         if self.observation_mode is ObservationMode.paper:
@@ -346,7 +347,8 @@ class FormationEnv(EnvBase):
         else:
             parts = [goal_b - positions, _drop_diagonal(positions.unsqueeze(1) - positions.unsqueeze(2)).flatten(-2)]
         if self.config.observed_neighbours:
-            parts.append(self._nearest_neighbours(positions).flatten(-2))
+            pair_dist = R.pairwise_distances(positions) if pair_dist is None else pair_dist
+            parts.append(self._nearest_neighbours(positions, pair_dist).flatten(-2))
         parts.append(self._one_hot.expand(e, n, n))
         k = self.config.obstacles.observed
         if k:
@@ -362,21 +364,22 @@ class FormationEnv(EnvBase):
             observed[..., : self._observed_positions] = p + self.config.obs_noise * self._randn(*p.shape)
         return observed
 
-    def _nearest_neighbours(self, positions: Tensor) -> Tensor:
+    def _nearest_neighbours(self, positions: Tensor, pair_dist: Tensor) -> Tensor:
         """``(E, N, k, 2)`` the k nearest other agents of each agent, nearest first: relative to it
         (``relative`` mode) or absolute (``paper``). A collision is a matter of one's nearest
         neighbours, which the index-ordered block hides behind a min over N - 1 entries."""
         e, n = positions.shape[:2]
         k = self.config.observed_neighbours
-        dist = R.pairwise_distances(positions).masked_fill(torch.eye(n, dtype=torch.bool, device=positions.device), math.inf)
+        dist = pair_dist.masked_fill(torch.eye(n, dtype=torch.bool, device=positions.device), math.inf)
         nearest = dist.topk(k, dim=-1, largest=False).indices  # (E, N, k)
         chosen = positions.unsqueeze(1).expand(e, n, n, 2).gather(2, nearest.unsqueeze(-1).expand(e, n, k, 2))
         return chosen - positions.unsqueeze(2) if self.observation_mode is ObservationMode.relative else chosen
 
     def _compute_eager(self, positions: Tensor, goal: Tensor):
         """Everything a step computes from the new state: ``(info, reward, rings, formation, observation)``."""
-        info, reward, rings, formation = self._measure(positions, goal)
-        return info, reward, rings, formation, self._observe(positions, goal)
+        pair_dist = R.pairwise_distances(positions)  # (E, N, N), shared by the reward and the observation
+        info, reward, rings, formation = self._measure(positions, goal, pair_dist)
+        return info, reward, rings, formation, self._observe(positions, goal, pair_dist)
 
     def _output(self, info, rings, formation, observation) -> TensorDict:
         e, n = self.batch_size[0], self.n_agents
