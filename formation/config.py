@@ -107,6 +107,7 @@ class RewardConfig:
     r_goal: float = 10.0
     r_collision: float = -50.0
     d_wp: float = 0.5
+    margin: float = 0.0  # beyond the paper: the bonus and the end of episode ask for d_wp - margin; success is judged at d_wp
     d_safe: float = 1.0
     c_f: float = -0.1
     c_g: float = -0.1

@@ -299,11 +299,18 @@ class FormationEnv(EnvBase):
         ring_error = (R.goal_distances(positions, goal) - self.formation.a_gfm).abs()
         rings = R.rings_reached_from_errors(ring_error, self._active, rc.d_wp)
         formation = R.formation_reached_from_errors(edge_error, ring_error, self._active, rc.d_wp, self._edges)
+        # what the learner is paid for and stopped by: the same conditions at the tighter d_wp - margin
+        d_goal = rc.d_wp - rc.margin
+        if rc.margin:
+            rings_goal = R.rings_reached_from_errors(ring_error, self._active, d_goal)
+            formation_goal = R.formation_reached_from_errors(edge_error, ring_error, self._active, d_goal, self._edges)
+        else:
+            rings_goal, formation_goal = rings, formation
         edge_error_sum = R.edge_error_sums(edge_error, self._edges)
         collisions = R.collision_counts(pair_dist, rc.d_safe)
         terms = R.reward_terms_from_sums(
-            ring_error, edge_error_sum, collisions, r_goal=rc.r_goal, r_collision=rc.r_collision, d_wp=rc.d_wp,
-            c_f=rc.c_f, c_g=rc.c_g, team_done=formation if self.goal_bonus is GoalBonus.team else None,
+            ring_error, edge_error_sum, collisions, r_goal=rc.r_goal, r_collision=rc.r_collision, d_wp=d_goal,
+            c_f=rc.c_f, c_g=rc.c_g, team_done=formation_goal if self.goal_bonus is GoalBonus.team else None,
         )
         if rc.c_slot:
             slot_error = R.slot_errors(
@@ -330,7 +337,13 @@ class FormationEnv(EnvBase):
             "r_collision": terms.collision,
             "r_obstacle": r_obstacle,
         }
-        return info, reward, rings, formation
+        if self.termination is Termination.ring:
+            terminated = rings_goal
+        elif self.termination is Termination.ring_and_formation:
+            terminated = formation_goal
+        else:
+            terminated = torch.zeros_like(rings)
+        return info, reward, rings, formation, terminated
 
     def _obstacle_distances(self, positions: Tensor) -> Tensor:
         """``(E, N, M)`` distance from each agent to each obstacle's centre."""
@@ -378,8 +391,8 @@ class FormationEnv(EnvBase):
     def _compute_eager(self, positions: Tensor, goal: Tensor):
         """Everything a step computes from the new state: ``(info, reward, rings, formation, observation)``."""
         pair_dist = R.pairwise_distances(positions)  # (E, N, N), shared by the reward and the observation
-        info, reward, rings, formation = self._measure(positions, goal, pair_dist)
-        return info, reward, rings, formation, self._observe(positions, goal, pair_dist)
+        info, reward, rings, formation, terminated = self._measure(positions, goal, pair_dist)
+        return info, reward, rings, formation, terminated, self._observe(positions, goal, pair_dist)
 
     def _output(self, info, rings, formation, observation) -> TensorDict:
         e, n = self.batch_size[0], self.n_agents
@@ -430,7 +443,7 @@ class FormationEnv(EnvBase):
             self._load_state(pending)
         else:
             self._start_episodes(None if reset is None else reset.reshape(-1))
-        info, _, rings, formation, observation = self._compute(self._positions, self._goal)
+        info, _, rings, formation, _, observation = self._compute(self._positions, self._goal)
         out = self._output(info, rings, formation, observation)
         no = torch.zeros(self.batch_size[0], 1, dtype=torch.bool, device=self.device)
         out.update({"done": no, "terminated": no.clone(), "truncated": no.clone()})
@@ -476,13 +489,7 @@ class FormationEnv(EnvBase):
         self._positions = self._positions + velocity * self.config.dt
         self._steps = self._steps + 1
 
-        info, reward, rings, formation, observation = self._compute(self._positions, self._goal)
-        if self.termination is Termination.ring:
-            terminated = rings
-        elif self.termination is Termination.ring_and_formation:
-            terminated = formation
-        else:
-            terminated = torch.zeros_like(rings)
+        info, reward, rings, formation, terminated, observation = self._compute(self._positions, self._goal)
         truncated = (self._steps >= self.config.max_steps) & ~terminated
 
         out = self._output(info, rings, formation, observation)

@@ -180,6 +180,14 @@ class Trainer:
         metrics = episode_metrics(rollout, env.formation.a_fm, env.active_agents, env.reward_config.d_safe, env.formation_edges)
         return {name: float(values.nanmean()) for name, values in metrics.items()}
 
+    def _evaluate_and_keep_best(self) -> dict[str, float]:
+        metrics = self.evaluate()
+        score = (metrics["success"], metrics["episode_return"])
+        if score > self.best:
+            self.best = score
+            self.save("best.pt")
+        return metrics
+
     # ---------------------------------------------------------------------------------- checkpoints
     def state(self) -> dict[str, Any]:
         """Everything a resume needs except the replay buffer (see :meth:`save`)."""
@@ -292,14 +300,14 @@ class Trainer:
                 logs["train/lr_actor"] = self.optim_actor.param_groups[0]["lr"]
                 logs["train/updates"] = float(self.updates)
 
-                if self.frames >= next_eval or self.frames >= run.total_frames:
-                    next_eval += run.eval_every_frames
-                    last_eval = self.evaluate()
+                out_of_time = bool(run.time_limit_minutes) and (
+                    start_minutes + (time.perf_counter() - start) / 60 > run.time_limit_minutes)
+                stopping = bool(self._stop_signal) or out_of_time or self.frames >= run.total_frames
+                # a stopping run evaluates the policy it is about to save: its last words describe last.pt
+                if self.frames >= next_eval or stopping:
+                    next_eval = (self.frames // run.eval_every_frames + 1) * run.eval_every_frames
+                    last_eval = self._evaluate_and_keep_best()
                     logs.update({f"eval/{k}": v for k, v in last_eval.items()})
-                    score = (last_eval["success"], last_eval["episode_return"])
-                    if score > self.best:
-                        self.best = score
-                        self.save("best.pt")
                 elapsed = time.perf_counter() - start
                 self.minutes = start_minutes + elapsed / 60
                 logs["time/minutes"] = self.minutes
@@ -313,8 +321,7 @@ class Trainer:
 
                 bar.update(frames)
                 bar.set_postfix(success=f"{last_eval.get('success', float('nan')):.2f}", updates=self.updates, refresh=False)
-                out_of_time = run.time_limit_minutes and self.minutes > run.time_limit_minutes
-                if self._stop_signal or out_of_time or self.frames >= run.total_frames:
+                if stopping:
                     break
         finally:
             bar.close()

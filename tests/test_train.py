@@ -120,8 +120,11 @@ def test_two_job_multirun(tmp_path):
     assert sorted(seeds) == [0, 1]
 
 
-def test_short_training_really_learns(tmp_path):
-    """A fixed frame budget (not a time) on an easy task: success rises far above a random policy's."""
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_short_training_really_learns(tmp_path, seed):
+    """A fixed frame budget (not a time) on an easy task: the policy the run ends with succeeds far
+    more often than a random one, on every seed with a margin. Seeds 0-4 all ended at 1.0 (5/5
+    at 60k and 80k frames, Intel Xeon): 0.9 leaves room for another CPU's rounding."""
     from formation.evaluation import episode_metrics, run_episodes
     from formation.trainer import Trainer
 
@@ -129,14 +132,36 @@ def test_short_training_really_learns(tmp_path):
         "formation=line", "formation.n_agents=2", "env.goal_distance_min=1", "env.goal_distance_max=2",
         "env.max_steps=40", "env.num_envs=32", "run.total_frames=80000", "run.eval_every_frames=20000",
         "run.eval_episodes=100", "algo.warmup_frames=2000", "algo.exploration_anneal_frames=60000",
+        "reward.c_slot=-1", f"seed={seed}",
         "run.threads=1", "logger=none", "run.progress=false", "run.save_buffer=false",
     ]
     trainer = Trainer(compose_config(easy), tmp_path)
+    result = trainer.train()
     env = trainer.eval_env
     random = episode_metrics(run_episodes(env, None, seed=1), env.formation.a_fm, env.active_agents)["success"].mean().item()
-    result = trainer.train()
     assert random < 0.15
-    assert result["best_success"] > 0.8, result
+    assert result["success"] >= 0.9, result  # the final policy, not only the best checkpoint
+
+
+def test_the_last_words_describe_the_saved_policy(tmp_path):
+    """A run that stops between two evaluations evaluates before it stops: the figures it returns
+    and logs last are those of last.pt."""
+    from formation.evaluation import episode_metrics, run_episodes
+    from formation.models import make_actor
+    from formation.trainer import Trainer
+
+    config = compose_config(TINY + ["run.total_frames=440", "run.eval_every_frames=200", "run.eval_episodes=16"])
+    trainer = Trainer(config, tmp_path)
+    result = trainer.train()
+    assert result["frames"] == 440  # 11 batches of 40: the last scheduled evaluation was at 400
+    env = trainer.eval_env
+    actor = make_actor(env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"], config.model)
+    actor.load_state_dict(load_checkpoint(tmp_path / "checkpoints" / "last.pt")["actor"])
+    saved = episode_metrics(run_episodes(env, actor, seed=config.run.eval_seed), env.formation.a_fm, env.active_agents)
+    assert result["episode_return"] == pytest.approx(saved["episode_return"].mean().item())
+    assert result["success"] == saved["success"].mean().item()
+    logged = (tmp_path / "logs" / "train" / "scalars" / "eval" / "episode_return.csv").read_text().split()
+    assert int(float(logged[-1].split(",")[0])) == 440
 
 
 def test_sigterm_writes_a_last_checkpoint(tmp_path):
