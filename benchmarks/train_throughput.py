@@ -43,14 +43,15 @@ def matmul_gflops(n: int = 1024, reps: int = 10) -> float:
 def measure(overrides: list[str], repeats: int = 5, updates_per_repeat: int = 50) -> dict:
     """Collection frames/s, updates/s, FLOPs per update and the same-run matmul rate (medians)."""
     from formation.config import as_config, register_configs
-    from formation.trainer import Trainer, _BUFFER_KEYS
+    from formation.trainer import Trainer
 
     register_configs()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         cfg = as_config(compose("config", overrides=["logger=none", "run.progress=false", *overrides]))
     trainer = Trainer(cfg, tempfile.mkdtemp())
+    td3 = trainer.algorithm
     n, algo, env = trainer.n_agents, cfg.algo, trainer.env.base_env
-    rows = trainer.batch_env_steps * n
+    rows = td3.batch_env_steps * n
     obs = env.obs_dim
     critic_in = obs + 2 if algo.critic.value == "local" else n * (obs + 2)
     fa = mlp_flops([obs, *cfg.model.actor_cells, 2], rows)
@@ -58,41 +59,41 @@ def measure(overrides: list[str], repeats: int = 5, updates_per_repeat: int = 50
     flops_per_update = 8 * fc + fa + (3 * fa + 4 * fc) / algo.policy_delay
 
     it = iter(trainer.collector)
-    while len(trainer.buffer) < trainer.batch_env_steps:
-        trainer.buffer.extend(next(it).select(*_BUFFER_KEYS).reshape(-1))
+    while len(td3.buffer) < td3.batch_env_steps:
+        td3.store(next(it))
     collect, updates, ceiling = [], [], []
     for _ in range(repeats):
         ceiling.append(matmul_gflops())
         t = time.perf_counter()
         batch = next(it)
         collect.append(batch.numel() / (time.perf_counter() - t))
-        trainer.buffer.extend(batch.select(*_BUFFER_KEYS).reshape(-1))
-        trainer.update(trainer.buffer.sample())  # warm
+        td3.store(batch)
+        td3.update(td3.buffer.sample())  # warm
         t = time.perf_counter()
         for _ in range(updates_per_repeat):
-            trainer.update(trainer.buffer.sample())
+            td3.update(td3.buffer.sample())
         updates.append(updates_per_repeat / (time.perf_counter() - t))
     trainer.collector.shutdown()
     ups = statistics.median(updates)
     return dict(
         cfg=cfg, n=n, envs=env.batch_size[0], rows=rows, collect=statistics.median(collect), updates=ups,
         flops=flops_per_update, achieved=ups * flops_per_update / 1e9, ceiling=statistics.median(ceiling),
-        bf16_error=bf16_critic_error(trainer) if algo.bf16 else None,
+        bf16_error=bf16_critic_error(td3) if algo.bf16 else None,
     )
 
 
-def bf16_critic_error(trainer) -> tuple[float, float]:
+def bf16_critic_error(td3) -> tuple[float, float]:
     """Numerics of bf16 autocast on one batch, against fp32: the relative error of the twin
     critics' Q-values, and the cosine similarity of the critic-loss gradient (the same seed for
     the target-smoothing noise in both, so only the precision differs)."""
-    batch = trainer.buffer.sample()
-    params = [p for p in trainer.loss.parameters() if p.requires_grad]
+    batch = td3.buffer.sample()
+    params = [p for p in td3.loss.parameters() if p.requires_grad]
     q_values, grads = [], []
     for bf16 in (False, True):
         torch.manual_seed(0)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-            loss, _ = trainer.loss.value_loss(batch.clone())
-            q_values.append(trainer.loss.qvalue_network(batch.clone())["agents", "state_action_value"].float())
+            loss, _ = td3.loss.value_loss(batch.clone())
+            q_values.append(td3.loss.qvalue_network(batch.clone())["agents", "state_action_value"].float())
         grads.append(torch.cat([g.flatten() for g in torch.autograd.grad(loss, params, allow_unused=True, materialize_grads=True)]))
     error = (torch.linalg.vector_norm(q_values[1] - q_values[0]) / torch.linalg.vector_norm(q_values[0])).item()
     return error, torch.nn.functional.cosine_similarity(grads[0], grads[1], dim=0).item()

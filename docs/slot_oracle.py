@@ -14,7 +14,8 @@ from tensordict.nn import TensorDictModule
 
 from formation.config import RewardConfig
 from formation.env import FormationEnv
-from formation.evaluation import episode_metrics, run_episodes
+from formation.evaluation import run_episodes
+from formation.metrics import task_metrics
 from formation.reward import slot_targets
 from formation.shapes import make_formation
 
@@ -39,7 +40,7 @@ def main() -> None:
 
         policy = TensorDictModule(fly_to_slot, in_keys=[("agents", "position"), "goal"], out_keys=[("agents", "action")])
         rollout = run_episodes(env, policy, seed=2024)
-        metrics = episode_metrics(rollout, env.formation.a_fm, env.active_agents, env.reward_config.d_safe, env.formation_edges)
+        metrics = task_metrics(rollout, env.task)
         summary = ", ".join(f"{k} {float(v.nanmean()):.3g}" for k, v in metrics.items())
         print(f"{args.formation}-{args.agents}, slots {'fit' if fit else 'world'}: {summary}")
 

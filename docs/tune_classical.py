@@ -16,7 +16,8 @@ from hydra import compose, initialize_config_dir
 from formation.baselines import ClassicalGains, make_classical_policy
 from formation.config import as_config, register_configs
 from formation.env import make_env
-from formation.evaluation import episode_metrics, run_episodes
+from formation.evaluation import run_episodes
+from formation.metrics import task_metrics
 
 warnings.filterwarnings("ignore")
 GRID = dict(k_f=[0.01, 0.03, 0.1], k_g=[0.03, 0.1, 0.3], k_r=[3.0, 10.0, 30.0], r_rep=[1.2, 1.5, 2.0])
@@ -37,8 +38,7 @@ def main() -> None:
         results = []
         for values in itertools.product(*GRID.values()):
             gains = ClassicalGains(*values)
-            m = episode_metrics(run_episodes(env, make_classical_policy(env.formation, env.config.v_max, gains), seed=args.seed),
-                                env.formation.a_fm, env.active_agents, env.reward_config.d_safe, env.formation_edges)
+            m = task_metrics(run_episodes(env, make_classical_policy(env.formation, env.config.v_max, gains), seed=args.seed), env.task)
             results.append((m["success"].mean().item(), -m["collisions"].mean().item(), values))
         results.sort(reverse=True)
         for success, contacts, values in results[:3]:

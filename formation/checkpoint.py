@@ -15,6 +15,8 @@ from typing import Any
 
 import torch
 
+from formation.config import default_config, to_dict
+
 __all__ = ["CheckpointError", "save_checkpoint", "load_checkpoint", "find_checkpoint", "run_dir_of", "config_mismatches"]
 
 
@@ -94,11 +96,8 @@ def config_mismatches(saved: dict, current: dict, keys: tuple[str, ...]) -> list
     A key that the checkpoint lacks was added to the schema after it was written: it is compared
     at its schema default, the behaviour the checkpoint was trained with.
     """
-    from omegaconf import OmegaConf
-
-    from formation.config import Config
-
-    defaults = _flatten(OmegaConf.to_container(OmegaConf.structured(Config), resolve=True, enum_to_str=True))
+    algo = current.get("algo", {}).get("name", "td3")
+    defaults = _flatten(to_dict(default_config(algo)))
     a, b = _flatten(saved), _flatten(current)
     diffs = []
     for name in sorted(set(a) | set(b)):

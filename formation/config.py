@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import List, Optional
+from typing import Any, List, Optional
 
 from hydra.core.config_store import ConfigStore
 
@@ -26,6 +26,8 @@ __all__ = [
     "CriticKind",
     "LoggerBackend",
     "AlgoConfig",
+    "TD3Config",
+    "ALGORITHM_SCHEMAS",
     "ModelConfig",
     "RunConfig",
     "LoggerConfig",
@@ -33,6 +35,9 @@ __all__ = [
     "Config",
     "ConfigError",
     "register_configs",
+    "as_config",
+    "default_config",
+    "to_dict",
 ]
 
 
@@ -133,6 +138,16 @@ class LoggerBackend(str, Enum):
 
 @dataclass
 class AlgoConfig:
+    """What every algorithm's schema has: ``name`` picks the schema and the algorithm class
+    (``ALGORITHM_SCHEMAS`` here, ``formation.algorithms.ALGORITHMS``)."""
+
+    name: str = "td3"
+
+
+@dataclass
+class TD3Config(AlgoConfig):
+    """Multi-agent TD3 (``formation/algorithms/td3.py``); ``conf/algo/td3.yaml`` comments every key."""
+
     name: str = "td3"
     gamma: float = 0.99
     lr_actor: float = 1.0e-4
@@ -209,7 +224,7 @@ class Config:
     formation: FormationConfig = field(default_factory=FormationConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
-    algo: AlgoConfig = field(default_factory=AlgoConfig)
+    algo: AlgoConfig = field(default_factory=AlgoConfig)  # typed by ALGORITHM_SCHEMAS[algo.name] (see as_config)
     model: ModelConfig = field(default_factory=ModelConfig)
     run: RunConfig = field(default_factory=RunConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
@@ -219,6 +234,10 @@ class Config:
     eval: EvalConfig = field(default_factory=EvalConfig)
 
 
+# algo.name -> its schema; a new algorithm adds one line here and one in formation.algorithms.ALGORITHMS
+ALGORITHM_SCHEMAS: dict[str, type[AlgoConfig]] = {"td3": TD3Config}
+
+
 def register_configs() -> None:
     """Register the schemas with Hydra's ConfigStore (idempotent)."""
     cs = ConfigStore.instance()
@@ -226,21 +245,39 @@ def register_configs() -> None:
     cs.store(group="formation", name="base_formation", node=FormationConfig)
     cs.store(group="env", name="base_env", node=EnvConfig)
     cs.store(group="reward", name="base_reward", node=RewardConfig)
-    cs.store(group="algo", name="base_algo", node=AlgoConfig)
+    for name, schema in ALGORITHM_SCHEMAS.items():
+        cs.store(group="algo", name=f"base_{name}", node=schema)
     cs.store(group="model", name="base_model", node=ModelConfig)
     cs.store(group="logger", name="base_logger", node=LoggerConfig)
 
 
 def as_config(cfg) -> Config:
-    """A ``Config`` dataclass from a Hydra ``DictConfig`` (or a ``Config``, returned as is).
-
-    Unknown keys and wrongly typed values raise here, naming the key.
+    """A ``Config`` dataclass from a Hydra ``DictConfig`` or a plain dict (a checkpoint's saved
+    config), or a ``Config``, returned as is. The ``algo`` node is typed by the schema its ``name``
+    picks. Unknown keys and wrongly typed values raise here, naming the key.
     """
     from omegaconf import DictConfig, OmegaConf
 
     if isinstance(cfg, Config):
         return cfg
-    if isinstance(cfg, DictConfig):
-        merged = OmegaConf.merge(OmegaConf.structured(Config), cfg)
-        return OmegaConf.to_object(merged)
-    raise TypeError(f"expected a Config or DictConfig, got {type(cfg).__name__}")
+    if not isinstance(cfg, (DictConfig, dict)):
+        raise TypeError(f"expected a Config, DictConfig or dict, got {type(cfg).__name__}")
+    node = OmegaConf.create(cfg) if isinstance(cfg, dict) else cfg
+    algo = node.get("algo") or {}
+    name = algo.get("name", AlgoConfig.name)
+    if name not in ALGORITHM_SCHEMAS:
+        raise ConfigError(f"algo.name = {name!r}; known: {', '.join(ALGORITHM_SCHEMAS)}")
+    root = OmegaConf.merge(OmegaConf.structured(Config), {"algo": OmegaConf.structured(ALGORITHM_SCHEMAS[name])})
+    return OmegaConf.to_object(OmegaConf.merge(root, node))
+
+
+def default_config(algo: str = AlgoConfig.name) -> Config:
+    """Every key at its schema default, with the schema of algorithm ``algo``."""
+    return as_config({"algo": {"name": algo}})
+
+
+def to_dict(config: Config) -> dict[str, Any]:
+    """The config as plain containers (enums as strings): for checkpoints, logs and comparisons."""
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(OmegaConf.structured(config), resolve=True, enum_to_str=True)

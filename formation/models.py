@@ -19,9 +19,9 @@ from torch import nn
 from torchrl.data import Bounded
 from torchrl.modules import MultiAgentMLP, TanhModule
 
-from formation.config import ModelConfig
+from formation.config import ConfigError, ModelConfig
 
-__all__ = ["make_actor", "make_critic", "ACTIVATIONS"]
+__all__ = ["make_actor", "make_critic", "validate_model_config", "ACTIVATIONS"]
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 
@@ -33,9 +33,13 @@ class _ConcatObsAction(nn.Module):
         return torch.cat([observation, action], dim=-1)
 
 
+def validate_model_config(config: ModelConfig) -> None:
+    if config.activation not in ACTIVATIONS:
+        raise ConfigError(f"model.activation = {config.activation!r}; known: {', '.join(ACTIVATIONS)}")
+
+
 def _mlp(n_in: int, n_out: int, n_agents: int, cells: list[int], activation: str, *, centralized: bool, share: bool, device):
-    if activation not in ACTIVATIONS:
-        raise ValueError(f"model.activation = {activation!r}; known: {', '.join(ACTIVATIONS)}")
+    validate_model_config(ModelConfig(activation=activation))
     return MultiAgentMLP(
         n_agent_inputs=n_in,
         n_agent_outputs=n_out,

@@ -14,7 +14,7 @@ import torch  # noqa: E402
 from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
-from formation.evaluation import first_episode_mask  # noqa: E402
+from formation.metrics import first_episode_mask  # noqa: E402
 from formation.shapes import Formation  # noqa: E402
 
 __all__ = ["plot_trajectories", "animate_episode", "plot_learning_curves", "plot_formation", "read_scalar", "time_to_threshold", "plot_time_vs_agents"]

@@ -189,6 +189,21 @@ def test_team_reward_terminates_on_formation_and_pays_once():
     torch.testing.assert_close(out["agents", "reward"], torch.full((2, 3, 1), 10.0))
 
 
+def test_margin_pays_and_ends_deeper_inside_but_success_is_judged_at_d_wp():
+    import dataclasses
+
+    env = FormationEnv(make_formation("v"), reward=dataclasses.replace(TEAM, margin=0.25), num_envs=1, seed=0)
+    env.reset()
+    offsets = env.formation.offsets
+    place(env, offsets * (1 + 0.3 / offsets.norm(dim=-1).max()), goal=[0.0, 0.0])  # worst ring error 0.3
+    out = env.step(zero_action(env))["next"]
+    assert out["formation_reached"].all() and out["rings_reached"].all()  # within d_wp = 0.5
+    assert not out["terminated"].any() and (out["agents", "info", "r_goal"] <= 0).all()  # not within 0.25: no bonus
+    place(env, offsets, goal=[0.0, 0.0])
+    out = env.step(zero_action(env))["next"]
+    assert out["terminated"].all() and (out["agents", "reward"] == 10.0).all()
+
+
 def test_partial_reset_touches_only_masked_envs():
     env = v3_env(num_envs=6)
     td = env.reset()

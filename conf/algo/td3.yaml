@@ -1,4 +1,8 @@
-# Multi-agent TD3 with the paper's Table 1 values. Schema: formation.config.AlgoConfig.
+# Multi-agent TD3 with the paper's Table 1 values. Schema: formation.config.TD3Config.
+defaults:
+  - base_td3
+  - _self_
+
 name: td3
 gamma: 0.99                    # gamma (Table 1)
 lr_actor: 1.0e-4               # lr_theta (Table 1)

@@ -4,6 +4,7 @@ name: paper
 r_goal: 10.0              # r_goal: paid every step an agent is within d_wp of its goal distance
 r_collision: -50.0        # r_collision: per pair closer than d_safe
 d_wp: 0.5                 # d_wap: waypoint tolerance on the goal distance (and formation edges)
+margin: 0.0               # not in the paper: bonus and end of episode at d_wp - margin (success is judged at d_wp)
 d_safe: 1.0               # d_safe: collision distance
 c_f: -0.1                 # C_f: formation-error weight (divided by N)
 c_g: -0.1                 # C_g: goal-distance weight (divided by N)

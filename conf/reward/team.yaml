@@ -1,9 +1,10 @@
 # The variant that learns (README, "Why the paper's reward fails"). Schema: RewardConfig.
 # Same eq. 6-7; eq. 5 loses its per-agent ring bonus; one team bonus ends the episode.
-name: team
+name: team                # a label for logs and tables (the keys below define the reward)
 r_goal: 10.0              # paid to every agent on the step rings AND formation edges hold
 r_collision: -50.0        # per pair closer than d_safe (paper)
 d_wp: 0.5                 # tolerance on goal distances and formation edges (paper)
+margin: 0.0               # beyond the paper: pay the bonus and end the episode at d_wp - margin; success stays judged at d_wp
 d_safe: 1.0               # collision distance (paper)
 c_f: -1.0                 # formation shaping, 10x the paper's: the paper's -0.1 barely matters
 c_g: -1.0                 # goal-distance shaping, 10x the paper's

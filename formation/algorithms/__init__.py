@@ -1,0 +1,23 @@
+"""Training algorithms behind one interface (``base.Algorithm``), chosen by ``algo.name``."""
+
+from formation.algorithms.base import Algorithm
+from formation.algorithms.td3 import TD3
+from formation.config import ConfigError
+from formation.task import TASK_KEYS
+
+__all__ = ["Algorithm", "ALGORITHMS", "algorithm_class", "architecture_keys"]
+
+# algo.name -> class; its schema is formation.config.ALGORITHM_SCHEMAS[algo.name]
+ALGORITHMS: dict[str, type[Algorithm]] = {"td3": TD3}
+
+
+def algorithm_class(name: str) -> type[Algorithm]:
+    if name not in ALGORITHMS:
+        raise ConfigError(f"algo.name = {name!r}; known: {', '.join(ALGORITHMS)}")
+    return ALGORITHMS[name]
+
+
+def architecture_keys(algo_name: str) -> tuple[str, ...]:
+    """Config keys (dotted prefixes) a checkpoint's networks and their meaning depend on: a resume or
+    an evaluation must agree on them."""
+    return ("algo.name", *TASK_KEYS, *algorithm_class(algo_name).checkpoint_keys)

@@ -1,0 +1,258 @@
+"""Parameter-shared multi-agent TD3 (the paper's Algorithm 1) composed from TorchRL parts.
+
+Centralized training, decentralized execution: every agent's transitions go to one replay
+buffer and train one shared actor; at run time each agent runs that actor on its own
+observation. The pieces are TorchRL's: ``TensorDictReplayBuffer`` + ``LazyTensorStorage``,
+``AdditiveGaussianModule`` exploration, ``TD3Loss`` (clipped double-Q, target-policy smoothing),
+``SoftUpdate`` (Polyak rho); ``DoneTransform`` (root done -> per-agent done for the loss) is the
+collector's postproc. What TorchRL leaves to the caller is here: the delayed actor update and the
+update-to-data ratio.
+"""
+
+from __future__ import annotations
+
+import math
+from contextlib import nullcontext
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictSequential
+from torchrl.data import LazyMemmapStorage, LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs.transforms import DoneTransform
+from torchrl.modules import AdditiveGaussianModule
+from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
+
+from formation.algorithms.base import Algorithm
+from formation.config import Config, ConfigError, CriticKind, TD3Config
+from formation.env import FormationEnv
+from formation.models import make_actor, make_critic
+
+__all__ = ["TD3", "BUFFER_KEYS", "make_exploration", "make_td3_loss", "make_replay_buffer"]
+
+# Keys the loss reads; the buffer stores nothing else.
+BUFFER_KEYS = [
+    ("agents", "observation"),
+    ("agents", "action"),
+    ("next", "agents", "observation"),
+    ("next", "agents", "reward"),
+    ("next", "agents", "done"),
+    ("next", "agents", "terminated"),
+]
+
+
+class TD3(Algorithm):
+    """Shared actor, twin critics (local or centralized), one replay buffer for all agents."""
+
+    checkpoint_keys = ("model", "algo.critic")
+
+    def __init__(self, config: Config, env: FormationEnv, frames_per_batch: int, device: torch.device, run_dir: Path) -> None:
+        super().__init__(config, env, frames_per_batch, device, run_dir)
+        algo: TD3Config = config.algo
+        n, v_max = env.n_agents, env.config.v_max
+        action_spec = env.full_action_spec_unbatched["agents", "action"]
+
+        self._actor = make_actor(n, env.obs_dim, action_spec, config.model, device)
+        critic = make_critic(n, env.obs_dim, config.model, CriticKind(algo.critic).value, device)
+        self.exploration = make_exploration(algo, action_spec, v_max, frames_per_batch, device)
+        self._policy = TensorDictSequential(self._actor, self.exploration)
+
+        self.loss = make_td3_loss(self._actor, critic, action_spec, algo, v_max)
+        self.target_updater = SoftUpdate(self.loss, eps=algo.polyak)
+        # The loss trains its own copy of the critic parameters, not `critic`'s.
+        self.critic_params = list(self.loss.qvalue_network_params.values(True, True))
+        self.actor_params = list(self._actor.parameters())
+        self.optim_actor = torch.optim.Adam(self.actor_params, lr=algo.lr_actor)
+        self.optim_critic = torch.optim.Adam(self.critic_params, lr=algo.lr_critic)
+        # stepped once per collected batch: the learning rates follow frames, as the exploration noise does
+        anneal_batches = max(1, math.ceil(algo.lr_anneal_frames / frames_per_batch))
+        end = algo.lr_end_fraction if algo.lr_anneal_frames else 1.0
+        self.schedulers = [
+            torch.optim.lr_scheduler.LinearLR(optim, start_factor=1.0, end_factor=end, total_iters=anneal_batches)
+            for optim in (self.optim_actor, self.optim_critic)
+        ]
+
+        self.buffer = make_replay_buffer(algo, n, device, run_dir)
+        self.batch_env_steps = self.buffer.batch_size
+        self.updates = 0
+        self._update_credit = 0.0
+
+    @staticmethod
+    def validate(config: Config) -> None:
+        algo = config.algo
+        checks = [
+            (algo.loss_function in ("l1", "l2", "smooth_l1"), f"algo.loss_function = {algo.loss_function!r}; known: l1, l2, smooth_l1"),
+            (0 < algo.gamma <= 1, f"algo.gamma = {algo.gamma} must lie in (0, 1]"),
+            (0 <= algo.polyak < 1, f"algo.polyak = {algo.polyak} must lie in [0, 1)"),
+            (algo.batch_size >= 1, f"algo.batch_size = {algo.batch_size} must be >= 1"),
+            (algo.buffer_size >= algo.batch_size, f"algo.buffer_size = {algo.buffer_size} is smaller than algo.batch_size = {algo.batch_size}"),
+            (algo.policy_delay >= 1, f"algo.policy_delay = {algo.policy_delay} must be >= 1"),
+            (algo.updates_per_step >= 0, f"algo.updates_per_step = {algo.updates_per_step} must be >= 0"),
+            (algo.lr_actor > 0 and algo.lr_critic > 0, "algo.lr_actor and algo.lr_critic must be > 0"),
+            (0 < algo.lr_end_fraction <= 1, f"algo.lr_end_fraction = {algo.lr_end_fraction} must lie in (0, 1]"),
+            (algo.lr_anneal_frames >= 0, f"algo.lr_anneal_frames = {algo.lr_anneal_frames} must be >= 0"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise ConfigError(message)
+
+    @property
+    def policy(self) -> TensorDictSequential:
+        return self._policy
+
+    @property
+    def actor(self) -> TensorDictSequential:
+        return self._actor
+
+    def collector_kwargs(self, frames_done: int) -> dict[str, Any]:
+        return {
+            "init_random_frames": max(0, self.config.algo.warmup_frames - frames_done),
+            "postproc": DoneTransform(reward_key=("agents", "reward"), done_keys=["done", "terminated"]),
+        }
+
+    # ---------------------------------------------------------------------------------- learning
+    def store(self, batch: TensorDictBase) -> None:
+        """Copy the keys the loss reads of a collected batch ``(E, T)`` into the replay buffer."""
+        self.buffer.extend(batch.select(*BUFFER_KEYS).reshape(-1))
+
+    def learn(self, batch: TensorDictBase, frames: int) -> dict[str, list[float]]:
+        """Store the batch; after the warm-up, ``steps_per_batch * updates_per_step`` updates (the
+        fraction carried over), then one step of the exploration and learning-rate schedules."""
+        algo = self.config.algo
+        self.store(batch)
+        losses: dict[str, list[float]] = {}
+        if frames > algo.warmup_frames:
+            self._update_credit += self.config.run.steps_per_batch * algo.updates_per_step
+            n_updates, self._update_credit = int(self._update_credit), self._update_credit % 1
+            for _ in range(n_updates):
+                for k, v in self.update(self.buffer.sample()).items():
+                    losses.setdefault(k, []).append(v)
+            self.exploration.step(1)
+            for scheduler in self.schedulers:
+                scheduler.step()
+        return losses
+
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        """One critic step, and every ``policy_delay``-th an actor step plus the target update."""
+        algo = self.config.algo
+        if algo.reward_scale != 1.0:
+            batch.set(("next", "agents", "reward"), batch.get(("next", "agents", "reward")) * algo.reward_scale)
+        value_loss = self._descend(self.loss.value_loss, batch, self.optim_critic, self.critic_params)
+        out = {"loss_qvalue": value_loss}
+        self.updates += 1
+        if self.updates % algo.policy_delay == 0:
+            out["loss_actor"] = self._descend(self.loss.actor_loss, batch, self.optim_actor, self.actor_params)
+            self.target_updater.step()
+        return out
+
+    def _descend(self, loss_fn, batch, optimizer, params) -> float:
+        """One optimizer step on ``loss_fn(batch)`` (bf16 autocast and gradient clipping as configured)."""
+        algo = self.config.algo
+        with torch.autocast(self.device.type, dtype=torch.bfloat16) if algo.bf16 else nullcontext():
+            loss, _ = loss_fn(batch)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if algo.max_grad_norm:
+            torch.nn.utils.clip_grad_norm_(params, algo.max_grad_norm)
+        optimizer.step()
+        return loss.item()
+
+    def log_values(self) -> dict[str, float]:
+        return {
+            "train/exploration_sigma": self.exploration.sigma.item(),
+            "train/lr_actor": self.optim_actor.param_groups[0]["lr"],
+            "train/updates": float(self.updates),
+        }
+
+    # ---------------------------------------------------------------------------------- state
+    def state_dict(self, with_buffer: bool = False) -> dict[str, Any]:
+        state = {
+            "actor": self._actor.state_dict(),
+            "exploration": self.exploration.state_dict(),
+            "loss": self.loss.state_dict(),
+            "optim_actor": self.optim_actor.state_dict(),
+            "optim_critic": self.optim_critic.state_dict(),
+            "schedulers": [scheduler.state_dict() for scheduler in self.schedulers],
+            "counters": {"updates": self.updates, "update_credit": self._update_credit},
+        }
+        if with_buffer:
+            state["buffer"] = self._buffer_state()
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self._actor.load_state_dict(state["actor"])
+        self.exploration.load_state_dict(state["exploration"])
+        self.loss.load_state_dict(state["loss"])
+        self.optim_actor.load_state_dict(state["optim_actor"])
+        self.optim_critic.load_state_dict(state["optim_critic"])
+        for scheduler, saved in zip(self.schedulers, state.get("schedulers", [])):
+            scheduler.load_state_dict(saved)
+        self.updates = int(state["counters"]["updates"])
+        self._update_credit = float(state["counters"]["update_credit"])
+        if "buffer" in state:
+            self._load_buffer(state["buffer"])
+
+    def _buffer_state(self) -> dict[str, Any]:
+        """The replay buffer's contents as plain tensors (TorchRL's ``dumps`` pickles its sampler
+        and prefetch state, and nothing pickled may be loaded from a checkpoint)."""
+        storage = self.buffer.storage
+        data = storage[: len(storage)] if len(storage) else None
+        return {"data": None if data is None else data.to_dict(), "writer": self.buffer._writer.state_dict()}
+
+    def _load_buffer(self, state: dict[str, Any]) -> None:
+        if state["data"] is not None:
+            data = TensorDict(state["data"]).auto_batch_size_(batch_dims=1).to(self.device)
+            self.buffer.extend(data)  # fills slots 0..len-1 in their saved order
+        self.buffer._writer.load_state_dict(state["writer"])
+
+
+def make_exploration(algo: TD3Config, action_spec, v_max: float, frames_per_batch: int, device) -> AdditiveGaussianModule:
+    """Gaussian exploration noise of std ``exploration_noise * v_max``, annealed linearly."""
+    return AdditiveGaussianModule(
+        spec=action_spec,
+        sigma_init=float(algo.exploration_noise * v_max),
+        sigma_end=float(min(algo.exploration_noise_end, algo.exploration_noise) * v_max),
+        # annealed once per collected batch: AdditiveGaussianModule.step(n) loops n times in Python
+        annealing_num_steps=max(1, algo.exploration_anneal_frames // frames_per_batch),
+        action_key=("agents", "action"),
+        device=device,
+    )
+
+
+def make_td3_loss(actor, critic, action_spec, algo: TD3Config, v_max: float) -> TD3Loss:
+    """TorchRL's TD3Loss wired for per-agent keys, with TD(0) targets and discount gamma."""
+    loss = TD3Loss(
+        actor,  # without the exploration module: its noise would leak into the targets
+        critic,
+        action_spec=action_spec,  # the leaf spec, (N, 2): the composite is misread by the constructor
+        num_qvalue_nets=2,
+        policy_noise=algo.policy_noise * v_max,
+        noise_clip=algo.noise_clip * v_max,
+        loss_function=algo.loss_function,
+        delay_actor=True,
+        delay_qvalue=True,
+        deactivate_vmap=CriticKind(algo.critic) is CriticKind.centralized,  # per-agent nets vmap themselves
+    )
+    loss.set_keys(
+        action=("agents", "action"),
+        state_action_value=("agents", "state_action_value"),
+        reward=("agents", "reward"),
+        done=("agents", "done"),
+        terminated=("agents", "terminated"),
+        priority=("agents", "td_error"),
+    )
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=algo.gamma)
+    return loss
+
+
+def make_replay_buffer(algo: TD3Config, n_agents: int, device, run_dir: Path) -> TensorDictReplayBuffer:
+    """The paper's B and D count agent transitions; one stored item (an env step) holds N of them,
+    so the buffer holds D / N items and a batch is ceil(B / N) items."""
+    batch = max(1, math.ceil(algo.batch_size / n_agents))
+    capacity = max(batch, algo.buffer_size // n_agents)
+    if algo.memmap:
+        storage = LazyMemmapStorage(capacity, scratch_dir=Path(run_dir) / "replay_buffer_memmap")
+    else:
+        storage = LazyTensorStorage(capacity, device=device)
+    return TensorDictReplayBuffer(storage=storage, batch_size=batch)

@@ -1,0 +1,136 @@
+"""Evaluation metrics: pure functions over a rollout TensorDict.
+
+A rollout from ``formation.evaluation.run_episodes`` has batch shape ``(E, T)``: E episodes side by side, T =
+``max_steps`` steps, so every sub-env's *first* episode is complete inside it; later steps
+(after an episode ended and the env auto-reset) are masked out by :func:`first_episode_mask`.
+
+Per-episode metrics (each ``(E,)``):
+
+* ``success``: at the episode's last step every cooperative agent is within d_wp of its goal
+  distance and every formation edge between cooperative agents within d_wp of its length, and
+  no two agents came closer than d_safe during the episode;
+* ``goal_reached``: the paper's terminal condition alone (rings) at the last step;
+* ``time_to_goal``: steps until the formation condition first held (NaN if never);
+* ``final_formation_error`` / ``mean_formation_error``: mean | |p_i - p_j| - A_FM_ij | over
+  cooperative edges, at the last step / averaged over the episode's steps;
+* ``min_distance``: smallest inter-agent distance over the episode;
+* ``collisions``: contacts, i.e. pairs closer than d_safe, each counted once per contact;
+* ``path_ratio``: path length over the straight start-to-end distance, mean over cooperative agents;
+* ``episode_return``: sum over steps of the mean per-agent reward.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from tensordict import TensorDictBase
+from torch import Tensor
+
+from formation.reward import pairwise_distances
+
+__all__ = ["first_episode_mask", "episode_metrics", "task_metrics", "summarize", "METRICS"]
+
+METRICS = (
+    "success",
+    "goal_reached",
+    "time_to_goal",
+    "final_formation_error",
+    "mean_formation_error",
+    "min_distance",
+    "collisions",
+    "path_ratio",
+    "episode_return",
+)
+
+
+def first_episode_mask(done: Tensor) -> Tensor:
+    """``(E, T)`` done flags -> ``(E, T)`` bool, True on the steps of each env's first episode (its done included)."""
+    done = done.long()
+    return (done.cumsum(-1) - done) == 0
+
+
+def _take_last(x: Tensor, last: Tensor) -> Tensor:
+    """``x`` ``(E, T, ...)``, ``last`` ``(E,)`` step indices -> ``(E, ...)``."""
+    index = last.view(-1, *([1] * (x.ndim - 1))).expand(-1, 1, *x.shape[2:])
+    return x.gather(1, index).squeeze(1)
+
+
+def episode_metrics(rollout: TensorDictBase, a_fm: Tensor, active: Tensor, d_safe: float = 1.0, edge_mask: Tensor | None = None) -> dict[str, Tensor]:
+    """Per-episode metrics ``(E,)`` of the first episode of every sub-env; see the module docstring.
+
+    ``rollout``: batch ``(E, T)`` with ``("agents", "position")``, ``("next", "agents", "position")``,
+    ``("next", "agents", "reward")``, ``("next", "done")``, ``("next", "rings_reached")`` and
+    ``("next", "formation_reached")``. ``a_fm`` ``(N, N)``; ``active`` ``(N,)`` bool (cooperative agents).
+    """
+    done = rollout["next", "done"].squeeze(-1)
+    mask = first_episode_mask(done)  # (E, T)
+    last = mask.sum(-1) - 1  # (E,) index of the episode's last step
+    steps = mask.float()
+
+    positions = rollout["next", "agents", "position"]  # (E, T, N, 2)
+    start = rollout["agents", "position"][:, 0]  # (E, N, 2)
+    n = positions.shape[-2]
+    eye = torch.eye(n, dtype=torch.bool, device=positions.device)
+    edges = (~eye if edge_mask is None else edge_mask & ~eye) & active.unsqueeze(-1) & active.unsqueeze(-2)
+    pair = pairwise_distances(positions)  # (E, T, N, N)
+    edge_error = ((pair - a_fm).abs() * edges).sum((-1, -2)) / edges.sum().clamp_min(1)  # (E, T)
+
+    reached = rollout["next", "formation_reached"].squeeze(-1) & mask
+    first_reach = torch.where(reached.any(-1), reached.float().argmax(-1).float() + 1, torch.full_like(last, math.nan, dtype=torch.float))
+
+    upper = torch.triu(torch.ones(n, n, dtype=torch.bool, device=pair.device), diagonal=1)
+    close = (pair < d_safe) & upper  # (E, T, N, N)
+    close_before = torch.cat([((pairwise_distances(start) < d_safe) & upper).unsqueeze(1), close[:, :-1]], dim=1)
+    contacts = ((close & ~close_before).flatten(-2).sum(-1) * mask).sum(-1)  # (E,)
+    collided = (close.flatten(-2).any(-1) & mask).any(-1)
+
+    off_diag = pair.masked_fill(eye, math.inf).flatten(-2).min(-1).values  # (E, T)
+    min_distance = off_diag.masked_fill(~mask, math.inf).min(-1).values
+
+    path = torch.cat([start.unsqueeze(1), positions], dim=1)
+    step_len = torch.linalg.vector_norm(path[:, 1:] - path[:, :-1], dim=-1) * steps.unsqueeze(-1)  # (E, T, N)
+    straight = torch.linalg.vector_norm(_take_last(positions, last) - start, dim=-1)  # (E, N)
+    ratio = step_len.sum(1) / straight.clamp_min(1e-3)
+    path_ratio = (ratio * active).sum(-1) / active.sum()
+
+    reward = rollout["next", "agents", "reward"].squeeze(-1).mean(-1)  # (E, T)
+    final_formation = _take_last(rollout["next", "formation_reached"].squeeze(-1), last)
+    return {
+        "success": (final_formation & ~collided).float(),
+        "goal_reached": _take_last(rollout["next", "rings_reached"].squeeze(-1), last).float(),
+        "time_to_goal": first_reach,
+        "final_formation_error": _take_last(edge_error, last),
+        "mean_formation_error": (edge_error * steps).sum(-1) / steps.sum(-1),
+        "min_distance": min_distance,
+        "collisions": contacts.float(),
+        "path_ratio": path_ratio,
+        "episode_return": (reward * steps).sum(-1),
+    }
+
+
+def task_metrics(rollout: TensorDictBase, task) -> dict[str, Tensor]:
+    """:func:`episode_metrics` of a rollout of ``task`` (a ``formation.task.FormationTask``, or any
+    description with ``a_fm``, ``active``, ``d_safe`` and ``edges``)."""
+    return episode_metrics(rollout, task.a_fm, task.active, task.d_safe, task.edges)
+
+
+def summarize(metrics: dict[str, Tensor], n_boot: int = 1000, seed: int = 0) -> dict[str, dict[str, float]]:
+    """Mean and 95 % bootstrap CI over episodes of each metric (NaNs, e.g. never reached, ignored)."""
+    gen = torch.Generator().manual_seed(seed)
+    out = {}
+    for name, values in metrics.items():
+        v = values.detach().double().cpu()
+        v = v[~v.isnan()]
+        if v.numel() == 0:
+            out[name] = {"mean": math.nan, "ci_low": math.nan, "ci_high": math.nan, "n": 0}
+            continue
+        idx = torch.randint(v.numel(), (n_boot, v.numel()), generator=gen)
+        boot = v[idx].mean(-1)
+        out[name] = {
+            "mean": float(v.mean()),
+            "ci_low": float(boot.quantile(0.025)),
+            "ci_high": float(boot.quantile(0.975)),
+            "n": int(v.numel()),
+        }
+    return out

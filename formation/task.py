@@ -1,0 +1,389 @@
+"""The formation task of the paper as pure, batched torch: no TorchRL, no environment state.
+
+``FormationTask`` holds what does not change during a run (the formation, its masks, the
+constants) and turns explicit state tensors into the next ones. Every method is batched over
+``E`` episodes of ``N`` agents and takes the random generator it draws from, so a TorchRL
+``EnvBase`` (``formation.env``) or a VMAS scenario can wrap the same maths.
+
+* ``sample_episodes``: random starts (no two agents closer than d_safe), a random goal, obstacles;
+* ``velocities``: the action clipped to v_max, the non-cooperative script (section 5.3: straight
+  to the goal at constant speed) and failed agents (stopped);
+* ``measure``: reward (eq. 4-7 or the team variant, ``reward.py``), diagnostics, the team
+  conditions and termination;
+* ``observe``: planar positions of the agents and the goal (section 4.1.1), plus a one-hot of
+  the agent. The policy is shared: without the one-hot every agent of a formation whose slots
+  differ would see a permutation of the same positions and could not tell which slot is its own.
+
+It is also the *task description* that metrics, plots and baselines take: ``formation`` (with
+``a_fm``, ``a_gfm``, offsets), ``edges``, ``active``, ``noncooperative``, ``d_safe``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import torch
+from torch import Tensor
+
+from formation import reward as R
+from formation.config import (
+    ConfigError,
+    EnvConfig,
+    GoalBonus,
+    ObservationMode,
+    RewardConfig,
+    SlotFrame,
+    Termination,
+)
+from formation.shapes import Formation, make_formation
+
+__all__ = [
+    "FormationTask", "Measurement", "INFO_KEYS", "TASK_KEYS", "observation_dim", "validate_task_config",
+    "make_formation_from_config",
+]
+
+# Per-agent diagnostics, each (E, N).
+INFO_KEYS = ("goal_error", "formation_error", "collisions", "r_goal", "r_formation", "r_collision", "r_obstacle")
+
+# Config keys that fix the meaning of an agent's observation: a checkpoint runs only where they agree.
+TASK_KEYS = ("formation.name", "formation.n_agents", "env.observation", "env.observed_neighbours", "env.obstacles.observed")
+
+_FAR_AWAY = 1.0e4  # where obstacles that found no free spot are parked (effectively absent)
+
+
+class Measurement(NamedTuple):
+    """What a state is worth: ``info`` maps INFO_KEYS to ``(E, N)``, ``reward`` ``(E, N)``; the team
+    conditions ``rings``, ``formation`` (judged at d_wp) and ``terminated`` are ``(E,)`` bool."""
+
+    info: dict[str, Tensor]
+    reward: Tensor
+    rings: Tensor
+    formation: Tensor
+    terminated: Tensor
+
+
+def observation_dim(n_agents: int, mode: ObservationMode, observed_obstacles: int = 0, observed_neighbours: int = 0) -> int:
+    """Length of one agent's observation vector."""
+    positions = 2 * (n_agents + 1) if ObservationMode(mode) is ObservationMode.paper else 2 * n_agents
+    return positions + 2 * observed_neighbours + n_agents + 3 * observed_obstacles
+
+
+def _drop_diagonal(pairs: Tensor) -> Tensor:
+    """``(E, N, N, D)`` -> ``(E, N, N - 1, D)``: row i keeps entries j != i in index order (the paper's
+    observation layout). Reshape trick, no gather: the N*N - 1 entries after [0, 0] fall into N - 1
+    rows of N + 1 whose last entry is the next diagonal one; 1.7-2x faster than advanced indexing here."""
+    e, n, _, d = pairs.shape
+    return pairs.reshape(e, n * n, d)[:, 1:].reshape(e, n - 1, n + 1, d)[:, :, :n].reshape(e, n, n - 1, d)
+
+
+def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: Formation) -> None:
+    """Reject values that the types cannot: ranges, agent indices, combinations."""
+    n_agents = formation.n_agents
+
+    def check(ok: bool, message: str) -> None:
+        if not ok:
+            raise ConfigError(message)
+
+    check(config.num_envs >= 1, f"env.num_envs must be >= 1, got {config.num_envs}")
+    check(config.max_steps >= 1, f"env.max_steps must be >= 1, got {config.max_steps}")
+    check(config.dt > 0, f"env.dt must be > 0, got {config.dt}")
+    check(config.v_max > 0, f"env.v_max must be > 0, got {config.v_max}")
+    check(
+        0 <= config.goal_distance_min <= config.goal_distance_max,
+        f"need 0 <= env.goal_distance_min <= env.goal_distance_max, got {config.goal_distance_min} and {config.goal_distance_max}",
+    )
+    check(config.obs_noise >= 0, f"env.obs_noise must be >= 0, got {config.obs_noise}")
+    check(config.noncoop_speed >= 0, f"env.noncoop_speed must be >= 0, got {config.noncoop_speed}")
+    for key in ("noncooperative", "failed_agents"):
+        indices = list(getattr(config, key))
+        bad = [i for i in indices if not 0 <= i < n_agents]
+        check(not bad, f"env.{key} = {indices} names agents {bad} outside 0..{n_agents - 1}")
+        check(len(set(indices)) == len(indices), f"env.{key} = {indices} repeats an agent")
+    check(
+        len(set(config.noncooperative) | set(config.failed_agents)) < n_agents,
+        "at least one agent must be cooperative and never fail",
+    )
+    grid = config.start_grid or math.ceil(math.sqrt(2 * n_agents))
+    check(grid * grid >= n_agents, f"env.start_grid = {grid} has {grid * grid} start cells for {n_agents} agents")
+    check(
+        0 <= config.observed_neighbours <= n_agents - 1,
+        f"env.observed_neighbours = {config.observed_neighbours} must lie in 0..{n_agents - 1} (the other agents)",
+    )
+    obstacles = config.obstacles
+    check(obstacles.count >= 0, f"env.obstacles.count must be >= 0, got {obstacles.count}")
+    check(
+        0 < obstacles.radius_min <= obstacles.radius_max,
+        f"need 0 < env.obstacles.radius_min <= radius_max, got {obstacles.radius_min} and {obstacles.radius_max}",
+    )
+    check(
+        0 <= obstacles.observed <= obstacles.count,
+        f"env.obstacles.observed = {obstacles.observed} must lie in 0..obstacles.count = {obstacles.count}",
+    )
+    check(reward.d_wp > 0 and reward.d_safe >= 0, f"reward.d_wp must be > 0 and reward.d_safe >= 0, got {reward.d_wp}, {reward.d_safe}")
+    check(0 <= reward.margin < reward.d_wp, f"reward.margin = {reward.margin} must lie in [0, reward.d_wp = {reward.d_wp})")
+    check(
+        not reward.c_near or reward.d_near > reward.d_safe,
+        f"reward.d_near = {reward.d_near} must exceed reward.d_safe = {reward.d_safe} when reward.c_near != 0",
+    )
+    check(
+        not (reward.c_slot and formation.offsets is None),
+        f"reward.c_slot = {reward.c_slot} needs slot offsets, and formation {formation.name!r} "
+        "was given only by its matrices: set reward.c_slot=0 or give formation.points",
+    )
+
+
+class FormationTask:
+    """The task's constants and its batched maths; see the module docstring.
+
+    Args:
+        formation: the target formation (``shapes.make_formation``).
+        config: environment parameters (dynamics, episodes, observation, scripted agents).
+        reward: reward constants and variant.
+        device: where the constant tensors live.
+    """
+
+    def __init__(self, formation: Formation, config: EnvConfig, reward: RewardConfig, device: torch.device | str = "cpu") -> None:
+        validate_task_config(config, reward, formation)
+        dev = torch.device(device)
+        n = formation.n_agents
+        self.config, self.reward_config, self.device = config, reward, dev
+        self.formation = formation.to(dev)
+        self.n_agents = n
+        self.observation_mode = ObservationMode(config.observation)
+        self.termination = Termination(reward.termination)
+        self.goal_bonus = GoalBonus(reward.goal_bonus)
+        self.slot_frame = SlotFrame(reward.slot_frame)
+        self.n_obstacles = config.obstacles.count
+        self.start_grid = config.start_grid or math.ceil(math.sqrt(2 * n))
+
+        agent = torch.arange(n, device=dev)
+        self.noncooperative_mask = torch.isin(agent, torch.tensor(list(config.noncooperative), dtype=torch.long, device=dev))
+        self.failing_mask = torch.isin(agent, torch.tensor(list(config.failed_agents), dtype=torch.long, device=dev))
+        self.active = ~(self.noncooperative_mask | self.failing_mask)
+        self.edges = self.formation.edge_mask & ~torch.eye(n, dtype=torch.bool, device=dev)
+        self._edge_count = self.edges.sum(-1).clamp_min(1)
+        self._one_hot = torch.eye(n, device=dev)
+        # position entries of an observation, before the one-hot: obs_noise applies to these
+        self._observed_positions = observation_dim(n, self.observation_mode, 0, config.observed_neighbours) - n
+
+    # ------------------------------------------------------------------------------ description
+    @property
+    def a_fm(self) -> Tensor:
+        """``(N, N)`` desired pairwise distances."""
+        return self.formation.a_fm
+
+    @property
+    def d_safe(self) -> float:
+        return self.reward_config.d_safe
+
+    @property
+    def noncooperative(self) -> list[int]:
+        return list(self.config.noncooperative)
+
+    @property
+    def obs_dim(self) -> int:
+        return observation_dim(self.n_agents, self.observation_mode, self.config.obstacles.observed, self.config.observed_neighbours)
+
+    # ------------------------------------------------------------------------------ episodes
+    def sample_episodes(self, rng: torch.Generator, e: int) -> tuple[Tensor, Tensor, Tensor]:
+        """New episodes: starts ``(E, N, 2)``, goal ``(E, 2)``, obstacles ``(E, M, 3)``."""
+        starts = self.sample_starts(rng, e)
+        goal = self.sample_goals(rng, starts)
+        if self.n_obstacles:
+            obstacles = self.sample_obstacles(rng, starts, goal)
+        else:
+            obstacles = torch.zeros(e, 0, 3, device=self.device)
+        return starts, goal, obstacles
+
+    def _rand(self, rng: torch.Generator, *shape: int) -> Tensor:
+        return torch.rand(*shape, generator=rng, device=self.device)
+
+    def sample_starts(self, rng: torch.Generator, e: int) -> Tensor:
+        """``(E, N, 2)`` start positions on a jittered grid centred on the origin.
+
+        N distinct cells of a G x G grid with pitch 2 d_safe are drawn at random, and each agent is
+        jittered by at most d_safe / 2 per axis inside its cell: neighbours stay >= d_safe apart
+        by construction, so no rejection loop is needed.
+        """
+        n, g = self.n_agents, self.start_grid
+        d_safe = self.reward_config.d_safe
+        pitch = 2.0 * max(d_safe, 0.5)
+        cells = self._rand(rng, e, g * g).argsort(dim=-1)[:, :n]
+        grid_xy = torch.stack([cells % g, cells // g], dim=-1).to(torch.float32)
+        jitter = (self._rand(rng, e, n, 2) - 0.5) * (pitch - d_safe)
+        return (grid_xy - (g - 1) / 2) * pitch + jitter
+
+    def sample_goals(self, rng: torch.Generator, starts: Tensor) -> Tensor:
+        """``(E, 2)`` goals at a uniform random distance and direction from the start centroid ``starts`` ``(E, N, 2)``."""
+        e = starts.shape[0]
+        lo, hi = self.config.goal_distance_min, self.config.goal_distance_max
+        distance = lo + (hi - lo) * self._rand(rng, e)
+        angle = 2 * math.pi * self._rand(rng, e)
+        return starts.mean(dim=1) + distance.unsqueeze(-1) * torch.stack([angle.cos(), angle.sin()], dim=-1)
+
+    def sample_obstacles(self, rng: torch.Generator, starts: Tensor, goal: Tensor, tries: int = 16) -> Tensor:
+        """``(E, M, 3)`` obstacles ``(x, y, radius)`` in a disk around the start-goal midpoint.
+
+        The disk's radius is half the start-goal distance plus 2 d_safe. An obstacle must clear
+        every start by d_safe and the formation around the goal; positions are redrawn (masked,
+        vectorized) up to ``tries`` times, and an obstacle that still found no free spot is parked
+        far away.
+        """
+        e, m = starts.shape[0], self.n_obstacles
+        cfg, d_safe = self.config.obstacles, self.reward_config.d_safe
+        radius = cfg.radius_min + (cfg.radius_max - cfg.radius_min) * self._rand(rng, e, m)
+        centroid = starts.mean(dim=1)
+        middle = ((centroid + goal) / 2).unsqueeze(1)
+        reach = (torch.linalg.vector_norm(goal - centroid, dim=-1) / 2 + 2 * d_safe)[:, None, None]
+        goal_clearance = self.formation.a_gfm.max() + d_safe
+        xy = torch.full((e, m, 2), _FAR_AWAY, device=self.device)
+        placed = torch.zeros(e, m, dtype=torch.bool, device=self.device)
+        for _ in range(tries):
+            angle = 2 * math.pi * self._rand(rng, e, m, 1)
+            candidate = middle + reach * self._rand(rng, e, m, 1).sqrt() * torch.cat([angle.cos(), angle.sin()], dim=-1)
+            to_starts = torch.linalg.vector_norm(candidate.unsqueeze(2) - starts.unsqueeze(1), dim=-1)  # (E, M, N)
+            to_goal = torch.linalg.vector_norm(candidate - goal.unsqueeze(1), dim=-1)
+            free = (to_starts > (radius + d_safe).unsqueeze(-1)).all(-1) & (to_goal > radius + goal_clearance)
+            take = free & ~placed
+            xy = torch.where(take.unsqueeze(-1), candidate, xy)
+            placed |= take
+            if bool(placed.all()):
+                break
+        return torch.cat([xy, radius.unsqueeze(-1)], dim=-1)
+
+    # ------------------------------------------------------------------------------ dynamics
+    def velocities(self, action: Tensor, positions: Tensor, goal: Tensor, steps: Tensor) -> Tensor:
+        """``(E, N, 2)`` the velocities flown: ``action`` ``(E, N, 2)`` clipped to v_max, replaced by the
+        script for non-cooperative agents, zero for failed agents from ``fail_step`` on (``steps`` ``(E,)``)."""
+        v = self.config.v_max
+        velocity = action.clamp(-v, v)
+        if self.noncooperative_mask.any():
+            scripted = self.scripted_velocity(positions, goal)
+            velocity = torch.where(self.noncooperative_mask[:, None], scripted, velocity)
+        if self.config.fail_step >= 0 and self.failing_mask.any():
+            stopped = (steps >= self.config.fail_step)[:, None] & self.failing_mask  # (E, N)
+            velocity = velocity.masked_fill(stopped.unsqueeze(-1), 0.0)
+        return velocity
+
+    def scripted_velocity(self, positions: Tensor, goal: Tensor) -> Tensor:
+        """``(E, N, 2)`` the non-cooperative script: straight to the goal at constant speed, stopping there."""
+        to_goal = goal.unsqueeze(1) - positions
+        distance = torch.linalg.vector_norm(to_goal, dim=-1, keepdim=True)
+        dt, speed = self.config.dt, self.config.noncoop_speed
+        step = torch.minimum(distance, torch.full_like(distance, speed * dt))
+        return to_goal / distance.clamp_min(1e-12) * step / dt
+
+    # ------------------------------------------------------------------------------ measures
+    def measure(self, positions: Tensor, goal: Tensor, obstacles: Tensor, pair_dist: Tensor) -> Measurement:
+        """Reward, diagnostics, team conditions and termination of the state ``positions`` ``(E, N, 2)``,
+        ``goal`` ``(E, 2)``, ``obstacles`` ``(E, M, 3)``; ``pair_dist`` ``(E, N, N)`` its pairwise distances."""
+        rc = self.reward_config
+        edge_error = (pair_dist - self.formation.a_fm).abs()
+        ring_error = (R.goal_distances(positions, goal) - self.formation.a_gfm).abs()
+        rings = R.rings_reached_from_errors(ring_error, self.active, rc.d_wp)
+        formation = R.formation_reached_from_errors(edge_error, ring_error, self.active, rc.d_wp, self.edges)
+        # what the learner is paid for and stopped by: the same conditions at the tighter d_wp - margin
+        d_goal = rc.d_wp - rc.margin
+        if rc.margin:
+            rings_goal = R.rings_reached_from_errors(ring_error, self.active, d_goal)
+            formation_goal = R.formation_reached_from_errors(edge_error, ring_error, self.active, d_goal, self.edges)
+        else:
+            rings_goal, formation_goal = rings, formation
+        edge_error_sum = R.edge_error_sums(edge_error, self.edges)
+        collisions = R.collision_counts(pair_dist, rc.d_safe)
+        terms = R.reward_terms_from_sums(
+            ring_error, edge_error_sum, collisions, r_goal=rc.r_goal, r_collision=rc.r_collision, d_wp=d_goal,
+            c_f=rc.c_f, c_g=rc.c_g, team_done=formation_goal if self.goal_bonus is GoalBonus.team else None,
+        )
+        if rc.c_slot:
+            slot_error = R.slot_errors(positions, goal, self.formation.offsets, self.active, self.slot_frame is SlotFrame.fit)
+            terms = terms._replace(formation=terms.formation + rc.c_slot * slot_error)
+        if rc.c_near:
+            near = R.proximity_sums(pair_dist, rc.d_safe, rc.d_near)
+            terms = terms._replace(collision=terms.collision + rc.c_near * near)
+        reward = terms.total()
+
+        r_obstacle = torch.zeros_like(reward)
+        if self.n_obstacles and self.config.obstacles.penalty:
+            touching = self.obstacle_distances(positions, obstacles) < obstacles[..., 2].unsqueeze(1) + rc.d_safe / 2
+            r_obstacle = self.config.obstacles.penalty * touching.sum(-1).to(reward.dtype)
+            reward = reward + r_obstacle
+
+        if self.termination is Termination.ring:
+            terminated = rings_goal
+        elif self.termination is Termination.ring_and_formation:
+            terminated = formation_goal
+        else:
+            terminated = torch.zeros_like(rings)
+        info = {
+            "goal_error": ring_error,
+            "formation_error": edge_error_sum / self._edge_count,
+            "collisions": collisions,
+            "r_goal": terms.goal,
+            "r_formation": terms.formation,
+            "r_collision": terms.collision,
+            "r_obstacle": r_obstacle,
+        }
+        return Measurement(info, reward, rings, formation, terminated)
+
+    @staticmethod
+    def obstacle_distances(positions: Tensor, obstacles: Tensor) -> Tensor:
+        """``(E, N, M)`` distance from each agent ``(E, N, 2)`` to each obstacle's centre ``(E, M, 3)``."""
+        return torch.linalg.vector_norm(positions.unsqueeze(2) - obstacles[..., :2].unsqueeze(1), dim=-1)
+
+    # ------------------------------------------------------------------------------ observations
+    def observe(self, positions: Tensor, goal: Tensor, obstacles: Tensor, rng: torch.Generator,
+                pair_dist: Tensor | None = None) -> Tensor:
+        """``(E, N, obs_dim)`` observation of every agent (section 4.1.1, plus slot one-hot).
+
+        ``pair_dist`` ``(E, N, N)``: the state's pairwise distances, if already computed."""
+        e, n = positions.shape[:2]
+        goal_b = goal.unsqueeze(1).expand(e, n, 2)
+        if self.observation_mode is ObservationMode.paper:
+            parts = [positions, goal_b, _drop_diagonal(positions.unsqueeze(1).expand(e, n, n, 2)).flatten(-2)]
+        else:
+            parts = [goal_b - positions, _drop_diagonal(positions.unsqueeze(1) - positions.unsqueeze(2)).flatten(-2)]
+        if self.config.observed_neighbours:
+            pair_dist = R.pairwise_distances(positions) if pair_dist is None else pair_dist
+            parts.append(self.nearest_neighbours(positions, pair_dist).flatten(-2))
+        parts.append(self._one_hot.expand(e, n, n))
+        k = self.config.obstacles.observed
+        if k:
+            dist = self.obstacle_distances(positions, obstacles)  # (E, N, M)
+            nearest = dist.topk(k, dim=-1, largest=False).indices  # (E, N, k)
+            expanded = obstacles.unsqueeze(1).expand(e, n, -1, 3)
+            chosen = expanded.gather(2, nearest.unsqueeze(-1).expand(e, n, k, 3))
+            relative = torch.cat([chosen[..., :2] - positions.unsqueeze(2), chosen[..., 2:]], dim=-1)
+            parts.append(relative.flatten(-2))
+        observed = torch.cat(parts, dim=-1)
+        if self.config.obs_noise > 0:  # on the observed positions only (not the one-hot or obstacles)
+            p = observed[..., : self._observed_positions]
+            noise = torch.randn(*p.shape, generator=rng, device=self.device)
+            observed[..., : self._observed_positions] = p + self.config.obs_noise * noise
+        return observed
+
+    def nearest_neighbours(self, positions: Tensor, pair_dist: Tensor) -> Tensor:
+        """``(E, N, k)`` -> ``(E, N, k, 2)`` the k nearest other agents of each agent, nearest first: relative
+        to it (``relative`` mode) or absolute (``paper``). A collision is a matter of one's nearest
+        neighbours, which the index-ordered block hides behind a min over N - 1 entries."""
+        e, n = positions.shape[:2]
+        k = self.config.observed_neighbours
+        dist = pair_dist.masked_fill(torch.eye(n, dtype=torch.bool, device=positions.device), math.inf)
+        nearest = dist.topk(k, dim=-1, largest=False).indices  # (E, N, k)
+        chosen = positions.unsqueeze(1).expand(e, n, n, 2).gather(2, nearest.unsqueeze(-1).expand(e, n, k, 2))
+        return chosen - positions.unsqueeze(2) if self.observation_mode is ObservationMode.relative else chosen
+
+    def measure_and_observe(self, positions: Tensor, goal: Tensor, obstacles: Tensor, rng: torch.Generator) -> tuple[Measurement, Tensor]:
+        """Everything a step computes from the new state: its ``Measurement`` and the observation ``(E, N, obs_dim)``."""
+        pair_dist = R.pairwise_distances(positions)  # (E, N, N), shared by the reward and the observation
+        return self.measure(positions, goal, obstacles, pair_dist), self.observe(positions, goal, obstacles, rng, pair_dist)
+
+
+def make_formation_from_config(config) -> Formation:
+    """The ``Formation`` that ``config.formation`` (a typed ``Config``) describes."""
+    f = config.formation
+    return make_formation(
+        f.name, f.n_agents, f.spacing, points=f.points, a_fm=f.a_fm, a_gfm=f.a_gfm, edges=f.edges,
+        d_safe=config.reward.d_safe,
+    )

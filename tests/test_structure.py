@@ -1,0 +1,90 @@
+"""The package's structure: no import circle, one algorithm seam, the same numbers as before the split."""
+
+import ast
+import json
+from pathlib import Path
+
+import pytest
+
+from tests.test_train import TINY, compose_config
+
+PACKAGE = Path(__file__).resolve().parents[1] / "formation"
+
+# Mean critic loss per update phase of three tiny runs (local and centralized critics, X-5 with slots
+# and neighbours), recorded before the task core and the algorithm seam were split out of
+# env.py / trainer.py. Few updates: other CPUs' rounding stays far inside the tolerance.
+GOLDEN_LOSSES = json.loads(
+    '{"local": [[120, 4.3340536773204805], [160, 2.4264335814863442], [200, 2.5612755618989467], [240, 3.722746029496193]],'
+    ' "centralized": [[120, 0.14146654903888703], [160, 0.02858181521296501], [200, 0.3277409582398832], [240, 0.31952996449545024]],'
+    ' "slots_x5": [[120, 9.010965645313263], [160, 8.302436065673827], [200, 6.95963346362114], [240, 4.66149417757988]]}'
+)
+GOLDEN_OVERRIDES = {
+    "local": [],
+    "centralized": ["algo.critic=centralized"],
+    "slots_x5": ["formation=x", "formation.n_agents=5", "reward=slots", "env.observed_neighbours=2"],
+}
+
+
+def _imports(path: Path) -> set[str]:
+    """The ``formation.*`` modules a file imports, at any depth (function-level imports included)."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("formation"):
+            names.add(node.module)
+            names.update(f"{node.module}.{a.name}" for a in node.names)
+        elif isinstance(node, ast.Import):
+            names.update(a.name for a in node.names if a.name.startswith("formation"))
+    return names
+
+
+def import_circle(package: Path) -> list[str] | None:
+    """The first circle of module-level or function-level imports among ``package``'s modules, if any."""
+    modules = {}
+    for path in package.rglob("*.py"):
+        parts = path.relative_to(package.parent).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        modules[name] = path
+    graph = {m: {d for d in _imports(p) if d in modules and d != m} for m, p in modules.items()}
+    state: dict[str, int] = {}
+
+    def visit(m, path):
+        state[m] = 1
+        for d in sorted(graph[m]):
+            if state.get(d) == 1:
+                return [*path, m, d]
+            if d not in state and (circle := visit(d, [*path, m])):
+                return circle
+        state[m] = 2
+        return None
+
+    for m in sorted(graph):
+        if m not in state and (circle := visit(m, [])):
+            return circle
+    return None
+
+
+def test_no_import_circle():
+    assert import_circle(PACKAGE) is None
+
+
+@pytest.mark.parametrize("name", sorted(GOLDEN_LOSSES))
+def test_losses_are_those_of_before_the_split(tmp_path, name):
+    from formation.trainer import Trainer
+
+    trainer = Trainer(compose_config(TINY + ["logger=none", "run.total_frames=240", *GOLDEN_OVERRIDES[name]]), tmp_path)
+    trainer.train()
+    frames, losses = zip(*trainer.loss_history)
+    golden_frames, golden_losses = zip(*GOLDEN_LOSSES[name])
+    assert frames == golden_frames
+    assert losses == pytest.approx(golden_losses, rel=1e-4)
+
+
+def test_algorithms_are_chosen_by_name():
+    from formation.algorithms import ALGORITHMS, TD3
+    from formation.config import ALGORITHM_SCHEMAS, ConfigError, TD3Config, as_config
+
+    assert ALGORITHMS.keys() == ALGORITHM_SCHEMAS.keys()
+    config = compose_config(["algo=td3"])
+    assert isinstance(config.algo, TD3Config) and ALGORITHMS[config.algo.name] is TD3
+    with pytest.raises(ConfigError, match="algo.name = 'sac'; known: td3"):
+        as_config({"algo": {"name": "sac"}})
