@@ -7,9 +7,7 @@ so ``torch.load(..., weights_only=True)`` can read it and a checkpoint can never
 from __future__ import annotations
 
 import os
-import pickle
 import tempfile
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -51,7 +49,7 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
         raise CheckpointError(f"checkpoint {path} does not exist")
     try:
         state = torch.load(path, map_location=map_location, weights_only=True)
-    except (pickle.UnpicklingError, zipfile.BadZipFile, RuntimeError, EOFError, ValueError, OSError) as err:
+    except Exception as err:  # the weights-only unpickler fails on foreign bytes with any kind of error
         first_line = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise CheckpointError(f"checkpoint {path} is corrupt or not a formation checkpoint: {first_line}") from None
     if not isinstance(state, dict) or "config" not in state or "actor" not in state:

@@ -14,9 +14,9 @@ from typing import Any
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from formation.algorithms import algorithm_class
-from formation.checkpoint import CheckpointError, find_checkpoint, load_checkpoint, run_dir_of
-from formation.config import Config, ConfigError, as_config
+from formation.algorithms import algorithm_class, architecture_keys
+from formation.checkpoint import CheckpointError, config_mismatches, find_checkpoint, load_checkpoint, run_dir_of
+from formation.config import Config, ConfigError, as_config, to_dict
 from formation.models import validate_model_config
 from formation.task import make_formation_from_config, validate_task_config
 
@@ -33,6 +33,10 @@ def validate(config: Config) -> None:
         (config.run.total_frames >= 1, f"run.total_frames = {config.run.total_frames} must be >= 1"),
         (config.run.steps_per_batch >= 1, f"run.steps_per_batch = {config.run.steps_per_batch} must be >= 1"),
         (config.run.eval_episodes >= 1, f"run.eval_episodes = {config.run.eval_episodes} must be >= 1"),
+        (config.run.eval_every_frames >= 1, f"run.eval_every_frames = {config.run.eval_every_frames} must be >= 1"),
+        (config.run.checkpoint_every_frames >= 1, f"run.checkpoint_every_frames = {config.run.checkpoint_every_frames} must be >= 1"),
+        (config.logger.log_every_frames >= 1, f"logger.log_every_frames = {config.logger.log_every_frames} must be >= 1"),
+        (config.eval.episodes >= 1, f"eval.episodes = {config.eval.episodes} must be >= 1"),
     ]
     for ok, message in checks:
         if not ok:
@@ -70,12 +74,16 @@ def prepare_run(cfg: DictConfig) -> tuple[Config, Path, dict[str, Any] | None]:
     Errors come out as one clear line (``SystemExit``), not a traceback.
     """
     try:
-        state = None
-        if cfg.get("resume"):
+        state, resume = None, cfg.get("resume")
+        if resume:
             cfg, run_dir, state = _resumed_config(cfg)
         else:
             run_dir = Path(HydraConfig.get().runtime.output_dir)
         config = load_config(cfg)
+        if state is not None:
+            diffs = config_mismatches(state["config"], to_dict(config), architecture_keys(config.algo.name))
+            if diffs:
+                raise CheckpointError(f"resume={resume}: the checkpoint was trained with another configuration:\n  " + "\n  ".join(diffs))
     except (ConfigError, CheckpointError, ValueError) as err:
         raise SystemExit(f"error: {err}") from None
     return config, run_dir, state

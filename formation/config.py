@@ -206,11 +206,12 @@ class LoggerConfig:
 @dataclass
 class EvalConfig:
     run: Optional[str] = None  # a run directory (or a sweep directory: every run in it)
-    checkpoint: Optional[str] = None  # a checkpoint file instead of run (default: best.pt, else last.pt)
+    checkpoint: Optional[str] = None  # a checkpoint file instead of run
+    use: str = "last"  # which checkpoint of a run: last (what it ended with, the product) | best (its best training evaluation)
     policy: str = "rl"  # rl | classical | random
     episodes: int = 1000
     seed: int = 2024
-    name: Optional[str] = None  # results go to <run>/eval/<name> (default: the policy's name)
+    name: Optional[str] = None  # results go to <run>/eval/<name> (default: the policy, rl-best for eval.use=best)
     noncooperative: Optional[List[int]] = None  # shortcut for env.noncooperative
     gif: bool = True
     k_f: float = 0.03  # classical controller gains (formation/baselines.py)
@@ -257,18 +258,24 @@ def as_config(cfg) -> Config:
     picks. Unknown keys and wrongly typed values raise here, naming the key.
     """
     from omegaconf import DictConfig, OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
 
     if isinstance(cfg, Config):
         return cfg
     if not isinstance(cfg, (DictConfig, dict)):
         raise TypeError(f"expected a Config, DictConfig or dict, got {type(cfg).__name__}")
-    node = OmegaConf.create(cfg) if isinstance(cfg, dict) else cfg
-    algo = node.get("algo") or {}
+    # as plain containers: a key Hydra's `+key=value` added to a typed node is then checked like any other
+    plain = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else cfg
+    algo = plain.get("algo") or {}
     name = algo.get("name", AlgoConfig.name)
     if name not in ALGORITHM_SCHEMAS:
         raise ConfigError(f"algo.name = {name!r}; known: {', '.join(ALGORITHM_SCHEMAS)}")
-    root = OmegaConf.merge(OmegaConf.structured(Config), {"algo": OmegaConf.structured(ALGORITHM_SCHEMAS[name])})
-    return OmegaConf.to_object(OmegaConf.merge(root, node))
+    try:
+        root = OmegaConf.merge(OmegaConf.structured(Config), {"algo": OmegaConf.structured(ALGORITHM_SCHEMAS[name])})
+        return OmegaConf.to_object(OmegaConf.merge(root, plain))
+    except OmegaConfBaseException as err:
+        key = getattr(err, "full_key", None)
+        raise ConfigError(f"{key}: {str(err).splitlines()[0]}" if key else str(err).splitlines()[0]) from None
 
 
 def default_config(algo: str = AlgoConfig.name) -> Config:

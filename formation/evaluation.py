@@ -23,9 +23,9 @@ from formation.checkpoint import CheckpointError, config_mismatches, find_checkp
 from formation.cli import load_config
 from formation.config import Config, ConfigError, to_dict
 from formation.env import make_env
-from formation.metrics import METRICS, episode_metrics, first_episode_mask, summarize, task_metrics
+from formation.metrics import METRICS, episode_metrics, first_episode_mask, iqm_ci, summarize, task_metrics
 from formation.models import make_actor
-from formation.plots import animate_episode, plot_trajectories
+from formation.plots import animate_episode, plot_error_histogram, plot_trajectories
 
 __all__ = ["run_episodes", "evaluate_policy", "evaluate_from_config", "episode_metrics", "first_episode_mask", "summarize", "METRICS"]
 
@@ -48,13 +48,25 @@ _SCENARIO_PREFIXES = ("env.", "formation.", "reward.")
 _SCENARIO_GROUPS = ("formation=", "env=", "reward=")
 
 
-def _markdown(rows: list[tuple[str, dict[str, dict[str, float]]]], names=METRICS) -> str:
+def _markdown(rows: list[tuple[str, dict[str, dict[str, float]]]]) -> str:
+    names = [n for n in METRICS if n in rows[0][1]]
     header = "| policy | " + " | ".join(names) + " |\n|---|" + "---:|" * len(names) + "\n"
     lines = []
     for label, summary in rows:
         cells = [f"{summary[n]['mean']:.3g} [{summary[n]['ci_low']:.3g}, {summary[n]['ci_high']:.3g}]" for n in names]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return header + "\n".join(lines) + "\n"
+
+
+def _aggregate(rows: list[tuple[str, dict[str, dict[str, float]]]], names=("success", "collisions", "final_worst_error")) -> str:
+    """Across runs (seeds): IQM [95 % bootstrap CI] and the worst run of each per-run mean."""
+    lines = [f"Across {len(rows)} runs (IQM [95 % CI over runs], worst run):", ""]
+    for metric in names:
+        values = torch.tensor([summary[metric]["mean"] for _, summary in rows], dtype=torch.float64)
+        mid, low, high = iqm_ci(values)
+        worst = values.min() if metric == "success" else values.max()
+        lines.append(f"* {metric}: {mid:.3g} [{low:.3g}, {high:.3g}], worst {worst:.3g}")
+    return "\n".join(lines) + "\n"
 
 
 def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=None, label: str = ""):
@@ -72,7 +84,8 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
     else:
         raise ConfigError(f"eval.policy = {policy_kind!r}; known: rl, classical, random")
     rollout = run_episodes(env, policy, seed=ev.seed)
-    summary = summarize(task_metrics(rollout, task))
+    metrics = task_metrics(rollout, task)
+    summary = summarize(metrics)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps({"policy": policy_kind, "summary": summary, "config": to_dict(config)}, indent=2))
@@ -80,6 +93,7 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
     (out / "summary.md").write_text(table)
     title = f"{label or policy_kind}: {task.formation.name}-{task.n_agents}"
     plot_trajectories(rollout, task.formation, out / "trajectories.png", noncooperative=task.noncooperative, d_safe=task.d_safe, title=title)
+    plot_error_histogram(metrics["final_worst_error"], config.reward.d_wp, out / "errors.png", title=title)
     if ev.gif:
         animate_episode(rollout, task.formation, out / "episode.gif", noncooperative=task.noncooperative, d_safe=task.d_safe)
     return out, table, summary
@@ -96,14 +110,20 @@ def _command_line_scenario() -> tuple[list[str], list[str]]:
 
 
 def _checkpoints_of(ev) -> list[Path]:
-    """``eval.checkpoint``, or the checkpoint of the run ``eval.run``, or of every run in the sweep ``eval.run``."""
+    """``eval.checkpoint``, or the ``eval.use`` checkpoint of the run ``eval.run``, or of every run in
+    the sweep ``eval.run`` (a folder of runs, e.g. one per seed)."""
     if ev.checkpoint:
         return [find_checkpoint(ev.checkpoint)]
+    if ev.use not in ("last", "best"):
+        raise ConfigError(f"eval.use = {ev.use!r}; known: last, best")
+    prefer = ("last.pt", "best.pt") if ev.use == "last" else ("best.pt", "last.pt")
     root = Path(ev.run)
     try:
-        return [find_checkpoint(root)]
+        return [find_checkpoint(root, prefer)]
     except CheckpointError:
-        checkpoints = sorted(find_checkpoint(d) for d in root.iterdir() if (d / "checkpoints").is_dir())
+        if not root.is_dir():
+            raise
+        checkpoints = sorted(find_checkpoint(d, prefer) for d in root.iterdir() if (d / "checkpoints").is_dir())
         if not checkpoints:
             raise
         return checkpoints
@@ -134,6 +154,7 @@ def evaluate_from_config(cfg):
         if not (ev.run or ev.checkpoint):
             raise ConfigError("eval.policy = rl needs eval.run=<run dir> or eval.checkpoint=<file>")
         rows = []
+        name = ev.name or (f"{ev.policy}-best" if ev.use == "best" and not ev.checkpoint else ev.policy)
         for path in _checkpoints_of(ev):
             state = load_checkpoint(path)
             config = with_eval(state["config"])
@@ -142,13 +163,13 @@ def evaluate_from_config(cfg):
                 raise CheckpointError(f"checkpoint {path} does not fit the requested scenario:\n  " + "\n  ".join(diffs))
             run_dir = run_dir_of(path)
             label = f"{ev.policy} {run_dir.name}"
-            out, table, summary = evaluate_policy(config, ev.policy, state["actor"], run_dir / "eval" / (ev.name or ev.policy), label=label)
+            out, table, summary = evaluate_policy(config, ev.policy, state["actor"], run_dir / "eval" / name, label=label)
             rows.append((label, summary))
             yield out, table
         if len(rows) > 1:
-            comparison = Path(ev.run) / "eval" / (ev.name or ev.policy)
+            comparison = Path(ev.run) / "eval" / name
             comparison.mkdir(parents=True, exist_ok=True)
-            table = _markdown(rows)
+            table = _markdown(rows) + "\n" + _aggregate(rows)
             (comparison / "comparison.md").write_text(table)
             yield comparison, table
     except (ConfigError, CheckpointError, ValueError) as err:

@@ -16,7 +16,10 @@ Per-episode metrics (each ``(E,)``):
 * ``min_distance``: smallest inter-agent distance over the episode;
 * ``collisions``: contacts, i.e. pairs closer than d_safe, each counted once per contact;
 * ``path_ratio``: path length over the straight start-to-end distance, mean over cooperative agents;
-* ``episode_return``: sum over steps of the mean per-agent reward.
+* ``episode_return``: sum over steps of the mean per-agent reward;
+* ``final_worst_error``: at the last step, the largest ring error | |p_i - p_g| - A_GFM_i | or edge
+  error over cooperative agents: success needs it below d_wp, so its distribution shows how much
+  margin the policy keeps (given ``a_gfm``).
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from torch import Tensor
 
 from formation.reward import pairwise_distances
 
-__all__ = ["first_episode_mask", "episode_metrics", "task_metrics", "summarize", "METRICS"]
+__all__ = ["first_episode_mask", "episode_metrics", "task_metrics", "summarize", "iqm", "iqm_ci", "METRICS"]
 
 METRICS = (
     "success",
@@ -41,6 +44,7 @@ METRICS = (
     "collisions",
     "path_ratio",
     "episode_return",
+    "final_worst_error",
 )
 
 
@@ -56,12 +60,14 @@ def _take_last(x: Tensor, last: Tensor) -> Tensor:
     return x.gather(1, index).squeeze(1)
 
 
-def episode_metrics(rollout: TensorDictBase, a_fm: Tensor, active: Tensor, d_safe: float = 1.0, edge_mask: Tensor | None = None) -> dict[str, Tensor]:
+def episode_metrics(rollout: TensorDictBase, a_fm: Tensor, active: Tensor, d_safe: float = 1.0, edge_mask: Tensor | None = None,
+                    a_gfm: Tensor | None = None) -> dict[str, Tensor]:
     """Per-episode metrics ``(E,)`` of the first episode of every sub-env; see the module docstring.
 
     ``rollout``: batch ``(E, T)`` with ``("agents", "position")``, ``("next", "agents", "position")``,
     ``("next", "agents", "reward")``, ``("next", "done")``, ``("next", "rings_reached")`` and
     ``("next", "formation_reached")``. ``a_fm`` ``(N, N)``; ``active`` ``(N,)`` bool (cooperative agents).
+    With ``a_gfm`` ``(N,)`` and ``"goal"`` in the rollout, also ``final_worst_error``.
     """
     done = rollout["next", "done"].squeeze(-1)
     mask = first_episode_mask(done)  # (E, T)
@@ -96,6 +102,12 @@ def episode_metrics(rollout: TensorDictBase, a_fm: Tensor, active: Tensor, d_saf
 
     reward = rollout["next", "agents", "reward"].squeeze(-1).mean(-1)  # (E, T)
     final_formation = _take_last(rollout["next", "formation_reached"].squeeze(-1), last)
+    extra = {}
+    if a_gfm is not None and "goal" in rollout.keys():
+        ring_error = (torch.linalg.vector_norm(positions - rollout["goal"].unsqueeze(-2), dim=-1) - a_gfm).abs()  # (E, T, N)
+        worst_ring = ring_error.masked_fill(~active, 0.0).amax(-1)
+        worst_edge = ((pair - a_fm).abs() * edges).flatten(-2).amax(-1)
+        extra["final_worst_error"] = _take_last(torch.maximum(worst_ring, worst_edge), last)
     return {
         "success": (final_formation & ~collided).float(),
         "goal_reached": _take_last(rollout["next", "rings_reached"].squeeze(-1), last).float(),
@@ -106,13 +118,14 @@ def episode_metrics(rollout: TensorDictBase, a_fm: Tensor, active: Tensor, d_saf
         "collisions": contacts.float(),
         "path_ratio": path_ratio,
         "episode_return": (reward * steps).sum(-1),
+        **extra,
     }
 
 
 def task_metrics(rollout: TensorDictBase, task) -> dict[str, Tensor]:
     """:func:`episode_metrics` of a rollout of ``task`` (a ``formation.task.FormationTask``, or any
     description with ``a_fm``, ``active``, ``d_safe`` and ``edges``)."""
-    return episode_metrics(rollout, task.a_fm, task.active, task.d_safe, task.edges)
+    return episode_metrics(rollout, task.a_fm, task.active, task.d_safe, task.edges, task.formation.a_gfm)
 
 
 def summarize(metrics: dict[str, Tensor], n_boot: int = 1000, seed: int = 0) -> dict[str, dict[str, float]]:
@@ -134,3 +147,25 @@ def summarize(metrics: dict[str, Tensor], n_boot: int = 1000, seed: int = 0) -> 
             "n": int(v.numel()),
         }
     return out
+
+
+def iqm(values: Tensor) -> Tensor:
+    """Interquartile mean over the last dimension ``(..., S)`` -> ``(...)``: the mean of what is left
+    after ``floor(S / 4)`` values are cut from each end (``scipy.stats.trim_mean(x, 0.25)``, rliable's
+    IQM). Written here in torch: rliable and scipy would be two dependency trees for ten lines."""
+    s = values.shape[-1]
+    cut = s // 4
+    return values.sort(-1).values[..., cut: s - cut].mean(-1)
+
+
+def iqm_ci(values: Tensor, n_boot: int = 2000, seed: int = 0, level: float = 0.95) -> tuple[Tensor, Tensor, Tensor]:
+    """IQM over seeds ``(..., S)`` and its percentile bootstrap CI, seeds resampled with replacement
+    (rliable's recipe for one task): returns ``(iqm, low, high)``, each ``(...)``."""
+    gen = torch.Generator().manual_seed(seed)
+    v = values.detach().double().cpu()
+    s = v.shape[-1]
+    idx = torch.randint(s, (n_boot, s), generator=gen)
+    boot = iqm(v[..., idx])  # (..., n_boot)
+    tail = (1 - level) / 2
+    return iqm(v), boot.quantile(tail, dim=-1), boot.quantile(1 - tail, dim=-1)
+

@@ -13,11 +13,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
 from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
+from torch import Tensor  # noqa: E402
 
-from formation.metrics import first_episode_mask  # noqa: E402
+from formation.metrics import first_episode_mask, iqm_ci  # noqa: E402
 from formation.shapes import Formation  # noqa: E402
 
-__all__ = ["plot_trajectories", "animate_episode", "plot_learning_curves", "plot_formation", "read_scalar", "time_to_threshold", "plot_time_vs_agents"]
+__all__ = ["plot_error_histogram", "plot_seed_curves", "seed_table", "plot_trajectories", "animate_episode", "plot_learning_curves", "plot_formation", "read_scalar", "time_to_threshold", "plot_time_vs_agents"]
 
 
 def _episode(rollout, index: int):
@@ -141,6 +142,25 @@ def plot_learning_curves(run_dirs: Sequence[str | Path], path: str | Path, names
     return Path(path)
 
 
+def plot_error_histogram(worst_error: Tensor, d_wp: float, path: str | Path, title: str = "") -> Path:
+    """Histogram of each episode's final worst ring / edge error ``(E,)`` with the tolerance d_wp:
+    how deep inside the tolerance the policy ends, and how many episodes end just outside it."""
+    fig, ax = plt.subplots(figsize=(5, 3.4))
+    values = worst_error.detach().cpu().clamp(max=3 * d_wp)
+    ax.hist(values.tolist(), bins=60, range=(0, 3 * d_wp), color="tab:blue")
+    ax.axvline(d_wp, color="red", lw=1, label=f"d_wp = {d_wp:g}")
+    inside = (worst_error < d_wp).float().mean().item()
+    near = ((worst_error >= d_wp) & (worst_error < 1.5 * d_wp)).float().mean().item()
+    ax.set_title(f"{title}\n{inside:.1%} inside d_wp, {near:.1%} within 1.5 d_wp outside", fontsize=9)
+    ax.set_xlabel("final worst ring / edge error (clipped at 3 d_wp)")
+    ax.set_ylabel("episodes")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
 def plot_formation(formation: Formation, ax) -> None:
     """The slots of a formation with its A_FM edges, the goal in red."""
     p = formation.offsets
@@ -190,23 +210,119 @@ def plot_time_vs_agents(run_dirs: Sequence[str | Path], path: str | Path, thresh
     return Path(path)
 
 
+def _aligned(runs: Sequence[str | Path], metric: str, x: str = "frames") -> tuple[list[float], Tensor]:
+    """The evaluations of several seeds' runs at their common evaluation points: ``xs`` (frames, or
+    the first run's minutes) and values ``(T, S)``, cut to the shortest run."""
+    series = [read_scalar(run, metric) for run in runs]
+    length = min(len(values) for _, values in series)
+    xs = series[0][0][:length]
+    if x == "minutes":
+        lookup = dict(zip(*read_scalar(runs[0], "time/minutes")))
+        xs = [lookup.get(step, float("nan")) for step in xs]
+    return xs, torch.tensor([values[:length] for _, values in series]).T
+
+
+def plot_seed_curves(groups: dict[str, Sequence[str | Path]], path: str | Path, metrics: Sequence[str] = ("eval/success",),
+                     x: str = "frames") -> Path:
+    """Learning curves of configurations run over several seeds: per configuration the IQM over
+    seeds with its 95 % bootstrap CI band, each seed thin."""
+    fig, axes = plt.subplots(1, len(metrics), figsize=(5.5 * len(metrics), 3.8), squeeze=False)
+    for ax, metric in zip(axes[0], metrics):
+        for (label, runs), color in zip(groups.items(), plt.rcParams["axes.prop_cycle"].by_key()["color"]):
+            xs, values = _aligned(runs, metric, x)
+            if not len(xs):
+                continue
+            mid, low, high = iqm_ci(values)
+            ax.plot(xs, values, lw=0.5, alpha=0.35, color=color)
+            ax.plot(xs, mid, lw=2, color=color, label=f"{label} (IQM of {values.shape[1]})")
+            ax.fill_between(xs, low, high, alpha=0.2, color=color)
+        ax.set_xlabel(x)
+        ax.set_title(metric)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def _final_success(run: str | Path, eval_name: str | None) -> float:
+    """The success of the policy a run ended with: ``<run>/eval/<eval_name>/metrics.json`` (an
+    ``evaluate.py`` run of ``last.pt``) if given and present, else the run's last training evaluation."""
+    import json
+
+    if eval_name:
+        file = Path(run) / "eval" / eval_name / "metrics.json"
+        if file.is_file():
+            return json.loads(file.read_text())["summary"]["success"]["mean"]
+    return read_scalar(run, "eval/success")[1][-1]
+
+
+def seed_table(groups: dict[str, Sequence[str | Path]], eval_name: str | None = None) -> str:
+    """A markdown table, one row per configuration: IQM [95 % CI] and worst seed of the minutes and
+    frames to 90 % / 95 % success, of the best and of the final success, and the lowest training
+    evaluation over each run's last quarter as a fraction of that run's best."""
+
+    def cell(values: list[float], fmt: str = "{:.3g}", worst=min) -> str:
+        v = torch.tensor(values, dtype=torch.float64)
+        finite = v[v.isfinite()]
+        if len(finite) < len(v):
+            return f"{len(v) - len(finite)} of {len(v)} never"
+        mid, low, high = iqm_ci(v)
+        return f"{fmt.format(mid.item())} [{fmt.format(low.item())}, {fmt.format(high.item())}], worst {fmt.format(worst(values))}"
+
+    rows = ["| configuration | seeds | minutes to 90 % | minutes to 95 % | frames to 95 % (M) | best | final | last-quarter low / best |",
+            "|---|---:|---|---|---|---|---|---|"]
+    for label, runs in groups.items():
+        t90 = [time_to_threshold(r, 0.9)[1] for r in runs]
+        t95 = [time_to_threshold(r, 0.95) for r in runs]
+        best, low_ratio = [], []
+        for r in runs:
+            steps, values = read_scalar(r, "eval/success")
+            best.append(max(values))
+            quarter = [v for s, v in zip(steps, values) if s >= 0.75 * steps[-1]]
+            low_ratio.append(min(quarter) / max(max(values), 1e-9))
+        final = [_final_success(r, eval_name) for r in runs]
+        rows.append(f"| {label} | {len(runs)} | {cell(t90, worst=max)} | {cell([m for _, m in t95], worst=max)} "
+                    f"| {cell([f / 1e6 for f, _ in t95], worst=max)} | {cell(best)} | {cell(final)} | {cell(low_ratio, '{:.2f}')} |")
+    return "\n".join(rows) + "\n"
+
+
 def main(argv: Sequence[str] | None = None) -> None:
-    """``python -m formation.plots curves|time-vs-agents RUN [RUN ...] --out FILE``."""
+    """``python -m formation.plots curves|time-vs-agents RUN [RUN ...] --out FILE``, or
+    ``python -m formation.plots seeds LABEL=GLOB [LABEL=GLOB ...] --out FILE [--table FILE]`` (one
+    configuration per LABEL, its seeds' run directories matched by GLOB)."""
     import argparse
+    import glob
 
     parser = argparse.ArgumentParser(prog="python -m formation.plots", description=main.__doc__)
-    parser.add_argument("kind", choices=["curves", "time-vs-agents"])
-    parser.add_argument("runs", nargs="+", help="run directories (outputs/<date>/<time>)")
+    parser.add_argument("kind", choices=["curves", "time-vs-agents", "seeds"])
+    parser.add_argument("runs", nargs="+", help="run directories (outputs/<date>/<time>); for seeds: LABEL=GLOB")
     parser.add_argument("--out", required=True)
     parser.add_argument("--x", default="frames", choices=["frames", "minutes"])
     parser.add_argument("--threshold", type=float, default=0.9)
     parser.add_argument("--metrics", nargs="+", default=["eval/success", "eval/episode_return"])
     parser.add_argument("--compare", action="store_true", help="runs of different configurations: one labelled line each, no mean")
+    parser.add_argument("--table", help="seeds: also write the markdown table here")
+    parser.add_argument("--eval-name", default="rl", help="seeds: final success from <run>/eval/<name>/metrics.json when present")
     args = parser.parse_args(argv)
     if args.kind == "curves":
         print(plot_learning_curves(args.runs, args.out, names=args.metrics, x=args.x, compare=args.compare))
-    else:
+    elif args.kind == "time-vs-agents":
         print(plot_time_vs_agents(args.runs, args.out, threshold=args.threshold))
+    else:
+        groups = {}
+        for spec in args.runs:
+            label, _, pattern = spec.partition("=")
+            runs = sorted(glob.glob(pattern))
+            if not runs:
+                raise SystemExit(f"error: {pattern!r} ({label}) matches no run directory")
+            groups[label] = runs
+        print(plot_seed_curves(groups, args.out, metrics=args.metrics, x=args.x))
+        table = seed_table(groups, args.eval_name)
+        print(table)
+        if args.table:
+            Path(args.table).write_text(table)
 
 
 if __name__ == "__main__":

@@ -38,6 +38,10 @@ def test_corrupt_missing_and_foreign_files(tmp_path):
         load_checkpoint(bad)
     with pytest.raises(CheckpointError, match="does not exist"):
         load_checkpoint(tmp_path / "nope.pt")
+    notes = tmp_path / "notes.txt"
+    notes.write_text("these are my notes\nnothing here\n")
+    with pytest.raises(CheckpointError, match="notes.txt is corrupt or not a formation checkpoint"):
+        load_checkpoint(notes)
     other = tmp_path / "other.pt"
     torch.save({"weights": torch.ones(1)}, other)
     with pytest.raises(CheckpointError, match="not a formation checkpoint"):

@@ -158,3 +158,7 @@ def test_mismatched_and_corrupt_checkpoints_give_clear_errors(tiny_run, tmp_path
     proc = run_evaluate(f"eval.checkpoint={bad}", f"hydra.run.dir={tmp_path}", check=False)
     assert proc.returncode != 0 and "is corrupt" in proc.stderr
     assert "Traceback" not in proc.stderr
+    for bad_args in ([f"eval.run={tmp_path / 'nonexistent'}"], [f"eval.run={tiny_run}", "eval.episodes=0"]):
+        proc = run_evaluate(*bad_args, f"hydra.run.dir={tmp_path}", check=False)
+        assert proc.returncode != 0 and "Traceback" not in proc.stderr, proc.stderr[-2000:]
+    assert "eval.episodes = 0 must be >= 1" in proc.stderr

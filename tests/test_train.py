@@ -88,6 +88,13 @@ def test_resume_through_the_command_line(tmp_path):
     run_train(*TINY, "run.total_frames=200", f"hydra.run.dir={tmp_path}")
     run_train(f"resume={tmp_path}", "run.total_frames=400", f"hydra.run.dir={tmp_path}/ignored")
     assert load_checkpoint(tmp_path / "checkpoints" / "last.pt")["counters"]["frames"] == 400
+    # a resume whose networks would not fit the checkpoint: one line, before any work
+    proc = run_train(f"resume={tmp_path}", "formation.n_agents=5", f"hydra.run.dir={tmp_path}/ignored", check=False)
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    assert "the checkpoint was trained with another configuration" in proc.stderr and "formation.n_agents: 3 in the checkpoint, 5 requested" in proc.stderr
+    # last.pt holds the filled part of the replay buffer, not the whole preallocated storage
+    buffer = load_checkpoint(tmp_path / "checkpoints" / "last.pt")["buffer"]["data"]
+    assert buffer["agents"]["observation"].untyped_storage().nbytes() == buffer["agents"]["observation"].nbytes
 
 
 @pytest.mark.parametrize(
@@ -103,6 +110,11 @@ def test_resume_through_the_command_line(tmp_path):
         ("model.activation=swish", "model.activation = 'swish'; known: relu, tanh, elu"),
         ("algo.lr_end_fraction=0", "algo.lr_end_fraction = 0.0 must lie in (0, 1]"),
         ("reward.d_near=0.5 reward.c_near=-1", "reward.d_near = 0.5 must exceed reward.d_safe = 1.0"),
+        ("+algo.bach_size=10", "algo.bach_size: Key 'bach_size' not in 'TD3Config'"),
+        ("+seed2=3", "seed2: Key 'seed2' not in 'Config'"),
+        ("env.num_envs=0", "env.num_envs must be >= 1, got 0"),
+        ("run.eval_every_frames=0", "run.eval_every_frames = 0 must be >= 1"),
+        ("reward.margin=0.5", "reward.margin = 0.5 must lie in [0, reward.d_wp = 0.5)"),
     ],
 )
 def test_bad_configs_are_rejected_before_work_starts(tmp_path, override, message):

@@ -197,7 +197,8 @@ class TD3(Algorithm):
         """The replay buffer's contents as plain tensors (TorchRL's ``dumps`` pickles its sampler
         and prefetch state, and nothing pickled may be loaded from a checkpoint)."""
         storage = self.buffer.storage
-        data = storage[: len(storage)] if len(storage) else None
+        # a copy of the filled part: the slice is a view, and torch.save would write the whole preallocated storage
+        data = storage[: len(storage)].clone() if len(storage) else None
         return {"data": None if data is None else data.to_dict(), "writer": self.buffer._writer.state_dict()}
 
     def _load_buffer(self, state: dict[str, Any]) -> None:
