@@ -4,7 +4,7 @@ defaults:
   - base_config
   - formation: v
   - env: default
-  - reward: team          # the variant that learns; reward=paper for eq. 4-7 as written
+  - reward: team_slot     # team bonus + slot term: learns and holds (README); reward=team without the slot term, reward=paper for eq. 4-7 as written
   - algo: td3_fast        # Table 1 values in algo/td3.yaml; td3_fast = tuned for minutes on a CPU
   - model: mlp
   - logger: csv

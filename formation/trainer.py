@@ -105,31 +105,6 @@ class Trainer:
                 if value is not None and math.isfinite(value):
                     self.logger.log_scalar(name, float(value), step=self.frames)
 
-    def update(self, batch) -> dict[str, float]:
-        """One critic step, and every ``policy_delay``-th an actor step plus the target update."""
-        algo = self.cfg.algo
-        if algo.reward_scale != 1.0:
-            batch.set(("next", "agents", "reward"), batch.get(("next", "agents", "reward")) * algo.reward_scale)
-        value_loss = self._descend(self.loss.value_loss, batch, self.optim_critic, self.critic_params)
-        out = {"loss_qvalue": value_loss}
-        self.updates += 1
-        if self.updates % algo.policy_delay == 0:
-            out["loss_actor"] = self._descend(self.loss.actor_loss, batch, self.optim_actor, self.actor_params)
-            self.target_updater.step()
-        return out
-
-    def _descend(self, loss_fn, batch, optimizer, params) -> float:
-        """One optimizer step on ``loss_fn(batch)`` (bf16 autocast and gradient clipping as configured)."""
-        algo = self.cfg.algo
-        with torch.autocast(self.device.type, dtype=torch.bfloat16) if algo.bf16 else nullcontext():
-            loss, _ = loss_fn(batch)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        if algo.max_grad_norm:
-            torch.nn.utils.clip_grad_norm_(params, algo.max_grad_norm)
-        optimizer.step()
-        return loss.item()
-
     def evaluate(self) -> dict[str, float]:
         """Deterministic policy on the fixed, seeded evaluation scenarios."""
         rollout = run_episodes(self.eval_env, self.algorithm.actor, seed=self.cfg.run.eval_seed)
