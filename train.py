@@ -3,19 +3,35 @@
     python train.py                                   # V-3, the reward variant that learns
     python train.py formation=diamond formation.n_agents=10 seed=3
     python train.py experiment=paper_v3               # the paper's reward and Table 1, exactly
+    python train.py run.seeds=5                       # 5 independent seeds in one process
     python train.py -m seed=0,1,2 formation=v,x       # a sweep (hydra/launcher=parallel|slurm)
     python train.py resume=outputs/<date>/<time>      # continue a run
+
+Exit status: 0 when the run ended by its frame budget or time limit, 128 + the signal's number
+when SIGINT (130) or SIGTERM (143) stopped it (``last.pt`` written, or, during start-up, nothing).
 """
 
 import os
+import signal
+import sys
+
+
+def _stopped_during_start_up(signum, frame):
+    # before the training loop takes the signals over; no traceback, and nothing was trained or saved
+    print(f"{signal.Signals(signum).name} during start-up: stopped before training, no checkpoint written", file=sys.stderr)
+    os._exit(128 + signum)
+
+
+for _signal in (signal.SIGINT, signal.SIGTERM):
+    signal.signal(_signal, _stopped_during_start_up)
 
 os.environ.setdefault("WANDB_MODE", "offline")  # nothing needs the internet unless asked
 
-import hydra
-from omegaconf import DictConfig
+import hydra  # noqa: E402
+from omegaconf import DictConfig  # noqa: E402
 
-from formation.config import register_configs
-from formation.cli import prepare_run
+from formation.cli import discard_if_unused, prepare_run, release_run_dir  # noqa: E402
+from formation.config import register_configs  # noqa: E402
 
 register_configs()
 
@@ -23,10 +39,22 @@ register_configs()
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")
 def main(cfg: DictConfig) -> float:
     config, run_dir, resume_state = prepare_run(cfg)
-    from formation.trainer import Trainer
+    try:
+        from formation.trainer import Trainer
 
-    result = Trainer(config, run_dir, resume_state).train()
+        trainer = Trainer(config, run_dir, resume_state)
+    except BaseException:
+        if resume_state is None:
+            discard_if_unused(run_dir)
+        release_run_dir(run_dir)
+        raise
+    try:
+        result = trainer.train()
+    finally:
+        release_run_dir(run_dir)
     print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in result.items()))
+    if trainer.stop_signal is not None:
+        sys.exit(128 + trainer.stop_signal.value)
     return float(result.get("best_success", 0.0))
 
 

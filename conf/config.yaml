@@ -16,7 +16,8 @@ device: cpu               # cpu | cuda | cuda:K | auto
 resume: null              # a run directory or checkpoint to continue (its config is reused)
 
 run:
-  total_frames: 2000000   # sub-env steps (E parallel envs x env steps)
+  seeds: 1                # K > 1: K independent runs in one process, at ~1.5x the cost of one (README, "Seeds")
+  total_frames: 2000000   # sub-env steps (E parallel envs x env steps), per seed
   steps_per_batch: 10     # batched env steps collected between update phases
   time_limit_minutes: 10  # stop after this much training wall time (summed over resumes; 0 = no limit)
   eval_every_frames: 32000
@@ -29,6 +30,7 @@ run:
   threads: 0              # torch threads; 0 = torch's default
 
 hydra:
+  output_subdir: null     # train.py writes <run>/.hydra/ itself, once the run owns its directory and its config is valid
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:

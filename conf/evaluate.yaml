@@ -21,5 +21,6 @@ eval:
   r_rep: 1.5              # classical: repulsion radius
 
 hydra:
+  output_subdir: .hydra   # Hydra's default (the training config writes its own)
   run:
     dir: outputs/eval/${now:%Y-%m-%d}/${now:%H-%M-%S}

@@ -71,8 +71,10 @@ class FormationConfig:
     name: str = "v"
     n_agents: Optional[int] = 3
     spacing: float = 2.0
-    points: Optional[List[List[float]]] = None
-    a_fm: Optional[List[List[float]]] = None
+    # nested lists typed Any: OmegaConf refuses ints inside List[List[float]] (``[[0, 0], [2, 0]]``);
+    # formation.task.make_formation_from_config checks that they hold numbers
+    points: Optional[List[Any]] = None
+    a_fm: Optional[List[Any]] = None
     a_gfm: Optional[List[float]] = None
     edges: Optional[List[List[int]]] = None
 
@@ -182,7 +184,8 @@ class ModelConfig:
 
 @dataclass
 class RunConfig:
-    total_frames: int = 1_000_000  # sub-env steps
+    seeds: int = 1  # independent runs trained together in one process (seed-stacked networks); > 1: seed_<k>/ per member
+    total_frames: int = 1_000_000  # sub-env steps (per seed)
     steps_per_batch: int = 10  # batched env steps per collection
     time_limit_minutes: float = 0.0  # stop after this much training wall time, summed over resumes (0 = no limit)
     eval_every_frames: int = 50_000
@@ -242,14 +245,11 @@ ALGORITHM_SCHEMAS: dict[str, type[AlgoConfig]] = {"td3": TD3Config}
 def register_configs() -> None:
     """Register the schemas with Hydra's ConfigStore (idempotent)."""
     cs = ConfigStore.instance()
-    cs.store(name="base_config", node=Config)
-    cs.store(group="formation", name="base_formation", node=FormationConfig)
-    cs.store(group="env", name="base_env", node=EnvConfig)
-    cs.store(group="reward", name="base_reward", node=RewardConfig)
+    cs.store(name="base_config", node=Config)  # the root schema types every group below it
+    # each algorithm's schema, for its conf/algo/<name>.yaml to start from (`/schema/algo_<name>@_here_`);
+    # outside the `algo` group, so that Hydra's list of algo options shows only the YAML files
     for name, schema in ALGORITHM_SCHEMAS.items():
-        cs.store(group="algo", name=f"base_{name}", node=schema)
-    cs.store(group="model", name="base_model", node=ModelConfig)
-    cs.store(group="logger", name="base_logger", node=LoggerConfig)
+        cs.store(group="schema", name=f"algo_{name}", node=schema)
 
 
 def as_config(cfg) -> Config:

@@ -37,6 +37,8 @@ class FormationEnv(EnvBase):
         reward: reward constants and variant (default: the paper's, Table 1).
         device: where every tensor lives.
         seed: seeds the environment's own generator (default: drawn from torch's global RNG).
+        replicas: the sub-envs are ``replicas`` equal blocks that start the same episodes (the
+            evaluation of ``run.seeds`` stacked policies: every seed on the same scenarios).
     """
 
     batch_locked = True
@@ -49,9 +51,13 @@ class FormationEnv(EnvBase):
         *,
         device: torch.device | str = "cpu",
         seed: int | None = None,
+        replicas: int = 1,
         **overrides,
     ) -> None:
         config = dataclasses.replace(config or EnvConfig(), **overrides)
+        if replicas < 1 or config.num_envs % replicas:
+            raise ConfigError(f"env: {config.num_envs} sub-envs cannot form {replicas} equal replica blocks")
+        self.replicas = replicas
         reward = reward or RewardConfig()
         super().__init__(device=device, batch_size=torch.Size([config.num_envs]))
         self.task = FormationTask(formation, config, reward, self.device)
@@ -188,7 +194,9 @@ class FormationEnv(EnvBase):
 
     def _start_episodes(self, mask: Tensor | None) -> None:
         """New random episodes in the sub-envs where ``mask`` ``(E,)`` is True (all if None)."""
-        starts, goal, obstacles = self.task.sample_episodes(self._rng, self.batch_size[0])
+        starts, goal, obstacles = self.task.sample_episodes(self._rng, self.batch_size[0] // self.replicas)
+        if self.replicas > 1:
+            starts, goal, obstacles = (t.repeat(self.replicas, *([1] * (t.dim() - 1))) for t in (starts, goal, obstacles))
         if mask is None:
             self._positions, self._goal, self._obstacles = starts, goal, obstacles
             self._steps = torch.zeros_like(self._steps)
@@ -219,7 +227,8 @@ class FormationEnv(EnvBase):
         return out
 
 
-def make_env(config: Config, *, num_envs: int | None = None, seed: int | None = None, device=None, **overrides) -> FormationEnv:
+def make_env(config: Config, *, num_envs: int | None = None, seed: int | None = None, device=None, replicas: int = 1,
+             **overrides) -> FormationEnv:
     """A ``FormationEnv`` from a typed ``Config`` (``formation``, ``env``, ``reward``, ``seed``, ``device``).
 
     ``num_envs``, ``seed``, ``device`` and ``overrides`` (EnvConfig fields) take precedence over the
@@ -233,6 +242,7 @@ def make_env(config: Config, *, num_envs: int | None = None, seed: int | None = 
         config.reward,
         device=resolve_device(device or config.device),
         seed=config.seed if seed is None else seed,
+        replicas=replicas,
         **overrides,
     )
 

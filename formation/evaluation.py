@@ -20,7 +20,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from formation.algorithms import architecture_keys
 from formation.baselines import ClassicalGains, make_classical_policy
 from formation.checkpoint import CheckpointError, config_mismatches, find_checkpoint, load_checkpoint, run_dir_of
-from formation.cli import load_config
+from formation.cli import RunDirError, ensure_writable, load_config
 from formation.config import Config, ConfigError, to_dict
 from formation.env import make_env
 from formation.metrics import METRICS, episode_metrics, first_episode_mask, iqm_ci, summarize, task_metrics
@@ -72,6 +72,8 @@ def _aggregate(rows: list[tuple[str, dict[str, dict[str, float]]]], names=("succ
 def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=None, label: str = ""):
     """Run ``config.eval.episodes`` seeded episodes of one policy; write metrics.json, summary.md, PNG, GIF."""
     ev = config.eval
+    out = Path(out_dir)
+    ensure_writable(out)  # before the episodes, not after
     env = make_env(config, num_envs=ev.episodes, seed=ev.seed)
     task = env.task
     if policy_kind == "rl":
@@ -86,8 +88,6 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
     rollout = run_episodes(env, policy, seed=ev.seed)
     metrics = task_metrics(rollout, task)
     summary = summarize(metrics)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps({"policy": policy_kind, "summary": summary, "config": to_dict(config)}, indent=2))
     table = _markdown([(label or policy_kind, summary)])
     (out / "summary.md").write_text(table)
@@ -110,14 +110,18 @@ def _command_line_scenario() -> tuple[list[str], list[str]]:
 
 
 def _checkpoints_of(ev) -> list[Path]:
-    """``eval.checkpoint``, or the ``eval.use`` checkpoint of the run ``eval.run``, or of every run in
-    the sweep ``eval.run`` (a folder of runs, e.g. one per seed)."""
+    """``eval.checkpoint``, or the ``eval.use`` checkpoint of the run ``eval.run``: of each member
+    ``seed_<k>/`` of a ``run.seeds`` run, of every run in a sweep (a folder of runs, e.g. one per
+    seed), or of the run itself."""
     if ev.checkpoint:
         return [find_checkpoint(ev.checkpoint)]
     if ev.use not in ("last", "best"):
         raise ConfigError(f"eval.use = {ev.use!r}; known: last, best")
     prefer = ("last.pt", "best.pt") if ev.use == "last" else ("best.pt", "last.pt")
     root = Path(ev.run)
+    members = sorted(root.glob("seed_*/checkpoints"), key=lambda d: int(d.parent.name.split("_")[-1]) if d.parent.name.split("_")[-1].isdigit() else -1)
+    if members:
+        return [find_checkpoint(d.parent, prefer) for d in members]
     try:
         return [find_checkpoint(root, prefer)]
     except CheckpointError:
@@ -157,6 +161,10 @@ def evaluate_from_config(cfg):
         name = ev.name or (f"{ev.policy}-best" if ev.use == "best" and not ev.checkpoint else ev.policy)
         for path in _checkpoints_of(ev):
             state = load_checkpoint(path)
+            seeds = state["config"].get("run", {}).get("seeds", 1)
+            if seeds > 1:
+                raise CheckpointError(f"checkpoint {path} holds {seeds} stacked seeds (for resumes); evaluate its run "
+                                      f"directory, eval.run={run_dir_of(path)}, to evaluate each seed_<k>/")
             config = with_eval(state["config"])
             diffs = config_mismatches(state["config"], to_dict(config), architecture_keys(config.algo.name))
             if diffs:
@@ -172,5 +180,5 @@ def evaluate_from_config(cfg):
             table = _markdown(rows) + "\n" + _aggregate(rows)
             (comparison / "comparison.md").write_text(table)
             yield comparison, table
-    except (ConfigError, CheckpointError, ValueError) as err:
+    except (ConfigError, CheckpointError, RunDirError, ValueError) as err:
         raise SystemExit(f"error: {err}") from None

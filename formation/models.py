@@ -9,9 +9,16 @@
   which fits a team reward only; the rewards here are per agent).
 
 TD3Loss makes the twin copy of whichever critic it is given.
+
+With ``n_seeds = K > 1`` (``run.seeds``, independent training runs in one process) every network
+is a ``SeedStackedMLP``: K parameter sets, one per seed, applied by batched matmuls to the K blocks
+of a seed-major batch ``(K * B, N, D)``. ``member_actor`` turns seed k's parameters back into the
+plain actor that ``evaluate.py`` and the exports load.
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
@@ -21,7 +28,7 @@ from torchrl.modules import MultiAgentMLP, TanhModule
 
 from formation.config import ConfigError, ModelConfig
 
-__all__ = ["make_actor", "make_critic", "validate_model_config", "ACTIVATIONS"]
+__all__ = ["make_actor", "make_critic", "member_actor", "SeedStackedMLP", "validate_model_config", "ACTIVATIONS"]
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 
@@ -33,13 +40,70 @@ class _ConcatObsAction(nn.Module):
         return torch.cat([observation, action], dim=-1)
 
 
+class SeedStackedMLP(nn.Module):
+    """K independent MLPs, one per seed, applied to the K blocks of a seed-major batch.
+
+    Input ``(K * B, ..., n_in)`` (rows ``k * B .. (k + 1) * B - 1`` belong to seed k), output
+    ``(K * B, ..., n_out)``; layer l holds ``weight_l`` ``(K, out, in)`` and ``bias_l`` ``(K, out)``,
+    initialised as ``nn.Linear`` is. Written by hand because it is the cost of every seed run:
+    ``MultiAgentMLP(share_params=False)`` (vmap over parameter sets) made a 5-seed TD3 update
+    2.1x a one-seed update here, these batched matmuls 1.5x (2 cores, 128 cells, 258 rows a seed).
+    """
+
+    def __init__(self, n_seeds: int, n_in: int, n_out: int, cells: list[int], activation: str, device=None) -> None:
+        super().__init__()
+        self.n_seeds = n_seeds
+        self.activation = ACTIVATIONS[activation]()
+        sizes = [n_in, *cells, n_out]
+        self.weights, self.biases = nn.ParameterList(), nn.ParameterList()
+        for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+            bound = 1 / math.sqrt(fan_in)  # nn.Linear's default init, for weight and bias
+            self.weights.append(nn.Parameter(torch.empty(n_seeds, fan_out, fan_in, device=device).uniform_(-bound, bound)))
+            self.biases.append(nn.Parameter(torch.empty(n_seeds, fan_out, device=device).uniform_(-bound, bound)))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        lead = x.shape[:-1]
+        h = x.reshape(self.n_seeds, -1, x.shape[-1])
+        for layer, (weight, bias) in enumerate(zip(self.weights, self.biases)):
+            h = torch.baddbmm(bias.unsqueeze(1), h, weight.transpose(1, 2))
+            if layer < len(self.weights) - 1:
+                h = self.activation(h)
+        return h.reshape(*lead, h.shape[-1])
+
+    def copy_member_to(self, k: int, mlp: MultiAgentMLP) -> None:
+        """Write seed ``k``'s parameters into a shared ``MultiAgentMLP`` of the same sizes."""
+        for name, weight, bias in zip(_linear_names(mlp), self.weights, self.biases):
+            mlp.params[name]["weight"].data.copy_(weight[k])
+            mlp.params[name]["bias"].data.copy_(bias[k])
+
+    def copy_member_from(self, k: int, mlp: MultiAgentMLP) -> None:
+        """Seed ``k``'s parameters := those of a shared ``MultiAgentMLP`` of the same sizes."""
+        for name, weight, bias in zip(_linear_names(mlp), self.weights, self.biases):
+            weight.data[k].copy_(mlp.params[name]["weight"].data)
+            bias.data[k].copy_(mlp.params[name]["bias"].data)
+
+
+def _linear_names(mlp: MultiAgentMLP) -> list[str]:
+    """Names of the linear layers inside a ``MultiAgentMLP`` (its parameter keys), in order."""
+    return [name for name, module in mlp._empty_net.named_modules() if isinstance(module, nn.Linear)]
+
+
 def validate_model_config(config: ModelConfig) -> None:
     if config.activation not in ACTIVATIONS:
         raise ConfigError(f"model.activation = {config.activation!r}; known: {', '.join(ACTIVATIONS)}")
+    for key in ("actor_cells", "critic_cells"):
+        cells = list(getattr(config, key))
+        if any(c < 1 for c in cells):
+            raise ConfigError(f"model.{key} = {cells}: every hidden layer needs >= 1 cell ([] = no hidden layer)")
 
 
-def _mlp(n_in: int, n_out: int, n_agents: int, cells: list[int], activation: str, *, centralized: bool, share: bool, device):
+def _mlp(n_in: int, n_out: int, n_agents: int, cells: list[int], activation: str, *, centralized: bool, share: bool, device,
+         n_seeds: int = 1):
     validate_model_config(ModelConfig(activation=activation))
+    if n_seeds > 1:
+        if centralized or not share:
+            raise ConfigError("run.seeds > 1 stacks shared local networks only; algo.critic = centralized needs run.seeds = 1")
+        return SeedStackedMLP(n_seeds, n_in, n_out, cells, activation, device=device)
     return MultiAgentMLP(
         n_agent_inputs=n_in,
         n_agent_outputs=n_out,
@@ -52,25 +116,36 @@ def _mlp(n_in: int, n_out: int, n_agents: int, cells: list[int], activation: str
     )
 
 
-def make_actor(n_agents: int, obs_dim: int, action_spec: Bounded, config: ModelConfig, device=None) -> TensorDictSequential:
+def make_actor(n_agents: int, obs_dim: int, action_spec: Bounded, config: ModelConfig, device=None, n_seeds: int = 1) -> TensorDictSequential:
     """Shared deterministic policy: ``("agents", "observation")`` -> ``("agents", "action")`` in the spec's bounds.
 
-    ``action_spec``: the leaf action spec of one env, shape ``(N, 2)``.
+    ``action_spec``: the leaf action spec of one env, shape ``(N, 2)``; ``n_seeds > 1``: one policy
+    per seed over a seed-major batch.
     """
-    net = _mlp(obs_dim, 2, n_agents, config.actor_cells, config.activation, centralized=False, share=True, device=device)
+    net = _mlp(obs_dim, 2, n_agents, config.actor_cells, config.activation, centralized=False, share=True, device=device,
+               n_seeds=n_seeds)
     return TensorDictSequential(
         TensorDictModule(net, in_keys=[("agents", "observation")], out_keys=[("agents", "param")]),
         TanhModule(in_keys=[("agents", "param")], out_keys=[("agents", "action")], spec=action_spec),
     )
 
 
-def make_critic(n_agents: int, obs_dim: int, config: ModelConfig, kind: str = "local", device=None) -> TensorDictSequential:
+def make_critic(n_agents: int, obs_dim: int, config: ModelConfig, kind: str = "local", device=None, n_seeds: int = 1) -> TensorDictSequential:
     """Q-network: ``("agents", "observation")``, ``("agents", "action")`` -> ``("agents", "state_action_value")`` ``(..., N, 1)``."""
     if kind not in ("local", "centralized"):
         raise ValueError(f"algo.critic = {kind!r}; known: local, centralized")
     centralized = kind == "centralized"
-    net = _mlp(obs_dim + 2, 1, n_agents, config.critic_cells, config.activation, centralized=centralized, share=not centralized, device=device)
+    net = _mlp(obs_dim + 2, 1, n_agents, config.critic_cells, config.activation, centralized=centralized, share=not centralized,
+               device=device, n_seeds=n_seeds)
     return TensorDictSequential(
         TensorDictModule(_ConcatObsAction(), in_keys=[("agents", "observation"), ("agents", "action")], out_keys=[("agents", "obs_action")]),
         TensorDictModule(net, in_keys=[("agents", "obs_action")], out_keys=[("agents", "state_action_value")]),
     )
+
+
+def member_actor(stacked: TensorDictSequential, k: int, n_agents: int, obs_dim: int, action_spec: Bounded, config: ModelConfig,
+                 device=None) -> TensorDictSequential:
+    """Seed ``k``'s policy of a ``make_actor(..., n_seeds=K)`` actor, as the plain ``make_actor`` actor."""
+    actor = make_actor(n_agents, obs_dim, action_spec, config, device)
+    stacked[0].module.copy_member_to(k, actor[0].module)
+    return actor

@@ -95,6 +95,8 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
     )
     check(config.obs_noise >= 0, f"env.obs_noise must be >= 0, got {config.obs_noise}")
     check(config.noncoop_speed >= 0, f"env.noncoop_speed must be >= 0, got {config.noncoop_speed}")
+    check(config.start_grid >= 0, f"env.start_grid must be >= 0 (0 = automatic), got {config.start_grid}")
+    check(config.fail_step >= -1, f"env.fail_step must be a step >= 0, or -1 for never, got {config.fail_step}")
     for key in ("noncooperative", "failed_agents"):
         indices = list(getattr(config, key))
         bad = [i for i in indices if not 0 <= i < n_agents]
@@ -380,10 +382,20 @@ class FormationTask:
         return self.measure(positions, goal, obstacles, pair_dist), self.observe(positions, goal, obstacles, rng, pair_dist)
 
 
+def _number_rows(value, key: str) -> list[list[float]] | None:
+    """``formation.points`` / ``formation.a_fm``: a list of lists of numbers (ints welcome), as floats."""
+    if value is None:
+        return None
+    ok = isinstance(value, (list, tuple)) and all(isinstance(row, (list, tuple)) for row in value)
+    if not ok or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for row in value for x in row):
+        raise ConfigError(f"{key} = {value!r} must be a list of lists of numbers, e.g. [[0, 0], [2, 0]]")
+    return [[float(x) for x in row] for row in value]
+
+
 def make_formation_from_config(config) -> Formation:
     """The ``Formation`` that ``config.formation`` (a typed ``Config``) describes."""
     f = config.formation
     return make_formation(
-        f.name, f.n_agents, f.spacing, points=f.points, a_fm=f.a_fm, a_gfm=f.a_gfm, edges=f.edges,
-        d_safe=config.reward.d_safe,
+        f.name, f.n_agents, f.spacing, points=_number_rows(f.points, "formation.points"),
+        a_fm=_number_rows(f.a_fm, "formation.a_fm"), a_gfm=f.a_gfm, edges=f.edges, d_safe=config.reward.d_safe,
     )

@@ -7,6 +7,12 @@ every algorithm shares: seeded evaluation on fixed scenarios, ``best.pt`` / ``la
 checkpoints (atomic, tensors only), exact resumes, TorchRL loggers, SIGINT / SIGTERM, the time
 limit and the progress bar. A stopping run evaluates the policy it saves, so its last figures
 describe ``last.pt``.
+
+``run.seeds = K > 1``: K independent runs in one (seed-stacked networks, ``K * E`` sub-envs, one
+update for all K; see ``formation.algorithms.td3``). Frames count per seed. The run directory
+keeps the stacked state (``checkpoints/last.pt``, for resumes); each member k gets ``seed_<k>/``
+with its own ``best.pt`` / ``last.pt`` (plain single-seed actors, what ``evaluate.py`` reads) and
+its own logs, so every per-run tool works on a member as on a run.
 """
 
 from __future__ import annotations
@@ -28,7 +34,7 @@ from formation.checkpoint import CheckpointError, config_mismatches, save_checkp
 from formation.config import Config, LoggerBackend, to_dict
 from formation.env import make_env, resolve_device
 from formation.evaluation import run_episodes
-from formation.metrics import task_metrics
+from formation.metrics import iqm, task_metrics
 
 __all__ = ["Trainer"]
 
@@ -44,18 +50,20 @@ class Trainer:
         torch.manual_seed(cfg.seed)
         self.device = resolve_device(cfg.device)
 
-        base_env = make_env(cfg, device=self.device)
+        self.n_seeds = k = cfg.run.seeds
+        base_env = make_env(cfg, num_envs=k * cfg.env.num_envs, device=self.device)  # seed-major blocks of E
         self.n_agents = base_env.n_agents
         self.env = TransformedEnv(
             base_env,
             Compose(StepCounter(), RewardSum(in_keys=[("agents", "reward")], out_keys=[("agents", "episode_reward")])),
         )
-        self.eval_env = make_env(cfg, num_envs=cfg.run.eval_episodes, seed=cfg.run.eval_seed, device=self.device)
-        frames_per_batch = base_env.batch_size[0] * cfg.run.steps_per_batch
+        # every seed's policy on the same evaluation scenarios
+        self.eval_env = make_env(cfg, num_envs=k * cfg.run.eval_episodes, seed=cfg.run.eval_seed, device=self.device, replicas=k)
+        frames_per_batch = cfg.env.num_envs * cfg.run.steps_per_batch  # per seed
         self.algorithm: Algorithm = algorithm_class(cfg.algo.name)(cfg, base_env, frames_per_batch, self.device, self.run_dir)
 
-        self.frames = self.iteration = 0
-        self.best = (-math.inf, -math.inf)  # (success rate, return) of the best evaluation
+        self.frames = self.iteration = 0  # frames per seed
+        self.best = [(-math.inf, -math.inf)] * k  # per seed: (success rate, return) of the best evaluation
         self.periodic: list[str] = []
         self.loss_history: list[tuple[int, float]] = []  # (frames, mean of the first loss) per update phase
         self.minutes = 0.0  # training wall time, summed over resumes
@@ -66,8 +74,8 @@ class Trainer:
         self.collector = Collector(
             self.env,
             self.algorithm.policy,
-            frames_per_batch=frames_per_batch,
-            total_frames=max(frames_per_batch, cfg.run.total_frames - self.frames),
+            frames_per_batch=k * frames_per_batch,
+            total_frames=k * max(frames_per_batch, cfg.run.total_frames - self.frames),
             auto_register_policy_transforms=False,  # the policy is stateless: no InitTracker needed
             return_same_td=True,  # each batch is consumed (copied into storage) before the next: no clone
             device=self.device,
@@ -78,7 +86,10 @@ class Trainer:
             torch.set_rng_state(resume_state["rng"]["torch"])
             if "cuda" in resume_state["rng"] and self.device.type == "cuda":
                 torch.cuda.set_rng_state(resume_state["rng"]["cuda"], self.device)
-        self.logger = self._make_logger()
+        self.logger = self._make_logger(self.run_dir)
+        # per member, the same backend in its own folder (wandb: the root run, names prefixed seed_<k>/)
+        separate = k > 1 and LoggerBackend(cfg.logger.backend) in (LoggerBackend.csv, LoggerBackend.tensorboard)
+        self.member_loggers = [self._make_logger(self.member_dir(i)) for i in range(k)] if separate else []
 
     @property
     def updates(self) -> int:
@@ -88,8 +99,12 @@ class Trainer:
     def optim_actor(self) -> torch.optim.Optimizer:
         return self.algorithm.optim_actor
 
+    def member_dir(self, k: int) -> Path:
+        """Where seed ``k``'s checkpoints and logs go: the run directory itself for one seed."""
+        return self.run_dir if self.n_seeds == 1 else self.run_dir / f"seed_{k}"
+
     # ---------------------------------------------------------------------------------- pieces
-    def _make_logger(self):
+    def _make_logger(self, directory: Path):
         backend = LoggerBackend(self.cfg.logger.backend)
         if backend is LoggerBackend.none:
             return None
@@ -97,33 +112,51 @@ class Trainer:
         if backend is LoggerBackend.wandb:
             kwargs["wandb_kwargs"] = dict(project=self.cfg.logger.project, offline=self.cfg.logger.wandb_mode == "offline",
                                           mode=self.cfg.logger.wandb_mode, config=to_dict(self.cfg))
-        return get_logger(backend.value, logger_name=str(self.run_dir / "logs"), experiment_name="train", **kwargs)
+        return get_logger(backend.value, logger_name=str(directory / "logs"), experiment_name="train", **kwargs)
 
-    def _log(self, values: dict[str, float]) -> None:
-        if self.logger is not None:
+    def _log(self, values: dict[str, float], logger=None, prefix: str = "") -> None:
+        logger = logger or self.logger
+        if logger is not None:
             for name, value in values.items():
                 if value is not None and math.isfinite(value):
-                    self.logger.log_scalar(name, float(value), step=self.frames)
+                    logger.log_scalar(prefix + name, float(value), step=self.frames)
+
+    def _log_member(self, k: int, values: dict[str, float]) -> None:
+        if self.member_loggers:
+            self._log(values, self.member_loggers[k])
+        elif self.n_seeds > 1:
+            self._log(values, prefix=f"seed_{k}/")
+
+    def evaluate_seeds(self) -> list[dict[str, float]]:
+        """Each seed's deterministic policy on the fixed, seeded evaluation scenarios (the same for all)."""
+        rollout = run_episodes(self.eval_env, self.algorithm.actor, seed=self.cfg.run.eval_seed)
+        metrics = task_metrics(rollout, self.eval_env.task)
+        per_seed = {name: values.reshape(self.n_seeds, -1).nanmean(-1).tolist() for name, values in metrics.items()}
+        return [{name: values[k] for name, values in per_seed.items()} for k in range(self.n_seeds)]
 
     def evaluate(self) -> dict[str, float]:
-        """Deterministic policy on the fixed, seeded evaluation scenarios."""
-        rollout = run_episodes(self.eval_env, self.algorithm.actor, seed=self.cfg.run.eval_seed)
-        return {name: float(values.nanmean()) for name, values in task_metrics(rollout, self.eval_env.task).items()}
+        """The evaluation of one seed's policy; for several, the mean of each metric over seeds."""
+        per_seed = self.evaluate_seeds()
+        return {name: sum(m[name] for m in per_seed) / len(per_seed) for name in per_seed[0]}
 
-    def _evaluate_and_keep_best(self) -> dict[str, float]:
-        metrics = self.evaluate()
-        score = (metrics["success"], metrics["episode_return"])
-        if score > self.best:
-            self.best = score
-            self.save("best.pt")
-        return metrics
+    def _evaluate_and_keep_best(self) -> list[dict[str, float]]:
+        per_seed = self.evaluate_seeds()
+        for k, metrics in enumerate(per_seed):
+            score = (metrics["success"], metrics["episode_return"])
+            if score > self.best[k]:
+                self.best[k] = score
+                self.save("best.pt") if self.n_seeds == 1 else self._save_member(k, "best.pt")
+        return per_seed
 
     # ---------------------------------------------------------------------------------- checkpoints
     def state(self, with_buffer: bool = False) -> dict[str, Any]:
         """Everything a resume needs (the replay buffer only ``with_buffer``)."""
         state = self.algorithm.state_dict(with_buffer=with_buffer)
-        state["counters"].update({"frames": self.frames, "iteration": self.iteration, "best_success": self.best[0],
-                                  "best_return": self.best[1], "minutes": self.minutes})
+        best_success, best_return = ([b[i] for b in self.best] for i in (0, 1))
+        if self.n_seeds == 1:
+            best_success, best_return = best_success[0], best_return[0]
+        state["counters"].update({"frames": self.frames, "iteration": self.iteration, "best_success": best_success,
+                                  "best_return": best_return, "minutes": self.minutes})
         state.update({
             "periodic": list(self.periodic),
             "rng": {"torch": torch.get_rng_state(),
@@ -140,7 +173,8 @@ class Trainer:
         self.algorithm.load_state_dict(state)
         c = state["counters"]
         self.frames, self.iteration = int(c["frames"]), int(c["iteration"])
-        self.best = (c["best_success"], c["best_return"])
+        success, ret = c["best_success"], c["best_return"]
+        self.best = list(zip(success, ret)) if isinstance(success, list) else [(success, ret)]
         self.minutes = float(c.get("minutes", 0.0))
         self.periodic = list(state.get("periodic", []))
         if "env" in state:
@@ -148,6 +182,19 @@ class Trainer:
 
     def save(self, name: str, with_buffer: bool = False) -> Path:
         return save_checkpoint(self.state(with_buffer), self.ckpt_dir / name)
+
+    def _save_member(self, k: int, name: str) -> Path:
+        """Seed ``k``'s policy as a one-seed checkpoint (actor and config: what evaluation needs)."""
+        config = to_dict(self.cfg)
+        config["seed"], config["run"]["seeds"] = self.cfg.seed + k, 1
+        state = {
+            "actor": self.algorithm.member_actor(k).state_dict(),
+            "config": config,
+            "counters": {"frames": self.frames, "iteration": self.iteration, "best_success": self.best[k][0],
+                         "best_return": self.best[k][1], "minutes": self.minutes},
+            "member": {"run": str(self.run_dir), "index": k, "seeds": self.n_seeds},
+        }
+        return save_checkpoint(state, self.member_dir(k) / "checkpoints" / name)
 
     def _save_periodic(self) -> None:
         name = f"frames_{self.frames:010d}.pt"
@@ -160,11 +207,16 @@ class Trainer:
     def _on_signal(self, signum, frame) -> None:
         self._stop_signal = signal.Signals(signum).name
 
+    @property
+    def stop_signal(self) -> signal.Signals | None:
+        """The signal (SIGINT / SIGTERM) that stopped the last ``train()``, if one did."""
+        return signal.Signals[self._stop_signal] if self._stop_signal else None
+
     def train(self) -> dict[str, float]:
         """Collect, store, update, evaluate, checkpoint until the frame budget or time limit."""
         cfg, run = self.cfg, self.cfg.run
         previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-        start, start_frames, start_minutes, last_eval = time.perf_counter(), self.frames, self.minutes, {}
+        start, start_frames, start_minutes, last_eval, seed_evals = time.perf_counter(), self.frames, self.minutes, {}, []
         next_eval = (self.frames // run.eval_every_frames + 1) * run.eval_every_frames
         next_ckpt = (self.frames // run.checkpoint_every_frames + 1) * run.checkpoint_every_frames
         next_log = self.frames + cfg.logger.log_every_frames
@@ -173,7 +225,7 @@ class Trainer:
         try:
             for batch in self.collector:
                 self.iteration += 1
-                frames = batch.numel()
+                frames = batch.numel() // self.n_seeds
                 self.frames += frames
                 losses = self.algorithm.learn(batch, self.frames)
                 self.collector.update_policy_weights_()
@@ -181,11 +233,8 @@ class Trainer:
                 logs = {f"train/{k}": sum(v) / len(v) for k, v in losses.items()}
                 if losses:
                     self.loss_history.append((self.frames, logs[f"train/{next(iter(losses))}"]))
-                ended = batch["next", "done"].squeeze(-1)
-                if ended.any():
-                    logs["train/episode_return"] = batch["next", "agents", "episode_reward"].mean(-2).squeeze(-1)[ended].mean().item()
-                    logs["train/episode_length"] = batch["next", "step_count"].squeeze(-1)[ended].float().mean().item()
-                    logs["train/formation_reached"] = batch["next", "formation_reached"].squeeze(-1)[ended].float().mean().item()
+                logs.update(episode_stats(batch))
+                member_logs = [episode_stats(block) for block in batch.chunk(self.n_seeds)] if self.n_seeds > 1 else []
                 logs.update(self.algorithm.log_values())
 
                 out_of_time = bool(run.time_limit_minutes) and (
@@ -194,15 +243,20 @@ class Trainer:
                 # a stopping run evaluates the policy it is about to save: its last words describe last.pt
                 if self.frames >= next_eval or stopping:
                     next_eval = (self.frames // run.eval_every_frames + 1) * run.eval_every_frames
-                    last_eval = self._evaluate_and_keep_best()
+                    seed_evals = self._evaluate_and_keep_best()
+                    last_eval = {name: sum(m[name] for m in seed_evals) / len(seed_evals) for name in seed_evals[0]}
                     logs.update({f"eval/{k}": v for k, v in last_eval.items()})
+                    for stats, metrics in zip(member_logs, seed_evals):
+                        stats.update({f"eval/{k}": v for k, v in metrics.items()})
                 elapsed = time.perf_counter() - start
                 self.minutes = start_minutes + elapsed / 60
                 logs["time/minutes"] = self.minutes
-                logs["time/fps"] = (self.frames - start_frames) / max(elapsed, 1e-9)
+                logs["time/fps"] = (self.frames - start_frames) / max(elapsed, 1e-9)  # per seed
                 if self.frames >= next_log or "eval/success" in logs:
                     next_log += cfg.logger.log_every_frames
                     self._log(logs)
+                    for k, stats in enumerate(member_logs):
+                        self._log_member(k, {**stats, "time/minutes": logs["time/minutes"], "time/fps": logs["time/fps"]})
                 if self.frames >= next_ckpt:
                     next_ckpt += run.checkpoint_every_frames
                     self._save_periodic()
@@ -214,10 +268,31 @@ class Trainer:
         finally:
             bar.close()
             self.collector.shutdown()
+            self.save("last.pt", with_buffer=run.save_buffer)  # a second signal meanwhile only sets the flag again
+            if self.n_seeds > 1:
+                for k in range(self.n_seeds):
+                    self._save_member(k, "last.pt")
             for s, handler in previous.items():
                 signal.signal(s, handler)
-            self.save("last.pt", with_buffer=run.save_buffer)
             if self._stop_signal:
-                print(f"{self._stop_signal}: wrote {self.ckpt_dir / 'last.pt'}")
-        return {"frames": self.frames, "updates": self.updates, **last_eval,
-                "best_success": self.best[0], "minutes": self.minutes}
+                print(f"{self._stop_signal}: wrote {self.ckpt_dir / 'last.pt'} at {self.frames} frames")
+        result = {"frames": self.frames, "updates": self.updates, **last_eval,
+                  "best_success": sum(b[0] for b in self.best) / self.n_seeds, "minutes": self.minutes}
+        if self.n_seeds > 1 and seed_evals:
+            final = torch.tensor([m["success"] for m in seed_evals], dtype=torch.float64)
+            result.update({"seeds": self.n_seeds, "success_iqm": float(iqm(final)), "success_worst": float(final.min())})
+            for k, metrics in enumerate(seed_evals):
+                print(f"seed_{k}: success={metrics['success']:.4g} best_success={self.best[k][0]:.4g} -> {self.member_dir(k)}")
+        return result
+
+
+def episode_stats(batch) -> dict[str, float]:
+    """Means over the episodes that ended in a collected batch ``(E, T)``: return, length, formation reached."""
+    ended = batch["next", "done"].squeeze(-1)
+    if not ended.any():
+        return {}
+    return {
+        "train/episode_return": batch["next", "agents", "episode_reward"].mean(-2).squeeze(-1)[ended].mean().item(),
+        "train/episode_length": batch["next", "step_count"].squeeze(-1)[ended].float().mean().item(),
+        "train/formation_reached": batch["next", "formation_reached"].squeeze(-1)[ended].float().mean().item(),
+    }

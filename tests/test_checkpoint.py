@@ -34,13 +34,13 @@ def test_failed_write_keeps_the_previous_checkpoint(tmp_path):
 def test_corrupt_missing_and_foreign_files(tmp_path):
     bad = tmp_path / "corrupt.pt"
     bad.write_bytes(b"definitely not a zip file")
-    with pytest.raises(CheckpointError, match="corrupt.pt is corrupt"):
+    with pytest.raises(CheckpointError, match="corrupt.pt is truncated, corrupt"):
         load_checkpoint(bad)
     with pytest.raises(CheckpointError, match="does not exist"):
         load_checkpoint(tmp_path / "nope.pt")
     notes = tmp_path / "notes.txt"
     notes.write_text("these are my notes\nnothing here\n")
-    with pytest.raises(CheckpointError, match="notes.txt is corrupt or not a formation checkpoint"):
+    with pytest.raises(CheckpointError, match="notes.txt is truncated, corrupt or not a formation checkpoint"):
         load_checkpoint(notes)
     other = tmp_path / "other.pt"
     torch.save({"weights": torch.ones(1)}, other)
@@ -55,7 +55,16 @@ def test_pickled_code_is_refused(tmp_path):
 
     path = tmp_path / "evil.pt"
     torch.save({"actor": Evil(), "config": {}}, path)
-    with pytest.raises(CheckpointError, match="corrupt or not a formation checkpoint"):
+    with pytest.raises(CheckpointError, match="holds objects other than tensors and plain values, refused") as err:
+        load_checkpoint(path)
+    assert "weights_only" not in str(err.value)  # torch's hint to turn the protection off is not repeated
+
+
+def test_a_truncated_checkpoint_says_so(tmp_path):
+    path = tmp_path / "last.pt"
+    save_checkpoint({"actor": {"w": torch.ones(1000)}, "config": {"seed": 1}}, path)
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    with pytest.raises(CheckpointError, match="last.pt is truncated, corrupt or not a formation checkpoint"):
         load_checkpoint(path)
 
 

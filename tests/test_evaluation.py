@@ -156,7 +156,7 @@ def test_mismatched_and_corrupt_checkpoints_give_clear_errors(tiny_run, tmp_path
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"garbage")
     proc = run_evaluate(f"eval.checkpoint={bad}", f"hydra.run.dir={tmp_path}", check=False)
-    assert proc.returncode != 0 and "is corrupt" in proc.stderr
+    assert proc.returncode != 0 and "is truncated, corrupt or not a formation checkpoint" in proc.stderr
     assert "Traceback" not in proc.stderr
     for bad_args in ([f"eval.run={tmp_path / 'nonexistent'}"], [f"eval.run={tiny_run}", "eval.episodes=0"]):
         proc = run_evaluate(*bad_args, f"hydra.run.dir={tmp_path}", check=False)

@@ -132,22 +132,24 @@ def test_two_job_multirun(tmp_path):
     assert sorted(seeds) == [0, 1]
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_short_training_really_learns(tmp_path, seed):
+# The learning tests' task: easy enough to learn in a minute, hard enough that a random policy fails.
+EASY_TASK = [
+    "formation=line", "formation.n_agents=2", "env.goal_distance_min=1", "env.goal_distance_max=2",
+    "env.max_steps=40", "env.num_envs=32", "run.total_frames=120000", "run.eval_every_frames=20000",
+    "run.eval_episodes=100", "algo.warmup_frames=2000", "algo.exploration_anneal_frames=60000",
+    "reward.c_slot=-1", "run.threads=1", "logger=none", "run.progress=false", "run.save_buffer=false",
+]
+
+
+def test_short_training_really_learns(tmp_path):
     """A fixed frame budget (not a time) on an easy task: the policy the run ends with succeeds far
-    more often than a random one, on every seed with a margin. Seeds 0-4 all ended at 1.0 (5/5
-    at 60k and 80k frames, Intel Xeon): 0.9 leaves room for another CPU's rounding."""
+    more often than a random one. Seed 0 here, seeds 1-2 in tests/test_seeds.py (stacked). Measured
+    on 10 stacked seeds (Intel Xeon): at 80k frames 9 of 10 ended at 1.0 and one at 0.73; at 120k
+    frames all 10 at 1.0. Hence 120k frames and a 0.9 bar: room for another CPU's rounding."""
     from formation.evaluation import episode_metrics, run_episodes
     from formation.trainer import Trainer
 
-    easy = [
-        "formation=line", "formation.n_agents=2", "env.goal_distance_min=1", "env.goal_distance_max=2",
-        "env.max_steps=40", "env.num_envs=32", "run.total_frames=80000", "run.eval_every_frames=20000",
-        "run.eval_episodes=100", "algo.warmup_frames=2000", "algo.exploration_anneal_frames=60000",
-        "reward.c_slot=-1", f"seed={seed}",
-        "run.threads=1", "logger=none", "run.progress=false", "run.save_buffer=false",
-    ]
-    trainer = Trainer(compose_config(easy), tmp_path)
+    trainer = Trainer(compose_config(EASY_TASK + ["seed=0"]), tmp_path)
     result = trainer.train()
     env = trainer.eval_env
     random = episode_metrics(run_episodes(env, None, seed=1), env.formation.a_fm, env.active_agents)["success"].mean().item()
@@ -190,7 +192,7 @@ def test_sigterm_writes_a_last_checkpoint(tmp_path):
         time.sleep(0.2)  # best.pt appears at the first evaluation: training is under way
     proc.send_signal(signal.SIGTERM)
     output, _ = proc.communicate(timeout=120)
-    assert proc.returncode == 0, output[-2000:]
+    assert proc.returncode == 143, output[-2000:]  # 128 + SIGTERM: a script can tell it from a finished run
     assert "SIGTERM: wrote" in output
     frames = load_checkpoint(tmp_path / "checkpoints" / "last.pt")["counters"]["frames"]
     assert 0 < frames < 10_000_000
@@ -218,3 +220,54 @@ def test_every_experiment_preset_builds_its_env(preset):
     validate(config)
     env = make_env(config, num_envs=2)
     assert env.rollout(3)["next", "agents", "reward"].isfinite().all()
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("env.v_max=inf", "env.v_max must be a finite number, got inf"),
+        ("env.dt=nan", "env.dt must be a finite number, got nan"),
+        ("reward.r_goal=nan", "reward.r_goal must be a finite number, got nan"),
+        ("env.start_grid=-3", "env.start_grid must be >= 0 (0 = automatic), got -3"),
+        ("env.fail_step=-7", "env.fail_step must be a step >= 0, or -1 for never, got -7"),
+        ("algo.exploration_noise=-0.1", "algo.exploration_noise = -0.1 and algo.exploration_noise_end = 0.05 must be >= 0"),
+        ("algo.policy_noise=-1", "algo.policy_noise = -1.0 and algo.noise_clip = 0.5 must be >= 0"),
+        ("algo.warmup_frames=-1", "algo.warmup_frames = -1 must be >= 0"),
+        ("algo.reward_scale=0", "algo.reward_scale = 0.0 must be > 0"),
+        ("algo.max_grad_norm=0", "algo.max_grad_norm = 0.0 must be > 0 (or null: no clipping)"),
+        ("model.critic_cells=[128,0]", "model.critic_cells = [128, 0]: every hidden layer needs >= 1 cell"),
+        ("run.time_limit_minutes=-1", "run.time_limit_minutes = -1.0 must be >= 0 (0 = no limit)"),
+        ("run.keep_checkpoints=-1", "run.keep_checkpoints = -1 must be >= 0"),
+        ("run.threads=-1", "run.threads = -1 must be >= 0"),
+        ("run.seeds=0", "run.seeds = 0 must be >= 1"),
+        ("run.seeds=2 algo.critic=centralized", "run.seeds = 2 stacks local critics only"),
+        ("run.seeds=2 algo.max_grad_norm=1", "run.seeds = 2: algo.max_grad_norm would clip all seeds' gradients together"),
+        ("logger.wandb_mode=loud", "logger.wandb_mode = 'loud'; known: offline, online, disabled"),
+        ("device=tpu", "device = 'tpu' is not a device"),
+        ("device=cuda:x", "device = 'cuda:x' is not a device"),
+        ("seed=-1", "seed = -1 must lie in 0 .. 2^63 - 1"),
+        ("eval.use=worst", "eval.use = 'worst'; known: last, best"),
+        ("formation=custom formation.n_agents=null formation.points=[[0,a],[2,0]]", "formation.points = [[0, 'a'], [2, 0]] must be a list of lists of numbers"),
+    ],
+)
+def test_bad_values_are_named(override, message):
+    """In-process, the same path as train.py's: one ConfigError naming the key and the value."""
+    from formation.cli import load_config
+    from formation.config import ConfigError
+
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("evaluate", overrides=override.split())
+    with pytest.raises(ConfigError) as err:
+        load_config(cfg)
+    assert message in str(err.value)
+
+
+def test_integer_points_and_the_list_of_formations(tmp_path):
+    from formation.cli import load_config
+    from formation.task import make_formation_from_config
+
+    config = load_config(compose_config(["formation=custom", "formation.n_agents=null", "formation.points=[[0,0],[2,0],[1,2]]"]))
+    assert make_formation_from_config(config).n_agents == 3
+    proc = run_train("formation=star", f"hydra.run.dir={tmp_path}", check=False)
+    assert proc.returncode != 0 and "Available options in 'formation'" in proc.stderr
+    assert "base_" not in proc.stderr  # the schemas are not offered as formations

@@ -1,6 +1,6 @@
 # Multi-agent TD3 with the paper's Table 1 values. Schema: formation.config.TD3Config.
 defaults:
-  - base_td3
+  - /schema/algo_td3@_here_
   - _self_
 
 name: td3

@@ -50,6 +50,12 @@ class Algorithm(ABC):
     def actor(self) -> TensorDictModuleBase:
         """The deterministic policy: ``("agents", "observation")`` -> ``("agents", "action")``."""
 
+    def member_actor(self, k: int) -> TensorDictModuleBase:
+        """Seed ``k``'s deterministic policy as the plain one-seed actor (``run.seeds > 1``)."""
+        if self.config.run.seeds == 1:
+            return self.actor
+        raise NotImplementedError(f"{type(self).__name__} does not train several seeds at once (run.seeds = 1)")
+
     def collector_kwargs(self, frames_done: int) -> dict[str, Any]:
         """Extra ``torchrl.collectors.Collector`` arguments (e.g. random warm-up frames)."""
         return {}

@@ -7,6 +7,12 @@ observation. The pieces are TorchRL's: ``TensorDictReplayBuffer`` + ``LazyTensor
 ``SoftUpdate`` (Polyak rho); ``DoneTransform`` (root done -> per-agent done for the loss) is the
 collector's postproc. What TorchRL leaves to the caller is here: the delayed actor update and the
 update-to-data ratio.
+
+``run.seeds = K > 1`` trains K independent runs as one: seed-stacked networks
+(``models.SeedStackedMLP``), a replay buffer whose items hold one transition of every seed (seed
+k's column holds only seed k's data) sampled with independent indices per seed, one loss over the
+seed-major batch times K (each seed's gradient is then exactly its own mean loss's), and one Adam
+over the stacked parameters (elementwise, so equal to K independent ones).
 """
 
 from __future__ import annotations
@@ -27,7 +33,7 @@ from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 from formation.algorithms.base import Algorithm
 from formation.config import Config, ConfigError, CriticKind, TD3Config
 from formation.env import FormationEnv
-from formation.models import make_actor, make_critic
+from formation.models import make_actor, make_critic, member_actor
 
 __all__ = ["TD3", "BUFFER_KEYS", "make_exploration", "make_td3_loss", "make_replay_buffer"]
 
@@ -51,10 +57,11 @@ class TD3(Algorithm):
         super().__init__(config, env, frames_per_batch, device, run_dir)
         algo: TD3Config = config.algo
         n, v_max = env.n_agents, env.config.v_max
+        self.n_seeds = config.run.seeds
         action_spec = env.full_action_spec_unbatched["agents", "action"]
 
-        self._actor = make_actor(n, env.obs_dim, action_spec, config.model, device)
-        critic = make_critic(n, env.obs_dim, config.model, CriticKind(algo.critic).value, device)
+        self._actor = make_actor(n, env.obs_dim, action_spec, config.model, device, n_seeds=self.n_seeds)
+        critic = make_critic(n, env.obs_dim, config.model, CriticKind(algo.critic).value, device, n_seeds=self.n_seeds)
         self.exploration = make_exploration(algo, action_spec, v_max, frames_per_batch, device)
         self._policy = TensorDictSequential(self._actor, self.exploration)
 
@@ -92,6 +99,18 @@ class TD3(Algorithm):
             (algo.lr_actor > 0 and algo.lr_critic > 0, "algo.lr_actor and algo.lr_critic must be > 0"),
             (0 < algo.lr_end_fraction <= 1, f"algo.lr_end_fraction = {algo.lr_end_fraction} must lie in (0, 1]"),
             (algo.lr_anneal_frames >= 0, f"algo.lr_anneal_frames = {algo.lr_anneal_frames} must be >= 0"),
+            (algo.exploration_noise >= 0 and algo.exploration_noise_end >= 0,
+             f"algo.exploration_noise = {algo.exploration_noise} and algo.exploration_noise_end = {algo.exploration_noise_end} must be >= 0"),
+            (algo.exploration_anneal_frames >= 0, f"algo.exploration_anneal_frames = {algo.exploration_anneal_frames} must be >= 0"),
+            (algo.policy_noise >= 0 and algo.noise_clip >= 0,
+             f"algo.policy_noise = {algo.policy_noise} and algo.noise_clip = {algo.noise_clip} must be >= 0"),
+            (algo.warmup_frames >= 0, f"algo.warmup_frames = {algo.warmup_frames} must be >= 0"),
+            (algo.reward_scale > 0, f"algo.reward_scale = {algo.reward_scale} must be > 0"),
+            (algo.max_grad_norm is None or algo.max_grad_norm > 0, f"algo.max_grad_norm = {algo.max_grad_norm} must be > 0 (or null: no clipping)"),
+            (config.run.seeds == 1 or CriticKind(algo.critic) is CriticKind.local,
+             f"run.seeds = {config.run.seeds} stacks local critics only; algo.critic = centralized needs run.seeds = 1"),
+            (config.run.seeds == 1 or not algo.max_grad_norm,
+             f"run.seeds = {config.run.seeds}: algo.max_grad_norm would clip all seeds' gradients together; it needs run.seeds = 1"),
         ]
         for ok, message in checks:
             if not ok:
@@ -105,16 +124,41 @@ class TD3(Algorithm):
     def actor(self) -> TensorDictSequential:
         return self._actor
 
+    def member_actor(self, k: int) -> TensorDictSequential:
+        if self.n_seeds == 1:
+            return self._actor
+        env = self.env
+        return member_actor(self._actor, k, env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"],
+                            self.config.model, self.device)
+
     def collector_kwargs(self, frames_done: int) -> dict[str, Any]:
         return {
-            "init_random_frames": max(0, self.config.algo.warmup_frames - frames_done),
+            # the collector counts the frames of all seeds; the warm-up is per seed
+            "init_random_frames": self.n_seeds * max(0, self.config.algo.warmup_frames - frames_done),
             "postproc": DoneTransform(reward_key=("agents", "reward"), done_keys=["done", "terminated"]),
         }
 
     # ---------------------------------------------------------------------------------- learning
     def store(self, batch: TensorDictBase) -> None:
-        """Copy the keys the loss reads of a collected batch ``(E, T)`` into the replay buffer."""
-        self.buffer.extend(batch.select(*BUFFER_KEYS).reshape(-1))
+        """Copy the keys the loss reads of a collected batch ``(E, T)`` (``(K * E, T)`` seed-major
+        for K seeds) into the replay buffer: one item per env step, ``(K,)`` per item for K seeds."""
+        data = batch.select(*BUFFER_KEYS)
+        if self.n_seeds > 1:
+            data = data.reshape(self.n_seeds, -1).transpose(0, 1)
+        self.buffer.extend(data.reshape(-1) if self.n_seeds == 1 else data)
+
+    def sample(self) -> TensorDictBase:
+        """A training batch: ``(B,)`` items, or ``(K * B,)`` seed-major for K seeds.
+
+        For K seeds the indices are drawn by hand, independently per seed (TorchRL's samplers draw
+        one index set per batch, which would tie the seeds' minibatches together).
+        """
+        if self.n_seeds == 1:
+            return self.buffer.sample()
+        k, size = self.n_seeds, self.buffer.batch_size
+        rows = torch.randint(len(self.buffer), (k, size), device=self.device)
+        seeds = torch.arange(k, device=self.device).unsqueeze(-1).expand(k, size)
+        return self.buffer.storage.get((rows, seeds)).reshape(-1)
 
     def learn(self, batch: TensorDictBase, frames: int) -> dict[str, list[float]]:
         """Store the batch; after the warm-up, ``steps_per_batch * updates_per_step`` updates (the
@@ -126,7 +170,7 @@ class TD3(Algorithm):
             self._update_credit += self.config.run.steps_per_batch * algo.updates_per_step
             n_updates, self._update_credit = int(self._update_credit), self._update_credit % 1
             for _ in range(n_updates):
-                for k, v in self.update(self.buffer.sample()).items():
+                for k, v in self.update(self.sample()).items():
                     losses.setdefault(k, []).append(v)
             self.exploration.step(1)
             for scheduler in self.schedulers:
@@ -151,12 +195,14 @@ class TD3(Algorithm):
         algo = self.config.algo
         with torch.autocast(self.device.type, dtype=torch.bfloat16) if algo.bf16 else nullcontext():
             loss, _ = loss_fn(batch)
+        if self.n_seeds > 1:
+            loss = loss * self.n_seeds  # the mean over K seeds' rows, times K: each seed's own mean loss
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if algo.max_grad_norm:
             torch.nn.utils.clip_grad_norm_(params, algo.max_grad_norm)
         optimizer.step()
-        return loss.item()
+        return loss.item() / self.n_seeds
 
     def log_values(self) -> dict[str, float]:
         return {
@@ -203,7 +249,7 @@ class TD3(Algorithm):
 
     def _load_buffer(self, state: dict[str, Any]) -> None:
         if state["data"] is not None:
-            data = TensorDict(state["data"]).auto_batch_size_(batch_dims=1).to(self.device)
+            data = TensorDict(state["data"]).auto_batch_size_(batch_dims=1 if self.n_seeds == 1 else 2).to(self.device)
             self.buffer.extend(data)  # fills slots 0..len-1 in their saved order
         self.buffer._writer.load_state_dict(state["writer"])
 

@@ -1,0 +1,164 @@
+"""run.seeds = K: K independent runs trained as one (seed-stacked networks, one update for all)."""
+
+import subprocess
+import sys
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.modules import MultiAgentMLP
+
+from formation.checkpoint import load_checkpoint
+from formation.models import SeedStackedMLP, _linear_names
+from tests.test_train import EASY_TASK, ROOT, TINY, compose_config, run_train
+
+
+def test_a_stacked_network_is_k_independent_networks():
+    torch.manual_seed(0)
+    singles = [MultiAgentMLP(n_agent_inputs=6, n_agent_outputs=2, n_agents=3, centralized=False, share_params=True,
+                             num_cells=[16, 16], activation_class=torch.nn.Tanh) for _ in range(3)]
+    stacked = SeedStackedMLP(3, 6, 2, [16, 16], "tanh")
+    for k, single in enumerate(singles):
+        stacked.copy_member_from(k, single)
+    x = torch.randn(3 * 5, 3, 6)  # seed-major: rows 5k .. 5k + 4 are seed k's
+    expected = torch.cat([single(block) for single, block in zip(singles, x.chunk(3))])
+    torch.testing.assert_close(stacked(x), expected)
+    back = MultiAgentMLP(n_agent_inputs=6, n_agent_outputs=2, n_agents=3, centralized=False, share_params=True,
+                         num_cells=[16, 16], activation_class=torch.nn.Tanh)
+    stacked.copy_member_to(1, back)
+    torch.testing.assert_close(back(x), singles[1](x))
+
+
+def _member_slices(stacked: TensorDict, k: int, single: TensorDict, names: list[str], grad: bool = False) -> dict:
+    """Seed k's slices of a TD3Loss parameter TensorDict of stacked networks (or of their gradients),
+    keyed as in one of plain networks: plain ``(..., "params", "<layer>", "weight")`` <-> stacked
+    ``(..., "weights", "<index>")``. The tanh head's bounds (no "params" in the key) are left out."""
+    out = {}
+    for key in single.keys(True, True):
+        if "params" in key:
+            *prefix, _, layer, kind = key
+            source = stacked.get((*prefix, "weights" if kind == "weight" else "biases", str(names.index(layer))))
+            source = source.grad if grad else source.data
+            out[key] = None if source is None else source.select(source.dim() - (3 if kind == "weight" else 2), k)
+    return out
+
+
+def _copy_member_params(stacked: TensorDict, k: int, single: TensorDict, names: list[str]) -> None:
+    for key, value in _member_slices(stacked, k, single, names).items():
+        single.get(key).data.copy_(value)
+
+
+def test_one_update_of_k_seeds_equals_k_independent_updates(tmp_path):
+    """Same parameters, same data: one stacked TD3 update (critic, actor, targets) moves each seed's
+    networks exactly as that seed's own update would (loss scaling, per-seed Adam)."""
+    from formation.algorithms.td3 import TD3
+    from formation.env import make_env
+
+    common = TINY + ["algo.policy_noise=0", "algo.policy_delay=1", "logger=none"]
+    stacked_cfg, single_cfg = compose_config(common + ["run.seeds=2"]), compose_config(common)
+    stacked = TD3(stacked_cfg, make_env(stacked_cfg, num_envs=16), 40, torch.device("cpu"), tmp_path)
+    singles = [TD3(single_cfg, make_env(single_cfg), 40, torch.device("cpu"), tmp_path) for _ in range(2)]
+    names = _linear_names(singles[0].actor[0].module)
+    for k, single in enumerate(singles):
+        for attr in ("actor_network_params", "target_actor_network_params", "qvalue_network_params", "target_qvalue_network_params"):
+            _copy_member_params(getattr(stacked.loss, attr), k, getattr(single.loss, attr), names)
+
+    env = make_env(single_cfg, num_envs=2 * 12)
+    batch = env.rollout(3, break_when_any_done=False).reshape(-1)  # 72 transitions: 36 per seed
+    for key in ("done", "terminated"):
+        batch["next", "agents", key] = batch["next", key].unsqueeze(-2).expand(-1, env.n_agents, 1)
+    blocks = batch.select(*[k for k in batch.keys(True, True) if k[0] in ("agents", "next")]).chunk(2)
+    torch.manual_seed(1)
+    stacked_losses = stacked.update(torch.cat([b.clone() for b in blocks]))
+    single_losses = [single.update(block.clone()) for single, block in zip(singles, blocks)]
+    for name in ("loss_qvalue", "loss_actor"):
+        assert stacked_losses[name] == pytest.approx(sum(s[name] for s in single_losses) / 2, rel=1e-5)
+    for k, single in enumerate(singles):
+        for attr in ("actor_network_params", "target_actor_network_params", "qvalue_network_params", "target_qvalue_network_params"):
+            mine = getattr(single.loss, attr)
+            for key, value in _member_slices(getattr(stacked.loss, attr), k, mine, names).items():
+                torch.testing.assert_close(value, mine.get(key).data, rtol=1e-5, atol=1e-6, msg=f"{attr} {key} seed {k}")
+        # the gradients too (Adam's steps alone would not show a wrongly scaled loss)
+        for attr in ("actor_network_params", "qvalue_network_params"):
+            mine = getattr(single.loss, attr)
+            grads = _member_slices(getattr(stacked.loss, attr), k, mine, names, grad=True)
+            assert grads
+            for key, value in grads.items():
+                torch.testing.assert_close(value, mine.get(key).grad, rtol=1e-4, atol=1e-7, msg=f"grad {attr} {key} seed {k}")
+
+
+def test_a_seeds_run_keeps_each_member_and_evaluates_each(tmp_path):
+    run_train(*TINY, "run.seeds=2", "run.total_frames=400", f"hydra.run.dir={tmp_path}")
+    stacked = load_checkpoint(tmp_path / "checkpoints" / "last.pt")
+    assert stacked["config"]["run"]["seeds"] == 2 and stacked["counters"]["frames"] == 400  # frames per seed
+    assert len(stacked["counters"]["best_success"]) == 2
+    for k in range(2):
+        member = load_checkpoint(tmp_path / f"seed_{k}" / "checkpoints" / "last.pt")
+        assert (member["config"]["seed"], member["config"]["run"]["seeds"], member["member"]["index"]) == (k, 1, k)
+        assert (tmp_path / f"seed_{k}" / "checkpoints" / "best.pt").is_file()
+        assert (tmp_path / f"seed_{k}" / "logs" / "train" / "scalars" / "eval" / "success.csv").is_file()
+    # the two members are different policies
+    first, second = (load_checkpoint(tmp_path / f"seed_{k}" / "checkpoints" / "last.pt")["actor"] for k in range(2))
+    assert not torch.equal(first["module.0.module.params.0.weight"], second["module.0.module.params.0.weight"])
+
+    proc = subprocess.run([sys.executable, "evaluate.py", f"eval.run={tmp_path}", "eval.episodes=8", "eval.gif=false",
+                           f"hydra.run.dir={tmp_path}/eval_hydra"], cwd=ROOT, capture_output=True, text=True, timeout=300,
+                          env={"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline"})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "Across 2 runs" in (tmp_path / "eval" / "rl" / "comparison.md").read_text()
+    assert all((tmp_path / f"seed_{k}" / "eval" / "rl" / "metrics.json").is_file() for k in range(2))
+
+    # the stacked checkpoint is for resumes; a member is not resumable on its own
+    proc = run_train(f"resume={tmp_path}/seed_1", f"hydra.run.dir={tmp_path}/ignored", check=False)
+    assert proc.returncode != 0 and f"is seed 1 of the 2-seed run {tmp_path}: resume that run" in proc.stderr
+
+
+def test_members_evaluate_as_the_run_evaluated_them(tmp_path):
+    """A member's exported last.pt, evaluated alone on the training evaluation's scenarios, scores
+    what the stacked run's final evaluation gave that seed."""
+    from formation.evaluation import run_episodes
+    from formation.metrics import task_metrics
+    from formation.models import make_actor
+    from formation.trainer import Trainer
+
+    config = compose_config(TINY + ["run.seeds=3", "run.total_frames=400", "run.eval_episodes=16", "logger=csv"])
+    trainer = Trainer(config, tmp_path)
+    trainer.train()
+    final = trainer.evaluate_seeds()
+    single = compose_config(TINY + ["run.eval_episodes=16"])
+    from formation.env import make_env
+
+    env = make_env(single, num_envs=16, seed=single.run.eval_seed)
+    for k in range(3):
+        actor = make_actor(env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"], single.model)
+        actor.load_state_dict(load_checkpoint(tmp_path / f"seed_{k}" / "checkpoints" / "last.pt")["actor"])
+        alone = task_metrics(run_episodes(env, actor, seed=single.run.eval_seed), env.task)
+        assert alone["episode_return"].mean().item() == pytest.approx(final[k]["episode_return"], rel=1e-4)
+
+
+@pytest.mark.parametrize("seeds", [1, 2])
+def test_resumed_seeds_run_continues_exactly(tmp_path, seeds):
+    from formation.trainer import Trainer
+
+    common = TINY + ["logger=none", "run.eval_every_frames=400", f"run.seeds={seeds}"]
+    straight = Trainer(compose_config(common + ["run.total_frames=800"]), tmp_path / "straight")
+    straight.train()
+    first = Trainer(compose_config(common + ["run.total_frames=400"]), tmp_path / "resumed")
+    first.train()
+    state = load_checkpoint(tmp_path / "resumed" / "checkpoints" / "last.pt")
+    second = Trainer(compose_config(common + ["run.total_frames=800"]), tmp_path / "resumed", resume_state=state)
+    second.train()
+    assert second.frames == straight.frames == 800 and second.updates == straight.updates
+    assert second.loss_history == straight.loss_history[len(first.loss_history):] and second.loss_history
+    assert second.best == straight.best and len(second.best) == seeds
+
+
+def test_several_seeds_really_learn(tmp_path):
+    """The learning test's task for seeds 1 and 2, stacked in one run: every member's final policy
+    learns (checked for 10 members, base seeds 0 and 20 with run.seeds=5: all ended at 1.0)."""
+    from formation.trainer import Trainer
+
+    trainer = Trainer(compose_config(EASY_TASK + ["run.seeds=2", "seed=1"]), tmp_path)
+    trainer.train()
+    final = [m["success"] for m in trainer.evaluate_seeds()]
+    assert min(final) >= 0.9, final
