@@ -13,6 +13,11 @@
 import os
 import sys
 
+from formation.interrupts import stop_at_once_on_signals
+
+# each file an evaluation writes is written whole: what is there after an interrupt is complete
+stop_at_once_on_signals("during evaluation: stopped; the results written so far are complete")
+
 os.environ.setdefault("WANDB_MODE", "offline")
 
 # `run=...` would collide with the training config's `run` group (the loop settings), so these

@@ -12,18 +12,11 @@ when SIGINT (130) or SIGTERM (143) stopped it (``last.pt`` written, or, during s
 """
 
 import os
-import signal
 import sys
 
+from formation.interrupts import stop_at_once_on_signals
 
-def _stopped_during_start_up(signum, frame):
-    # before the training loop takes the signals over; no traceback, and nothing was trained or saved
-    print(f"{signal.Signals(signum).name} during start-up: stopped before training, no checkpoint written", file=sys.stderr)
-    os._exit(128 + signum)
-
-
-for _signal in (signal.SIGINT, signal.SIGTERM):
-    signal.signal(_signal, _stopped_during_start_up)
+stop_at_once_on_signals("during start-up: stopped before training, no checkpoint written")
 
 os.environ.setdefault("WANDB_MODE", "offline")  # nothing needs the internet unless asked
 
@@ -52,6 +45,7 @@ def main(cfg: DictConfig) -> float:
         result = trainer.train()
     finally:
         release_run_dir(run_dir)
+        stop_at_once_on_signals("after training: last.pt is written")
     print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in result.items()))
     if trainer.stop_signal is not None:
         sys.exit(128 + trainer.stop_signal.value)

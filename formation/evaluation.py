@@ -109,6 +109,12 @@ def _command_line_scenario() -> tuple[list[str], list[str]]:
     return [o for o in task if o.startswith(_SCENARIO_PREFIXES)], [o.split("=", 1)[0] for o in task if o.startswith(_SCENARIO_GROUPS)]
 
 
+def _member_index(member: Path) -> int:
+    """``seed_12`` -> 12: the members of a ``run.seeds`` run in their order (seed_10 after seed_9)."""
+    tail = member.name.removeprefix("seed_")
+    return int(tail) if tail.isdigit() else -1
+
+
 def _checkpoints_of(ev) -> list[Path]:
     """``eval.checkpoint``, or the ``eval.use`` checkpoint of the run ``eval.run``: of each member
     ``seed_<k>/`` of a ``run.seeds`` run, of every run in a sweep (a folder of runs, e.g. one per
@@ -119,9 +125,9 @@ def _checkpoints_of(ev) -> list[Path]:
         raise ConfigError(f"eval.use = {ev.use!r}; known: last, best")
     prefer = ("last.pt", "best.pt") if ev.use == "last" else ("best.pt", "last.pt")
     root = Path(ev.run)
-    members = sorted(root.glob("seed_*/checkpoints"), key=lambda d: int(d.parent.name.split("_")[-1]) if d.parent.name.split("_")[-1].isdigit() else -1)
+    members = sorted((d.parent for d in root.glob("seed_*/checkpoints")), key=_member_index)
     if members:
-        return [find_checkpoint(d.parent, prefer) for d in members]
+        return [find_checkpoint(member, prefer) for member in members]
     try:
         return [find_checkpoint(root, prefer)]
     except CheckpointError:

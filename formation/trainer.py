@@ -136,8 +136,7 @@ class Trainer:
 
     def evaluate(self) -> dict[str, float]:
         """The evaluation of one seed's policy; for several, the mean of each metric over seeds."""
-        per_seed = self.evaluate_seeds()
-        return {name: sum(m[name] for m in per_seed) / len(per_seed) for name in per_seed[0]}
+        return mean_over_seeds(self.evaluate_seeds())
 
     def _evaluate_and_keep_best(self) -> list[dict[str, float]]:
         per_seed = self.evaluate_seeds()
@@ -145,7 +144,10 @@ class Trainer:
             score = (metrics["success"], metrics["episode_return"])
             if score > self.best[k]:
                 self.best[k] = score
-                self.save("best.pt") if self.n_seeds == 1 else self._save_member(k, "best.pt")
+                if self.n_seeds == 1:
+                    self.save("best.pt")
+                else:
+                    self._save_member(k, "best.pt")
         return per_seed
 
     # ---------------------------------------------------------------------------------- checkpoints
@@ -244,7 +246,7 @@ class Trainer:
                 if self.frames >= next_eval or stopping:
                     next_eval = (self.frames // run.eval_every_frames + 1) * run.eval_every_frames
                     seed_evals = self._evaluate_and_keep_best()
-                    last_eval = {name: sum(m[name] for m in seed_evals) / len(seed_evals) for name in seed_evals[0]}
+                    last_eval = mean_over_seeds(seed_evals)
                     logs.update({f"eval/{k}": v for k, v in last_eval.items()})
                     for stats, metrics in zip(member_logs, seed_evals):
                         stats.update({f"eval/{k}": v for k, v in metrics.items()})
@@ -284,6 +286,11 @@ class Trainer:
             for k, metrics in enumerate(seed_evals):
                 print(f"seed_{k}: success={metrics['success']:.4g} best_success={self.best[k][0]:.4g} -> {self.member_dir(k)}")
         return result
+
+
+def mean_over_seeds(per_seed: list[dict[str, float]]) -> dict[str, float]:
+    """Each metric's mean over the seeds' evaluations (one seed: its own)."""
+    return {name: sum(m[name] for m in per_seed) / len(per_seed) for name in per_seed[0]}
 
 
 def episode_stats(batch) -> dict[str, float]:

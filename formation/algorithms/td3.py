@@ -143,9 +143,7 @@ class TD3(Algorithm):
         """Copy the keys the loss reads of a collected batch ``(E, T)`` (``(K * E, T)`` seed-major
         for K seeds) into the replay buffer: one item per env step, ``(K,)`` per item for K seeds."""
         data = batch.select(*BUFFER_KEYS)
-        if self.n_seeds > 1:
-            data = data.reshape(self.n_seeds, -1).transpose(0, 1)
-        self.buffer.extend(data.reshape(-1) if self.n_seeds == 1 else data)
+        self.buffer.extend(data.reshape(-1) if self.n_seeds == 1 else data.reshape(self.n_seeds, -1).transpose(0, 1))
 
     def sample(self) -> TensorDictBase:
         """A training batch: ``(B,)`` items, or ``(K * B,)`` seed-major for K seeds.
