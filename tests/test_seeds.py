@@ -136,23 +136,6 @@ def test_members_evaluate_as_the_run_evaluated_them(tmp_path):
         assert alone["episode_return"].mean().item() == pytest.approx(final[k]["episode_return"], rel=1e-4)
 
 
-@pytest.mark.parametrize("seeds", [1, 2])
-def test_resumed_seeds_run_continues_exactly(tmp_path, seeds):
-    from formation.trainer import Trainer
-
-    common = TINY + ["logger=none", "run.eval_every_frames=400", f"run.seeds={seeds}"]
-    straight = Trainer(compose_config(common + ["run.total_frames=800"]), tmp_path / "straight")
-    straight.train()
-    first = Trainer(compose_config(common + ["run.total_frames=400"]), tmp_path / "resumed")
-    first.train()
-    state = load_checkpoint(tmp_path / "resumed" / "checkpoints" / "last.pt")
-    second = Trainer(compose_config(common + ["run.total_frames=800"]), tmp_path / "resumed", resume_state=state)
-    second.train()
-    assert second.frames == straight.frames == 800 and second.updates == straight.updates
-    assert second.loss_history == straight.loss_history[len(first.loss_history):] and second.loss_history
-    assert second.best == straight.best and len(second.best) == seeds
-
-
 def test_several_seeds_really_learn(tmp_path):
     """The learning test's task for seeds 1 and 2, stacked in one run: every member's final policy
     learns (checked for 10 members, base seeds 0 and 20 with run.seeds=5: all ended at 1.0)."""

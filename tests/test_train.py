@@ -62,11 +62,13 @@ def test_other_loggers_write_inside_the_run_directory(tmp_path, logger, marker):
     assert any(marker in str(p) for p in (tmp_path / "logs").rglob("*")), list((tmp_path / "logs").rglob("*"))
 
 
-def test_resumed_run_continues_exactly_where_it_stopped(tmp_path):
+@pytest.mark.parametrize("seeds", [1, 2])
+def test_resumed_run_continues_exactly_where_it_stopped(tmp_path, seeds):
     from formation.trainer import Trainer
 
-    # with the learning rates annealing over 600 frames (15 batches of 40), so the schedule must resume too
-    common = TINY + ["logger=none", "run.eval_every_frames=400", "algo.lr_anneal_frames=600"]
+    # with the learning rates annealing over 600 frames (15 batches of 40), so the schedule must resume too;
+    # run.seeds = 2: the stacked state (networks, per-seed buffer columns, bests) resumes as exactly
+    common = TINY + ["logger=none", "run.eval_every_frames=400", "algo.lr_anneal_frames=600", f"run.seeds={seeds}"]
     straight = Trainer(compose_config(common + ["run.total_frames=800"]), tmp_path / "straight")
     straight.train()
     first = Trainer(compose_config(common + ["run.total_frames=400"]), tmp_path / "resumed")
@@ -78,6 +80,7 @@ def test_resumed_run_continues_exactly_where_it_stopped(tmp_path):
     assert second.updates == straight.updates
     assert second.loss_history == straight.loss_history[len(first.loss_history):]
     assert len(second.loss_history) > 0
+    assert second.best == straight.best and len(second.best) == seeds
     lr = lambda trainer: trainer.optim_actor.param_groups[0]["lr"]  # noqa: E731
     base = first.cfg.algo.lr_actor
     assert lr(first) == pytest.approx(base * (1 - 0.9 * 8 / 15))  # 8 batches of learning after the warm-up
