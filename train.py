@@ -23,7 +23,8 @@ os.environ.setdefault("WANDB_MODE", "offline")  # nothing needs the internet unl
 import hydra  # noqa: E402
 from omegaconf import DictConfig  # noqa: E402
 
-from formation.cli import discard_if_unused, prepare_run, release_run_dir  # noqa: E402
+from formation.cli import prepare_run  # noqa: E402
+from formation.rundir import discard_if_unused, release_run_dir  # noqa: E402
 from formation.config import register_configs  # noqa: E402
 
 register_configs()

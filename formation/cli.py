@@ -5,24 +5,14 @@ Every component checks its own values (the task its env/reward/formation keys, e
 its ``algo`` keys, the models theirs); :func:`load_config` is the one call that types a Hydra or
 checkpoint config and runs all of those checks, before any work starts.
 
-A run directory belongs to one training process at a time (:func:`claim_run_dir`): an exclusive
-``flock`` on ``<run>/.lock``. The kernel drops the lock when its process dies, so a crashed run's
-lock is stale by construction and the next run takes it over; a live owner makes a second run stop
-with one line. ``.hydra/`` is written only once the run owns its directory and its config is valid
-(``hydra.output_subdir: null``: Hydra would write it before either is known), and a run that
-fails before any work leaves no directory behind.
+:func:`prepare_run` claims the run directory (``formation.rundir``: one owner, writable) before
+any work, and a run that fails there leaves no directory behind.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import fcntl
 import math
-import os
-import shutil
-import socket
-import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
@@ -34,106 +24,25 @@ from formation.checkpoint import CheckpointError, config_mismatches, find_checkp
 from formation.config import Config, ConfigError, as_config, to_dict
 from formation.env import resolve_device
 from formation.models import validate_model_config
+from formation.rundir import RunDirError, claim_run_dir, discard_if_unused, record_hydra
 from formation.task import make_formation_from_config, validate_task_config
 
-__all__ = ["load_config", "prepare_run", "validate", "claim_run_dir", "release_run_dir", "discard_if_unused", "RunDirError",
-           "ensure_writable"]
+__all__ = ["load_config", "prepare_run", "validate"]
 
 
-class RunDirError(RuntimeError):
-    """A run directory that another process owns, or that cannot be written."""
-
-
-_LOCKS: dict[Path, int] = {}  # run directory -> the open, locked file descriptor of its .lock
-
-
-def ensure_writable(directory: Path) -> None:
-    """Create ``directory`` if needed and write a probe file in it (``os.access`` says yes to root)."""
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=directory):
-            pass
-    except OSError as err:
-        raise RunDirError(f"{directory} is not writable ({err.strerror or err})") from None
-
-
-def claim_run_dir(run_dir: Path) -> str | None:
-    """Own ``run_dir`` for this process, before any work: its writability checked (and that of every
-    ``checkpoints/`` folder inside), an exclusive lock on ``.lock``, the temporary files of a save
-    that was killed removed. Returns the previous owner's line if its lock was stale (it died)."""
-    run_dir = Path(run_dir).resolve()
-    if run_dir in _LOCKS:
-        return None
-    ensure_writable(run_dir)
-    fd = os.open(run_dir / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        owner = os.read(fd, 300).decode(errors="replace").strip() or "another process"
-        os.close(fd)
-        raise RunDirError(f"run directory {run_dir} is in use by {owner}; give this run another "
-                          "hydra.run.dir, or wait for that one to end") from None
-    previous = os.read(fd, 300).decode(errors="replace").strip() or None
-    os.ftruncate(fd, 0)
-    os.pwrite(fd, f"process {os.getpid()} on {socket.gethostname()}, since {time.strftime('%Y-%m-%d %H:%M:%S')}\n".encode(), 0)
-    _LOCKS[run_dir] = fd
-    for checkpoints in run_dir.glob("**/checkpoints"):
-        ensure_writable(checkpoints)
-        for stale in checkpoints.glob(".*.tmp"):  # left by a save that was killed; nobody else writes here
-            stale.unlink(missing_ok=True)
-    return previous
-
-
-def release_run_dir(run_dir: Path) -> None:
-    """Give up ``run_dir`` (the ``.lock`` file stays: unlinking it would let two runs lock two inodes)."""
-    fd = _LOCKS.pop(Path(run_dir).resolve(), None)
-    if fd is not None:
-        fcntl.flock(fd, fcntl.LOCK_UN)
-        os.close(fd)
-
-
-_RECORDS = (".hydra", ".lock")
-
-
-def discard_if_unused(directory: Path) -> None:
-    """Remove ``directory`` if it holds nothing but what a run writes before its work (``.hydra/``,
-    ``.lock``, Hydra's ``*.log``): a run that failed or was stopped during start-up leaves no trace.
-    Call it only on a directory this process owns or created."""
-    directory = Path(directory)
-    if not directory.is_dir():
-        return
-    entries = list(directory.iterdir())
-    if all(e.name in _RECORDS or (e.is_file() and e.suffix == ".log") for e in entries):
-        release_run_dir(directory)
-        shutil.rmtree(directory, ignore_errors=True)
-
-
-def _record_hydra(run_dir: Path, cfg: DictConfig) -> None:
-    """What Hydra's ``output_subdir`` would hold: the composed config, the overrides, Hydra's config."""
-    record = run_dir / ".hydra"
-    record.mkdir(parents=True, exist_ok=True)
-    hydra_cfg = HydraConfig.get()
-    (record / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
-    (record / "overrides.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(list(hydra_cfg.overrides.task))))
-    (record / "hydra.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create({"hydra": hydra_cfg})))
-
-
-def _non_finite(node, prefix: str = "") -> list[str]:
-    """Dotted keys of every NaN or infinite number in a config dataclass (lists included)."""
+def _non_finite(node, key: str = "") -> list[tuple[str, float]]:
+    """``(dotted key, value)`` of every NaN or infinite number in a config dataclass (lists included)."""
     if dataclasses.is_dataclass(node):
-        return [key for f in dataclasses.fields(node) for key in _non_finite(getattr(node, f.name), f"{prefix}.{f.name}" if prefix else f.name)]
+        return [bad for f in dataclasses.fields(node) for bad in _non_finite(getattr(node, f.name), f"{key}.{f.name}" if key else f.name)]
     if isinstance(node, (list, tuple)):
-        return [key for i, item in enumerate(node) for key in _non_finite(item, f"{prefix}[{i}]")]
-    if isinstance(node, float) and not math.isfinite(node):
-        return [f"{prefix} = {node}"]
-    return []
+        return [bad for i, item in enumerate(node) for bad in _non_finite(item, f"{key}[{i}]")]
+    return [(key, node)] if isinstance(node, float) and not math.isfinite(node) else []
 
 
 def validate(config: Config) -> None:
     """Every value check of every component, early: formation, task, model, algorithm, loop."""
-    bad = _non_finite(config)
-    if bad:
-        raise ConfigError(f"{bad[0].split(' = ')[0]} must be a finite number, got {bad[0].split(' = ')[1]}")
+    for key, value in _non_finite(config)[:1]:
+        raise ConfigError(f"{key} must be a finite number, got {value}")
     validate_task_config(config.env, config.reward, make_formation_from_config(config))
     validate_model_config(config.model)
     algorithm_class(config.algo.name).validate(config)
@@ -218,7 +127,7 @@ def prepare_run(cfg: DictConfig) -> tuple[Config, Path, dict[str, Any] | None]:
             if diffs:
                 raise CheckpointError(f"resume={resume}: the checkpoint was trained with another configuration:\n  " + "\n  ".join(diffs))
         if not resume:
-            _record_hydra(run_dir, cfg)
+            record_hydra(run_dir, cfg)
     except (ConfigError, CheckpointError, RunDirError, ValueError) as err:
         if owned and not resume:
             discard_if_unused(run_dir)

@@ -20,7 +20,8 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from formation.algorithms import architecture_keys
 from formation.baselines import ClassicalGains, make_classical_policy
 from formation.checkpoint import CheckpointError, config_mismatches, find_checkpoint, load_checkpoint, run_dir_of
-from formation.cli import RunDirError, ensure_writable, load_config
+from formation.cli import load_config
+from formation.rundir import RunDirError, ensure_writable
 from formation.config import Config, ConfigError, to_dict
 from formation.env import make_env
 from formation.metrics import METRICS, episode_metrics, first_episode_mask, iqm_ci, summarize, task_metrics

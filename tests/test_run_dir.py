@@ -9,7 +9,7 @@ import time
 import pytest
 
 from formation.checkpoint import load_checkpoint
-from formation.cli import RunDirError, claim_run_dir, release_run_dir
+from formation.rundir import RunDirError, claim_run_dir, release_run_dir
 from tests.test_train import ROOT, TINY, run_train
 
 ENV = {"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline"}
@@ -45,7 +45,7 @@ def test_a_second_run_in_the_same_directory_is_refused(tmp_path):
 
 def test_a_dead_owners_lock_is_taken_over(tmp_path):
     # a process that locked the directory and was killed: the kernel dropped its lock
-    holder = subprocess.Popen([sys.executable, "-c", f"from formation.cli import claim_run_dir; claim_run_dir({str(tmp_path)!r}); "
+    holder = subprocess.Popen([sys.executable, "-c", f"from formation.rundir import claim_run_dir; claim_run_dir({str(tmp_path)!r}); "
                                "import time; print('locked', flush=True); time.sleep(60)"], cwd=ROOT, stdout=subprocess.PIPE, text=True)
     assert holder.stdout.readline().strip() == "locked"
     with pytest.raises(RunDirError, match=f"is in use by process {holder.pid}"):
