@@ -80,7 +80,7 @@ def export_actor(checkpoint: str | Path, out_dir: str | Path) -> dict[str, Path]
         return written
     written["onnx"] = out / "actor.onnx"
     torch.onnx.export(module, (example,), str(written["onnx"]), input_names=["observation"], output_names=["action"],
-                      dynamic_shapes=({0: batch},), dynamo=True, verbose=False)
+                      dynamic_shapes=({0: batch},), dynamo=True, external_data=False, verbose=False)
     return written
 
 
