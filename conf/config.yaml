@@ -16,7 +16,7 @@ device: cpu               # cpu | cuda | cuda:K | auto
 resume: null              # a run directory or checkpoint to continue (its config is reused)
 
 run:
-  seeds: 1                # K > 1: K independent runs in one process, at ~1.5x the cost of one (README, "Seeds")
+  seeds: 1                # K > 1: K independent runs in one process (5 seeds: 1.64x the wall time of one; README, "Seeds")
   total_frames: 2000000   # sub-env steps (E parallel envs x env steps), per seed
   steps_per_batch: 10     # batched env steps collected between update phases
   time_limit_minutes: 10  # stop after this much training wall time (summed over resumes; 0 = no limit)
