@@ -73,6 +73,7 @@ def release_run_dir(run_dir: Path) -> None:
     """Give up ``run_dir`` (the ``.lock`` file stays: unlinking it would let two runs lock two inodes)."""
     fd = _LOCKS.pop(Path(run_dir).resolve(), None)
     if fd is not None:
+        os.ftruncate(fd, 0)  # an owner line left in the file means its process died holding the lock
         fcntl.flock(fd, fcntl.LOCK_UN)
         os.close(fd)
 

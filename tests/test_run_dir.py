@@ -54,6 +54,8 @@ def test_a_dead_owners_lock_is_taken_over(tmp_path):
     holder.wait()
     assert f"process {holder.pid}" in claim_run_dir(tmp_path)  # the stale owner's line is returned
     release_run_dir(tmp_path)
+    assert claim_run_dir(tmp_path) is None  # released cleanly: no stale owner
+    release_run_dir(tmp_path)
 
 
 def test_an_unwritable_directory_is_named(tmp_path):
