@@ -134,10 +134,6 @@ class Trainer:
         per_seed = {name: values.reshape(self.n_seeds, -1).nanmean(-1).tolist() for name, values in metrics.items()}
         return [{name: values[k] for name, values in per_seed.items()} for k in range(self.n_seeds)]
 
-    def evaluate(self) -> dict[str, float]:
-        """The evaluation of one seed's policy; for several, the mean of each metric over seeds."""
-        return mean_over_seeds(self.evaluate_seeds())
-
     def _evaluate_and_keep_best(self) -> list[dict[str, float]]:
         per_seed = self.evaluate_seeds()
         for k, metrics in enumerate(per_seed):
