@@ -19,6 +19,7 @@ __all__ = [
     "Termination",
     "GoalBonus",
     "SlotFrame",
+    "SlotAssignment",
     "FormationConfig",
     "ObstacleConfig",
     "EnvConfig",
@@ -48,6 +49,7 @@ class ConfigError(ValueError):
 class ObservationMode(str, Enum):
     paper = "paper"  # absolute positions [p_i, p_g, p_j (j != i)] + one-hot of i
     relative = "relative"  # the same relative to p_i (p_i itself dropped) + one-hot of i
+    slot = "slot"  # beyond the paper, any N: goal and own slot relative to p_i + the k nearest others (no index, no one-hot)
 
 
 class Termination(str, Enum):
@@ -59,6 +61,11 @@ class Termination(str, Enum):
 class GoalBonus(str, Enum):
     ring = "ring"  # the paper's eq. 5: r_goal for every step an agent sits on its own ring
     team = "team"  # r_goal to every agent on steps where the whole team holds rings + formation
+
+
+class SlotAssignment(str, Enum):
+    fixed = "fixed"  # agent i flies slot i (the paper's A_FM indices)
+    greedy = "greedy"  # each episode, slots assigned to agents from their starts (nearest pairs first)
 
 
 class SlotFrame(str, Enum):
@@ -77,6 +84,10 @@ class FormationConfig:
     a_fm: Optional[List[Any]] = None
     a_gfm: Optional[List[float]] = None
     edges: Optional[List[List[int]]] = None
+    # name = mixed (formation/teams.py): every episode its own team, a shape of `shapes` at a size in
+    # min_agents .. n_agents (the env's agent slots; smaller teams are padded)
+    shapes: List[str] = field(default_factory=list)
+    min_agents: int = 3
 
 
 @dataclass
@@ -99,6 +110,7 @@ class EnvConfig:
     start_grid: int = 0  # start cells per side (cell = 2 d_safe); 0 = ceil(sqrt(2 N))
     observation: ObservationMode = ObservationMode.paper
     observed_neighbours: int = 0  # beyond the paper: the k nearest other agents again, nearest first (x, y)
+    slot_assignment: SlotAssignment = SlotAssignment.fixed  # beyond the paper: which agent flies which slot
     obs_noise: float = 0.0
     noncooperative: List[int] = field(default_factory=list)
     noncoop_speed: float = 1.0

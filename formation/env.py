@@ -21,7 +21,7 @@ from torch import Tensor
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from formation.config import Config, ConfigError, EnvConfig, RewardConfig
+from formation.config import Config, ConfigError, EnvConfig, RewardConfig, SlotAssignment
 from formation.shapes import Formation
 from formation.task import INFO_KEYS, FormationTask, make_formation_from_config, observation_dim
 
@@ -32,7 +32,8 @@ class FormationEnv(EnvBase):
     """Batched formation-control environment; see the module docstring.
 
     Args:
-        formation: the target formation (``shapes.make_formation``).
+        formation: the target formation (``shapes.make_formation``), or a ``teams.TeamPool``: each
+            episode draws its team (shape and size, padded to the pool's N), reported as ``"team"``.
         config: environment parameters; keyword ``overrides`` replace its fields.
         reward: reward constants and variant (default: the paper's, Table 1).
         device: where every tensor lives.
@@ -71,6 +72,10 @@ class FormationEnv(EnvBase):
         self._goal = torch.zeros(e, 2, device=dev)
         self._obstacles = torch.zeros(e, self.n_obstacles, 3, device=dev)
         self._steps = torch.zeros(e, dtype=torch.long, device=dev)
+        self.mixed = self.task.pool is not None
+        self._team_index = torch.zeros(e, dtype=torch.long, device=dev) if self.mixed else None
+        self.assigned = SlotAssignment(config.slot_assignment) is SlotAssignment.greedy
+        self._slot_of = torch.arange(n, device=dev).expand(e, n).clone() if self.assigned else None
         # torch.compile of the per-step maths: ~1.6x on it at E = 1024, N = 10, after ~20 s of compiling
         measure = self.task.measure_and_observe
         self._compute = torch.compile(measure, dynamic=False) if config.compile else measure
@@ -102,6 +107,8 @@ class FormationEnv(EnvBase):
         agents_obs = Composite(
             observation=per_agent(self.obs_dim), position=per_agent(2), info=info, shape=(e, n), device=dev
         )
+        if self.assigned:  # which slot each agent flies this episode (metrics need it)
+            agents_obs["slot"] = Categorical(n, shape=(e, n), dtype=torch.long, device=dev)
         observation = {
             "agents": agents_obs,
             "goal": Unbounded(shape=(e, 2), device=dev),
@@ -110,6 +117,8 @@ class FormationEnv(EnvBase):
         }
         if self.n_obstacles:
             observation["obstacles"] = Unbounded(shape=(e, self.n_obstacles, 3), device=dev)
+        if self.mixed:  # which of the pool's teams each episode flies (metrics need it)
+            observation["team"] = Categorical(len(self.task.pool), shape=(e, 1), dtype=torch.long, device=dev)
         self.observation_spec = Composite(observation, shape=(e,), device=dev)
         v = self.config.v_max
         self.action_spec = Composite(
@@ -129,7 +138,12 @@ class FormationEnv(EnvBase):
 
     def _observe(self, positions: Tensor, goal: Tensor) -> Tensor:
         """``(E, N, obs_dim)`` what the agents would observe in the state ``positions``, ``goal``."""
-        return self.task.observe(positions, goal, self._obstacles, self._rng)
+        return self.task.observe(positions, goal, self._obstacles, self._rng, team=self.team)
+
+    @property
+    def team(self):
+        """The current episodes' ``teams.Team``: batched ``(E, ...)`` for a mixture or assigned slots, else the run's one."""
+        return self.task.episode_team(self._team_index, self._slot_of)
 
     def _output(self, info, rings, formation, observation) -> TensorDict:
         e, n = self.batch_size[0], self.n_agents
@@ -153,15 +167,24 @@ class FormationEnv(EnvBase):
         )
         if self.n_obstacles:
             out["obstacles"] = self._obstacles
+        if self.mixed:
+            out["team"] = self._team_index.unsqueeze(-1)
+        if self.assigned:
+            out["agents", "slot"] = self._slot_of
         return out
 
     # ------------------------------------------------------------------------------ checkpoints
     def get_state(self) -> dict[str, Tensor]:
         """The simulation state and RNG, for exact resumes."""
-        return {
+        state = {
             "positions": self._positions, "goal": self._goal, "obstacles": self._obstacles,
             "steps": self._steps, "rng": self._rng.get_state(),
         }
+        if self.mixed:
+            state["team_index"] = self._team_index
+        if self.assigned:
+            state["slot_of"] = self._slot_of
+        return state
 
     def restore_state_on_next_reset(self, state: dict[str, Tensor]) -> None:
         """Make the next full ``reset()`` return ``state`` instead of new episodes.
@@ -180,7 +203,7 @@ class FormationEnv(EnvBase):
             self._load_state(pending)
         else:
             self._start_episodes(None if reset is None else reset.reshape(-1))
-        measured, observation = self._compute(self._positions, self._goal, self._obstacles, self._rng)
+        measured, observation = self._compute(self._positions, self._goal, self._obstacles, self._rng, self.team)
         out = self._output(measured.info, measured.rings, measured.formation, observation)
         no = torch.zeros(self.batch_size[0], 1, dtype=torch.bool, device=self.device)
         out.update({"done": no, "terminated": no.clone(), "truncated": no.clone()})
@@ -190,28 +213,43 @@ class FormationEnv(EnvBase):
         dev = self.device
         self._positions, self._goal = state["positions"].to(dev), state["goal"].to(dev)
         self._obstacles, self._steps = state["obstacles"].to(dev), state["steps"].to(dev)
+        if self.mixed:
+            self._team_index = state["team_index"].to(dev)
+        if self.assigned:
+            self._slot_of = state["slot_of"].to(dev)
         self._rng.set_state(state["rng"])
 
     def _start_episodes(self, mask: Tensor | None) -> None:
         """New random episodes in the sub-envs where ``mask`` ``(E,)`` is True (all if None)."""
-        starts, goal, obstacles = self.task.sample_episodes(self._rng, self.batch_size[0] // self.replicas)
+        episodes = self.task.sample_episodes(self._rng, self.batch_size[0] // self.replicas)
         if self.replicas > 1:
-            starts, goal, obstacles = (t.repeat(self.replicas, *([1] * (t.dim() - 1))) for t in (starts, goal, obstacles))
+            repeat = lambda t: None if t is None else t.repeat(self.replicas, *([1] * (t.dim() - 1)))  # noqa: E731
+            episodes = type(episodes)(*(repeat(t) for t in episodes))
+        starts, goal, obstacles, team_index, slot_of = episodes
         if mask is None:
             self._positions, self._goal, self._obstacles = starts, goal, obstacles
             self._steps = torch.zeros_like(self._steps)
+            if self.mixed:
+                self._team_index = team_index
+            if self.assigned:
+                self._slot_of = slot_of
         else:
             self._positions = torch.where(mask[:, None, None], starts, self._positions)
             self._goal = torch.where(mask[:, None], goal, self._goal)
             self._obstacles = torch.where(mask[:, None, None], obstacles, self._obstacles)
             self._steps = torch.where(mask, 0, self._steps)
+            if self.mixed:
+                self._team_index = torch.where(mask, team_index, self._team_index)
+            if self.assigned:
+                self._slot_of = torch.where(mask[:, None], slot_of, self._slot_of)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        velocity = self.task.velocities(tensordict.get(("agents", "action")), self._positions, self._goal, self._steps)
+        team = self.team
+        velocity = self.task.velocities(tensordict.get(("agents", "action")), self._positions, self._goal, self._steps, team)
         self._positions = self._positions + velocity * self.config.dt
         self._steps = self._steps + 1
 
-        measured, observation = self._compute(self._positions, self._goal, self._obstacles, self._rng)
+        measured, observation = self._compute(self._positions, self._goal, self._obstacles, self._rng, team)
         terminated = measured.terminated
         truncated = (self._steps >= self.config.max_steps) & ~terminated
 

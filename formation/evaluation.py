@@ -22,10 +22,10 @@ from formation.baselines import ClassicalGains, make_classical_policy
 from formation.checkpoint import CheckpointError, config_mismatches, find_checkpoint, load_checkpoint, run_dir_of
 from formation.cli import load_config
 from formation.rundir import RunDirError, ensure_writable
-from formation.config import Config, ConfigError, to_dict
+from formation.config import Config, ConfigError, ObservationMode, to_dict
 from formation.env import make_env
 from formation.metrics import METRICS, episode_metrics, first_episode_mask, iqm_ci, summarize, task_metrics
-from formation.models import make_actor
+from formation.models import load_policy, make_actor
 from formation.plots import animate_episode, plot_error_histogram, plot_trajectories
 
 __all__ = ["run_episodes", "evaluate_policy", "evaluate_from_config", "episode_metrics", "first_episode_mask", "summarize", "METRICS"]
@@ -79,7 +79,7 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
     task = env.task
     if policy_kind == "rl":
         policy = make_actor(env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"], config.model, env.device)
-        policy.load_state_dict(actor_state)
+        load_policy(policy, actor_state)
     elif policy_kind == "classical":
         policy = make_classical_policy(task.formation, env.config.v_max, ClassicalGains(ev.k_f, ev.k_g, ev.k_r, ev.r_rep))
     elif policy_kind == "random":
@@ -93,8 +93,10 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
     table = _markdown([(label or policy_kind, summary)])
     (out / "summary.md").write_text(table)
     title = f"{label or policy_kind}: {task.formation.name}-{task.n_agents}"
-    plot_trajectories(rollout, task.formation, out / "trajectories.png", noncooperative=task.noncooperative, d_safe=task.d_safe, title=title)
     plot_error_histogram(metrics["final_worst_error"], config.reward.d_wp, out / "errors.png", title=title)
+    if env.mixed:  # the pictures draw one formation; evaluate the policy on a fixed team for them
+        return out, table, summary
+    plot_trajectories(rollout, task.formation, out / "trajectories.png", noncooperative=task.noncooperative, d_safe=task.d_safe, title=title)
     if ev.gif:
         animate_episode(rollout, task.formation, out / "episode.gif", noncooperative=task.noncooperative, d_safe=task.d_safe)
     return out, table, summary
@@ -173,7 +175,8 @@ def evaluate_from_config(cfg):
                 raise CheckpointError(f"checkpoint {path} holds {seeds} stacked seeds (for resumes); evaluate its run "
                                       f"directory, eval.run={run_dir_of(path)}, to evaluate each seed_<k>/")
             config = with_eval(state["config"])
-            diffs = config_mismatches(state["config"], to_dict(config), architecture_keys(config.algo.name))
+            any_team = ObservationMode(config.env.observation) is ObservationMode.slot
+            diffs = config_mismatches(state["config"], to_dict(config), architecture_keys(config.algo.name, any_team))
             if diffs:
                 raise CheckpointError(f"checkpoint {path} does not fit the requested scenario:\n  " + "\n  ".join(diffs))
             run_dir = run_dir_of(path)

@@ -26,7 +26,7 @@ from torch import nn
 from formation.checkpoint import CheckpointError, find_checkpoint, load_checkpoint
 from formation.cli import load_config
 from formation.env import make_env
-from formation.models import ACTIVATIONS, _linear_names, make_actor
+from formation.models import ACTIVATIONS, _linear_names, load_policy, make_actor
 
 __all__ = ["onboard_actor", "export_actor", "decision_latency"]
 
@@ -49,7 +49,7 @@ def onboard_actor(state: dict) -> tuple[nn.Sequential, int]:
         raise CheckpointError("this checkpoint holds stacked seeds; export one member's (seed_<k>/checkpoints/last.pt)")
     env = make_env(config, num_envs=1)
     actor = make_actor(env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"], config.model)
-    actor.load_state_dict(state["actor"])
+    load_policy(actor, state["actor"])
     mlp = actor[0].module
     layers: list[nn.Module] = []
     sizes = [env.obs_dim, *config.model.actor_cells, 2]

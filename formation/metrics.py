@@ -61,14 +61,17 @@ def _take_last(x: Tensor, last: Tensor) -> Tensor:
 
 
 def episode_metrics(rollout: TensorDictBase, a_fm: Tensor, active: Tensor, d_safe: float = 1.0, edge_mask: Tensor | None = None,
-                    a_gfm: Tensor | None = None) -> dict[str, Tensor]:
+                    a_gfm: Tensor | None = None, present: Tensor | None = None) -> dict[str, Tensor]:
     """Per-episode metrics ``(E,)`` of the first episode of every sub-env; see the module docstring.
 
     ``rollout``: batch ``(E, T)`` with ``("agents", "position")``, ``("next", "agents", "position")``,
     ``("next", "agents", "reward")``, ``("next", "done")``, ``("next", "rings_reached")`` and
     ``("next", "formation_reached")``. ``a_fm`` ``(N, N)``; ``active`` ``(N,)`` bool (cooperative agents).
-    With ``a_gfm`` ``(N,)`` and ``"goal"`` in the rollout, also ``final_worst_error``.
+    With ``a_gfm`` ``(N,)`` and ``"goal"`` in the rollout, also ``final_worst_error``. Each episode
+    its own team (a mixture): ``a_fm`` ``(E, N, N)``, ``active`` ``(E, N)``, ``edge_mask`` ``(E, N, N)``,
+    ``a_gfm`` ``(E, N)``, and ``present`` ``(E, N)`` (the return averages over present agents).
     """
+    per_step = (lambda t: t.unsqueeze(1)) if active.dim() == 2 else (lambda t: t)  # (E, ...) -> (E, 1, ...) against (E, T, ...)
     done = rollout["next", "done"].squeeze(-1)
     mask = first_episode_mask(done)  # (E, T)
     last = mask.sum(-1) - 1  # (E,) index of the episode's last step
@@ -80,7 +83,7 @@ def episode_metrics(rollout: TensorDictBase, a_fm: Tensor, active: Tensor, d_saf
     eye = torch.eye(n, dtype=torch.bool, device=positions.device)
     edges = (~eye if edge_mask is None else edge_mask & ~eye) & active.unsqueeze(-1) & active.unsqueeze(-2)
     pair = pairwise_distances(positions)  # (E, T, N, N)
-    edge_error = ((pair - a_fm).abs() * edges).sum((-1, -2)) / edges.sum().clamp_min(1)  # (E, T)
+    edge_error = ((pair - per_step(a_fm)).abs() * per_step(edges)).sum((-1, -2)) / per_step(edges.sum((-1, -2))).clamp_min(1)  # (E, T)
 
     reached = rollout["next", "formation_reached"].squeeze(-1) & mask
     first_reach = torch.where(reached.any(-1), reached.float().argmax(-1).float() + 1, torch.full_like(last, math.nan, dtype=torch.float))
@@ -98,15 +101,16 @@ def episode_metrics(rollout: TensorDictBase, a_fm: Tensor, active: Tensor, d_saf
     step_len = torch.linalg.vector_norm(path[:, 1:] - path[:, :-1], dim=-1) * steps.unsqueeze(-1)  # (E, T, N)
     straight = torch.linalg.vector_norm(_take_last(positions, last) - start, dim=-1)  # (E, N)
     ratio = step_len.sum(1) / straight.clamp_min(1e-3)
-    path_ratio = (ratio * active).sum(-1) / active.sum()
+    path_ratio = (ratio * active).sum(-1) / active.sum(-1)
 
-    reward = rollout["next", "agents", "reward"].squeeze(-1).mean(-1)  # (E, T)
+    reward = rollout["next", "agents", "reward"].squeeze(-1)  # (E, T, N)
+    reward = reward.mean(-1) if present is None else reward.sum(-1) / per_step(present.sum(-1))  # (E, T)
     final_formation = _take_last(rollout["next", "formation_reached"].squeeze(-1), last)
     extra = {}
     if a_gfm is not None and "goal" in rollout.keys():
-        ring_error = (torch.linalg.vector_norm(positions - rollout["goal"].unsqueeze(-2), dim=-1) - a_gfm).abs()  # (E, T, N)
-        worst_ring = ring_error.masked_fill(~active, 0.0).amax(-1)
-        worst_edge = ((pair - a_fm).abs() * edges).flatten(-2).amax(-1)
+        ring_error = (torch.linalg.vector_norm(positions - rollout["goal"].unsqueeze(-2), dim=-1) - per_step(a_gfm)).abs()  # (E, T, N)
+        worst_ring = ring_error.masked_fill(~per_step(active), 0.0).amax(-1)
+        worst_edge = ((pair - per_step(a_fm)).abs() * per_step(edges)).flatten(-2).amax(-1)
         extra["final_worst_error"] = _take_last(torch.maximum(worst_ring, worst_edge), last)
     return {
         "success": (final_formation & ~collided).float(),
@@ -124,7 +128,13 @@ def episode_metrics(rollout: TensorDictBase, a_fm: Tensor, active: Tensor, d_saf
 
 def task_metrics(rollout: TensorDictBase, task) -> dict[str, Tensor]:
     """:func:`episode_metrics` of a rollout of ``task`` (a ``formation.task.FormationTask``, or any
-    description with ``a_fm``, ``active``, ``d_safe`` and ``edges``)."""
+    description with ``a_fm``, ``active``, ``d_safe`` and ``edges``); of a mixture, with each episode's team."""
+    team_index = rollout["team"][:, 0, 0] if "team" in rollout.keys() else None
+    slot_of = rollout["agents", "slot"][:, 0] if ("agents", "slot") in rollout.keys(True) else None
+    if team_index is not None or slot_of is not None:  # each episode its own team, or its own assignment
+        team = task.episode_team(team_index, slot_of)
+        return episode_metrics(rollout, team.a_fm, team.active.expand(team.a_gfm.shape), task.d_safe, team.edges, team.a_gfm,
+                               team.present.expand(team.a_gfm.shape))
     return episode_metrics(rollout, task.a_fm, task.active, task.d_safe, task.edges, task.formation.a_gfm)
 
 

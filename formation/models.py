@@ -28,7 +28,7 @@ from torchrl.modules import MultiAgentMLP, TanhModule
 
 from formation.config import ConfigError, ModelConfig
 
-__all__ = ["make_actor", "make_critic", "member_actor", "SeedStackedMLP", "validate_model_config", "ACTIVATIONS"]
+__all__ = ["make_actor", "make_critic", "member_actor", "load_policy", "SeedStackedMLP", "validate_model_config", "ACTIVATIONS"]
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 
@@ -128,6 +128,23 @@ def make_actor(n_agents: int, obs_dim: int, action_spec: Bounded, config: ModelC
         TensorDictModule(net, in_keys=[("agents", "observation")], out_keys=[("agents", "param")]),
         TanhModule(in_keys=[("agents", "param")], out_keys=[("agents", "action")], spec=action_spec),
     )
+
+
+def load_policy(actor: TensorDictSequential, state: dict) -> TensorDictSequential:
+    """Load a ``make_actor`` state into ``actor``, whatever number of agents either was built for.
+
+    The network is shared by all agents, so its weights do not depend on N; only ``TanhModule``'s
+    action bounds are stored per agent ``(N, 2)``: the checkpoint's (equal for every agent) are
+    broadcast to ``actor``'s N.
+    """
+    own = actor.state_dict()
+    fitted = {}
+    for key, value in state.items():
+        if key.endswith(("_action_low", "_action_high")) and key in own and value.shape != own[key].shape:
+            value = value[:1].expand_as(own[key]).clone()
+        fitted[key] = value
+    actor.load_state_dict(fitted)
+    return actor
 
 
 def make_critic(n_agents: int, obs_dim: int, config: ModelConfig, kind: str = "local", device=None, n_seeds: int = 1) -> TensorDictSequential:

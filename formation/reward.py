@@ -90,16 +90,18 @@ def reward_terms_from_sums(
     c_f: float = -0.1,
     c_g: float = -0.1,
     team_done: Tensor | None = None,
+    team_size: Tensor | None = None,
 ) -> RewardTerms:
     """Eq. 5-7 from per-agent quantities, each ``(..., N)``: ``ring_error`` = |d_g - A_GFM_i|,
     ``edge_error_sum`` (:func:`edge_error_sums`), ``collision_count`` (:func:`collision_counts`).
+    The weights c_g, c_f are divided by N, or by ``team_size`` ``(..., 1)`` (padded teams of a mixture).
 
     With ``team_done`` ``(...)`` bool, the team variant that learns: eq. 5 loses its per-agent ring
     bonus (the shaping (c_g / N) |d_g - A_GFM_i| applies everywhere), and every agent gets r_goal
     on a step where ``team_done`` holds (typically :func:`formation_reached`). With the episode
     ending on that condition the bonus is paid exactly once.
     """
-    n = ring_error.shape[-1]
+    n = ring_error.shape[-1] if team_size is None else team_size
     shaping = (c_g / n) * ring_error
     if team_done is None:
         r_g = torch.where(ring_error < d_wp, torch.full_like(ring_error, r_goal), shaping)
@@ -239,7 +241,8 @@ def team_reward_terms(
 def slot_targets(positions: Tensor, goal: Tensor, offsets: Tensor, active: Tensor | None = None, fit_rotation: bool = True) -> Tensor:
     """``(..., N, 2)`` slot positions g + R(theta) o_i of the formation around the goal.
 
-    ``positions`` ``(..., N, 2)``, ``goal`` ``(..., 2)``, ``offsets`` o ``(N, 2)``, ``active`` ``(N,)`` bool.
+    ``positions`` ``(..., N, 2)``, ``goal`` ``(..., 2)``, ``offsets`` o ``(N, 2)`` or ``(..., N, 2)``, ``active``
+    ``(N,)`` or ``(..., N)`` bool.
     With ``fit_rotation``, theta is the rotation about the goal that best fits the slots to the
     active agents' current positions in least squares (2-D Procrustes, closed form: theta =
     atan2(sum o x q, sum o . q) with q = p - g): the formation's orientation stays free, as in the
@@ -248,12 +251,13 @@ def slot_targets(positions: Tensor, goal: Tensor, offsets: Tensor, active: Tenso
     if not fit_rotation:
         return goal.unsqueeze(-2) + offsets
     q = positions - goal.unsqueeze(-2)
+    ox, oy = offsets[..., 0], offsets[..., 1]
     weight = torch.ones_like(q[..., 0]) if active is None else active.to(q.dtype).expand_as(q[..., 0])
-    cross = (weight * (offsets[:, 0] * q[..., 1] - offsets[:, 1] * q[..., 0])).sum(-1)
-    dot = (weight * (offsets[:, 0] * q[..., 0] + offsets[:, 1] * q[..., 1])).sum(-1)
+    cross = (weight * (ox * q[..., 1] - oy * q[..., 0])).sum(-1)
+    dot = (weight * (ox * q[..., 0] + oy * q[..., 1])).sum(-1)
     theta = torch.atan2(cross, dot)
     cos, sin = theta.cos().unsqueeze(-1), theta.sin().unsqueeze(-1)
-    rotated = torch.stack([cos * offsets[:, 0] - sin * offsets[:, 1], sin * offsets[:, 0] + cos * offsets[:, 1]], dim=-1)
+    rotated = torch.stack([cos * ox - sin * oy, sin * ox + cos * oy], dim=-1)
     return goal.unsqueeze(-2) + rotated
 
 

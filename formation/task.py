@@ -33,13 +33,15 @@ from formation.config import (
     GoalBonus,
     ObservationMode,
     RewardConfig,
+    SlotAssignment,
     SlotFrame,
     Termination,
 )
 from formation.shapes import Formation, make_formation
+from formation.teams import MIXED, Team, TeamPool, fixed_team, greedy_assignment
 
 __all__ = [
-    "FormationTask", "Measurement", "INFO_KEYS", "TASK_KEYS", "observation_dim", "validate_task_config",
+    "FormationTask", "Measurement", "INFO_KEYS", "TASK_KEYS", "ANY_TEAM_KEYS", "observation_dim", "validate_task_config",
     "make_formation_from_config",
 ]
 
@@ -48,8 +50,23 @@ INFO_KEYS = ("goal_error", "formation_error", "collisions", "r_goal", "r_formati
 
 # Config keys that fix the meaning of an agent's observation: a checkpoint runs only where they agree.
 TASK_KEYS = ("formation.name", "formation.n_agents", "env.observation", "env.observed_neighbours", "env.obstacles.observed")
+# ... of which these alone with ``env.observation: slot``, whose observation does not depend on the team
+# (the observed slot does depend on how slots are oriented)
+ANY_TEAM_KEYS = ("env.observation", "env.observed_neighbours", "env.obstacles.observed", "reward.slot_frame")
 
 _FAR_AWAY = 1.0e4  # where obstacles that found no free spot are parked (effectively absent)
+
+
+class Episodes(NamedTuple):
+    """New episodes: ``starts`` ``(E, N, 2)``, ``goal`` ``(E, 2)``, ``obstacles`` ``(E, M, 3)``; of a mixture the
+    pool's ``team_index`` ``(E,)``, with ``env.slot_assignment: greedy`` each agent's slot ``slot_of`` ``(E, N)``
+    (else None)."""
+
+    starts: Tensor
+    goal: Tensor
+    obstacles: Tensor
+    team_index: Tensor | None
+    slot_of: Tensor | None
 
 
 class Measurement(NamedTuple):
@@ -64,8 +81,11 @@ class Measurement(NamedTuple):
 
 
 def observation_dim(n_agents: int, mode: ObservationMode, observed_obstacles: int = 0, observed_neighbours: int = 0) -> int:
-    """Length of one agent's observation vector."""
-    positions = 2 * (n_agents + 1) if ObservationMode(mode) is ObservationMode.paper else 2 * n_agents
+    """Length of one agent's observation vector (in ``slot`` mode independent of ``n_agents``)."""
+    mode = ObservationMode(mode)
+    if mode is ObservationMode.slot:  # goal, slot, k x (dx, dy), k x present
+        return 4 + 3 * observed_neighbours + 3 * observed_obstacles
+    positions = 2 * (n_agents + 1) if mode is ObservationMode.paper else 2 * n_agents
     return positions + 2 * observed_neighbours + n_agents + 3 * observed_obstacles
 
 
@@ -77,9 +97,12 @@ def _drop_diagonal(pairs: Tensor) -> Tensor:
     return pairs.reshape(e, n * n, d)[:, 1:].reshape(e, n - 1, n + 1, d)[:, :, :n].reshape(e, n, n - 1, d)
 
 
-def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: Formation) -> None:
+def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: Formation | TeamPool) -> None:
     """Reject values that the types cannot: ranges, agent indices, combinations."""
     n_agents = formation.n_agents
+    mixed = isinstance(formation, TeamPool)
+    offsets = formation.teams.offsets if mixed else formation.offsets
+    name = MIXED if mixed else formation.name
 
     def check(ok: bool, message: str) -> None:
         if not ok:
@@ -95,6 +118,10 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
     )
     check(config.obs_noise >= 0, f"env.obs_noise must be >= 0, got {config.obs_noise}")
     check(config.noncoop_speed >= 0, f"env.noncoop_speed must be >= 0, got {config.noncoop_speed}")
+    check(
+        SlotAssignment(config.slot_assignment) is SlotAssignment.fixed or offsets is not None,
+        f"env.slot_assignment = greedy needs slot offsets, and formation {name!r} was given only by its matrices",
+    )
     check(config.start_grid >= 0, f"env.start_grid must be >= 0 (0 = automatic), got {config.start_grid}")
     check(config.fail_step >= -1, f"env.fail_step must be a step >= 0, or -1 for never, got {config.fail_step}")
     for key in ("noncooperative", "failed_agents"):
@@ -103,15 +130,29 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
         check(not bad, f"env.{key} = {indices} names agents {bad} outside 0..{n_agents - 1}")
         check(len(set(indices)) == len(indices), f"env.{key} = {indices} repeats an agent")
     check(
+        not (mixed and (config.noncooperative or config.failed_agents)),
+        "formation.name = mixed draws its teams per episode: env.noncooperative / env.failed_agents name agents of one "
+        "team (evaluate them on a fixed formation, e.g. formation=x)",
+    )
+    check(
         len(set(config.noncooperative) | set(config.failed_agents)) < n_agents,
         "at least one agent must be cooperative and never fail",
     )
     grid = config.start_grid or math.ceil(math.sqrt(2 * n_agents))
     check(grid * grid >= n_agents, f"env.start_grid = {grid} has {grid * grid} start cells for {n_agents} agents")
-    check(
-        0 <= config.observed_neighbours <= n_agents - 1,
-        f"env.observed_neighbours = {config.observed_neighbours} must lie in 0..{n_agents - 1} (the other agents)",
-    )
+    if ObservationMode(config.observation) is ObservationMode.slot:  # fewer others than k: entries marked absent
+        check(config.observed_neighbours >= 0, f"env.observed_neighbours must be >= 0, got {config.observed_neighbours}")
+        check(
+            offsets is not None,
+            f"env.observation = slot needs slot offsets, and formation {name!r} was given only by its "
+            "matrices: give formation.points, or use env.observation=relative",
+        )
+    else:
+        check(not mixed, f"formation.name = mixed (teams of several sizes) needs env.observation = slot, got {ObservationMode(config.observation).value}")
+        check(
+            0 <= config.observed_neighbours <= n_agents - 1,
+            f"env.observed_neighbours = {config.observed_neighbours} must lie in 0..{n_agents - 1} (the other agents)",
+        )
     obstacles = config.obstacles
     check(obstacles.count >= 0, f"env.obstacles.count must be >= 0, got {obstacles.count}")
     check(
@@ -129,8 +170,8 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
         f"reward.d_near = {reward.d_near} must exceed reward.d_safe = {reward.d_safe} when reward.c_near != 0",
     )
     check(
-        not (reward.c_slot and formation.offsets is None),
-        f"reward.c_slot = {reward.c_slot} needs slot offsets, and formation {formation.name!r} "
+        not (reward.c_slot and offsets is None),
+        f"reward.c_slot = {reward.c_slot} needs slot offsets, and formation {name!r} "
         "was given only by its matrices: set reward.c_slot=0 or give formation.points",
     )
 
@@ -139,35 +180,41 @@ class FormationTask:
     """The task's constants and its batched maths; see the module docstring.
 
     Args:
-        formation: the target formation (``shapes.make_formation``).
+        formation: the target formation (``shapes.make_formation``), or a ``TeamPool``: every episode
+            draws its own team from it (``formation.name: mixed``).
         config: environment parameters (dynamics, episodes, observation, scripted agents).
         reward: reward constants and variant.
         device: where the constant tensors live.
     """
 
-    def __init__(self, formation: Formation, config: EnvConfig, reward: RewardConfig, device: torch.device | str = "cpu") -> None:
+    def __init__(self, formation: Formation | TeamPool, config: EnvConfig, reward: RewardConfig, device: torch.device | str = "cpu") -> None:
         validate_task_config(config, reward, formation)
         dev = torch.device(device)
         n = formation.n_agents
         self.config, self.reward_config, self.device = config, reward, dev
-        self.formation = formation.to(dev)
+        self.pool = formation.to(dev) if isinstance(formation, TeamPool) else None
+        # a mixture's description (plots, baselines) is its first team padded; its episodes carry their own
+        self.formation = self.pool.padded_formation(0) if self.pool else formation.to(dev)
         self.n_agents = n
         self.observation_mode = ObservationMode(config.observation)
         self.termination = Termination(reward.termination)
         self.goal_bonus = GoalBonus(reward.goal_bonus)
         self.slot_frame = SlotFrame(reward.slot_frame)
+        self.slot_assignment = SlotAssignment(config.slot_assignment)
         self.n_obstacles = config.obstacles.count
         self.start_grid = config.start_grid or math.ceil(math.sqrt(2 * n))
 
-        agent = torch.arange(n, device=dev)
-        self.noncooperative_mask = torch.isin(agent, torch.tensor(list(config.noncooperative), dtype=torch.long, device=dev))
-        self.failing_mask = torch.isin(agent, torch.tensor(list(config.failed_agents), dtype=torch.long, device=dev))
-        self.active = ~(self.noncooperative_mask | self.failing_mask)
-        self.edges = self.formation.edge_mask & ~torch.eye(n, dtype=torch.bool, device=dev)
-        self._edge_count = self.edges.sum(-1).clamp_min(1)
+        #: the run's one team (of a mixture: the pool's teams are drawn per episode by ``sample_episodes``)
+        self.team = fixed_team(self.formation, config.noncooperative, config.failed_agents, dev)
+        self.active = self.team.active
+        self.edges = self.team.edges
         self._one_hot = torch.eye(n, device=dev)
-        # position entries of an observation, before the one-hot: obs_noise applies to these
-        self._observed_positions = observation_dim(n, self.observation_mode, 0, config.observed_neighbours) - n
+        # position entries of an observation, before the one-hot (slot mode: before the present flags): obs_noise applies to these
+        k = config.observed_neighbours
+        if self.observation_mode is ObservationMode.slot:
+            self._observed_positions = 4 + 2 * k
+        else:
+            self._observed_positions = observation_dim(n, self.observation_mode, 0, k) - n
 
     # ------------------------------------------------------------------------------ description
     @property
@@ -188,15 +235,43 @@ class FormationTask:
         return observation_dim(self.n_agents, self.observation_mode, self.config.obstacles.observed, self.config.observed_neighbours)
 
     # ------------------------------------------------------------------------------ episodes
-    def sample_episodes(self, rng: torch.Generator, e: int) -> tuple[Tensor, Tensor, Tensor]:
-        """New episodes: starts ``(E, N, 2)``, goal ``(E, 2)``, obstacles ``(E, M, 3)``."""
+    def sample_episodes(self, rng: torch.Generator, e: int) -> Episodes:
+        """``E`` new ``Episodes``; absent agents (of a mixture's smaller teams) start parked far apart."""
+        team_index = self.pool.sample(rng, e) if self.pool else None
         starts = self.sample_starts(rng, e)
-        goal = self.sample_goals(rng, starts)
+        if team_index is not None:
+            present = self.pool.teams.present[team_index]  # (E, N)
+            starts = torch.where(present.unsqueeze(-1), starts, self._parking)
+            goal = self.sample_goals(rng, starts, present)
+        else:
+            goal = self.sample_goals(rng, starts)
         if self.n_obstacles:
             obstacles = self.sample_obstacles(rng, starts, goal)
         else:
             obstacles = torch.zeros(e, 0, 3, device=self.device)
-        return starts, goal, obstacles
+        slot_of = None
+        if self.slot_assignment is SlotAssignment.greedy:
+            slot_of = greedy_assignment(starts, self.start_slots(starts, goal, self.episode_team(team_index)), self.episode_team(team_index).active)
+        return Episodes(starts, goal, obstacles, team_index, slot_of)
+
+    def start_slots(self, starts: Tensor, goal: Tensor, team: Team) -> Tensor:
+        """``(E, N, 2)`` the slots an assignment is computed for: the formation about the goal, facing the
+        direction of travel (start centroid of the active agents to goal; ``slot_frame: world``: unturned)."""
+        offsets = team.offsets.expand(starts.shape[0], -1, -1)
+        if self.slot_frame is SlotFrame.world:
+            return goal.unsqueeze(1) + offsets
+        weight = team.active.to(starts.dtype).expand(starts.shape[:2]).unsqueeze(-1)
+        heading = goal - (starts * weight).sum(1) / weight.sum(1).clamp_min(1)
+        angle = torch.atan2(heading[:, 1], heading[:, 0])
+        cos, sin = angle.cos().unsqueeze(-1), angle.sin().unsqueeze(-1)
+        ox, oy = offsets[..., 0], offsets[..., 1]
+        return goal.unsqueeze(1) + torch.stack([cos * ox - sin * oy, sin * ox + cos * oy], dim=-1)
+
+    def episode_team(self, team_index: Tensor | None, slot_of: Tensor | None = None) -> Team:
+        """The team of each episode: ``pool`` rows ``team_index`` ``(E,)`` (batched), or the run's one team;
+        with ``slot_of`` ``(E, N)`` its slots assigned to the agents (batched)."""
+        team = self.team if team_index is None else self.pool.teams.index(team_index)
+        return team.permuted(slot_of)
 
     def _rand(self, rng: torch.Generator, *shape: int) -> Tensor:
         return torch.rand(*shape, generator=rng, device=self.device)
@@ -216,13 +291,25 @@ class FormationTask:
         jitter = (self._rand(rng, e, n, 2) - 0.5) * (pitch - d_safe)
         return (grid_xy - (g - 1) / 2) * pitch + jitter
 
-    def sample_goals(self, rng: torch.Generator, starts: Tensor) -> Tensor:
-        """``(E, 2)`` goals at a uniform random distance and direction from the start centroid ``starts`` ``(E, N, 2)``."""
+    def sample_goals(self, rng: torch.Generator, starts: Tensor, present: Tensor | None = None) -> Tensor:
+        """``(E, 2)`` goals at a uniform random distance and direction from the start centroid ``starts`` ``(E, N, 2)``
+        (of the ``present`` ``(E, N)`` agents)."""
         e = starts.shape[0]
         lo, hi = self.config.goal_distance_min, self.config.goal_distance_max
         distance = lo + (hi - lo) * self._rand(rng, e)
         angle = 2 * math.pi * self._rand(rng, e)
-        return starts.mean(dim=1) + distance.unsqueeze(-1) * torch.stack([angle.cos(), angle.sin()], dim=-1)
+        if present is None:
+            centroid = starts.mean(dim=1)
+        else:
+            weight = present.to(starts.dtype).unsqueeze(-1)
+            centroid = (starts * weight).sum(1) / weight.sum(1)
+        return centroid + distance.unsqueeze(-1) * torch.stack([angle.cos(), angle.sin()], dim=-1)
+
+    @property
+    def _parking(self) -> Tensor:
+        """``(N, 2)`` where absent agents stand: far away, 10 apart (no contacts among them)."""
+        return torch.stack([_FAR_AWAY + 10.0 * torch.arange(self.n_agents, device=self.device),
+                            torch.full((self.n_agents,), _FAR_AWAY, device=self.device)], dim=-1)
 
     def sample_obstacles(self, rng: torch.Generator, starts: Tensor, goal: Tensor, tries: int = 16) -> Tensor:
         """``(E, M, 3)`` obstacles ``(x, y, radius)`` in a disk around the start-goal midpoint.
@@ -255,17 +342,21 @@ class FormationTask:
         return torch.cat([xy, radius.unsqueeze(-1)], dim=-1)
 
     # ------------------------------------------------------------------------------ dynamics
-    def velocities(self, action: Tensor, positions: Tensor, goal: Tensor, steps: Tensor) -> Tensor:
+    def velocities(self, action: Tensor, positions: Tensor, goal: Tensor, steps: Tensor, team: Team | None = None) -> Tensor:
         """``(E, N, 2)`` the velocities flown: ``action`` ``(E, N, 2)`` clipped to v_max, replaced by the
-        script for non-cooperative agents, zero for failed agents from ``fail_step`` on (``steps`` ``(E,)``)."""
+        script for non-cooperative agents, zero for failed agents from ``fail_step`` on (``steps`` ``(E,)``)
+        and for absent ones. ``team``: the episodes' (default: the run's one team)."""
+        team = self.team if team is None else team
         v = self.config.v_max
         velocity = action.clamp(-v, v)
-        if self.noncooperative_mask.any():
+        if team.noncooperative.any():
             scripted = self.scripted_velocity(positions, goal)
-            velocity = torch.where(self.noncooperative_mask[:, None], scripted, velocity)
-        if self.config.fail_step >= 0 and self.failing_mask.any():
-            stopped = (steps >= self.config.fail_step)[:, None] & self.failing_mask  # (E, N)
+            velocity = torch.where(team.noncooperative.unsqueeze(-1), scripted, velocity)
+        if self.config.fail_step >= 0 and team.failing.any():
+            stopped = (steps >= self.config.fail_step)[:, None] & team.failing  # (E, N)
             velocity = velocity.masked_fill(stopped.unsqueeze(-1), 0.0)
+        if self.pool is not None:
+            velocity = velocity * team.present.unsqueeze(-1)
         return velocity
 
     def scripted_velocity(self, positions: Tensor, goal: Tensor) -> Tensor:
@@ -277,29 +368,33 @@ class FormationTask:
         return to_goal / distance.clamp_min(1e-12) * step / dt
 
     # ------------------------------------------------------------------------------ measures
-    def measure(self, positions: Tensor, goal: Tensor, obstacles: Tensor, pair_dist: Tensor) -> Measurement:
+    def measure(self, positions: Tensor, goal: Tensor, obstacles: Tensor, pair_dist: Tensor, team: Team | None = None) -> Measurement:
         """Reward, diagnostics, team conditions and termination of the state ``positions`` ``(E, N, 2)``,
-        ``goal`` ``(E, 2)``, ``obstacles`` ``(E, M, 3)``; ``pair_dist`` ``(E, N, N)`` its pairwise distances."""
+        ``goal`` ``(E, 2)``, ``obstacles`` ``(E, M, 3)``; ``pair_dist`` ``(E, N, N)`` its pairwise distances;
+        ``team`` the episodes' (default: the run's one team). Absent agents get reward 0."""
         rc = self.reward_config
-        edge_error = (pair_dist - self.formation.a_fm).abs()
-        ring_error = (R.goal_distances(positions, goal) - self.formation.a_gfm).abs()
-        rings = R.rings_reached_from_errors(ring_error, self.active, rc.d_wp)
-        formation = R.formation_reached_from_errors(edge_error, ring_error, self.active, rc.d_wp, self.edges)
+        team = self.team if team is None else team
+        active, edges = team.active, team.edges
+        edge_error = (pair_dist - team.a_fm).abs()
+        ring_error = (R.goal_distances(positions, goal) - team.a_gfm).abs()
+        rings = R.rings_reached_from_errors(ring_error, active, rc.d_wp)
+        formation = R.formation_reached_from_errors(edge_error, ring_error, active, rc.d_wp, edges)
         # what the learner is paid for and stopped by: the same conditions at the tighter d_wp - margin
         d_goal = rc.d_wp - rc.margin
         if rc.margin:
-            rings_goal = R.rings_reached_from_errors(ring_error, self.active, d_goal)
-            formation_goal = R.formation_reached_from_errors(edge_error, ring_error, self.active, d_goal, self.edges)
+            rings_goal = R.rings_reached_from_errors(ring_error, active, d_goal)
+            formation_goal = R.formation_reached_from_errors(edge_error, ring_error, active, d_goal, edges)
         else:
             rings_goal, formation_goal = rings, formation
-        edge_error_sum = R.edge_error_sums(edge_error, self.edges)
+        edge_error_sum = R.edge_error_sums(edge_error, edges)
         collisions = R.collision_counts(pair_dist, rc.d_safe)
         terms = R.reward_terms_from_sums(
             ring_error, edge_error_sum, collisions, r_goal=rc.r_goal, r_collision=rc.r_collision, d_wp=d_goal,
             c_f=rc.c_f, c_g=rc.c_g, team_done=formation_goal if self.goal_bonus is GoalBonus.team else None,
+            team_size=team.size.unsqueeze(-1) if self.pool is not None else None,
         )
         if rc.c_slot:
-            slot_error = R.slot_errors(positions, goal, self.formation.offsets, self.active, self.slot_frame is SlotFrame.fit)
+            slot_error = R.slot_errors(positions, goal, team.offsets, active, self.slot_frame is SlotFrame.fit)
             terms = terms._replace(formation=terms.formation + rc.c_slot * slot_error)
         if rc.c_near:
             near = R.proximity_sums(pair_dist, rc.d_safe, rc.d_near)
@@ -312,6 +407,9 @@ class FormationTask:
             r_obstacle = self.config.obstacles.penalty * touching.sum(-1).to(reward.dtype)
             reward = reward + r_obstacle
 
+        if self.pool is not None:  # absent agents: no reward
+            reward = reward * team.present
+
         if self.termination is Termination.ring:
             terminated = rings_goal
         elif self.termination is Termination.ring_and_formation:
@@ -320,7 +418,7 @@ class FormationTask:
             terminated = torch.zeros_like(rings)
         info = {
             "goal_error": ring_error,
-            "formation_error": edge_error_sum / self._edge_count,
+            "formation_error": edge_error_sum / edges.sum(-1).clamp_min(1),
             "collisions": collisions,
             "r_goal": terms.goal,
             "r_formation": terms.formation,
@@ -336,12 +434,15 @@ class FormationTask:
 
     # ------------------------------------------------------------------------------ observations
     def observe(self, positions: Tensor, goal: Tensor, obstacles: Tensor, rng: torch.Generator,
-                pair_dist: Tensor | None = None) -> Tensor:
+                pair_dist: Tensor | None = None, team: Team | None = None) -> Tensor:
         """``(E, N, obs_dim)`` observation of every agent (section 4.1.1, plus slot one-hot).
 
-        ``pair_dist`` ``(E, N, N)``: the state's pairwise distances, if already computed."""
+        ``pair_dist`` ``(E, N, N)``: the state's pairwise distances, if already computed; ``team``: the
+        episodes' (default: the run's one team)."""
         e, n = positions.shape[:2]
         goal_b = goal.unsqueeze(1).expand(e, n, 2)
+        if self.observation_mode is ObservationMode.slot:
+            return self._observe_slots(positions, goal_b, obstacles, rng, pair_dist, self.team if team is None else team)
         if self.observation_mode is ObservationMode.paper:
             parts = [positions, goal_b, _drop_diagonal(positions.unsqueeze(1).expand(e, n, n, 2)).flatten(-2)]
         else:
@@ -350,6 +451,29 @@ class FormationTask:
             pair_dist = R.pairwise_distances(positions) if pair_dist is None else pair_dist
             parts.append(self.nearest_neighbours(positions, pair_dist).flatten(-2))
         parts.append(self._one_hot.expand(e, n, n))
+        return self._with_obstacles_and_noise(parts, positions, obstacles, rng)
+
+    def _observe_slots(self, positions: Tensor, goal_b: Tensor, obstacles: Tensor, rng: torch.Generator,
+                       pair_dist: Tensor | None, team: Team) -> Tensor:
+        """``slot`` mode, ``(E, N, 4 + 3k + 3m)``: [g - p_i, s_i - p_i, the k nearest others - p_i (nearest
+        first), k present flags, obstacles]. No agent index and no index-ordered block, so one policy runs
+        on any team: the slot s_i (``reward.slot_frame``, as in the slot term) carries agent i's role.
+        Absent agents are nobody's neighbour, and observe zeros."""
+        slots = R.slot_targets(positions, goal_b[:, 0], team.offsets, team.active, self.slot_frame is SlotFrame.fit)
+        parts = [goal_b - positions, slots - positions]
+        k = self.config.observed_neighbours
+        if k:
+            pair_dist = R.pairwise_distances(positions) if pair_dist is None else pair_dist
+            if self.pool is not None:
+                pair_dist = pair_dist.masked_fill(~team.present.unsqueeze(-2), math.inf)
+            neighbours, present = self.nearest_neighbours(positions, pair_dist, with_presence=True)
+            parts += [neighbours.flatten(-2), present]
+        observed = self._with_obstacles_and_noise(parts, positions, obstacles, rng)
+        return observed * team.present.unsqueeze(-1) if self.pool is not None else observed
+
+    def _with_obstacles_and_noise(self, parts: list[Tensor], positions: Tensor, obstacles: Tensor, rng: torch.Generator) -> Tensor:
+        """``parts`` (each ``(E, N, D_j)``) + the k nearest obstacles, concatenated; obs_noise on the positions."""
+        e, n = positions.shape[:2]
         k = self.config.obstacles.observed
         if k:
             dist = self.obstacle_distances(positions, obstacles)  # (E, N, M)
@@ -359,27 +483,40 @@ class FormationTask:
             relative = torch.cat([chosen[..., :2] - positions.unsqueeze(2), chosen[..., 2:]], dim=-1)
             parts.append(relative.flatten(-2))
         observed = torch.cat(parts, dim=-1)
-        if self.config.obs_noise > 0:  # on the observed positions only (not the one-hot or obstacles)
+        if self.config.obs_noise > 0:  # on the observed positions only (not the one-hot, flags or obstacles)
             p = observed[..., : self._observed_positions]
             noise = torch.randn(*p.shape, generator=rng, device=self.device)
             observed[..., : self._observed_positions] = p + self.config.obs_noise * noise
         return observed
 
-    def nearest_neighbours(self, positions: Tensor, pair_dist: Tensor) -> Tensor:
-        """``(E, N, k)`` -> ``(E, N, k, 2)`` the k nearest other agents of each agent, nearest first: relative
-        to it (``relative`` mode) or absolute (``paper``). A collision is a matter of one's nearest
-        neighbours, which the index-ordered block hides behind a min over N - 1 entries."""
+    def nearest_neighbours(self, positions: Tensor, pair_dist: Tensor, with_presence: bool = False):
+        """``(E, N, 2)`` -> ``(E, N, k, 2)`` the k nearest other agents of each agent, nearest first: absolute
+        (``paper`` mode) or relative to it (the others). A collision is a matter of one's nearest
+        neighbours, which the index-ordered block hides behind a min over N - 1 entries.
+
+        With ``with_presence`` also ``(E, N, k)`` 1.0 / 0.0 flags: with fewer than k others (``slot`` mode
+        lets k exceed N - 1) the missing entries are (0, 0) with flag 0."""
         e, n = positions.shape[:2]
         k = self.config.observed_neighbours
+        found = min(k, n - 1)
         dist = pair_dist.masked_fill(torch.eye(n, dtype=torch.bool, device=positions.device), math.inf)
-        nearest = dist.topk(k, dim=-1, largest=False).indices  # (E, N, k)
-        chosen = positions.unsqueeze(1).expand(e, n, n, 2).gather(2, nearest.unsqueeze(-1).expand(e, n, k, 2))
-        return chosen - positions.unsqueeze(2) if self.observation_mode is ObservationMode.relative else chosen
+        nearest_dist, nearest = dist.topk(found, dim=-1, largest=False)  # (E, N, found)
+        chosen = positions.unsqueeze(1).expand(e, n, n, 2).gather(2, nearest.unsqueeze(-1).expand(e, n, found, 2))
+        if self.observation_mode is not ObservationMode.paper:
+            chosen = chosen - positions.unsqueeze(2)
+        present = nearest_dist.isfinite().to(positions.dtype)  # inf: an absent agent (teams of a mixture)
+        chosen = chosen * present.unsqueeze(-1)
+        if found < k:
+            chosen = torch.cat([chosen, chosen.new_zeros(e, n, k - found, 2)], dim=2)
+            present = torch.cat([present, present.new_zeros(e, n, k - found)], dim=2)
+        return (chosen, present) if with_presence else chosen
 
-    def measure_and_observe(self, positions: Tensor, goal: Tensor, obstacles: Tensor, rng: torch.Generator) -> tuple[Measurement, Tensor]:
+    def measure_and_observe(self, positions: Tensor, goal: Tensor, obstacles: Tensor, rng: torch.Generator,
+                            team: Team | None = None) -> tuple[Measurement, Tensor]:
         """Everything a step computes from the new state: its ``Measurement`` and the observation ``(E, N, obs_dim)``."""
         pair_dist = R.pairwise_distances(positions)  # (E, N, N), shared by the reward and the observation
-        return self.measure(positions, goal, obstacles, pair_dist), self.observe(positions, goal, obstacles, rng, pair_dist)
+        return (self.measure(positions, goal, obstacles, pair_dist, team),
+                self.observe(positions, goal, obstacles, rng, pair_dist, team))
 
 
 def _number_rows(value, key: str) -> list[list[float]] | None:
@@ -392,9 +529,12 @@ def _number_rows(value, key: str) -> list[list[float]] | None:
     return [[float(x) for x in row] for row in value]
 
 
-def make_formation_from_config(config) -> Formation:
-    """The ``Formation`` that ``config.formation`` (a typed ``Config``) describes."""
+def make_formation_from_config(config) -> Formation | TeamPool:
+    """The ``Formation`` that ``config.formation`` (a typed ``Config``) describes, or the ``TeamPool``
+    of ``formation.name: mixed``."""
     f = config.formation
+    if f.name == MIXED:
+        return TeamPool(f, config.reward.d_safe)
     return make_formation(
         f.name, f.n_agents, f.spacing, points=_number_rows(f.points, "formation.points"),
         a_fm=_number_rows(f.a_fm, "formation.a_fm"), a_gfm=f.a_gfm, edges=f.edges, d_safe=config.reward.d_safe,

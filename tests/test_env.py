@@ -33,7 +33,7 @@ def zero_action(env):
 
 
 @pytest.mark.parametrize("name", sorted(BUILTIN_SHAPES))
-@pytest.mark.parametrize("mode", ["paper", "relative"])
+@pytest.mark.parametrize("mode", ["paper", "relative", "slot"])
 @pytest.mark.parametrize("num_envs", [1, 64])
 def test_check_env_specs(name, mode, num_envs):
     env = FormationEnv(make_formation(name), num_envs=num_envs, observation=mode, seed=1)
@@ -62,6 +62,30 @@ def test_observed_neighbours_are_the_k_nearest_nearest_first():
     # agent 0: nearest agent 4 at (1, 0), then agent 2 at (0, -1.5); the block follows the index-ordered one
     torch.testing.assert_close(obs[0, 10:14], torch.tensor([1.0, 0.0, 0.0, -1.5]))
     torch.testing.assert_close(obs[0, 14:], torch.eye(5)[0])
+
+
+def test_slot_observation_layout_and_any_team_size():
+    world = RewardConfig(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
+    env = FormationEnv(make_formation("v"), reward=world, num_envs=2, seed=0, observation="slot", observed_neighbours=3)
+    check_env_specs(env)
+    assert env.obs_dim == observation_dim(3, "slot", observed_neighbours=3) == observation_dim(50, "slot", observed_neighbours=3) == 13
+    place(env, [[0.0, 0.0], [3.0, 0.0], [0.0, -4.0]], goal=[1.0, 1.0])
+    obs = env.step(zero_action(env))["next", "agents", "observation"][0]
+    offsets = env.formation.offsets
+    # agent 2: goal - p, slot (goal + offset, world frame) - p, nearest others 0 (0, 4) then 1 (3, 4), a third
+    # neighbour absent (0, 0), then the present flags 1, 1, 0
+    goal, p2 = torch.tensor([1.0, 1.0]), torch.tensor([0.0, -4.0])
+    expected = torch.cat([goal - p2, goal + offsets[2] - p2, torch.tensor([0.0, 4.0, 3.0, 4.0, 0.0, 0.0, 1.0, 1.0, 0.0])])
+    torch.testing.assert_close(obs[2], expected)
+    for name in ("x", "diamond"):  # the same observation vector on any formation
+        other = FormationEnv(make_formation(name), reward=world, num_envs=2, seed=0, observation="slot", observed_neighbours=3)
+        assert other.obs_dim == env.obs_dim
+
+
+def test_slot_observation_needs_slot_offsets():
+    matrices = make_formation("custom", a_fm=[[0, 2], [2, 0]], a_gfm=[1, 1])
+    with pytest.raises(ConfigError, match="env.observation = slot needs slot offsets"):
+        FormationEnv(matrices, num_envs=2, observation="slot")
 
 
 def test_paper_observation_layout():

@@ -3,7 +3,7 @@
 from formation.algorithms.base import Algorithm
 from formation.algorithms.td3 import TD3
 from formation.config import ConfigError
-from formation.task import TASK_KEYS
+from formation.task import ANY_TEAM_KEYS, TASK_KEYS
 
 __all__ = ["Algorithm", "ALGORITHMS", "algorithm_class", "architecture_keys"]
 
@@ -17,7 +17,8 @@ def algorithm_class(name: str) -> type[Algorithm]:
     return ALGORITHMS[name]
 
 
-def architecture_keys(algo_name: str) -> tuple[str, ...]:
+def architecture_keys(algo_name: str, any_team: bool = False) -> tuple[str, ...]:
     """Config keys (dotted prefixes) a checkpoint's networks and their meaning depend on: a resume or
-    an evaluation must agree on them."""
-    return ("algo.name", *TASK_KEYS, *algorithm_class(algo_name).checkpoint_keys)
+    an evaluation must agree on them. ``any_team``: a policy of ``env.observation: slot`` evaluated on
+    another formation or agent count (a resume keeps its team: the replay buffer holds its N)."""
+    return ("algo.name", *(ANY_TEAM_KEYS if any_team else TASK_KEYS), *algorithm_class(algo_name).checkpoint_keys)

@@ -1,0 +1,17 @@
+# @package _global_
+# One policy for any team (README, "One policy for any team"): teams of 3-12 agents in six shapes,
+# drawn per episode inside one batched env, seen through the slot observation (goal, own slot and
+# the k nearest others relative to the agent: nothing depends on N or on agent indices).
+defaults:
+  - override /formation: mixed
+  - override /reward: team_slot
+env:
+  observation: slot
+  observed_neighbours: 4    # the 4 nearest others, nearest first (fewer: marked absent)
+  slot_assignment: greedy   # slots assigned from the starts, nearest first: fewer crossing paths
+  max_steps: 150            # a 12-agent circle is 8 units across: time to fly into place
+algo:
+  batch_size: 512           # agent rows per update, absent ones included (about 40 % of them)
+run:
+  total_frames: 100000000   # the time limit ends the run
+  time_limit_minutes: 60

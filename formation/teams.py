@@ -1,0 +1,183 @@
+"""Teams: which agents fly which formation, fixed for a run or drawn anew every episode.
+
+A ``Team`` holds the formation's matrices and the roles of the agents, unbatched ``(N, ...)`` for
+a run with one formation, or batched ``(E, N, ...)`` when every sub-env flies its own team
+(``formation.name: mixed``, the generalist of the README). Teams of a mixture are padded to the
+largest one: the env has ``N = formation.n_agents`` agent slots, a team of ``n <= N`` agents uses
+slots ``0 .. n - 1`` and the others are *absent* (``present`` False): parked far away and apart,
+never moving, never observed, never rewarded (their reward is 0, their observation zeros).
+
+``TeamPool`` is the mixture: every (shape, size) pair the config allows, padded once at start-up;
+``sample`` draws a shape uniformly, then one of its sizes uniformly, for each sub-env.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+from torch import Tensor
+
+from formation.config import ConfigError, FormationConfig
+from formation.shapes import BUILTIN_SHAPES, Formation, FormationError, make_formation
+
+__all__ = ["Team", "TeamPool", "fixed_team", "greedy_assignment", "MIXED"]
+
+MIXED = "mixed"  # formation.name of a mixture of teams
+
+
+class Team(NamedTuple):
+    """A formation and its agents' roles, ``(..., N, ...)``; ``...`` empty or ``(E,)``."""
+
+    a_fm: Tensor  # (..., N, N) desired pairwise distances (0 where absent)
+    a_gfm: Tensor  # (..., N) desired distances to the goal
+    offsets: Tensor | None  # (..., N, 2) slot offsets from the goal, None for a formation given by matrices
+    edges: Tensor  # (..., N, N) bool formation-graph edges between present agents, diagonal False
+    present: Tensor  # (..., N) bool: agent slots in use
+    noncooperative: Tensor  # (..., N) bool: flown by the paper's script
+    failing: Tensor  # (..., N) bool: stop for good at env.fail_step
+
+    @property
+    def active(self) -> Tensor:
+        """``(..., N)`` bool: the agents whose rings and edges decide the end of an episode and success."""
+        return self.present & ~self.noncooperative & ~self.failing
+
+    @property
+    def size(self) -> Tensor:
+        """``(...)`` float: the number of present agents (eq. 5-6 divide their weights by it)."""
+        return self.present.sum(-1).to(self.a_gfm.dtype)
+
+    def where(self, mask: Tensor, other: "Team") -> "Team":
+        """Per sub-env choice, both batched ``(E, ...)``: ``other``'s entries where ``mask`` ``(E,)`` is True."""
+        def pick(new, old):
+            if new is None:
+                return None
+            return torch.where(mask.view(-1, *([1] * (new.dim() - 1))), new, old)
+        return Team(*(pick(new, old) for new, old in zip(other, self)))
+
+    def permuted(self, slot_of: Tensor | None) -> "Team":
+        """Agent i flies slot ``slot_of[..., i]`` ``(E, N)`` long (a permutation per episode; None: slot i):
+        the slot-indexed entries (offsets, A_GFM, A_FM, edges) are reordered, the agents' roles stay."""
+        if slot_of is None:
+            return self
+        n = slot_of.shape[-1]
+        batch = slot_of.shape[:-1]
+        a_gfm = self.a_gfm.expand(*batch, n).gather(-1, slot_of)
+        offsets = None if self.offsets is None else self.offsets.expand(*batch, n, 2).gather(-2, slot_of.unsqueeze(-1).expand(*batch, n, 2))
+        rows = slot_of.unsqueeze(-1).expand(*batch, n, n)
+        cols = slot_of.unsqueeze(-2).expand(*batch, n, n)
+        a_fm = self.a_fm.expand(*batch, n, n).gather(-2, rows).gather(-1, cols)
+        edges = self.edges.expand(*batch, n, n).gather(-2, rows).gather(-1, cols)
+        return self._replace(a_fm=a_fm, a_gfm=a_gfm, offsets=offsets, edges=edges)
+
+    def index(self, i: Tensor) -> "Team":
+        """Rows ``i`` ``(E,)`` of a pool's stacked teams ``(P, ...)`` -> ``(E, ...)``."""
+        return Team(*(None if t is None else t[i] for t in self))
+
+
+def fixed_team(formation: Formation, noncooperative: list[int], failing: list[int], device) -> Team:
+    """The one team of a run: ``formation`` with the agents ``noncooperative`` and ``failing`` (indices)."""
+    n = formation.n_agents
+    agent = torch.arange(n, device=device)
+    mask = lambda indices: torch.isin(agent, torch.tensor(list(indices), dtype=torch.long, device=device))  # noqa: E731
+    f = formation.to(device)
+    return Team(
+        a_fm=f.a_fm, a_gfm=f.a_gfm, offsets=f.offsets, edges=f.edge_mask & ~torch.eye(n, dtype=torch.bool, device=device),
+        present=torch.ones(n, dtype=torch.bool, device=device), noncooperative=mask(noncooperative), failing=mask(failing),
+    )
+
+
+class TeamPool:
+    """The teams of ``formation.name: mixed``: each shape of ``formation.shapes`` at each size in
+    ``formation.min_agents .. formation.n_agents`` that it accepts, padded to ``n_agents`` slots.
+
+    Attributes: ``teams`` (a ``Team`` of stacked ``(P, N, ...)`` tensors), ``names`` (``"v-3"`` ...),
+    ``shape_of`` ``(P,)`` shape index of each team.
+    """
+
+    def __init__(self, config: FormationConfig, d_safe: float, device="cpu") -> None:
+        n_max = config.n_agents
+        if n_max is None or not config.shapes:
+            raise ConfigError("formation.name = mixed needs formation.n_agents (the largest team) and formation.shapes")
+        unknown = [s for s in config.shapes if s not in BUILTIN_SHAPES]
+        if unknown:
+            raise ConfigError(f"formation.shapes = {list(config.shapes)}: unknown {unknown}; known: {', '.join(BUILTIN_SHAPES)}")
+        if not 2 <= config.min_agents <= n_max:
+            raise ConfigError(f"need 2 <= formation.min_agents <= formation.n_agents, got {config.min_agents} and {n_max}")
+        formations, shape_of = [], []
+        for s, shape in enumerate(config.shapes):
+            sizes = [n for n in range(config.min_agents, n_max + 1) if BUILTIN_SHAPES[shape].accepts(n)]
+            if not sizes:
+                raise ConfigError(f"formation.shapes: {shape!r} takes {BUILTIN_SHAPES[shape].counts}, none in "
+                                  f"{config.min_agents}..{n_max} (formation.min_agents..n_agents)")
+            for n in sizes:
+                try:
+                    formations.append(make_formation(shape, n, config.spacing, d_safe=d_safe))
+                except FormationError as err:
+                    raise ConfigError(f"formation.shapes: {err}") from None
+                shape_of.append(s)
+        self.n_agents, self.shapes = n_max, list(config.shapes)
+        self.names = [f"{f.name}-{f.n_agents}" for f in formations]
+        self.shape_of = torch.tensor(shape_of, device=device)
+        self.teams = Team(*(torch.stack(parts) for parts in zip(*(self._padded(f, n_max, device) for f in formations))))
+
+    def to(self, device) -> "TeamPool":
+        pool = object.__new__(TeamPool)
+        pool.n_agents, pool.shapes, pool.names = self.n_agents, self.shapes, self.names
+        pool.shape_of = self.shape_of.to(device)
+        pool.teams = Team(*(t.to(device) for t in self.teams))
+        return pool
+
+    def padded_formation(self, p: int) -> Formation:
+        """Team ``p`` as a ``Formation`` of ``n_agents`` (absent slots: zero rows, no edges)."""
+        t = self.teams
+        return Formation(f"mixed ({self.names[p]}, ...)", t.a_fm[p], t.a_gfm[p], t.edges[p], t.offsets[p])
+
+    @staticmethod
+    def _padded(formation: Formation, n_max: int, device) -> tuple[Tensor, ...]:
+        n = formation.n_agents
+        f = formation.to(device)
+        a_fm = torch.zeros(n_max, n_max, device=device)
+        a_fm[:n, :n] = f.a_fm
+        edges = torch.zeros(n_max, n_max, dtype=torch.bool, device=device)
+        edges[:n, :n] = f.edge_mask & ~torch.eye(n, dtype=torch.bool, device=device)
+        pad = lambda t: torch.cat([t, t.new_zeros(n_max - n, *t.shape[1:])])  # noqa: E731
+        present = torch.arange(n_max, device=device) < n
+        no = torch.zeros(n_max, dtype=torch.bool, device=device)
+        return a_fm, pad(f.a_gfm), pad(f.offsets), edges, present, no, no.clone()
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def sample(self, rng: torch.Generator, e: int) -> Tensor:
+        """``(E,)`` team indices: a shape uniformly, then one of its sizes uniformly."""
+        device = self.shape_of.device
+        shape = torch.randint(len(self.shapes), (e,), generator=rng, device=device)
+        of_shape = self.shape_of.unsqueeze(0) == shape.unsqueeze(1)  # (E, P)
+        # uniform among the shape's teams: the largest of P random keys, restricted to them
+        keys = torch.rand(e, len(self), generator=rng, device=device).masked_fill(~of_shape, -1.0)
+        return keys.argmax(-1)
+
+
+def greedy_assignment(starts: Tensor, slots: Tensor, active: Tensor) -> Tensor:
+    """``(E, N)`` long: the slot each agent flies, among the ``active`` ``(..., N)`` agents and their slots,
+    from ``starts`` ``(E, N, 2)`` and slot positions ``slots`` ``(E, N, 2)``: the nearest free (agent, slot)
+    pair first, N rounds. Inactive agents keep their own slot.
+
+    Written by hand: an optimal assignment (scipy's linear_sum_assignment) solves one episode at a
+    time; greedy rounds are batched over episodes, and nearest-first already removes most crossings.
+    """
+    e, n = starts.shape[:2]
+    active = active.expand(e, n)
+    cost = torch.cdist(starts, slots)  # (E, agent, slot)
+    cost = cost.masked_fill(~(active.unsqueeze(-1) & active.unsqueeze(-2)), float("inf"))
+    slot_of = torch.arange(n, device=starts.device).expand(e, n).clone()
+    rows = torch.arange(e, device=starts.device)
+    for _ in range(n):
+        flat = cost.flatten(1).argmin(-1)  # (E,)
+        agent, slot = flat // n, flat % n
+        free = cost.flatten(1).gather(1, flat.unsqueeze(1)).squeeze(1).isfinite()
+        slot_of[rows[free], agent[free]] = slot[free]
+        cost[rows[free], agent[free], :] = float("inf")
+        cost[rows[free], :, slot[free]] = float("inf")
+    return slot_of

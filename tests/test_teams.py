@@ -1,0 +1,136 @@
+"""Teams of a mixture (formation.name: mixed): the pool, padded agents, and that a team inside a
+mixture is the same task as that team alone."""
+
+import dataclasses
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import check_env_specs
+
+from formation.config import ConfigError, EnvConfig, FormationConfig, RewardConfig
+from formation.env import FormationEnv
+from formation.evaluation import run_episodes
+from formation.metrics import task_metrics
+from formation.shapes import make_formation
+from formation.teams import TeamPool, greedy_assignment
+
+TEAM_SLOT = RewardConfig(name="team_slot", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation", c_slot=-1.0)
+SLOT_OBS = EnvConfig(observation="slot", observed_neighbours=4)
+SHAPES = ["v", "x", "diamond", "line", "circle", "grid"]
+
+
+def pool(n_agents=12, shapes=SHAPES, min_agents=3):
+    return TeamPool(FormationConfig(name="mixed", n_agents=n_agents, shapes=list(shapes), min_agents=min_agents), d_safe=1.0)
+
+
+def mixed_env(num_envs=16, **kw):
+    return FormationEnv(pool(**kw), SLOT_OBS, TEAM_SLOT, num_envs=num_envs, seed=0)
+
+
+def test_pool_holds_every_size_each_shape_accepts_padded():
+    p = pool(n_agents=10)
+    assert p.names[:4] == ["v-3", "v-5", "v-7", "v-9"] and "x-9" in p.names and "diamond-10" in p.names and "x-13" not in p.names
+    i = p.names.index("v-5")
+    v5 = make_formation("v", 5)
+    present = p.teams.present[i]
+    assert present.tolist() == [True] * 5 + [False] * 5
+    torch.testing.assert_close(p.teams.a_fm[i, :5, :5], v5.a_fm)
+    assert (p.teams.a_fm[i, 5:] == 0).all() and not p.teams.edges[i, 5:].any() and not p.teams.edges[i, :, 5:].any()
+    torch.testing.assert_close(p.teams.offsets[i, :5], v5.offsets)
+
+
+def test_pool_draws_shapes_uniformly_then_sizes():
+    p = pool()
+    index = p.sample(torch.Generator().manual_seed(0), 60000)
+    per_shape = torch.bincount(p.shape_of[index], minlength=len(SHAPES)).float() / 60000
+    torch.testing.assert_close(per_shape, torch.full((6,), 1 / 6), atol=0.01, rtol=0)
+    x = [k for k, name in enumerate(p.names) if name.startswith("x-")]  # x-5, x-9: half of the X draws each
+    share = torch.bincount(index, minlength=len(p))[x].float()
+    assert abs(share[0] / share.sum() - 0.5) < 0.03
+
+
+@pytest.mark.parametrize("config, message", [
+    (dict(shapes=["v", "hexagon"]), "unknown \\['hexagon'\\]"),
+    (dict(shapes=["x"], n_agents=4), "'x' takes N = 4k \\+ 1"),
+    (dict(shapes=[], n_agents=12), "needs formation.n_agents"),
+    (dict(min_agents=1), "min_agents"),
+])
+def test_bad_mixtures_are_named(config, message):
+    base = dict(shapes=SHAPES, n_agents=12, min_agents=3)
+    with pytest.raises(ConfigError, match=message):
+        pool(**{**base, **config})
+
+
+def test_mixture_needs_the_slot_observation():
+    with pytest.raises(ConfigError, match="needs env.observation = slot"):
+        FormationEnv(pool(), EnvConfig(observation="relative"), TEAM_SLOT, num_envs=2)
+
+
+def test_mixed_env_specs_and_absent_agents():
+    env = mixed_env()
+    check_env_specs(env)
+    rollout = env.rollout(20)  # random actions
+    present = env.task.pool.teams.present[rollout["team"][:, 0, 0]]  # (E, N), one episode each (no done in 20 steps)
+    absent = ~present
+    positions = rollout["next", "agents", "position"]
+    assert (positions[:, 0] == positions[:, -1])[absent].all(), "absent agents never move"
+    assert (rollout["next", "agents", "reward"].squeeze(-1).transpose(0, 1)[:, absent] == 0).all()
+    assert (rollout["next", "agents", "observation"].transpose(0, 1)[:, absent] == 0).all()
+    flags = rollout["next", "agents", "observation"][..., 12:16]  # the 4 present flags
+    n = present.sum(-1)  # a present agent has min(4, n - 1) present neighbours
+    expected = torch.minimum(n - 1, torch.tensor(4)).unsqueeze(-1).expand_as(present)
+    assert (flags.sum(-1)[:, 0][present] == expected[present]).all()
+    metrics = task_metrics(run_episodes(env, None, seed=0), env.task)
+    assert metrics["collisions"].isfinite().all() and (metrics["min_distance"] < 100).all()
+
+
+def test_a_team_in_a_mixture_is_that_team_alone():
+    """Same positions, same goal: the mixture's V-5 (padded to 12) pays, sees and ends as V-5 alone."""
+    mixed = mixed_env(num_envs=4)
+    alone = FormationEnv(make_formation("v", 5), SLOT_OBS, TEAM_SLOT, num_envs=4, seed=0)
+    mixed.reset()
+    alone.reset()
+    v5 = mixed.task.pool.names.index("v-5")
+    mixed._team_index = torch.full((4,), v5)
+    mixed._positions = mixed.task._parking.expand(4, 12, 2).clone()  # where absent agents stand
+    mixed._positions[:, :5] = alone._positions
+    mixed._goal = alone._goal.clone()
+    action = torch.randn(4, 12, 2)
+    a = mixed.step(TensorDict({("agents", "action"): action}, [4]))["next"]
+    b = alone.step(TensorDict({("agents", "action"): action[:, :5]}, [4]))["next"]
+    torch.testing.assert_close(a["agents", "reward"][:, :5], b["agents", "reward"])
+    torch.testing.assert_close(a["agents", "observation"][:, :5], b["agents", "observation"])
+    torch.testing.assert_close(a["agents", "position"][:, :5], b["agents", "position"])
+    assert (a["done"] == b["done"]).all() and (a["formation_reached"] == b["formation_reached"]).all()
+
+
+def test_greedy_assignment_is_a_permutation_of_the_active_agents_nearest_first():
+    starts = torch.tensor([[[0.0, 0.0], [10.0, 0.0], [5.0, 5.0]]])
+    slots = torch.tensor([[[9.0, 0.0], [5.0, 4.0], [1.0, 0.0]]])
+    assert greedy_assignment(starts, slots, torch.ones(3, dtype=torch.bool)).tolist() == [[2, 0, 1]]
+    # an inactive agent (non-cooperative, failing, absent) keeps its own slot, the others share the rest
+    assert greedy_assignment(starts, slots, torch.tensor([True, False, True])).tolist() == [[2, 1, 0]]
+    many = greedy_assignment(torch.randn(64, 12, 2), torch.randn(64, 12, 2), torch.ones(12, dtype=torch.bool))
+    assert (many.sort(-1).values == torch.arange(12)).all()
+
+
+def test_assigned_slots_shorten_the_flight_and_metrics_follow_them():
+    """V-5 with greedy assignment: the summed start-to-slot distance falls, and an episode placed on its
+    assigned slots counts as the formation (the metrics read each episode's assignment)."""
+    fixed = FormationEnv(make_formation("v", 5), SLOT_OBS, TEAM_SLOT, num_envs=256, seed=0)
+    greedy = FormationEnv(make_formation("v", 5), dataclasses.replace(SLOT_OBS, slot_assignment="greedy"), TEAM_SLOT,
+                          num_envs=256, seed=0)
+    check_env_specs(greedy)
+    fixed.set_seed(0)
+    greedy.set_seed(0)
+    a, b = fixed.reset(), greedy.reset()
+    torch.testing.assert_close(a["agents", "position"], b["agents", "position"])  # the same episodes
+    slots = greedy.task.start_slots(b["agents", "position"], b["goal"], greedy.task.team)
+    own = (b["agents", "position"] - slots).norm(dim=-1).sum(-1)
+    assigned = (b["agents", "position"] - slots.gather(1, b["agents", "slot"].unsqueeze(-1).expand(-1, -1, 2))).norm(dim=-1).sum(-1)
+    assert (assigned <= own + 1e-4).float().mean() > 0.9 and assigned.mean() < 0.9 * own.mean()  # measured 0.93, 0.87
+    team = greedy.team
+    greedy._positions = b["goal"].unsqueeze(1) + team.offsets  # every agent on its assigned slot
+    out = greedy.step(TensorDict({("agents", "action"): torch.zeros(256, 5, 2)}, [256]))
+    assert out["next", "formation_reached"].all()
