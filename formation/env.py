@@ -76,6 +76,9 @@ class FormationEnv(EnvBase):
         self._team_index = torch.zeros(e, dtype=torch.long, device=dev) if self.mixed else None
         self.assigned = SlotAssignment(config.slot_assignment) is SlotAssignment.greedy
         self._slot_of = torch.arange(n, device=dev).expand(e, n).clone() if self.assigned else None
+        self.random_roles = self.task.random_roles
+        self._roles = torch.zeros(e, n, dtype=torch.long, device=dev) if self.random_roles else None
+        self._fail_at = torch.full((e,), -1, dtype=torch.long, device=dev) if self.random_roles else None
         # torch.compile of the per-step maths: ~1.6x on it at E = 1024, N = 10, after ~20 s of compiling
         measure = self.task.measure_and_observe
         self._compute = torch.compile(measure, dynamic=False) if config.compile else measure
@@ -109,6 +112,8 @@ class FormationEnv(EnvBase):
         )
         if self.assigned:  # which slot each agent flies this episode (metrics need it)
             agents_obs["slot"] = Categorical(n, shape=(e, n), dtype=torch.long, device=dev)
+        if self.random_roles:  # teams.ROLE_*: cooperative, non-cooperative or failing this episode
+            agents_obs["role"] = Categorical(3, shape=(e, n), dtype=torch.long, device=dev)
         observation = {
             "agents": agents_obs,
             "goal": Unbounded(shape=(e, 2), device=dev),
@@ -143,7 +148,7 @@ class FormationEnv(EnvBase):
     @property
     def team(self):
         """The current episodes' ``teams.Team``: batched ``(E, ...)`` for a mixture or assigned slots, else the run's one."""
-        return self.task.episode_team(self._team_index, self._slot_of)
+        return self.task.episode_team(self._team_index, self._slot_of, self._roles)
 
     def _output(self, info, rings, formation, observation) -> TensorDict:
         e, n = self.batch_size[0], self.n_agents
@@ -171,6 +176,8 @@ class FormationEnv(EnvBase):
             out["team"] = self._team_index.unsqueeze(-1)
         if self.assigned:
             out["agents", "slot"] = self._slot_of
+        if self.random_roles:
+            out["agents", "role"] = self._roles
         return out
 
     # ------------------------------------------------------------------------------ checkpoints
@@ -184,6 +191,8 @@ class FormationEnv(EnvBase):
             state["team_index"] = self._team_index
         if self.assigned:
             state["slot_of"] = self._slot_of
+        if self.random_roles:
+            state["roles"], state["fail_at"] = self._roles, self._fail_at
         return state
 
     def restore_state_on_next_reset(self, state: dict[str, Tensor]) -> None:
@@ -217,6 +226,8 @@ class FormationEnv(EnvBase):
             self._team_index = state["team_index"].to(dev)
         if self.assigned:
             self._slot_of = state["slot_of"].to(dev)
+        if self.random_roles:
+            self._roles, self._fail_at = state["roles"].to(dev), state["fail_at"].to(dev)
         self._rng.set_state(state["rng"])
 
     def _start_episodes(self, mask: Tensor | None) -> None:
@@ -225,7 +236,7 @@ class FormationEnv(EnvBase):
         if self.replicas > 1:
             repeat = lambda t: None if t is None else t.repeat(self.replicas, *([1] * (t.dim() - 1)))  # noqa: E731
             episodes = type(episodes)(*(repeat(t) for t in episodes))
-        starts, goal, obstacles, team_index, slot_of = episodes
+        starts, goal, obstacles, team_index, slot_of, roles, fail_at = episodes
         if mask is None:
             self._positions, self._goal, self._obstacles = starts, goal, obstacles
             self._steps = torch.zeros_like(self._steps)
@@ -233,6 +244,8 @@ class FormationEnv(EnvBase):
                 self._team_index = team_index
             if self.assigned:
                 self._slot_of = slot_of
+            if self.random_roles:
+                self._roles, self._fail_at = roles, fail_at
         else:
             self._positions = torch.where(mask[:, None, None], starts, self._positions)
             self._goal = torch.where(mask[:, None], goal, self._goal)
@@ -242,10 +255,14 @@ class FormationEnv(EnvBase):
                 self._team_index = torch.where(mask, team_index, self._team_index)
             if self.assigned:
                 self._slot_of = torch.where(mask[:, None], slot_of, self._slot_of)
+            if self.random_roles:
+                self._roles = torch.where(mask[:, None], roles, self._roles)
+                self._fail_at = torch.where(mask, fail_at, self._fail_at)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         team = self.team
-        velocity = self.task.velocities(tensordict.get(("agents", "action")), self._positions, self._goal, self._steps, team)
+        velocity = self.task.velocities(tensordict.get(("agents", "action")), self._positions, self._goal, self._steps, team,
+                                        self._fail_at)
         self._positions = self._positions + velocity * self.config.dt
         self._steps = self._steps + 1
 

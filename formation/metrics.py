@@ -131,8 +131,9 @@ def task_metrics(rollout: TensorDictBase, task) -> dict[str, Tensor]:
     description with ``a_fm``, ``active``, ``d_safe`` and ``edges``); of a mixture, with each episode's team."""
     team_index = rollout["team"][:, 0, 0] if "team" in rollout.keys() else None
     slot_of = rollout["agents", "slot"][:, 0] if ("agents", "slot") in rollout.keys(True) else None
-    if team_index is not None or slot_of is not None:  # each episode its own team, or its own assignment
-        team = task.episode_team(team_index, slot_of)
+    roles = rollout["agents", "role"][:, 0] if ("agents", "role") in rollout.keys(True) else None
+    if team_index is not None or slot_of is not None or roles is not None:  # each episode its own team, slots or roles
+        team = task.episode_team(team_index, slot_of, roles)
         return episode_metrics(rollout, team.a_fm, team.active.expand(team.a_gfm.shape), task.d_safe, team.edges, team.a_gfm,
                                team.present.expand(team.a_gfm.shape))
     return episode_metrics(rollout, task.a_fm, task.active, task.d_safe, task.edges, task.formation.a_gfm)

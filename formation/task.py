@@ -38,7 +38,7 @@ from formation.config import (
     Termination,
 )
 from formation.shapes import Formation, make_formation
-from formation.teams import MIXED, Team, TeamPool, fixed_team, greedy_assignment
+from formation.teams import MIXED, Team, TeamPool, fixed_team, greedy_assignment, random_roles
 
 __all__ = [
     "FormationTask", "Measurement", "INFO_KEYS", "TASK_KEYS", "ANY_TEAM_KEYS", "observation_dim", "validate_task_config",
@@ -59,14 +59,17 @@ _FAR_AWAY = 1.0e4  # where obstacles that found no free spot are parked (effecti
 
 class Episodes(NamedTuple):
     """New episodes: ``starts`` ``(E, N, 2)``, ``goal`` ``(E, 2)``, ``obstacles`` ``(E, M, 3)``; of a mixture the
-    pool's ``team_index`` ``(E,)``, with ``env.slot_assignment: greedy`` each agent's slot ``slot_of`` ``(E, N)``
-    (else None)."""
+    pool's ``team_index`` ``(E,)``, with ``env.slot_assignment: greedy`` each agent's slot ``slot_of`` ``(E, N)``,
+    with random roles (``env.noncooperative_prob``, ``env.failure_prob``) ``roles`` ``(E, N)`` and the
+    failure step ``fail_at`` ``(E,)`` (-1: none). Each is None when it does not apply."""
 
     starts: Tensor
     goal: Tensor
     obstacles: Tensor
     team_index: Tensor | None
     slot_of: Tensor | None
+    roles: Tensor | None
+    fail_at: Tensor | None
 
 
 class Measurement(NamedTuple):
@@ -129,6 +132,15 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
         bad = [i for i in indices if not 0 <= i < n_agents]
         check(not bad, f"env.{key} = {indices} names agents {bad} outside 0..{n_agents - 1}")
         check(len(set(indices)) == len(indices), f"env.{key} = {indices} repeats an agent")
+    check(
+        0 <= config.noncooperative_prob <= 1 and 0 <= config.failure_prob <= 1,
+        f"env.noncooperative_prob and env.failure_prob are probabilities in [0, 1], got {config.noncooperative_prob} and "
+        f"{config.failure_prob}",
+    )
+    check(
+        not (config.failure_prob and config.failed_agents),
+        f"env.failure_prob = {config.failure_prob} draws its own failures: use it without env.failed_agents = {list(config.failed_agents)}",
+    )
     check(
         not (mixed and (config.noncooperative or config.failed_agents)),
         "formation.name = mixed draws its teams per episode: env.noncooperative / env.failed_agents name agents of one "
@@ -201,6 +213,7 @@ class FormationTask:
         self.goal_bonus = GoalBonus(reward.goal_bonus)
         self.slot_frame = SlotFrame(reward.slot_frame)
         self.slot_assignment = SlotAssignment(config.slot_assignment)
+        self.random_roles = config.noncooperative_prob > 0 or config.failure_prob > 0
         self.n_obstacles = config.obstacles.count
         self.start_grid = config.start_grid or math.ceil(math.sqrt(2 * n))
 
@@ -238,6 +251,10 @@ class FormationTask:
     def sample_episodes(self, rng: torch.Generator, e: int) -> Episodes:
         """``E`` new ``Episodes``; absent agents (of a mixture's smaller teams) start parked far apart."""
         team_index = self.pool.sample(rng, e) if self.pool else None
+        roles = fail_at = None
+        if self.random_roles:
+            cfg = self.config
+            roles, fail_at = random_roles(rng, self.episode_team(team_index), e, cfg.noncooperative_prob, cfg.failure_prob, cfg.max_steps)
         starts = self.sample_starts(rng, e)
         if team_index is not None:
             present = self.pool.teams.present[team_index]  # (E, N)
@@ -251,8 +268,9 @@ class FormationTask:
             obstacles = torch.zeros(e, 0, 3, device=self.device)
         slot_of = None
         if self.slot_assignment is SlotAssignment.greedy:
-            slot_of = greedy_assignment(starts, self.start_slots(starts, goal, self.episode_team(team_index)), self.episode_team(team_index).active)
-        return Episodes(starts, goal, obstacles, team_index, slot_of)
+            team = self.episode_team(team_index, roles=roles)
+            slot_of = greedy_assignment(starts, self.start_slots(starts, goal, team), team.active)
+        return Episodes(starts, goal, obstacles, team_index, slot_of, roles, fail_at)
 
     def start_slots(self, starts: Tensor, goal: Tensor, team: Team) -> Tensor:
         """``(E, N, 2)`` the slots an assignment is computed for: the formation about the goal, facing the
@@ -267,11 +285,12 @@ class FormationTask:
         ox, oy = offsets[..., 0], offsets[..., 1]
         return goal.unsqueeze(1) + torch.stack([cos * ox - sin * oy, sin * ox + cos * oy], dim=-1)
 
-    def episode_team(self, team_index: Tensor | None, slot_of: Tensor | None = None) -> Team:
+    def episode_team(self, team_index: Tensor | None, slot_of: Tensor | None = None, roles: Tensor | None = None) -> Team:
         """The team of each episode: ``pool`` rows ``team_index`` ``(E,)`` (batched), or the run's one team;
-        with ``slot_of`` ``(E, N)`` its slots assigned to the agents (batched)."""
+        with ``slot_of`` ``(E, N)`` its slots assigned to the agents, with ``roles`` ``(E, N)`` its random
+        non-cooperative and failing agents (batched)."""
         team = self.team if team_index is None else self.pool.teams.index(team_index)
-        return team.permuted(slot_of)
+        return team.permuted(slot_of).with_roles(roles)
 
     def _rand(self, rng: torch.Generator, *shape: int) -> Tensor:
         return torch.rand(*shape, generator=rng, device=self.device)
@@ -342,18 +361,22 @@ class FormationTask:
         return torch.cat([xy, radius.unsqueeze(-1)], dim=-1)
 
     # ------------------------------------------------------------------------------ dynamics
-    def velocities(self, action: Tensor, positions: Tensor, goal: Tensor, steps: Tensor, team: Team | None = None) -> Tensor:
+    def velocities(self, action: Tensor, positions: Tensor, goal: Tensor, steps: Tensor, team: Team | None = None,
+                   fail_at: Tensor | None = None) -> Tensor:
         """``(E, N, 2)`` the velocities flown: ``action`` ``(E, N, 2)`` clipped to v_max, replaced by the
-        script for non-cooperative agents, zero for failed agents from ``fail_step`` on (``steps`` ``(E,)``)
-        and for absent ones. ``team``: the episodes' (default: the run's one team)."""
+        script for non-cooperative agents, zero for failed agents from ``env.fail_step`` on (``steps`` ``(E,)``;
+        random roles: from ``fail_at`` ``(E,)``) and for absent ones. ``team``: the episodes' (default: the
+        run's one team)."""
         team = self.team if team is None else team
         v = self.config.v_max
         velocity = action.clamp(-v, v)
         if team.noncooperative.any():
             scripted = self.scripted_velocity(positions, goal)
             velocity = torch.where(team.noncooperative.unsqueeze(-1), scripted, velocity)
-        if self.config.fail_step >= 0 and team.failing.any():
-            stopped = (steps >= self.config.fail_step)[:, None] & team.failing  # (E, N)
+        if team.failing.any():
+            if fail_at is None:
+                fail_at = torch.full_like(steps, self.config.fail_step)
+            stopped = ((steps >= fail_at) & (fail_at >= 0))[:, None] & team.failing  # (E, N)
             velocity = velocity.masked_fill(stopped.unsqueeze(-1), 0.0)
         if self.pool is not None:
             velocity = velocity * team.present.unsqueeze(-1)

@@ -21,9 +21,11 @@ from torch import Tensor
 from formation.config import ConfigError, FormationConfig
 from formation.shapes import BUILTIN_SHAPES, Formation, FormationError, make_formation
 
-__all__ = ["Team", "TeamPool", "fixed_team", "greedy_assignment", "MIXED"]
+__all__ = ["Team", "TeamPool", "fixed_team", "greedy_assignment", "random_roles", "MIXED", "ROLE_COOPERATIVE",
+           "ROLE_NONCOOPERATIVE", "ROLE_FAILING"]
 
 MIXED = "mixed"  # formation.name of a mixture of teams
+ROLE_COOPERATIVE, ROLE_NONCOOPERATIVE, ROLE_FAILING = 0, 1, 2  # per-episode roles (env.noncooperative_prob, env.failure_prob)
 
 
 class Team(NamedTuple):
@@ -69,6 +71,13 @@ class Team(NamedTuple):
         a_fm = self.a_fm.expand(*batch, n, n).gather(-2, rows).gather(-1, cols)
         edges = self.edges.expand(*batch, n, n).gather(-2, rows).gather(-1, cols)
         return self._replace(a_fm=a_fm, a_gfm=a_gfm, offsets=offsets, edges=edges)
+
+    def with_roles(self, roles: Tensor | None) -> "Team":
+        """The team with per-episode roles ``roles`` ``(E, N)`` long (``ROLE_*``) added to its own (None: as is)."""
+        if roles is None:
+            return self
+        return self._replace(noncooperative=self.noncooperative | (roles == ROLE_NONCOOPERATIVE),
+                             failing=self.failing | (roles == ROLE_FAILING))
 
     def index(self, i: Tensor) -> "Team":
         """Rows ``i`` ``(E,)`` of a pool's stacked teams ``(P, ...)`` -> ``(E, ...)``."""
@@ -181,3 +190,28 @@ def greedy_assignment(starts: Tensor, slots: Tensor, active: Tensor) -> Tensor:
         cost[rows[free], agent[free], :] = float("inf")
         cost[rows[free], :, slot[free]] = float("inf")
     return slot_of
+
+
+def random_roles(rng: torch.Generator, team: Team, e: int, noncooperative_prob: float, failure_prob: float,
+                 max_steps: int) -> tuple[Tensor, Tensor]:
+    """Per-episode roles ``(E, N)`` long and failure steps ``(E,)`` long (-1: none).
+
+    With probability ``noncooperative_prob`` one cooperative agent of the episode's ``team`` (drawn
+    uniformly) is non-cooperative; with ``failure_prob`` another one fails at a step uniform in
+    ``[0, max_steps // 2)``. A team keeps at least two cooperative agents (smaller ones get no role).
+    """
+    device = team.a_gfm.device
+    active = team.active.expand(e, team.a_gfm.shape[-1])
+    n = active.shape[-1]
+    keys = torch.rand(e, n, generator=rng, device=device).masked_fill(~active, -1.0)
+    first, second = keys.topk(2, dim=-1).indices.unbind(-1)  # two distinct cooperative agents
+    enough = active.sum(-1) >= 4  # two roles leave >= 2 cooperative
+    draw = torch.rand(e, 3, generator=rng, device=device)
+    noncoop = (draw[:, 0] < noncooperative_prob) & enough
+    failing = (draw[:, 1] < failure_prob) & enough
+    roles = torch.zeros(e, n, dtype=torch.long, device=device)
+    rows = torch.arange(e, device=device)
+    roles[rows[noncoop], first[noncoop]] = ROLE_NONCOOPERATIVE
+    roles[rows[failing], second[failing]] = ROLE_FAILING
+    fail_at = torch.where(failing, (draw[:, 2] * (max_steps // 2)).long(), torch.full_like(rows, -1))
+    return roles, fail_at

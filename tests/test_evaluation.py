@@ -162,3 +162,20 @@ def test_mismatched_and_corrupt_checkpoints_give_clear_errors(tiny_run, tmp_path
         proc = run_evaluate(*bad_args, f"hydra.run.dir={tmp_path}", check=False)
         assert proc.returncode != 0 and "Traceback" not in proc.stderr, proc.stderr[-2000:]
     assert "eval.episodes = 0 must be >= 1" in proc.stderr
+
+
+def test_a_slot_policy_evaluates_on_teams_it_never_trained_on(tmp_path):
+    """A policy of the mixture (any N) runs on V-3 and on a 15-agent circle; a slot policy with another
+    number of observed neighbours is refused, naming the key."""
+    from tests.test_train import TINY, run_train
+
+    run = tmp_path / "run"
+    run_train(*TINY, "experiment=generalist", "formation.n_agents=5", "run.total_frames=200", "run.eval_episodes=4",
+              "run.time_limit_minutes=0", f"hydra.run.dir={run}")
+    for scenario, name in ((["formation=v"], "v3"), (["formation=circle", "formation.n_agents=15"], "circle15")):
+        run_evaluate(f"run={run}", *scenario, "episodes=4", "eval.gif=false", f"eval.name={name}", f"hydra.run.dir={tmp_path}")
+        summary = json.loads((run / "eval" / name / "metrics.json").read_text())
+        assert summary["config"]["formation"]["n_agents"] == (3 if name == "v3" else 15)
+        assert (run / "eval" / name / "trajectories.png").exists()
+    proc = run_evaluate(f"run={run}", "formation=v", "env.observed_neighbours=2", f"hydra.run.dir={tmp_path}", check=False)
+    assert proc.returncode != 0 and "env.observed_neighbours: 4 in the checkpoint, 2 requested" in proc.stderr

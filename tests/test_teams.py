@@ -134,3 +134,26 @@ def test_assigned_slots_shorten_the_flight_and_metrics_follow_them():
     greedy._positions = b["goal"].unsqueeze(1) + team.offsets  # every agent on its assigned slot
     out = greedy.step(TensorDict({("agents", "action"): torch.zeros(256, 5, 2)}, [256]))
     assert out["next", "formation_reached"].all()
+
+
+def test_random_roles_one_scripted_and_one_failing_agent_per_episode():
+    config = dataclasses.replace(SLOT_OBS, noncooperative_prob=1.0, failure_prob=1.0, max_steps=40)
+    env = FormationEnv(make_formation("x", 5), config, TEAM_SLOT, num_envs=64, seed=0)
+    check_env_specs(env)
+    env.set_seed(0)
+    rollout = env.rollout(40, break_when_any_done=False)  # random actions: no episode ends (a collision-free X in 40 random steps is unlikely)
+    roles = rollout["agents", "role"][:, 0]  # (E, N)
+    assert ((roles == 1).sum(-1) == 1).all() and ((roles == 2).sum(-1) == 1).all()
+    assert (rollout["agents", "role"] == roles.unsqueeze(1)).all(), "roles hold for the episode"
+    positions = torch.cat([rollout["agents", "position"][:, :1], rollout["next", "agents", "position"]], dim=1)  # (E, T + 1, N, 2)
+    speed = (positions[:, 1:] - positions[:, :-1]).norm(dim=-1) / 0.1  # (E, T, N)
+    scripted = speed.transpose(1, 2)[roles == 1]  # (E, T): constant speed 1 until the goal
+    assert ((scripted - 1.0).abs() < 1e-3).float().mean() > 0.9
+    failing = speed.transpose(1, 2)[roles == 2]  # (E, T): stopped from its failure step on
+    steps = torch.arange(40)
+    stopped = steps.unsqueeze(0) >= env._fail_at.unsqueeze(1)
+    assert (env._fail_at >= 0).all() and (env._fail_at < 20).all()
+    assert (failing[stopped] == 0).all() and (failing[~stopped] > 0).float().mean() > 0.9
+    # the episodes' success ignores both: the metrics read the roles
+    team = env.task.episode_team(None, None, roles)
+    assert (team.active.sum(-1) == 3).all()
