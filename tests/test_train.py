@@ -251,6 +251,12 @@ def test_every_experiment_preset_builds_its_env(preset):
         ("seed=-1", "seed = -1 must lie in 0 .. 2^63 - 1"),
         ("eval.use=worst", "eval.use = 'worst'; known: last, best"),
         ("formation=custom formation.n_agents=null formation.points=[[0,a],[2,0]]", "formation.points = [[0, 'a'], [2, 0]] must be a list of lists of numbers"),
+        ("env.noncooperative_prob=1.5", "env.noncooperative_prob and env.failure_prob are probabilities in [0, 1], got 1.5"),
+        ("env.failure_prob=0.5 env.failed_agents=[1]", "env.failure_prob = 0.5 draws its own failures"),
+        ("experiment=generalist formation.shapes=[v,star]", "formation.shapes = ['v', 'star']: unknown ['star']"),
+        ("experiment=generalist env.observation=relative", "formation.name = mixed (teams of several sizes) needs env.observation = slot"),
+        ("experiment=generalist env.noncooperative=[1]", "formation.name = mixed draws its teams per episode"),
+        ("experiment=generalist formation.min_agents=13", "need 2 <= formation.min_agents <= formation.n_agents, got 13 and 12"),
     ],
 )
 def test_bad_values_are_named(override, message):
