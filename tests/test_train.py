@@ -62,13 +62,16 @@ def test_other_loggers_write_inside_the_run_directory(tmp_path, logger, marker):
     assert any(marker in str(p) for p in (tmp_path / "logs").rglob("*")), list((tmp_path / "logs").rglob("*"))
 
 
-@pytest.mark.parametrize("seeds", [1, 2])
-def test_resumed_run_continues_exactly_where_it_stopped(tmp_path, seeds):
+@pytest.mark.parametrize("seeds, team", [(1, []), (2, []), (1, ["experiment=generalist", "formation.n_agents=5", "algo.batch_size=32",
+                                                                 "run.time_limit_minutes=0", "env.noncooperative_prob=0.5"])],
+                         ids=["one-seed", "two-seeds", "mixture"])
+def test_resumed_run_continues_exactly_where_it_stopped(tmp_path, seeds, team):
     from formation.trainer import Trainer
 
     # with the learning rates annealing over 600 frames (15 batches of 40), so the schedule must resume too;
-    # run.seeds = 2: the stacked state (networks, per-seed buffer columns, bests) resumes as exactly
-    common = TINY + ["logger=none", "run.eval_every_frames=400", "algo.lr_anneal_frames=600", f"run.seeds={seeds}"]
+    # run.seeds = 2: the stacked state (networks, per-seed buffer columns, bests) resumes as exactly;
+    # a mixture: each sub-env's team, slot assignment and roles resume with the episode
+    common = team + TINY + ["logger=none", "run.eval_every_frames=400", "algo.lr_anneal_frames=600", f"run.seeds={seeds}"]
     straight = Trainer(compose_config(common + ["run.total_frames=800"]), tmp_path / "straight")
     straight.train()
     first = Trainer(compose_config(common + ["run.total_frames=400"]), tmp_path / "resumed")

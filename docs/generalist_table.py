@@ -1,0 +1,90 @@
+"""Evaluate one generalist run (any `run.seeds`) on the scenarios of the README's table, with the
+classical controller beside it, and print the Markdown table.
+
+    .venv/bin/python docs/generalist_table.py outputs/generalist_seeds3 [--episodes 1000] [--only v3 x5]
+
+Each scenario is one `evaluate.py` command (printed as it runs; rerun any of them alone): the run's
+last checkpoints (every `seed_<k>/`) on `--episodes` seeded episodes, results in
+`<run>/seed_<k>/eval/<name>/` and, over seeds, `<run>/eval/<name>/comparison.md`; the classical
+controller's in `outputs/eval/classical/<name>/`. A scenario already evaluated is read, not rerun.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import torch
+
+from formation.metrics import iqm_ci
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# a shape no training run sees: an arrowhead of 7 (custom points)
+ARROW = "formation=custom formation.n_agents=null formation.points=[[0,0],[-2,2],[-2,-2],[-4,4],[-4,-4],[-4,0],[-6,0]]"
+
+# name -> (what it is, scenario overrides)
+SCENARIOS = {
+    "v3": ("V-3", "formation=v formation.n_agents=3"),
+    "x5": ("X-5", "formation=x formation.n_agents=5"),
+    "diamond10": ("diamond-10", "formation=diamond formation.n_agents=10"),
+    "circle15": ("circle-15 (N held out)", "formation=circle formation.n_agents=15"),
+    "grid20": ("grid-20 (N held out)", "formation=grid formation.n_agents=20"),
+    "circle50": ("circle-50 (N held out)", "formation=circle formation.n_agents=50"),
+    "arrow7": ("arrow-7 (shape held out)", ARROW),
+    "fig7": ("diamond-10, agents 8, 9 non-cooperative (Fig. 7)", "formation=diamond formation.n_agents=10 eval.noncooperative=[8,9]"),
+    "fail1": ("diamond-10, agent 3 fails at step 20", "formation=diamond formation.n_agents=10 env.failed_agents=[3] env.fail_step=20"),
+    "fail2": ("diamond-10, agents 3, 7 fail at step 20", "formation=diamond formation.n_agents=10 env.failed_agents=[3,7] env.fail_step=20"),
+    "noise": ("diamond-10, observation noise 0.1", "formation=diamond formation.n_agents=10 env.obs_noise=0.1"),
+}
+
+
+def evaluate(args: list[str]) -> None:
+    command = [sys.executable, "evaluate.py", *args]
+    print("$ python " + " ".join(command[1:]), flush=True)
+    proc = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, env={"RL_WARNINGS": "False", "PATH": "",
+                                                                                      "MPLBACKEND": "Agg"})
+    if proc.returncode != 0:
+        raise SystemExit(proc.stderr[-2000:])
+
+
+def success_of(files: list[Path]) -> torch.Tensor:
+    return torch.tensor([json.loads(f.read_text())["summary"]["success"]["mean"] for f in files], dtype=torch.float64)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run")
+    parser.add_argument("--episodes", type=int, default=1000)
+    parser.add_argument("--only", nargs="+", default=list(SCENARIOS))
+    args = parser.parse_args()
+    run = Path(args.run)
+    members = sorted(run.glob("seed_*")) or [run]
+    rows = ["| scenario | generalist success: IQM [95 % CI], worst seed | per seed | collisions / episode | classical |",
+            "|---|---|---|---:|---:|"]
+    for name in args.only:
+        label, scenario = SCENARIOS[name]
+        files = [m / "eval" / name / "metrics.json" for m in members]
+        if not all(f.is_file() for f in files):
+            evaluate([f"eval.run={run}", *scenario.split(), f"eval.episodes={args.episodes}", "eval.gif=false", f"eval.name={name}",
+                      f"hydra.run.dir={run / 'eval' / name}"])
+        classical = ROOT / "outputs" / "eval" / "classical" / name
+        if not (classical / "classical" / "metrics.json").is_file():
+            generalist = json.loads(files[0].read_text())["config"]
+            evaluate(["eval.policy=classical", *scenario.split(), f"env.max_steps={generalist['env']['max_steps']}",
+                      f"eval.episodes={args.episodes}", "eval.gif=false", f"hydra.run.dir={classical}"])
+        values = success_of(files)
+        mid, low, high = iqm_ci(values)
+        collisions = sum(json.loads(f.read_text())["summary"]["collisions"]["mean"] for f in files) / len(files)
+        per_seed = " / ".join(f"{100 * v:.1f}" for v in values.tolist())
+        baseline = success_of([classical / "classical" / "metrics.json"])[0]
+        rows.append(f"| {label} | {100 * mid:.1f} [{100 * low:.1f}, {100 * high:.1f}], worst {100 * values.min():.1f} | "
+                    f"{per_seed} | {collisions:.3f} | {100 * baseline:.1f} |")
+    print("\n".join(rows))
+
+
+if __name__ == "__main__":
+    main()
