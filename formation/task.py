@@ -13,9 +13,15 @@ constants) and turns explicit state tensors into the next ones. Every method is 
 * ``observe``: planar positions of the agents and the goal (section 4.1.1), plus a one-hot of
   the agent. The policy is shared: without the one-hot every agent of a formation whose slots
   differ would see a permutation of the same positions and could not tell which slot is its own.
+  The ``slot`` mode sees the goal, its own slot and its nearest neighbours instead: any N.
+
+Which formation each episode flies, and which agent has which slot and role, is a
+``formation.teams.Team``: the run's one team, or one per episode (a mixture of teams, greedy slot
+assignment, random roles), passed explicitly to ``velocities``, ``measure`` and ``observe``.
 
 It is also the *task description* that metrics, plots and baselines take: ``formation`` (with
-``a_fm``, ``a_gfm``, offsets), ``edges``, ``active``, ``noncooperative``, ``d_safe``.
+``a_fm``, ``a_gfm``, offsets), ``edges``, ``active``, ``noncooperative``, ``d_safe``, and
+``episode_team`` for the per-episode teams.
 """
 
 from __future__ import annotations

@@ -37,7 +37,7 @@ class Team(NamedTuple):
     edges: Tensor  # (..., N, N) bool formation-graph edges between present agents, diagonal False
     present: Tensor  # (..., N) bool: agent slots in use
     noncooperative: Tensor  # (..., N) bool: flown by the paper's script
-    failing: Tensor  # (..., N) bool: stop for good at env.fail_step
+    failing: Tensor  # (..., N) bool: stop for good at env.fail_step (random roles: the episode's failure step)
 
     @property
     def active(self) -> Tensor:
@@ -48,14 +48,6 @@ class Team(NamedTuple):
     def size(self) -> Tensor:
         """``(...)`` float: the number of present agents (eq. 5-6 divide their weights by it)."""
         return self.present.sum(-1).to(self.a_gfm.dtype)
-
-    def where(self, mask: Tensor, other: "Team") -> "Team":
-        """Per sub-env choice, both batched ``(E, ...)``: ``other``'s entries where ``mask`` ``(E,)`` is True."""
-        def pick(new, old):
-            if new is None:
-                return None
-            return torch.where(mask.view(-1, *([1] * (new.dim() - 1))), new, old)
-        return Team(*(pick(new, old) for new, old in zip(other, self)))
 
     def permuted(self, slot_of: Tensor | None) -> "Team":
         """Agent i flies slot ``slot_of[..., i]`` ``(E, N)`` long (a permutation per episode; None: slot i):

@@ -12,6 +12,7 @@ env:
   max_steps: 150            # a 12-agent circle is 8 units across: time to fly into place
 algo:
   batch_size: 512           # agent rows per update, absent ones included (about 40 % of them)
+  buffer_size: 4000000      # agent rows: 333k env transitions of 12 agent slots, the same history as V-3's 1M / 3
 run:
   total_frames: 100000000   # the time limit ends the run
   time_limit_minutes: 60
