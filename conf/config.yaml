@@ -4,7 +4,7 @@ defaults:
   - base_config
   - formation: v
   - env: default
-  - reward: team_slot     # team bonus + slot term: learns and holds (README); reward=team without the slot term, reward=paper for eq. 4-7 as written
+  - reward: hold          # team_slot held to the time limit: every seed's final policy >= 95 % (README); team_slot ends on entry, reward=paper for eq. 4-7 as written
   - algo: td3_fast        # Table 1 values in algo/td3.yaml; td3_fast = tuned for minutes on a CPU
   - model: mlp
   - logger: csv

@@ -141,7 +141,7 @@ def test_two_job_multirun(tmp_path):
 # The learning tests' task: easy enough to learn in a minute, hard enough that a random policy fails.
 EASY_TASK = [
     "formation=line", "formation.n_agents=2", "env.goal_distance_min=1", "env.goal_distance_max=2",
-    "env.max_steps=40", "env.num_envs=32", "run.total_frames=120000", "run.eval_every_frames=20000",
+    "env.max_steps=40", "env.num_envs=32", "run.total_frames=160000", "run.eval_every_frames=20000",
     "run.eval_episodes=100", "algo.warmup_frames=2000", "algo.exploration_anneal_frames=60000",
     "reward.c_slot=-1", "run.threads=1", "logger=none", "run.progress=false", "run.save_buffer=false",
 ]
@@ -150,8 +150,8 @@ EASY_TASK = [
 def test_short_training_really_learns(tmp_path):
     """A fixed frame budget (not a time) on an easy task: the policy the run ends with succeeds far
     more often than a random one. Seed 0 here, seeds 1-2 in tests/test_seeds.py (stacked). Measured
-    on 10 stacked seeds (Intel Xeon): at 80k frames 9 of 10 ended at 1.0 and one at 0.73; at 120k
-    frames all 10 at 1.0. Hence 120k frames and a 0.9 bar: room for another CPU's rounding."""
+    with the default reward=hold on 5 stacked seeds (Intel Xeon): at 80k frames 0.36-1.0, from 100k
+    frames 0.99-1.0, at 120k all 1.0. Hence 160k frames and a 0.9 bar: room for another CPU's rounding."""
     from formation.evaluation import episode_metrics, run_episodes
     from formation.trainer import Trainer
 
