@@ -55,10 +55,11 @@ __all__ = [
 INFO_KEYS = ("goal_error", "formation_error", "collisions", "r_goal", "r_formation", "r_collision", "r_obstacle")
 
 # Config keys that fix the meaning of an agent's observation: a checkpoint runs only where they agree.
-TASK_KEYS = ("formation.name", "formation.n_agents", "env.observation", "env.observed_neighbours", "env.obstacles.observed")
+TASK_KEYS = ("formation.name", "formation.n_agents", "env.observation", "env.observed_neighbours", "env.obstacles.observed",
+             "env.observe_goal")
 # ... of which these alone with ``env.observation: slot``, whose observation does not depend on the team
 # (the observed slot does depend on how slots are oriented)
-ANY_TEAM_KEYS = ("env.observation", "env.observed_neighbours", "env.obstacles.observed", "reward.slot_frame")
+ANY_TEAM_KEYS = ("env.observation", "env.observed_neighbours", "env.obstacles.observed", "env.observe_goal", "reward.slot_frame")
 
 _FAR_AWAY = 1.0e4  # where obstacles that found no free spot are parked (effectively absent)
 
@@ -89,11 +90,12 @@ class Measurement(NamedTuple):
     terminated: Tensor
 
 
-def observation_dim(n_agents: int, mode: ObservationMode, observed_obstacles: int = 0, observed_neighbours: int = 0) -> int:
+def observation_dim(n_agents: int, mode: ObservationMode, observed_obstacles: int = 0, observed_neighbours: int = 0,
+                    observe_goal: bool = True) -> int:
     """Length of one agent's observation vector (in ``slot`` mode independent of ``n_agents``)."""
     mode = ObservationMode(mode)
-    if mode is ObservationMode.slot:  # goal, slot, k x (dx, dy), k x present
-        return 4 + 3 * observed_neighbours + 3 * observed_obstacles
+    if mode is ObservationMode.slot:  # (goal), slot, k x (dx, dy), k x present
+        return 2 * observe_goal + 2 + 3 * observed_neighbours + 3 * observed_obstacles
     positions = 2 * (n_agents + 1) if mode is ObservationMode.paper else 2 * n_agents
     return positions + 2 * observed_neighbours + n_agents + 3 * observed_obstacles
 
@@ -231,7 +233,7 @@ class FormationTask:
         # position entries of an observation, before the one-hot (slot mode: before the present flags): obs_noise applies to these
         k = config.observed_neighbours
         if self.observation_mode is ObservationMode.slot:
-            self._observed_positions = 4 + 2 * k
+            self._observed_positions = 2 * config.observe_goal + 2 + 2 * k
         else:
             self._observed_positions = observation_dim(n, self.observation_mode, 0, k) - n
 
@@ -251,7 +253,8 @@ class FormationTask:
 
     @property
     def obs_dim(self) -> int:
-        return observation_dim(self.n_agents, self.observation_mode, self.config.obstacles.observed, self.config.observed_neighbours)
+        return observation_dim(self.n_agents, self.observation_mode, self.config.obstacles.observed, self.config.observed_neighbours,
+                               self.config.observe_goal)
 
     # ------------------------------------------------------------------------------ episodes
     def sample_episodes(self, rng: torch.Generator, e: int) -> Episodes:
@@ -487,9 +490,10 @@ class FormationTask:
         """``slot`` mode, ``(E, N, 4 + 3k + 3m)``: [g - p_i, s_i - p_i, the k nearest others - p_i (nearest
         first), k present flags, obstacles]. No agent index and no index-ordered block, so one policy runs
         on any team: the slot s_i (``reward.slot_frame``, as in the slot term) carries agent i's role.
-        Absent agents are nobody's neighbour, and observe zeros."""
+        Absent agents are nobody's neighbour, and observe zeros. ``env.observe_goal=false`` drops g - p_i
+        (whose norm at the slot is the formation's size): the rest looks the same on a formation of any size."""
         slots = R.slot_targets(positions, goal_b[:, 0], team.offsets, team.active, self.slot_frame is SlotFrame.fit)
-        parts = [goal_b - positions, slots - positions]
+        parts = [goal_b - positions, slots - positions] if self.config.observe_goal else [slots - positions]
         k = self.config.observed_neighbours
         if k:
             pair_dist = R.pairwise_distances(positions) if pair_dist is None else pair_dist

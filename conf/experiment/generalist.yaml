@@ -4,12 +4,15 @@
 # the k nearest others relative to the agent: nothing depends on N or on agent indices).
 defaults:
   - override /formation: mixed
-  - override /reward: team_slot
+  - override /reward: hold
 env:
   observation: slot
   observed_neighbours: 4    # the 4 nearest others, nearest first (fewer: marked absent)
+  observe_goal: false       # own slot and neighbours only: the same inputs on formations larger than any trained on
   slot_assignment: greedy   # slots assigned from the starts, nearest first: fewer crossing paths
   max_steps: 150            # a 12-agent circle is 8 units across: time to fly into place
+  noncooperative_prob: 0.3  # per episode, one agent flies the paper's script with this probability ...
+  failure_prob: 0.3         # ... and another stops at a random step
 algo:
   batch_size: 512           # agent rows per update, absent ones included (about 40 % of them)
   buffer_size: 4000000      # agent rows: 333k env transitions of 12 agent slots, the same history as V-3's 1M / 3
