@@ -68,8 +68,8 @@ def main() -> None:
     for name in args.only:
         label, scenario = SCENARIOS[name]
         files = [m / "eval" / name / "metrics.json" for m in members]
-        if not all(f.is_file() for f in files):
-            evaluate([f"eval.run={run}", *scenario.split(), f"eval.episodes={args.episodes}", "eval.gif=false", f"eval.name={name}",
+        if not all(f.is_file() for f in files):  # the scenario as written: no random roles of the training's
+            evaluate([f"eval.run={run}", *scenario.split(), "env.noncooperative_prob=0", "env.failure_prob=0", f"eval.episodes={args.episodes}", "eval.gif=false", f"eval.name={name}",
                       f"hydra.run.dir={run / 'eval' / name}"])
         classical = ROOT / "outputs" / "eval" / "classical" / name
         if not (classical / "classical" / "metrics.json").is_file():
