@@ -76,9 +76,9 @@ class FormationEnv(EnvBase):
         self._team_index = torch.zeros(e, dtype=torch.long, device=dev) if self.mixed else None
         self.assigned = SlotAssignment(config.slot_assignment) is SlotAssignment.greedy
         self._slot_of = torch.arange(n, device=dev).expand(e, n).clone() if self.assigned else None
-        self.random_roles = self.task.random_roles
-        self._roles = torch.zeros(e, n, dtype=torch.long, device=dev) if self.random_roles else None
-        self._fail_at = torch.full((e,), -1, dtype=torch.long, device=dev) if self.random_roles else None
+        self.draws_roles = self.task.draws_roles
+        self._roles = torch.zeros(e, n, dtype=torch.long, device=dev) if self.draws_roles else None
+        self._fail_at = torch.full((e,), -1, dtype=torch.long, device=dev) if self.draws_roles else None
         # torch.compile of the per-step maths: ~1.6x on it at E = 1024, N = 10, after ~20 s of compiling
         measure = self.task.measure_and_observe
         self._compute = torch.compile(measure, dynamic=False) if config.compile else measure
@@ -112,7 +112,7 @@ class FormationEnv(EnvBase):
         )
         if self.assigned:  # which slot each agent flies this episode (metrics need it)
             agents_obs["slot"] = Categorical(n, shape=(e, n), dtype=torch.long, device=dev)
-        if self.random_roles:  # teams.ROLE_*: cooperative, non-cooperative or failing this episode
+        if self.draws_roles:  # teams.ROLE_*: cooperative, non-cooperative or failing this episode
             agents_obs["role"] = Categorical(3, shape=(e, n), dtype=torch.long, device=dev)
         observation = {
             "agents": agents_obs,
@@ -176,7 +176,7 @@ class FormationEnv(EnvBase):
             out["team"] = self._team_index.unsqueeze(-1)
         if self.assigned:
             out["agents", "slot"] = self._slot_of
-        if self.random_roles:
+        if self.draws_roles:
             out["agents", "role"] = self._roles
         return out
 
@@ -191,7 +191,7 @@ class FormationEnv(EnvBase):
             state["team_index"] = self._team_index
         if self.assigned:
             state["slot_of"] = self._slot_of
-        if self.random_roles:
+        if self.draws_roles:
             state["roles"], state["fail_at"] = self._roles, self._fail_at
         return state
 
@@ -226,7 +226,7 @@ class FormationEnv(EnvBase):
             self._team_index = state["team_index"].to(dev)
         if self.assigned:
             self._slot_of = state["slot_of"].to(dev)
-        if self.random_roles:
+        if self.draws_roles:
             self._roles, self._fail_at = state["roles"].to(dev), state["fail_at"].to(dev)
         self._rng.set_state(state["rng"])
 
@@ -244,7 +244,7 @@ class FormationEnv(EnvBase):
                 self._team_index = team_index
             if self.assigned:
                 self._slot_of = slot_of
-            if self.random_roles:
+            if self.draws_roles:
                 self._roles, self._fail_at = roles, fail_at
         else:
             self._positions = torch.where(mask[:, None, None], starts, self._positions)
@@ -255,7 +255,7 @@ class FormationEnv(EnvBase):
                 self._team_index = torch.where(mask, team_index, self._team_index)
             if self.assigned:
                 self._slot_of = torch.where(mask[:, None], slot_of, self._slot_of)
-            if self.random_roles:
+            if self.draws_roles:
                 self._roles = torch.where(mask[:, None], roles, self._roles)
                 self._fail_at = torch.where(mask, fail_at, self._fail_at)
 

@@ -47,7 +47,7 @@ from formation.shapes import Formation, make_formation
 from formation.teams import MIXED, Team, TeamPool, fixed_team, greedy_assignment, random_roles
 
 __all__ = [
-    "FormationTask", "Measurement", "INFO_KEYS", "TASK_KEYS", "ANY_TEAM_KEYS", "observation_dim", "validate_task_config",
+    "FormationTask", "Episodes", "Measurement", "INFO_KEYS", "TASK_KEYS", "ANY_TEAM_KEYS", "observation_dim", "validate_task_config",
     "make_formation_from_config",
 ]
 
@@ -221,7 +221,7 @@ class FormationTask:
         self.goal_bonus = GoalBonus(reward.goal_bonus)
         self.slot_frame = SlotFrame(reward.slot_frame)
         self.slot_assignment = SlotAssignment(config.slot_assignment)
-        self.random_roles = config.noncooperative_prob > 0 or config.failure_prob > 0
+        self.draws_roles = config.noncooperative_prob > 0 or config.failure_prob > 0
         self.n_obstacles = config.obstacles.count
         self.start_grid = config.start_grid or math.ceil(math.sqrt(2 * n))
 
@@ -261,7 +261,7 @@ class FormationTask:
         """``E`` new ``Episodes``; absent agents (of a mixture's smaller teams) start parked far apart."""
         team_index = self.pool.sample(rng, e) if self.pool else None
         roles = fail_at = None
-        if self.random_roles:
+        if self.draws_roles:
             cfg = self.config
             roles, fail_at = random_roles(rng, self.episode_team(team_index), e, cfg.noncooperative_prob, cfg.failure_prob, cfg.max_steps)
         starts = self.sample_starts(rng, e)
