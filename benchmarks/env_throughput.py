@@ -1,4 +1,5 @@
-"""Agent-steps/s of FormationEnv vs VMAS `navigation`, both through TorchRL, random actions.
+"""Agent-steps/s of FormationEnv, of the same task under VMAS (`env=vmas`) and of VMAS `navigation`,
+all through TorchRL, random actions.
 
     .venv/bin/python benchmarks/env_throughput.py [--agents 3 10] [--envs 1 64 1024 4096] [--seconds 2]
 
@@ -19,7 +20,9 @@ from torchrl.collectors import Collector
 from torchrl.envs.libs.vmas import VmasEnv
 from torchrl.envs.utils import RandomPolicy
 
+from formation.config import EnvConfig, RewardConfig
 from formation.env import FormationEnv
+from formation.vmas_env import FormationVmasEnv
 from formation.shapes import make_formation
 
 warnings.filterwarnings("ignore")
@@ -28,6 +31,12 @@ warnings.filterwarnings("ignore")
 def formation_env(n: int, e: int, compile: bool = False):
     shape = "v" if n % 2 else "diamond"
     return FormationEnv(make_formation(shape, n), num_envs=e, seed=0, compile=compile)
+
+
+def formation_vmas_env(n: int, e: int):
+    """The formation task under VMAS physics: kinematic, contacts on (``env=vmas``'s defaults)."""
+    shape = "v" if n % 2 else "diamond"
+    return FormationVmasEnv(make_formation(shape, n), EnvConfig(num_envs=e), RewardConfig(), seed=0)
 
 
 def vmas_env(n: int, e: int):
@@ -62,18 +71,18 @@ def main() -> None:
     args = parser.parse_args()
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
     extra = " FormationEnv compiled | ratio |" if args.compile else ""
-    print("| N | E | FormationEnv agent-steps/s | VMAS navigation agent-steps/s | ratio |" + extra)
-    print("|---|---|---:|---:|---:|" + ("---:|---:|" if args.compile else ""))
+    print("| N | E | FormationEnv agent-steps/s | formation task under VMAS | VMAS navigation | native / navigation |" + extra)
+    print("|---|---|---:|---:|---:|---:|" + ("---:|---:|" if args.compile else ""))
     for n in args.agents:
         for e in args.envs:
             ours = env_steps_per_second(formation_env(n, e), args.seconds) * n
+            under_vmas = env_steps_per_second(formation_vmas_env(n, e), args.seconds) * n
             theirs = env_steps_per_second(vmas_env(n, e), args.seconds) * n
-            row = f"| {n} | {e} | {ours:,.0f} | {theirs:,.0f} | {ours / theirs:.1f}x |"
+            row = f"| {n} | {e} | {ours:,.0f} | {under_vmas:,.0f} | {theirs:,.0f} | {ours / theirs:.1f}x |"
             if args.compile:
                 compiled = env_steps_per_second(formation_env(n, e, compile=True), args.seconds) * n
                 row += f" {compiled:,.0f} | {compiled / theirs:.1f}x |"
             print(row, flush=True)
-
 
 if __name__ == "__main__":
     main()

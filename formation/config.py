@@ -20,6 +20,9 @@ __all__ = [
     "GoalBonus",
     "SlotFrame",
     "SlotAssignment",
+    "EnvBackend",
+    "VmasDynamics",
+    "VmasConfig",
     "FormationConfig",
     "ObstacleConfig",
     "EnvConfig",
@@ -28,6 +31,7 @@ __all__ = [
     "LoggerBackend",
     "AlgoConfig",
     "TD3Config",
+    "PPOConfig",
     "ALGORITHM_SCHEMAS",
     "ModelConfig",
     "RunConfig",
@@ -73,6 +77,26 @@ class SlotFrame(str, Enum):
     world = "world"  # slots at goal + offset (orientation fixed in the world frame)
 
 
+class EnvBackend(str, Enum):
+    native = "native"  # formation/env.py: p <- p + clip(a) dt, no contact forces
+    vmas = "vmas"  # formation/vmas_env.py: the same task as a VMAS scenario, stepped by VMAS physics
+
+
+class VmasDynamics(str, Enum):
+    kinematic = "kinematic"  # the force that makes the velocity the command (the native step, plus contact forces)
+    pid = "pid"  # VMAS's VelocityController: a PID on the velocity error drives a mass with drag (lag, overshoot)
+
+
+@dataclass
+class VmasConfig:
+    dynamics: VmasDynamics = VmasDynamics.kinematic
+    collisions: bool = True  # physical contacts: agents are discs of diameter reward.d_safe, obstacles colliding landmarks
+    substeps: int = 1  # physics substeps per env step (kinematic needs 1: the velocity is set once per step)
+    pid_gains: List[float] = field(default_factory=lambda: [2.0, 6.0, 0.002])  # VelocityController, standard form
+    drag: float = 0.25  # pid only: velocity damping per step (VMAS's default)
+    max_force: float = 20.0  # pid only: force bound (also bounds the integrator's windup)
+
+
 @dataclass
 class FormationConfig:
     name: str = "v"
@@ -101,6 +125,8 @@ class ObstacleConfig:
 
 @dataclass
 class EnvConfig:
+    backend: EnvBackend = EnvBackend.native
+    vmas: VmasConfig = field(default_factory=VmasConfig)  # backend = vmas only
     num_envs: int = 64
     max_steps: int = 100
     dt: float = 0.1
@@ -191,6 +217,27 @@ class TD3Config(AlgoConfig):
 
 
 @dataclass
+class PPOConfig(AlgoConfig):
+    """MAPPO / IPPO (``formation/algorithms/ppo.py``); ``conf/algo/mappo.yaml`` comments every key."""
+
+    name: str = "mappo"
+    critic: CriticKind = CriticKind.centralized  # centralized: MAPPO | local: IPPO
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    lr: float = 3.0e-4
+    rollout_steps: int = 50  # batched env steps per collected batch (replaces run.steps_per_batch)
+    epochs: int = 10  # passes over each batch
+    minibatch_size: int = 4096  # agent transitions per gradient step
+    clip_epsilon: float = 0.2
+    entropy_coeff: float = 0.0
+    critic_coeff: float = 1.0
+    normalize_advantage: bool = True
+    max_grad_norm: Optional[float] = 1.0
+    reward_scale: float = 0.1
+    init_log_std: float = -0.5  # log std of the policy's pre-tanh Gaussian at the start
+
+
+@dataclass
 class ModelConfig:
     actor_cells: List[int] = field(default_factory=lambda: [128, 128])
     critic_cells: List[int] = field(default_factory=lambda: [128, 128])
@@ -254,7 +301,7 @@ class Config:
 
 
 # algo.name -> its schema; a new algorithm adds one line here and one in formation.algorithms.ALGORITHMS
-ALGORITHM_SCHEMAS: dict[str, type[AlgoConfig]] = {"td3": TD3Config}
+ALGORITHM_SCHEMAS: dict[str, type[AlgoConfig]] = {"td3": TD3Config, "mappo": PPOConfig, "ippo": PPOConfig}
 
 
 def register_configs() -> None:

@@ -21,9 +21,9 @@ from torch import Tensor
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from formation.config import Config, ConfigError, EnvConfig, RewardConfig, SlotAssignment
+from formation.config import Config, ConfigError, EnvBackend, EnvConfig, RewardConfig, SlotAssignment
 from formation.shapes import Formation
-from formation.task import INFO_KEYS, FormationTask, make_formation_from_config, observation_dim
+from formation.task import INFO_KEYS, Episodes, FormationTask, make_formation_from_config, observation_dim
 
 __all__ = ["FormationEnv", "INFO_KEYS", "make_env", "make_formation_from_config", "resolve_device", "observation_dim"]
 
@@ -72,6 +72,7 @@ class FormationEnv(EnvBase):
         self._goal = torch.zeros(e, 2, device=dev)
         self._obstacles = torch.zeros(e, self.n_obstacles, 3, device=dev)
         self._steps = torch.zeros(e, dtype=torch.long, device=dev)
+        self._observation: Tensor | None = None  # the last one returned
         self.mixed = self.task.pool is not None
         self._team_index = torch.zeros(e, dtype=torch.long, device=dev) if self.mixed else None
         self.assigned = SlotAssignment(config.slot_assignment) is SlotAssignment.greedy
@@ -152,6 +153,7 @@ class FormationEnv(EnvBase):
 
     def _output(self, info, rings, formation, observation) -> TensorDict:
         e, n = self.batch_size[0], self.n_agents
+        self._observation = observation  # the resume state keeps it (its noise is drawn)
         agents = TensorDict(
             {
                 "observation": observation,
@@ -185,7 +187,7 @@ class FormationEnv(EnvBase):
         """The simulation state and RNG, for exact resumes."""
         state = {
             "positions": self._positions, "goal": self._goal, "obstacles": self._obstacles,
-            "steps": self._steps, "rng": self._rng.get_state(),
+            "steps": self._steps, "rng": self._rng.get_state(), "observation": self._observation,
         }
         if self.mixed:
             state["team_index"] = self._team_index
@@ -211,8 +213,12 @@ class FormationEnv(EnvBase):
             self._pending_state = None
             self._load_state(pending)
         else:
+            pending = None
             self._start_episodes(None if reset is None else reset.reshape(-1))
         measured, observation = self._compute(self._positions, self._goal, self._obstacles, self._rng, self.team)
+        if pending is not None and pending.get("observation") is not None:  # what the stopped run's policy would have seen next
+            observation = pending["observation"].to(self.device)
+            self._rng.set_state(pending["rng"])  # its observation noise was drawn before the stop
         out = self._output(measured.info, measured.rings, measured.formation, observation)
         no = torch.zeros(self.batch_size[0], 1, dtype=torch.bool, device=self.device)
         out.update({"done": no, "terminated": no.clone(), "truncated": no.clone()})
@@ -232,32 +238,15 @@ class FormationEnv(EnvBase):
 
     def _start_episodes(self, mask: Tensor | None) -> None:
         """New random episodes in the sub-envs where ``mask`` ``(E,)`` is True (all if None)."""
-        episodes = self.task.sample_episodes(self._rng, self.batch_size[0] // self.replicas)
-        if self.replicas > 1:
-            repeat = lambda t: None if t is None else t.repeat(self.replicas, *([1] * (t.dim() - 1)))  # noqa: E731
-            episodes = type(episodes)(*(repeat(t) for t in episodes))
-        starts, goal, obstacles, team_index, slot_of, roles, fail_at = episodes
-        if mask is None:
-            self._positions, self._goal, self._obstacles = starts, goal, obstacles
-            self._steps = torch.zeros_like(self._steps)
-            if self.mixed:
-                self._team_index = team_index
-            if self.assigned:
-                self._slot_of = slot_of
-            if self.draws_roles:
-                self._roles, self._fail_at = roles, fail_at
-        else:
-            self._positions = torch.where(mask[:, None, None], starts, self._positions)
-            self._goal = torch.where(mask[:, None], goal, self._goal)
-            self._obstacles = torch.where(mask[:, None, None], obstacles, self._obstacles)
+        episodes = self.task.sample_episodes(self._rng, self.batch_size[0] // self.replicas).repeated(self.replicas)
+        if mask is not None:
+            current = Episodes(self._positions, self._goal, self._obstacles, self._team_index, self._slot_of, self._roles, self._fail_at)
+            episodes = episodes.where(mask, current)
             self._steps = torch.where(mask, 0, self._steps)
-            if self.mixed:
-                self._team_index = torch.where(mask, team_index, self._team_index)
-            if self.assigned:
-                self._slot_of = torch.where(mask[:, None], slot_of, self._slot_of)
-            if self.draws_roles:
-                self._roles = torch.where(mask[:, None], roles, self._roles)
-                self._fail_at = torch.where(mask, fail_at, self._fail_at)
+        else:
+            self._steps = torch.zeros_like(self._steps)
+        (self._positions, self._goal, self._obstacles, self._team_index, self._slot_of, self._roles,
+         self._fail_at) = episodes
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         team = self.team
@@ -284,13 +273,21 @@ class FormationEnv(EnvBase):
 
 def make_env(config: Config, *, num_envs: int | None = None, seed: int | None = None, device=None, replicas: int = 1,
              **overrides) -> FormationEnv:
-    """A ``FormationEnv`` from a typed ``Config`` (``formation``, ``env``, ``reward``, ``seed``, ``device``).
+    """A ``FormationEnv`` from a typed ``Config`` (``formation``, ``env``, ``reward``, ``seed``, ``device``); with
+    ``env.backend: vmas`` the same task under VMAS physics (``formation.vmas_env.FormationVmasEnv``, the same keys).
 
     ``num_envs``, ``seed``, ``device`` and ``overrides`` (EnvConfig fields) take precedence over the
     config, so that evaluation envs can share a training config.
     """
     if num_envs is not None:
         overrides["num_envs"] = num_envs
+    if EnvBackend(config.env.backend) is EnvBackend.vmas:
+        from formation.vmas_env import FormationVmasEnv  # VMAS is imported only when asked for
+
+        return FormationVmasEnv(
+            make_formation_from_config(config), dataclasses.replace(config.env, **overrides), config.reward,
+            device=resolve_device(device or config.device), seed=config.seed if seed is None else seed, replicas=replicas,
+        )
     return FormationEnv(
         make_formation_from_config(config),
         config.env,

@@ -22,7 +22,7 @@ from formation.baselines import ClassicalGains, make_classical_policy
 from formation.checkpoint import CheckpointError, config_mismatches, find_checkpoint, load_checkpoint, run_dir_of
 from formation.cli import load_config
 from formation.rundir import RunDirError, ensure_writable
-from formation.config import Config, ConfigError, ObservationMode, to_dict
+from formation.config import Config, ConfigError, EnvBackend, ObservationMode, to_dict
 from formation.env import make_env
 from formation.metrics import METRICS, episode_metrics, first_episode_mask, iqm_ci, summarize, task_metrics
 from formation.models import load_policy, make_actor
@@ -99,6 +99,10 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
     plot_trajectories(rollout, task.formation, out / "trajectories.png", noncooperative=task.noncooperative, d_safe=task.d_safe, title=title)
     if ev.gif:
         animate_episode(rollout, task.formation, out / "episode.gif", noncooperative=task.noncooperative, d_safe=task.d_safe)
+        if EnvBackend(config.env.backend) is EnvBackend.vmas:  # and one drawn by VMAS's renderer
+            from formation.vmas_env import render_episode
+
+            render_episode(make_env(config, num_envs=1, seed=ev.seed), policy, out / "episode_vmas.gif")
     return out, table, summary
 
 

@@ -78,6 +78,17 @@ class Episodes(NamedTuple):
     roles: Tensor | None
     fail_at: Tensor | None
 
+    def repeated(self, k: int) -> "Episodes":
+        """The ``E`` episodes ``k`` times over, ``(k E, ...)`` (replica blocks: stacked seeds on the same scenarios)."""
+        if k == 1:
+            return self
+        return Episodes(*(None if t is None else t.repeat(k, *([1] * (t.dim() - 1))) for t in self))
+
+    def where(self, mask: Tensor, other: "Episodes") -> "Episodes":
+        """These episodes where ``mask`` ``(E,)`` is True, ``other``'s elsewhere (a field None here stays None)."""
+        pick = lambda new, old: None if new is None else torch.where(mask.reshape(-1, *([1] * (new.dim() - 1))), new, old)  # noqa: E731
+        return Episodes(*(pick(new, old) for new, old in zip(self, other)))
+
 
 class Measurement(NamedTuple):
     """What a state is worth: ``info`` maps INFO_KEYS to ``(E, N)``, ``reward`` ``(E, N)``; the team

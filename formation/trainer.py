@@ -59,8 +59,9 @@ class Trainer:
         )
         # every seed's policy on the same evaluation scenarios
         self.eval_env = make_env(cfg, num_envs=k * cfg.run.eval_episodes, seed=cfg.run.eval_seed, device=self.device, replicas=k)
-        frames_per_batch = cfg.env.num_envs * cfg.run.steps_per_batch  # per seed
-        self.algorithm: Algorithm = algorithm_class(cfg.algo.name)(cfg, base_env, frames_per_batch, self.device, self.run_dir)
+        algorithm = algorithm_class(cfg.algo.name)
+        frames_per_batch = cfg.env.num_envs * algorithm.steps_per_batch(cfg)  # per seed
+        self.algorithm: Algorithm = algorithm(cfg, base_env, frames_per_batch, self.device, self.run_dir)
 
         self.frames = self.iteration = 0  # frames per seed
         self.best = [(-math.inf, -math.inf)] * k  # per seed: (success rate, return) of the best evaluation

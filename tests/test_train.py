@@ -43,14 +43,25 @@ def run_train(*overrides, check=True):
     return proc
 
 
-@pytest.mark.parametrize("critic", ["local", "centralized"])
-def test_smoke_run_writes_checkpoints_and_logs(tmp_path, critic):
-    run_train(*TINY, "run.total_frames=400", f"algo.critic={critic}", f"hydra.run.dir={tmp_path}")
+# PPO's keys instead of TD3's (TINY's algo.* are TD3's)
+PPO_TINY = [o for o in TINY if not o.startswith("algo.")] + ["algo.rollout_steps=5", "algo.minibatch_size=48", "algo.epochs=2"]
+
+
+def tiny_for(overrides):
+    """TINY, with PPO's small settings when the overrides pick algo=mappo or algo=ippo."""
+    return PPO_TINY if any(o in ("algo=mappo", "algo=ippo") for o in overrides) else TINY
+
+
+@pytest.mark.parametrize("algo, critic, loss", [("td3", "local", "loss_qvalue"), ("td3", "centralized", "loss_qvalue"),
+                                                ("mappo", "centralized", "loss_critic"), ("ippo", "local", "loss_critic")])
+def test_smoke_run_writes_checkpoints_and_logs(tmp_path, algo, critic, loss):
+    overrides = [f"algo={algo if algo != 'td3' else 'td3_fast'}"]
+    run_train(*tiny_for(overrides), *overrides, "run.total_frames=400", f"algo.critic={critic}", f"hydra.run.dir={tmp_path}")
     for name in ("last.pt", "best.pt"):
         assert (tmp_path / "checkpoints" / name).is_file()
     assert (tmp_path / ".hydra" / "config.yaml").is_file()
     scalars = tmp_path / "logs" / "train" / "scalars"
-    assert (scalars / "eval" / "success.csv").is_file() and (scalars / "train" / "loss_qvalue.csv").is_file()
+    assert (scalars / "eval" / "success.csv").is_file() and (scalars / "train" / f"{loss}.csv").is_file()
     state = load_checkpoint(tmp_path / "checkpoints" / "last.pt")
     assert state["counters"]["frames"] == 400 and state["config"]["algo"]["critic"] == critic
     assert state["counters"]["updates"] > 0
@@ -62,16 +73,19 @@ def test_other_loggers_write_inside_the_run_directory(tmp_path, logger, marker):
     assert any(marker in str(p) for p in (tmp_path / "logs").rglob("*")), list((tmp_path / "logs").rglob("*"))
 
 
-@pytest.mark.parametrize("seeds, team", [(1, []), (2, []), (1, ["experiment=generalist", "formation.n_agents=5", "algo.batch_size=32",
-                                                                 "run.time_limit_minutes=0", "env.noncooperative_prob=0.5"])],
-                         ids=["one-seed", "two-seeds", "mixture"])
+@pytest.mark.parametrize("seeds, team", [(1, ["env.obs_noise=0.05"]), (2, []), (1, ["experiment=generalist", "formation.n_agents=5", "algo.batch_size=32",
+                                                                 "run.time_limit_minutes=0", "env.noncooperative_prob=0.5"]),
+                                        (1, ["env=vmas", "env.vmas.dynamics=pid", "env.obs_noise=0.05"]), (1, ["algo=mappo"])],
+                         ids=["one-seed", "two-seeds", "mixture", "vmas-pid-noise", "mappo"])
 def test_resumed_run_continues_exactly_where_it_stopped(tmp_path, seeds, team):
     from formation.trainer import Trainer
 
     # with the learning rates annealing over 600 frames (15 batches of 40), so the schedule must resume too;
     # run.seeds = 2: the stacked state (networks, per-seed buffer columns, bests) resumes as exactly;
     # a mixture: each sub-env's team, slot assignment and roles resume with the episode
-    common = team + TINY + ["logger=none", "run.eval_every_frames=400", "algo.lr_anneal_frames=600", f"run.seeds={seeds}"]
+    ppo = tiny_for(team) is PPO_TINY
+    anneal = [] if ppo else ["algo.lr_anneal_frames=600"]
+    common = team + tiny_for(team) + ["logger=none", "run.eval_every_frames=400", *anneal, f"run.seeds={seeds}"]
     straight = Trainer(compose_config(common + ["run.total_frames=800"]), tmp_path / "straight")
     straight.train()
     first = Trainer(compose_config(common + ["run.total_frames=400"]), tmp_path / "resumed")
@@ -84,6 +98,8 @@ def test_resumed_run_continues_exactly_where_it_stopped(tmp_path, seeds, team):
     assert second.loss_history == straight.loss_history[len(first.loss_history):]
     assert len(second.loss_history) > 0
     assert second.best == straight.best and len(second.best) == seeds
+    if ppo:
+        return
     lr = lambda trainer: trainer.optim_actor.param_groups[0]["lr"]  # noqa: E731
     base = first.cfg.algo.lr_actor
     assert lr(first) == pytest.approx(base * (1 - 0.9 * 8 / 15))  # 8 batches of learning after the warm-up
@@ -161,6 +177,16 @@ def test_short_training_really_learns(tmp_path):
     random = episode_metrics(run_episodes(env, None, seed=1), env.formation.a_fm, env.active_agents)["success"].mean().item()
     assert random < 0.15
     assert result["success"] >= 0.9, result  # the final policy, not only the best checkpoint
+
+
+def test_short_mappo_training_really_learns(tmp_path):
+    """algo=mappo on the same task and bar: the final policy of seed 0 after 100k frames. Measured on
+    seeds 0-4 (Intel Xeon): 0.38-0.69 at 20k frames, 0.90-1.0 at 40k, 1.0 from 60k on. Hence 100k."""
+    from formation.trainer import Trainer
+
+    task = [o for o in EASY_TASK if not o.startswith(("algo.", "run.total_frames"))]
+    result = Trainer(compose_config(task + ["algo=mappo", "run.total_frames=100000", "seed=0"]), tmp_path).train()
+    assert result["success"] >= 0.9, result
 
 
 def test_the_last_words_describe_the_saved_policy(tmp_path):

@@ -1,4 +1,5 @@
 # The formation task (formation/env.py). Schema: formation.config.EnvConfig.
+backend: native           # native: p <- p + clip(a) dt (this file) | vmas: the same task under VMAS physics (env=vmas)
 num_envs: 64              # batched sub-environments E stepped together
 max_steps: 100            # time limit; reaching it sets `truncated` (never `terminated`)
 dt: 0.1                   # integration step: p <- p + clip(a, -v_max, v_max) * dt

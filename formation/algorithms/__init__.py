@@ -1,6 +1,7 @@
 """Training algorithms behind one interface (``base.Algorithm``), chosen by ``algo.name``."""
 
 from formation.algorithms.base import Algorithm
+from formation.algorithms.ppo import PPO
 from formation.algorithms.td3 import TD3
 from formation.config import ConfigError
 from formation.task import ANY_TEAM_KEYS, TASK_KEYS
@@ -8,7 +9,7 @@ from formation.task import ANY_TEAM_KEYS, TASK_KEYS
 __all__ = ["Algorithm", "ALGORITHMS", "algorithm_class", "architecture_keys"]
 
 # algo.name -> class; its schema is formation.config.ALGORITHM_SCHEMAS[algo.name]
-ALGORITHMS: dict[str, type[Algorithm]] = {"td3": TD3}
+ALGORITHMS: dict[str, type[Algorithm]] = {"td3": TD3, "mappo": PPO, "ippo": PPO}
 
 
 def algorithm_class(name: str) -> type[Algorithm]:

@@ -37,6 +37,11 @@ class Algorithm(ABC):
         self.frames_per_batch, self.run_dir = frames_per_batch, Path(run_dir)
 
     @staticmethod
+    def steps_per_batch(config: Config) -> int:
+        """Batched env steps per collected batch (``run.steps_per_batch``; on-policy methods: their rollout length)."""
+        return config.run.steps_per_batch
+
+    @staticmethod
     def validate(config: Config) -> None:
         """Raise ``ConfigError`` for ``config.algo`` values that the types cannot reject."""
 

@@ -1,0 +1,8 @@
+# IPPO: MAPPO's settings with a local value, one network on the agent's own observation (independent
+# learners). Schema: formation.config.PPOConfig.
+defaults:
+  - mappo
+  - _self_
+
+name: ippo
+critic: local

@@ -1,0 +1,180 @@
+"""MAPPO and IPPO (``algo=mappo``, ``algo=ippo``) composed from TorchRL parts, as TorchRL's
+``sota-implementations/multiagent/mappo_ippo.py`` does.
+
+One policy shared by all agents: the shared MLP of ``models.make_actor`` gives the location of a
+``TanhNormal`` in [-v_max, v_max], with a learned state-independent scale
+(``AddStateIndependentNormalScale``), inside TorchRL's ``ProbabilisticActor``. Its deterministic
+action, ``v_max * tanh(loc)``, is exactly ``make_actor``'s ``TanhModule`` output, so the actor that
+is evaluated, saved and exported is ``make_actor``'s, sharing that MLP: a PPO checkpoint loads
+wherever a TD3 one does. The value is ``MultiAgentMLP``: centralized (MAPPO: every agent's
+observation in, one value per agent out, per-agent networks since rewards are per agent) or
+local (IPPO: one network on the agent's own observation). ``ClipPPOLoss`` with GAE; each collected
+batch ``(E, T)`` is used for ``epochs`` passes of minibatches drawn without replacement.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from tensordict.nn.distributions import AddStateIndependentNormalScale
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data.replay_buffers import SamplerWithoutReplacement
+from torchrl.envs.transforms import DoneTransform
+from torchrl.modules import MultiAgentMLP, ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.objectives import ClipPPOLoss, ValueEstimators
+
+from formation.algorithms.base import Algorithm
+from formation.config import Config, ConfigError, CriticKind, PPOConfig
+from formation.env import FormationEnv
+from formation.models import ACTIVATIONS, make_actor
+
+__all__ = ["PPO"]
+
+# ClipPPOLoss warns when the advantage has dimensions beyond the batch's (here the agents): normalising over
+# the agents too is what is meant (one policy shared by all of them)
+warnings.filterwarnings("ignore", message="You requested advantage normalization")
+
+LOG_PROB_KEY = ("agents", "action_log_prob")
+
+
+class PPO(Algorithm):
+    """Shared stochastic policy, centralized (MAPPO) or local (IPPO) value, on-policy updates."""
+
+    checkpoint_keys = ("model", "algo.critic")
+
+    def __init__(self, config: Config, env: FormationEnv, frames_per_batch: int, device: torch.device, run_dir: Path) -> None:
+        super().__init__(config, env, frames_per_batch, device, run_dir)
+        algo: PPOConfig = config.algo
+        n, obs_dim = env.n_agents, env.obs_dim
+        action_spec = env.full_action_spec_unbatched["agents", "action"]
+        v_max = env.config.v_max
+
+        self._actor = make_actor(n, obs_dim, action_spec, config.model, device)  # deterministic: v_max tanh(loc)
+        loc_net = self._actor[0].module  # the shared MLP, trained through the stochastic policy below
+        self.scale = scale = AddStateIndependentNormalScale(2, init_value=algo.init_log_std, device=device)
+        self._policy = ProbabilisticActor(
+            TensorDictSequential(
+                TensorDictModule(loc_net, in_keys=[("agents", "observation")], out_keys=[("agents", "loc")]),
+                TensorDictModule(scale, in_keys=[("agents", "loc")], out_keys=[("agents", "loc"), ("agents", "scale")]),
+            ),
+            in_keys={"loc": ("agents", "loc"), "scale": ("agents", "scale")},
+            out_keys=[("agents", "action")],
+            spec=action_spec,
+            distribution_class=TanhNormal,
+            distribution_kwargs={"low": -v_max, "high": v_max},
+            return_log_prob=True,
+            log_prob_key=LOG_PROB_KEY,
+        )
+        centralized = CriticKind(algo.critic) is CriticKind.centralized
+        value_net = MultiAgentMLP(
+            n_agent_inputs=obs_dim, n_agent_outputs=1, n_agents=n, centralized=centralized, share_params=not centralized,
+            num_cells=list(config.model.critic_cells), activation_class=ACTIVATIONS[config.model.activation], device=device,
+        )
+        self.value = ValueOperator(value_net, in_keys=[("agents", "observation")], out_keys=[("agents", "state_value")])
+
+        self.loss = ClipPPOLoss(
+            self._policy, self.value, clip_epsilon=algo.clip_epsilon, entropy_bonus=algo.entropy_coeff > 0,
+            entropy_coeff=algo.entropy_coeff or None, critic_coeff=algo.critic_coeff, loss_critic_type="smooth_l1",
+            normalize_advantage=algo.normalize_advantage,
+        )
+        self.loss.set_keys(reward=("agents", "reward"), action=("agents", "action"), sample_log_prob=LOG_PROB_KEY,
+                           value=("agents", "state_value"), done=("agents", "done"), terminated=("agents", "terminated"),
+                           advantage=("agents", "advantage"), value_target=("agents", "value_target"))
+        self.loss.make_value_estimator(ValueEstimators.GAE, gamma=algo.gamma, lmbda=algo.gae_lambda)
+        self.optim = torch.optim.Adam(self.loss.parameters(), lr=algo.lr)
+        self.optim_actor = self.optim  # what the loop reports as the learning rate
+
+        items = frames_per_batch  # one item per sub-env step, N agent transitions each
+        self.minibatch_items = max(1, min(items, math.ceil(algo.minibatch_size / n)))
+        self.buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(items, device=device),
+                                             sampler=SamplerWithoutReplacement(), batch_size=self.minibatch_items)
+        self.updates = 0
+
+    @staticmethod
+    def steps_per_batch(config: Config) -> int:
+        return config.algo.rollout_steps
+
+    @staticmethod
+    def validate(config: Config) -> None:
+        algo = config.algo
+        checks = [
+            (0 < algo.gamma <= 1 and 0 <= algo.gae_lambda <= 1, f"need algo.gamma in (0, 1] and algo.gae_lambda in [0, 1], got "
+                                                                f"{algo.gamma} and {algo.gae_lambda}"),
+            (algo.lr > 0, f"algo.lr = {algo.lr} must be > 0"),
+            (algo.rollout_steps >= 1, f"algo.rollout_steps = {algo.rollout_steps} must be >= 1"),
+            (algo.epochs >= 1, f"algo.epochs = {algo.epochs} must be >= 1"),
+            (algo.minibatch_size >= 1, f"algo.minibatch_size = {algo.minibatch_size} must be >= 1"),
+            (algo.clip_epsilon > 0, f"algo.clip_epsilon = {algo.clip_epsilon} must be > 0"),
+            (algo.entropy_coeff >= 0 and algo.critic_coeff > 0,
+             f"need algo.entropy_coeff >= 0 and algo.critic_coeff > 0, got {algo.entropy_coeff} and {algo.critic_coeff}"),
+            (algo.max_grad_norm is None or algo.max_grad_norm > 0, f"algo.max_grad_norm = {algo.max_grad_norm} must be > 0 (or null)"),
+            (algo.reward_scale > 0, f"algo.reward_scale = {algo.reward_scale} must be > 0"),
+            (algo.name != "ippo" or CriticKind(algo.critic) is CriticKind.local,
+             f"algo.name = ippo has a local critic (independent learners); algo.critic = {CriticKind(algo.critic).value} is algo=mappo"),
+            (config.run.seeds == 1, f"run.seeds = {config.run.seeds}: seed stacking is TD3's; run PPO seeds as a multirun "
+                                    "(python train.py -m algo=mappo seed=0,1,2,3,4)"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise ConfigError(message)
+
+    @property
+    def policy(self) -> ProbabilisticActor:
+        return self._policy
+
+    @property
+    def actor(self) -> TensorDictSequential:
+        return self._actor
+
+    def collector_kwargs(self, frames_done: int) -> dict[str, Any]:
+        # the loss reads per-agent done flags; the env sets them at the root
+        return {"postproc": DoneTransform(reward_key=("agents", "reward"), done_keys=["done", "terminated"])}
+
+    def learn(self, batch: TensorDictBase, frames: int) -> dict[str, list[float]]:
+        """GAE over the batch ``(E, T)``, then ``epochs`` passes of shuffled minibatches."""
+        algo = self.config.algo
+        batch = batch.exclude(("agents", "episode_reward"), ("next", "agents", "episode_reward"))
+        if algo.reward_scale != 1.0:
+            batch.set(("next", "agents", "reward"), batch.get(("next", "agents", "reward")) * algo.reward_scale)
+        with torch.no_grad():
+            self.loss.value_estimator(batch, params=self.loss.critic_network_params,
+                                      target_params=self.loss.target_critic_network_params)
+        self.buffer.empty()
+        self.buffer.extend(batch.reshape(-1))
+        losses: dict[str, list[float]] = {}
+        per_epoch = max(1, len(self.buffer) // self.minibatch_items)
+        for _ in range(algo.epochs):
+            for _ in range(per_epoch):
+                values = self.loss(self.buffer.sample())
+                total = values["loss_objective"] + values["loss_critic"] + values.get("loss_entropy", 0.0)
+                self.optim.zero_grad(set_to_none=True)
+                total.backward()
+                if algo.max_grad_norm:
+                    torch.nn.utils.clip_grad_norm_(self.loss.parameters(), algo.max_grad_norm)
+                self.optim.step()
+                self.updates += 1
+                for key in ("loss_objective", "loss_critic", "loss_entropy"):
+                    if key in values:
+                        losses.setdefault(key, []).append(values[key].item())
+        return losses
+
+    def log_values(self) -> dict[str, float]:
+        return {"train/action_scale": self.scale.state_independent_scale.exp().mean().item(), "train/lr_actor": self.optim.param_groups[0]["lr"],
+                "train/updates": float(self.updates)}
+
+    def state_dict(self, with_buffer: bool = False) -> dict[str, Any]:
+        # nothing carries over between on-policy batches: no buffer to save
+        return {"actor": self._actor.state_dict(), "loss": self.loss.state_dict(), "optim": self.optim.state_dict(),
+                "counters": {"updates": self.updates}}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self._actor.load_state_dict(state["actor"])
+        self.loss.load_state_dict(state["loss"])
+        self.optim.load_state_dict(state["optim"])
+        self.updates = int(state["counters"]["updates"])

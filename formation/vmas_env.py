@@ -1,0 +1,402 @@
+"""The formation task under VMAS physics (``env.backend: vmas``, ``env=vmas``).
+
+``FormationScenario`` is a VMAS ``BaseScenario`` of our own (VMAS is GPLv3: its API, none of its
+code): ``make_world`` builds the N agents as discs of diameter ``reward.d_safe`` (a contact is eq.
+7's collision) and the obstacles as landmarks, and everything else comes from the same task core
+as the native env (``formation.task.FormationTask``): episodes, the non-cooperative script and
+failures, reward, observation, termination. Only the step differs: VMAS integrates forces, with
+contact forces between bodies when ``env.vmas.collisions`` is on.
+
+* ``env.vmas.dynamics: kinematic``: each step the force that makes the velocity equal the command
+  (drag 1, unit mass, ``force = v / dt``): without contacts this is the native step exactly.
+* ``env.vmas.dynamics: pid``: VMAS's ``VelocityController`` turns the command into a force on a
+  unit mass with drag: the agent lags and overshoots, as a real vehicle does.
+
+``FormationVmasEnv`` is TorchRL's ``VmasEnv`` over that scenario with the native env's keys and
+attributes, so the trainer, evaluation and plots run on it unchanged: the nested ``("agents", ...)``
+entries, ``goal``, ``rings_reached``, ``formation_reached`` (and ``obstacles``, ``team``,
+``("agents", "slot")``, ``("agents", "role")`` where they apply), and ``truncated`` at
+``env.max_steps`` (``VmasEnv``'s own ``max_steps`` would report time-outs as ``terminated``).
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torch import Tensor
+from torchrl.data import Categorical, Composite, Unbounded
+from torchrl.envs.libs.vmas import VmasEnv
+from vmas.simulator.controllers.velocity_controller import VelocityController
+from vmas.simulator.core import Agent, Landmark, Sphere, World
+from vmas.simulator.scenario import BaseScenario
+
+from formation.config import ConfigError, EnvConfig, RewardConfig, SlotAssignment, VmasConfig, VmasDynamics
+from formation.shapes import Formation
+from formation.task import Episodes, FormationTask, Measurement
+from formation.teams import TeamPool
+
+__all__ = ["FormationScenario", "FormationVmasEnv", "validate_vmas_config"]
+
+_AGENT_COLOURS = [(0.22, 0.49, 0.72), (1.0, 0.5, 0.0), (0.3, 0.69, 0.29), (0.97, 0.51, 0.75), (0.6, 0.31, 0.64),
+                  (0.89, 0.1, 0.11), (0.87, 0.87, 0.0)]
+
+
+def validate_vmas_config(config: EnvConfig) -> None:
+    """Reject VMAS settings that cannot work, naming the value."""
+    vmas = config.vmas
+    if VmasDynamics(vmas.dynamics) is VmasDynamics.kinematic and vmas.substeps != 1:
+        raise ConfigError(f"env.vmas.substeps = {vmas.substeps}: kinematic dynamics set the velocity once per step, use 1 "
+                          "(or env.vmas.dynamics=pid)")
+    if vmas.substeps < 1:
+        raise ConfigError(f"env.vmas.substeps must be >= 1, got {vmas.substeps}")
+    if len(vmas.pid_gains) != 3:
+        raise ConfigError(f"env.vmas.pid_gains = {list(vmas.pid_gains)} must be [gain, integral time, derivative time]")
+    if not 0 <= vmas.drag <= 1 or vmas.max_force <= 0:
+        raise ConfigError(f"need env.vmas.drag in [0, 1] and env.vmas.max_force > 0, got {vmas.drag} and {vmas.max_force}")
+    obstacles = config.obstacles
+    if obstacles.count and vmas.collisions and obstacles.radius_min != obstacles.radius_max:
+        raise ConfigError(f"env.backend = vmas with colliding obstacles: a VMAS body has one radius in every sub-env, set "
+                          f"env.obstacles.radius_min = radius_max (got {obstacles.radius_min} and {obstacles.radius_max})")
+
+
+class FormationScenario(BaseScenario):
+    """The formation task as a VMAS scenario; see the module docstring.
+
+    VMAS asks for observations, rewards and infos one agent at a time; the task core computes them
+    for all agents at once (after every physics step and reset), and the per-agent calls slice
+    that cache.
+    """
+
+    def make_world(self, batch_dim: int, device: torch.device, *, task: FormationTask, replicas: int = 1, **kwargs) -> World:
+        if kwargs:
+            raise ConfigError(f"FormationScenario: unknown arguments {sorted(kwargs)}")
+        self.task, self.replicas = task, replicas
+        config: EnvConfig = task.config
+        physics: VmasConfig = config.vmas
+        self.dynamics = VmasDynamics(physics.dynamics)
+        kinematic = self.dynamics is VmasDynamics.kinematic
+        self.rng = torch.Generator(device=device)
+        self.rng.manual_seed(0)
+        world = World(batch_dim, device, dt=config.dt, substeps=physics.substeps, drag=1.0 if kinematic else physics.drag)
+        radius = task.reward_config.d_safe / 2
+        for i in range(task.n_agents):
+            agent = Agent(
+                name=f"agent_{i}", collide=physics.collisions, shape=Sphere(radius), mass=1.0, u_range=config.v_max,
+                f_range=None if kinematic else physics.max_force, color=_AGENT_COLOURS[i % len(_AGENT_COLOURS)],
+            )
+            if not kinematic:
+                agent.controller = VelocityController(agent, world, tuple(physics.pid_gains), "standard")
+            world.add_agent(agent)
+        self._index = {agent.name: i for i, agent in enumerate(world.agents)}
+        obstacle_radius = config.obstacles.radius_max
+        for j in range(task.n_obstacles):
+            world.add_landmark(Landmark(name=f"obstacle_{j}", collide=physics.collisions, movable=False,
+                                        shape=Sphere(obstacle_radius), color=(0.4, 0.4, 0.4)))
+        self.steps = torch.zeros(batch_dim, dtype=torch.long, device=device)
+        self.episodes: Episodes | None = None
+        self._cache: tuple[Measurement, Tensor] | None = None
+        return world
+
+    # ------------------------------------------------------------------------------ state
+    @property
+    def positions(self) -> Tensor:
+        """``(E, N, 2)`` where the agents are (VMAS keeps one tensor per agent)."""
+        return torch.stack([agent.state.pos for agent in self.world.agents], dim=1)
+
+    @property
+    def team(self):
+        """The current episodes' ``teams.Team`` (as ``FormationEnv.team``)."""
+        _, _, _, team_index, slot_of, roles, _ = self.episodes
+        return self.task.episode_team(team_index, slot_of, roles)
+
+    def set_bodies(self, positions: Tensor, velocities: Tensor, mask: Tensor | None = None) -> None:
+        """Agent states ``(E, N, 2)`` where ``mask`` ``(E,)`` (all if None); obstacles from the episodes."""
+        keep = (lambda new, old: new) if mask is None else (lambda new, old: torch.where(mask.unsqueeze(-1), new, old))  # noqa: E731
+        for i, agent in enumerate(self.world.agents):
+            agent.state.pos = keep(positions[:, i], agent.state.pos)
+            agent.state.vel = keep(velocities[:, i], agent.state.vel)
+            if self.dynamics is VmasDynamics.pid:
+                controller = agent.controller
+                controller.accum_errs = keep(torch.zeros_like(controller.accum_errs), controller.accum_errs)
+                controller.prev_err = keep(torch.zeros_like(controller.prev_err), controller.prev_err)
+        obstacles = self.episodes.obstacles
+        for j, landmark in enumerate(self.world.landmarks):
+            landmark.state.pos = obstacles[:, j, :2].contiguous()
+        self._refresh()
+
+    def reset_where(self, mask: Tensor | None) -> None:
+        """New episodes where ``mask`` ``(E,)`` is True (all if None): batched, no loop over sub-envs."""
+        e = self.world.batch_dim
+        episodes = self.task.sample_episodes(self.rng, e // self.replicas).repeated(self.replicas)
+        if mask is not None and self.episodes is not None:
+            episodes = episodes.where(mask, self.episodes)
+            self.steps = torch.where(mask, 0, self.steps)
+        else:
+            mask, self.steps = None, torch.zeros_like(self.steps)
+        self.episodes = episodes
+        self.set_bodies(episodes.starts, torch.zeros_like(episodes.starts), mask)
+
+    def reset_world_at(self, env_index: int | None = None) -> None:
+        mask = None
+        if env_index is not None:
+            mask = torch.zeros(self.world.batch_dim, dtype=torch.bool, device=self.world.device)
+            mask[env_index] = True
+        self.reset_where(mask)
+
+    def _refresh(self) -> None:
+        goal, obstacles = self.episodes.goal, self.episodes.obstacles
+        self._cache = self.task.measure_and_observe(self.positions, goal, obstacles, self.rng, self.team)
+
+    # ------------------------------------------------------------------------------ step
+    def process_action(self, agent: Agent) -> None:
+        """The task's velocities for all agents (clip, script, failures) on the first agent's call, then
+        each agent's force: the one that sets that velocity (kinematic), or the PID's."""
+        agents = self.world.agents
+        if agent is agents[0]:
+            action = torch.stack([a.action.u for a in agents], dim=1)
+            self._velocity = self.task.velocities(action, self.positions, self.episodes.goal, self.steps, self.team,
+                                                  self.episodes.fail_at)
+        velocity = self._velocity[:, self._index[agent.name]]
+        if self.dynamics is VmasDynamics.kinematic:
+            agent.action.u = velocity * agent.mass / self.world.dt  # drag 1 zeroes the old velocity first
+        else:
+            agent.action.u = velocity
+            agent.controller.process_force()
+
+    def post_step(self) -> None:
+        self.steps = self.steps + 1
+        self._refresh()
+
+    @property
+    def measured(self) -> Measurement:
+        return self._cache[0]
+
+    def observation(self, agent: Agent) -> Tensor:
+        return self._cache[1][:, self._index[agent.name]]
+
+    def reward(self, agent: Agent) -> Tensor:
+        return self.measured.reward[:, self._index[agent.name]]
+
+    def done(self) -> Tensor:
+        return self.measured.terminated
+
+    def info(self, agent: Agent) -> dict[str, Tensor]:
+        i = self._index[agent.name]
+        return {key: value[:, i] for key, value in self.measured.info.items()}
+
+    def extra_render(self, env_index: int = 0):
+        """The goal and the formation's slots (fitted like the slot term) for VMAS's renderer."""
+        from formation import reward as R
+        from vmas.simulator import rendering
+
+        goal = self.episodes.goal[env_index]
+        geoms = []
+        marker = rendering.make_circle(0.15)
+        marker.add_attr(rendering.Transform(translation=tuple(goal.tolist())))
+        marker.set_color(0.0, 0.0, 0.0)
+        geoms.append(marker)
+        team = self.team
+        if team.offsets is not None:
+            offsets = team.offsets[env_index] if team.offsets.dim() == 3 else team.offsets
+            active = team.active[env_index] if team.active.dim() == 2 else team.active
+            slots = R.slot_targets(self.positions[env_index:env_index + 1], goal[None], offsets, active, True)[0]
+            for slot in slots[active]:
+                ring = rendering.make_circle(self.task.reward_config.d_wp, filled=False)
+                ring.add_attr(rendering.Transform(translation=tuple(slot.tolist())))
+                ring.set_color(0.5, 0.5, 0.5)
+                geoms.append(ring)
+        return geoms
+
+
+class FormationVmasEnv(VmasEnv):
+    """TorchRL's ``VmasEnv`` over ``FormationScenario`` with ``FormationEnv``'s keys, attributes and
+    resume state; the arguments are ``FormationEnv``'s.
+
+    ``VmasEnv`` resets a partial batch one sub-env at a time and stacks N per-agent TensorDicts
+    every step; here a partial reset is one batched call, and the step's outputs are the
+    scenario's batched tensors, set once.
+    """
+
+    def __init__(self, formation: Formation | TeamPool, config: EnvConfig, reward: RewardConfig, *,
+                 device: torch.device | str = "cpu", seed: int | None = None, replicas: int = 1) -> None:
+        validate_vmas_config(config)
+        if replicas < 1 or config.num_envs % replicas:
+            raise ConfigError(f"env: {config.num_envs} sub-envs cannot form {replicas} equal replica blocks")
+        task = FormationTask(formation, config, reward, device)
+        self.task, self.config, self.reward_config, self.replicas = task, config, reward, replicas
+        self.formation, self.n_obstacles = task.formation, task.n_obstacles
+        self.mixed = task.pool is not None
+        self.assigned = SlotAssignment(config.slot_assignment) is SlotAssignment.greedy
+        self.draws_roles = task.draws_roles
+        self._pending_state = None
+        super().__init__(FormationScenario(), num_envs=config.num_envs, continuous_actions=True, max_steps=None,
+                         device=device, seed=seed, clamp_actions=True, task=task, replicas=replicas)
+        # VmasEnv hands the seed to VMAS alone; the scenario's generator (episodes, noise) is ours
+        self.set_seed(int(torch.empty((), dtype=torch.int64).random_().item()) if seed is None else seed)
+
+    # ------------------------------------------------------------------------------ what FormationEnv has too
+    @property
+    def n_agents(self) -> int:
+        return self.task.n_agents
+
+    @property
+    def obs_dim(self) -> int:
+        return self.task.obs_dim
+
+    @property
+    def active_agents(self) -> Tensor:
+        return self.task.active
+
+    @property
+    def formation_edges(self) -> Tensor:
+        return self.task.edges
+
+    @property
+    def team(self):
+        return self.scenario.team
+
+    # ------------------------------------------------------------------------------ specs
+    def _make_specs(self, env) -> None:
+        super()._make_specs(env)
+        n, dev = self.task.n_agents, self.device
+        obs = self.full_observation_spec_unbatched
+        obs["agents", "position"] = Unbounded(shape=(n, 2), device=dev)
+        obs["goal"] = Unbounded(shape=(2,), device=dev)
+        flag = lambda: Categorical(2, shape=(1,), dtype=torch.bool, device=dev)  # noqa: E731
+        obs["rings_reached"], obs["formation_reached"] = flag(), flag()
+        if self.n_obstacles:
+            obs["obstacles"] = Unbounded(shape=(self.n_obstacles, 3), device=dev)
+        if self.mixed:
+            obs["team"] = Categorical(len(self.task.pool), shape=(1,), dtype=torch.long, device=dev)
+        if self.assigned:
+            obs["agents", "slot"] = Categorical(n, shape=(n,), dtype=torch.long, device=dev)
+        if self.draws_roles:
+            obs["agents", "role"] = Categorical(3, shape=(n,), dtype=torch.long, device=dev)
+        self.full_observation_spec_unbatched = obs
+        self.full_done_spec_unbatched = Composite(done=flag(), terminated=flag(), truncated=flag(), device=dev)
+
+    def _set_seed(self, seed: int | None) -> None:
+        super()._set_seed(seed)  # VMAS's own random state (it draws nothing in this scenario)
+        self.scenario.rng.manual_seed(int(seed) if seed is not None else 0)
+
+    # ------------------------------------------------------------------------------ outputs
+    def _output(self, with_reward: bool) -> TensorDict:
+        scenario = self.scenario
+        measured, observation = scenario._cache
+        episodes, e, n = scenario.episodes, self.batch_size[0], self.n_agents
+        agents = {
+            "observation": observation,
+            "position": scenario.positions,
+            "info": TensorDict({k: v.unsqueeze(-1) for k, v in measured.info.items()}, batch_size=(e, n)),
+        }
+        if with_reward:
+            agents["reward"] = measured.reward.unsqueeze(-1)
+        if self.assigned:
+            agents["slot"] = episodes.slot_of
+        if self.draws_roles:
+            agents["role"] = episodes.roles
+        out = {
+            "agents": TensorDict(agents, batch_size=(e, n)),
+            "goal": episodes.goal,
+            "rings_reached": measured.rings.unsqueeze(-1),
+            "formation_reached": measured.formation.unsqueeze(-1),
+        }
+        if self.n_obstacles:
+            out["obstacles"] = episodes.obstacles
+        if self.mixed:
+            out["team"] = episodes.team_index.unsqueeze(-1)
+        return TensorDict(out, batch_size=(e,), device=self.device)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        reset = None if tensordict is None else tensordict.get("_reset", None)
+        if self._pending_state is not None and reset is None:
+            self._load_state(self._pending_state)
+            self._pending_state = None
+        elif reset is None or bool(reset.all()):
+            self._env.reset(return_observations=False)  # VMAS resets its world, then the scenario draws episodes
+        else:
+            self.scenario.reset_where(reset.reshape(-1))
+        out = self._output(with_reward=False)
+        no = torch.zeros(self.batch_size[0], 1, dtype=torch.bool, device=self.device)
+        out.update({"done": no, "terminated": no.clone(), "truncated": no.clone()})
+        return out
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get(("agents", "action"))
+        self._env.step(list(action.unbind(dim=1)))  # physics; the scenario refreshes its cache in post_step
+        out = self._output(with_reward=True)
+        terminated = self.scenario.measured.terminated
+        truncated = (self.scenario.steps >= self.config.max_steps) & ~terminated
+        out.update({"terminated": terminated.unsqueeze(-1), "truncated": truncated.unsqueeze(-1),
+                    "done": (terminated | truncated).unsqueeze(-1)})
+        return out
+
+    # ------------------------------------------------------------------------------ checkpoints
+    def get_state(self) -> dict[str, Tensor]:
+        """The simulation state and RNG, for exact resumes (as ``FormationEnv.get_state``, plus velocities)."""
+        scenario = self.scenario
+        episodes = scenario.episodes
+        state = {"positions": scenario.positions, "velocities": torch.stack([a.state.vel for a in scenario.world.agents], 1),
+                 "goal": episodes.goal, "obstacles": episodes.obstacles, "steps": scenario.steps,
+                 "rng": scenario.rng.get_state(), "observation": scenario._cache[1]}
+        for key, value in (("team_index", episodes.team_index), ("slot_of", episodes.slot_of), ("roles", episodes.roles),
+                           ("fail_at", episodes.fail_at)):
+            if value is not None:
+                state[key] = value
+        if scenario.dynamics is VmasDynamics.pid:
+            controllers = [a.controller for a in scenario.world.agents]
+            state["pid_integral"] = torch.stack([c.accum_errs for c in controllers], 1)
+            state["pid_previous_error"] = torch.stack([c.prev_err for c in controllers], 1)
+        return state
+
+    def restore_state_on_next_reset(self, state: dict[str, Tensor]) -> None:
+        """Make the next full ``reset()`` return ``state`` instead of new episodes (see ``FormationEnv``)."""
+        self._pending_state = state
+
+    def _load_state(self, state: dict[str, Tensor]) -> None:
+        scenario, dev = self.scenario, self.device
+        get = lambda key: state[key].to(dev) if key in state else None  # noqa: E731
+        positions = get("positions")
+        scenario.episodes = Episodes(positions, get("goal"), get("obstacles"), get("team_index"), get("slot_of"),
+                                     get("roles"), get("fail_at"))
+        scenario.steps = get("steps")
+        velocities = get("velocities")
+        scenario.set_bodies(positions, torch.zeros_like(positions) if velocities is None else velocities)
+        if scenario.dynamics is VmasDynamics.pid and "pid_integral" in state:
+            for i, agent in enumerate(scenario.world.agents):
+                agent.controller.accum_errs = get("pid_integral")[:, i].clone()
+                agent.controller.prev_err = get("pid_previous_error")[:, i].clone()
+        if "observation" in state:  # what the stopped run's policy would have seen next (its noise already drawn)
+            scenario._cache = (scenario.measured, get("observation"))
+        scenario.rng.set_state(state["rng"])  # after set_bodies' refresh, which drew noise of its own
+
+
+@torch.no_grad()
+def render_episode(env: FormationVmasEnv, policy, path, env_index: int = 0, fps: int = 10):
+    """One episode of ``policy`` (None: random) drawn by VMAS's own renderer, as a GIF at ``path``.
+
+    Headless through EGL where it is available (as here), else it needs a display (e.g. Xvfb). The
+    view is fixed on the start-to-goal stretch of sub-env ``env_index``, so the camera does not jump.
+    """
+    from PIL import Image
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    td = env.reset()
+    scenario = env.scenario
+    start = scenario.positions[env_index].mean(0)
+    goal = scenario.episodes.goal[env_index]
+    reach = float(scenario.team.a_gfm.max()) + scenario.task.reward_config.d_safe
+    scenario.render_origin = tuple(((start + goal) / 2).tolist())
+    half_width = float((goal - start).norm() / 2 + reach + 1.0)
+    scenario.viewer_zoom = half_width ** 0.5  # VMAS shows max(zoom^2, what fits the agents) either side of the origin
+    frames = [env._env.render(mode="rgb_array", env_index=env_index)]
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        for _ in range(env.config.max_steps):
+            td = env.step(policy(td) if policy is not None else env.rand_action(td))
+            frames.append(env._env.render(mode="rgb_array", env_index=env_index))
+            td = td["next"]
+            if bool(td["done"][env_index]):
+                break
+    images = [Image.fromarray(frame) for frame in frames]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+    return path
