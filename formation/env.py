@@ -23,12 +23,12 @@ from torchrl.envs import EnvBase
 
 from formation.config import Config, ConfigError, EnvBackend, EnvConfig, RewardConfig, SlotAssignment
 from formation.shapes import Formation
-from formation.task import INFO_KEYS, Episodes, FormationTask, make_formation_from_config, observation_dim
+from formation.task import INFO_KEYS, Episodes, FormationTask, TaskView, make_formation_from_config, observation_dim
 
 __all__ = ["FormationEnv", "INFO_KEYS", "make_env", "make_formation_from_config", "resolve_device", "observation_dim"]
 
 
-class FormationEnv(EnvBase):
+class FormationEnv(TaskView, EnvBase):
     """Batched formation-control environment; see the module docstring.
 
     Args:
@@ -63,9 +63,6 @@ class FormationEnv(EnvBase):
         super().__init__(device=device, batch_size=torch.Size([config.num_envs]))
         self.task = FormationTask(formation, config, reward, self.device)
         self.config, self.reward_config = config, reward
-        self.formation = self.task.formation
-        self.n_agents = self.task.n_agents
-        self.n_obstacles = self.task.n_obstacles
 
         e, n, dev = config.num_envs, self.n_agents, self.device
         self._positions = torch.zeros(e, n, 2, device=dev)
@@ -87,21 +84,6 @@ class FormationEnv(EnvBase):
         self.set_seed(int(torch.empty((), dtype=torch.int64).random_().item()) if seed is None else seed)
 
     # ------------------------------------------------------------------------------ specs
-    @property
-    def active_agents(self) -> Tensor:
-        """``(N,)`` bool: the agents whose rings and edges decide the end of an episode and success
-        (neither non-cooperative nor failing)."""
-        return self.task.active
-
-    @property
-    def formation_edges(self) -> Tensor:
-        """``(N, N)`` bool: the formation-graph edges, diagonal excluded."""
-        return self.task.edges
-
-    @property
-    def obs_dim(self) -> int:
-        return self.task.obs_dim
-
     def _make_specs(self) -> None:
         e, n = self.batch_size[0], self.n_agents
         dev = self.device

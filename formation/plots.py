@@ -271,10 +271,12 @@ def seed_table(groups: dict[str, Sequence[str | Path]], eval_name: str | None = 
         mid, low, high = iqm_ci(v)
         return f"{fmt.format(mid.item())} [{fmt.format(low.item())}, {fmt.format(high.item())}], worst {fmt.format(worst(values))}"
 
-    rows = ["| configuration | seeds | minutes to 90 % | minutes to 95 % | frames to 95 % (M) | best | final | last-quarter low / best |",
-            "|---|---:|---|---|---|---|---|---|"]
+    rows = ["| configuration | seeds | minutes to 90 % | minutes to 95 % | frames to 90 % (M) | frames to 95 % (M) | best | final "
+            "| last-quarter low / best |",
+            "|---|---:|---|---|---|---|---|---|---|"]
     for label, runs in groups.items():
-        t90 = [time_to_threshold(r, 0.9)[1] for r in runs]
+        t90_both = [time_to_threshold(r, 0.9) for r in runs]
+        t90 = [m for _, m in t90_both]
         t95 = [time_to_threshold(r, 0.95) for r in runs]
         best, low_ratio = [], []
         for r in runs:
@@ -284,7 +286,7 @@ def seed_table(groups: dict[str, Sequence[str | Path]], eval_name: str | None = 
             low_ratio.append(min(quarter) / max(max(values), 1e-9))
         final = [_final_success(r, eval_name) for r in runs]
         rows.append(f"| {label} | {len(runs)} | {cell(t90, worst=max)} | {cell([m for _, m in t95], worst=max)} "
-                    f"| {cell([f / 1e6 for f, _ in t95], worst=max)} | {cell(best)} | {cell(final)} | {cell(low_ratio, '{:.2f}')} |")
+                    f"| {cell([f / 1e6 for f, _ in t90_both], worst=max)} | {cell([f / 1e6 for f, _ in t95], worst=max)} | {cell(best)} | {cell(final)} | {cell(low_ratio, '{:.2f}')} |")
     return "\n".join(rows) + "\n"
 
 

@@ -47,7 +47,7 @@ from formation.shapes import Formation, make_formation
 from formation.teams import MIXED, Team, TeamPool, fixed_team, greedy_assignment, random_roles
 
 __all__ = [
-    "FormationTask", "Episodes", "Measurement", "INFO_KEYS", "TASK_KEYS", "ANY_TEAM_KEYS", "observation_dim", "validate_task_config",
+    "FormationTask", "TaskView", "Episodes", "Measurement", "INFO_KEYS", "TASK_KEYS", "ANY_TEAM_KEYS", "observation_dim", "validate_task_config",
     "make_formation_from_config",
 ]
 
@@ -99,6 +99,40 @@ class Measurement(NamedTuple):
     rings: Tensor
     formation: Tensor
     terminated: Tensor
+
+
+class TaskView:
+    """What an environment of the task (``FormationEnv``, ``vmas_env.FormationVmasEnv``) shows of its
+    task core ``self.task``, for the trainer, metrics, plots and baselines."""
+
+    task: FormationTask
+
+    @property
+    def formation(self) -> Formation:
+        return self.task.formation
+
+    @property
+    def n_agents(self) -> int:
+        return self.task.n_agents
+
+    @property
+    def n_obstacles(self) -> int:
+        return self.task.n_obstacles
+
+    @property
+    def active_agents(self) -> Tensor:
+        """``(N,)`` bool: the agents whose rings and edges decide the end of an episode and success
+        (neither non-cooperative nor failing)."""
+        return self.task.active
+
+    @property
+    def formation_edges(self) -> Tensor:
+        """``(N, N)`` bool: the formation-graph edges, diagonal excluded."""
+        return self.task.edges
+
+    @property
+    def obs_dim(self) -> int:
+        return self.task.obs_dim
 
 
 def observation_dim(n_agents: int, mode: ObservationMode, observed_obstacles: int = 0, observed_neighbours: int = 0,

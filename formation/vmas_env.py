@@ -32,7 +32,7 @@ from vmas.simulator.scenario import BaseScenario
 
 from formation.config import ConfigError, EnvConfig, RewardConfig, SlotAssignment, VmasConfig, VmasDynamics
 from formation.shapes import Formation
-from formation.task import Episodes, FormationTask, Measurement
+from formation.task import Episodes, FormationTask, Measurement, TaskView
 from formation.teams import TeamPool
 
 __all__ = ["FormationScenario", "FormationVmasEnv", "validate_vmas_config"]
@@ -208,7 +208,7 @@ class FormationScenario(BaseScenario):
         return geoms
 
 
-class FormationVmasEnv(VmasEnv):
+class FormationVmasEnv(TaskView, VmasEnv):
     """TorchRL's ``VmasEnv`` over ``FormationScenario`` with ``FormationEnv``'s keys, attributes and
     resume state; the arguments are ``FormationEnv``'s.
 
@@ -224,7 +224,6 @@ class FormationVmasEnv(VmasEnv):
             raise ConfigError(f"env: {config.num_envs} sub-envs cannot form {replicas} equal replica blocks")
         task = FormationTask(formation, config, reward, device)
         self.task, self.config, self.reward_config, self.replicas = task, config, reward, replicas
-        self.formation, self.n_obstacles = task.formation, task.n_obstacles
         self.mixed = task.pool is not None
         self.assigned = SlotAssignment(config.slot_assignment) is SlotAssignment.greedy
         self.draws_roles = task.draws_roles
@@ -233,23 +232,6 @@ class FormationVmasEnv(VmasEnv):
                          device=device, seed=seed, clamp_actions=True, task=task, replicas=replicas)
         # VmasEnv hands the seed to VMAS alone; the scenario's generator (episodes, noise) is ours
         self.set_seed(int(torch.empty((), dtype=torch.int64).random_().item()) if seed is None else seed)
-
-    # ------------------------------------------------------------------------------ what FormationEnv has too
-    @property
-    def n_agents(self) -> int:
-        return self.task.n_agents
-
-    @property
-    def obs_dim(self) -> int:
-        return self.task.obs_dim
-
-    @property
-    def active_agents(self) -> Tensor:
-        return self.task.active
-
-    @property
-    def formation_edges(self) -> Tensor:
-        return self.task.edges
 
     @property
     def team(self):

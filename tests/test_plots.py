@@ -28,3 +28,15 @@ def test_time_to_threshold_and_figures(tmp_path):
     assert (tmp_path / "fig2.png").read_bytes()[:4] == b"\x89PNG"
     main(["curves", str(a), str(b), "--compare", "--x", "minutes", "--metrics", "eval/success", "--out", str(tmp_path / "cmp.png")])
     assert (tmp_path / "cmp.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_seed_table_reports_frames_and_minutes_to_each_threshold(tmp_path):
+    from formation.plots import seed_table
+
+    runs = [fake_run(tmp_path, f"s{i}", 3, curve) for i, curve in enumerate([[0.5, 0.92, 0.96, 0.96], [0.2, 0.5, 0.91, 0.97]])]
+    row = seed_table({"two": runs}).splitlines()[2].split(" | ")
+    # columns: label, seeds, min 90, min 95, frames 90 (M), frames 95 (M), best, final, last-quarter low / best
+    assert row[1] == "2"
+    assert row[2].endswith("worst 1.5") and row[3].endswith("worst 2")  # minutes: 0.5 per 1000 frames
+    assert row[4].endswith("worst 0.003") and row[5].endswith("worst 0.004")
+    assert row[7].startswith("0.965") and row[7].endswith("worst 0.96")  # final: each run's last evaluation

@@ -98,7 +98,7 @@ def test_pid_dynamics_lag_the_command():
 
 def test_time_out_is_truncated_not_terminated():
     env = vmas_env(num_envs=3, max_steps=5)  # the default reward's ring termination cannot hold from the starts
-    td = env.reset()
+    env.reset()
     for step in range(5):
         out = env.step(actions(env, torch.zeros(3, 3, 2)))["next"]
         assert bool(out["truncated"].all()) == (step == 4)

@@ -17,10 +17,17 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
-from formation.config import Config
+from formation.config import Config, ConfigError
 from formation.env import FormationEnv
 
-__all__ = ["Algorithm"]
+__all__ = ["Algorithm", "require"]
+
+
+def require(checks: list[tuple[bool, str]]) -> None:
+    """Raise ``ConfigError`` with the message of the first ``(ok, message)`` that is not ok."""
+    for ok, message in checks:
+        if not ok:
+            raise ConfigError(message)
 
 
 class Algorithm(ABC):

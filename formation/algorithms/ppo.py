@@ -29,8 +29,8 @@ from torchrl.envs.transforms import DoneTransform
 from torchrl.modules import MultiAgentMLP, ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
-from formation.algorithms.base import Algorithm
-from formation.config import Config, ConfigError, CriticKind, PPOConfig
+from formation.algorithms.base import Algorithm, require
+from formation.config import Config, CriticKind, PPOConfig
 from formation.env import FormationEnv
 from formation.models import ACTIVATIONS, make_actor
 
@@ -120,9 +120,7 @@ class PPO(Algorithm):
             (config.run.seeds == 1, f"run.seeds = {config.run.seeds}: seed stacking is TD3's; run PPO seeds as a multirun "
                                     "(python train.py -m algo=mappo seed=0,1,2,3,4)"),
         ]
-        for ok, message in checks:
-            if not ok:
-                raise ConfigError(message)
+        require(checks)
 
     @property
     def policy(self) -> ProbabilisticActor:

@@ -30,8 +30,8 @@ from torchrl.envs.transforms import DoneTransform
 from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
-from formation.algorithms.base import Algorithm
-from formation.config import Config, ConfigError, CriticKind, TD3Config
+from formation.algorithms.base import Algorithm, require
+from formation.config import Config, CriticKind, TD3Config
 from formation.env import FormationEnv
 from formation.models import make_actor, make_critic, member_actor
 
@@ -112,9 +112,7 @@ class TD3(Algorithm):
             (config.run.seeds == 1 or not algo.max_grad_norm,
              f"run.seeds = {config.run.seeds}: algo.max_grad_norm would clip all seeds' gradients together; it needs run.seeds = 1"),
         ]
-        for ok, message in checks:
-            if not ok:
-                raise ConfigError(message)
+        require(checks)
 
     @property
     def policy(self) -> TensorDictSequential:
