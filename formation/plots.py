@@ -316,7 +316,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         groups = {}
         for spec in args.runs:
             label, _, pattern = spec.partition("=")
-            runs = sorted(glob.glob(pattern))
+            runs = sorted(p for p in glob.glob(pattern) if Path(p).is_dir())  # a glob may also catch <run>.log files
             if not runs:
                 raise SystemExit(f"error: {pattern!r} ({label}) matches no run directory")
             groups[label] = runs

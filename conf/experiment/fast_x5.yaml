@@ -1,6 +1,6 @@
 # @package _global_
-# X-5 with the reward that holds, its 2 nearest agents observed and the CPU-tuned TD3 (README,
-# "X-5 and diamond-10": 5 stacked seeds end at 85.5-91.9 %, every ring reached, the rest collisions).
+# X-5 with the reward that holds, a near-miss ramp, its 2 nearest agents observed and the CPU-tuned
+# TD3 (README, "X-5 and diamond-10": 5 stacked seeds end at 96.7-99.2 %).
 defaults:
   - override /formation: x
   - override /reward: hold
@@ -8,5 +8,7 @@ formation:
   n_agents: 5
 env:
   observed_neighbours: 2    # the 2 nearest agents again, nearest first
+reward:
+  c_near: -10.0             # per pair, ramping from 0 at d_near = 1.5 to -10 at d_safe: contacts 0.2 -> 0.02 per episode
 run:
   time_limit_minutes: 30
