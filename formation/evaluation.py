@@ -116,6 +116,16 @@ def _command_line_scenario() -> tuple[list[str], list[str]]:
     return [o for o in task if o.startswith(_SCENARIO_PREFIXES)], [o.split("=", 1)[0] for o in task if o.startswith(_SCENARIO_GROUPS)]
 
 
+_WRITTEN_ROLE_KEYS = ("env.noncooperative=", "env.failed_agents=", "env.fail_step=")
+_RANDOM_ROLE_KEYS = ("noncooperative_prob", "failure_prob")
+
+
+def _writes_roles(scenario: list[str], ev) -> bool:
+    """Whether this command line names non-cooperative or failing agents (``eval.noncooperative``,
+    ``env.noncooperative``, ``env.failed_agents``, ``env.fail_step``)."""
+    return ev.noncooperative is not None or any(o.startswith(_WRITTEN_ROLE_KEYS) for o in scenario)
+
+
 def _member_index(member: Path) -> int:
     """``seed_12`` -> 12: the members of a ``run.seeds`` run in their order (seed_10 after seed_9)."""
     tail = member.name.removeprefix("seed_")
@@ -160,6 +170,10 @@ def evaluate_from_config(cfg):
         merged.eval = ev
         if ev.noncooperative is not None:
             merged.env.noncooperative = list(ev.noncooperative)
+        if _writes_roles(scenario, ev):  # a written scenario replaces the training's random roles
+            for key in _RANDOM_ROLE_KEYS:
+                if not any(o.startswith(f"env.{key}=") for o in scenario):
+                    merged.env[key] = 0.0
         return load_config(merged)
 
     try:

@@ -171,11 +171,18 @@ def test_a_slot_policy_evaluates_on_teams_it_never_trained_on(tmp_path):
 
     run = tmp_path / "run"
     run_train(*TINY, "experiment=generalist", "formation.n_agents=5", "run.total_frames=200", "run.eval_episodes=4",
-              "run.time_limit_minutes=0", f"hydra.run.dir={run}")
+              "env.noncooperative_prob=0.5", "env.failure_prob=0.5", "run.time_limit_minutes=0", f"hydra.run.dir={run}")
     for scenario, name in ((["formation=v"], "v3"), (["formation=circle", "formation.n_agents=15"], "circle15")):
         run_evaluate(f"run={run}", *scenario, "episodes=4", "eval.gif=false", f"eval.name={name}", f"hydra.run.dir={tmp_path}")
         summary = json.loads((run / "eval" / name / "metrics.json").read_text())
         assert summary["config"]["formation"]["n_agents"] == (3 if name == "v3" else 15)
         assert (run / "eval" / name / "trajectories.png").exists()
+    # the paper's Fig. 7 written on the command line replaces the training's random roles
+    run_evaluate(f"run={run}", "formation=diamond", "formation.n_agents=10", "eval.noncooperative=[8,9]", "episodes=4",
+                 "eval.gif=false", "eval.name=fig7", f"hydra.run.dir={tmp_path}")
+    env = json.loads((run / "eval" / "fig7" / "metrics.json").read_text())["config"]["env"]
+    assert env["noncooperative"] == [8, 9] and env["noncooperative_prob"] == env["failure_prob"] == 0.0
+    summary = json.loads((run / "eval" / "circle15" / "metrics.json").read_text())
+    assert summary["config"]["env"]["noncooperative_prob"] == 0.5  # no roles written: the training's distribution
     proc = run_evaluate(f"run={run}", "formation=v", "env.observed_neighbours=2", f"hydra.run.dir={tmp_path}", check=False)
     assert proc.returncode != 0 and "env.observed_neighbours: 4 in the checkpoint, 2 requested" in proc.stderr

@@ -1,0 +1,54 @@
+#!/usr/bin/env bash
+# Side by side with BenchMARL: builds BenchMARL's venv (.venv-benchmarl), then runs on this CPU, one
+# thread each:
+#   our formation task (make train's config), FRAMES each: our TD3, our MAPPO, BenchMARL MAPPO / IPPO
+#     with our PPO's settings translated; DEFAULT_FRAMES each: BenchMARL MAPPO / IPPO at its defaults
+#     (about 2.5x slower per frame, and they learn nothing by then: see the README);
+#   VMAS navigation, NAV_FRAMES each: BenchMARL MAPPO / IPPO / MADDPG / IDDPG at their defaults;
+# and prints the table (benchmarks/benchmarl/table.py). Runs whose result.json exists are skipped,
+# so a stopped comparison continues where it stopped.
+#   FRAMES=1000000 DEFAULT_FRAMES=300000 NAV_FRAMES=180000 SEEDS="0 1 2" bash benchmarks/benchmarl/compare.sh
+set -u
+cd "$(dirname "$0")/../.."
+FRAMES=${FRAMES:-1000000}
+DEFAULT_FRAMES=${DEFAULT_FRAMES:-300000}
+NAV_FRAMES=${NAV_FRAMES:-180000}
+SEEDS=${SEEDS:-0}
+OUT=${OUT:-outputs/peers}
+PEERS=.venv-benchmarl
+export RL_WARNINGS=False WANDB_MODE=offline
+
+make -s venv  # ours
+if [ ! -x "$PEERS/bin/python" ]; then
+  python3 -m venv "$PEERS" && "$PEERS/bin/pip" install -q -r benchmarks/benchmarl/requirements.txt || exit 1
+fi
+
+peer() {  # task algorithm settings frames seed
+  local dir="$OUT/benchmarl_$1_$2_$3_$(($4 / 1000))k_s$5"
+  [ -f "$dir/result.json" ] && return
+  echo "== BenchMARL $2 ($3) on $1, $4 frames, seed $5"
+  "$PEERS/bin/python" benchmarks/benchmarl/peers.py --task "$1" --algorithm "$2" --settings "$3" --frames "$4" \
+    --seed "$5" --out "$dir" > "$dir.log" 2>&1 || echo "   failed: see $dir.log"
+}
+
+ours() {  # algorithm frames seed
+  local dir="$OUT/ours_formation_$1_$(($2 / 1000))k_s$3"
+  [ -f "$dir/result.json" ] && return
+  echo "== ours $1 on formation, $2 frames, seed $3"
+  .venv/bin/python train.py algo="$1" seed="$3" run.total_frames="$2" run.threads=1 run.time_limit_minutes=0 \
+    run.progress=false hydra.run.dir="$dir" > "$dir.log" 2>&1 &&
+  .venv/bin/python evaluate.py run="$dir" eval.gif=false eval.name=final >> "$dir.log" 2>&1 &&
+  .venv/bin/python benchmarks/benchmarl/table.py --result-of "$dir" "$1" "$3" || echo "   failed: see $dir.log"
+}
+
+mkdir -p "$OUT"
+for seed in $SEEDS; do
+  ours td3 "$FRAMES" "$seed"
+  ours mappo "$FRAMES" "$seed"
+  for algo in mappo ippo; do peer formation "$algo" tuned "$FRAMES" "$seed"; done
+  for algo in mappo ippo; do peer formation "$algo" default "$DEFAULT_FRAMES" "$seed"; done
+  for algo in mappo ippo maddpg iddpg; do
+    peer navigation "$algo" default "$NAV_FRAMES" "$seed"
+  done
+done
+python3 benchmarks/benchmarl/table.py "$OUT"
