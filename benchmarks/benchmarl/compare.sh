@@ -1,20 +1,21 @@
 #!/usr/bin/env bash
 # Side by side with BenchMARL: builds BenchMARL's venv (.venv-benchmarl), then runs on this CPU, one
 # thread each:
-#   our formation task (make train's config), FRAMES each: our TD3, our MAPPO, BenchMARL MAPPO / IPPO
-#     with our PPO's settings translated; DEFAULT_FRAMES each: BenchMARL MAPPO / IPPO at its defaults
-#     (about 2.5x slower per frame, and they learn nothing by then: see the README);
+#   our formation task (make train's config), FRAMES each: our TD3 (algo=td3_fast, make train's), our MAPPO, BenchMARL MAPPO / IPPO
+#     tuned (our PPO's settings and network; peers.py says what that means); DEFAULT_FRAMES each:
+#     BenchMARL MAPPO / IPPO at its defaults (about 2.5x slower per frame);
 #   VMAS navigation, NAV_FRAMES each: BenchMARL MAPPO / IPPO / MADDPG / IDDPG at their defaults;
 # and prints the table (benchmarks/benchmarl/table.py). Runs whose result.json exists are skipped,
-# so a stopped comparison continues where it stopped.
-#   FRAMES=1000000 DEFAULT_FRAMES=300000 NAV_FRAMES=180000 SEEDS="0 1 2" bash benchmarks/benchmarl/compare.sh
+# so a stopped comparison continues where it stopped; PARTS picks what runs (default: all four).
+#   FRAMES=1000000 DEFAULT_FRAMES=300000 NAV_FRAMES=120000 SEEDS="0 1 2" PARTS="ours tuned" bash benchmarks/benchmarl/compare.sh
 set -u
 cd "$(dirname "$0")/../.."
 FRAMES=${FRAMES:-1000000}
 DEFAULT_FRAMES=${DEFAULT_FRAMES:-300000}
-NAV_FRAMES=${NAV_FRAMES:-180000}
+NAV_FRAMES=${NAV_FRAMES:-120000}
 SEEDS=${SEEDS:-0}
 OUT=${OUT:-outputs/peers}
+PARTS=${PARTS:-"ours tuned defaults navigation"}
 PEERS=.venv-benchmarl
 export RL_WARNINGS=False WANDB_MODE=offline
 
@@ -42,13 +43,11 @@ ours() {  # algorithm frames seed
 }
 
 mkdir -p "$OUT"
+part() { [[ " $PARTS " == *" $1 "* ]]; }
 for seed in $SEEDS; do
-  ours td3 "$FRAMES" "$seed"
-  ours mappo "$FRAMES" "$seed"
-  for algo in mappo ippo; do peer formation "$algo" tuned "$FRAMES" "$seed"; done
-  for algo in mappo ippo; do peer formation "$algo" default "$DEFAULT_FRAMES" "$seed"; done
-  for algo in mappo ippo maddpg iddpg; do
-    peer navigation "$algo" default "$NAV_FRAMES" "$seed"
-  done
+  if part ours; then for algo in td3_fast mappo; do ours "$algo" "$FRAMES" "$seed"; done; fi  # td3_fast: make train's TD3
+  if part tuned; then for algo in mappo ippo; do peer formation "$algo" tuned "$FRAMES" "$seed"; done; fi
+  if part defaults; then for algo in mappo ippo; do peer formation "$algo" default "$DEFAULT_FRAMES" "$seed"; done; fi
+  if part navigation; then for algo in mappo ippo maddpg iddpg; do peer navigation "$algo" default "$NAV_FRAMES" "$seed"; done; fi
 done
 python3 benchmarks/benchmarl/table.py "$OUT"

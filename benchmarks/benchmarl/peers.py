@@ -12,9 +12,11 @@ deterministic evaluation. On the formation task that evaluation is ours exactly:
 seeded episodes of ``evaluate.py`` (``eval.seed``), strict success from ``formation.metrics``.
 
 ``--settings default`` is BenchMARL's YAML defaults with nothing changed but the frame budget and
-logging. ``--settings tuned`` (on-policy only) translates our PPO config (``conf/algo/mappo.yaml``)
-into BenchMARL's keys: 64 envs x 50 steps per batch, 10 epochs of ~4,096-agent-transition
-minibatches, lr 3e-4, GAE lambda 0.95, grad-norm clip 1, rewards x 0.1.
+logging. ``--settings ppo-settings`` (on-policy only) translates our PPO config
+(``conf/algo/mappo.yaml``) into BenchMARL's keys: 64 envs x 50 steps per batch, 10 epochs of
+~4,096-agent-transition minibatches, lr 3e-4, GAE lambda 0.95, grad-norm clip 1, rewards x 0.1.
+``--settings tuned`` is that plus our network (``conf/model/mlp.yaml``: 128 x 128 ReLU instead of
+BenchMARL's 256 x 256 Tanh, whose units saturate on our unnormalised observations).
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from table import cpu_name  # noqa: E402
 
 ALGORITHMS = {"mappo": MappoConfig, "ippo": IppoConfig, "maddpg": MaddpgConfig, "iddpg": IddpgConfig}
 ON_POLICY = ("mappo", "ippo")
+TUNED = ("ppo-settings", "tuned")
 EVAL_EPISODES_NAVIGATION = 200
 EVAL_SEED_NAVIGATION = 2024
 
@@ -124,7 +127,7 @@ def experiment_config(args, out: Path) -> ExperimentConfig:
     cfg.checkpoint_at_end = False
     cfg.save_folder = str(out)
     cfg.sampling_device = cfg.train_device = cfg.buffer_device = "cpu"
-    if args.settings == "tuned":  # our PPO's settings (conf/algo/mappo.yaml) in BenchMARL's keys
+    if args.settings in TUNED:  # our PPO's settings (conf/algo/mappo.yaml) in BenchMARL's keys
         n_agents = 3
         cfg.on_policy_n_envs_per_worker = 64
         cfg.on_policy_collected_frames_per_batch = 64 * 50
@@ -138,9 +141,21 @@ def experiment_config(args, out: Path) -> ExperimentConfig:
     return cfg
 
 
+def model_config(args) -> MlpConfig:
+    """BenchMARL's MLP (256 x 256 Tanh), or ours with ``--settings tuned``."""
+    model = MlpConfig.get_from_yaml()
+    if args.settings == "tuned":
+        from formation.config import ModelConfig
+
+        ours = ModelConfig()
+        model.num_cells = list(ours.actor_cells)
+        model.activation_class = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh, "elu": torch.nn.ELU}[ours.activation]
+    return model
+
+
 def make_task(args):
     if args.task == "formation":
-        return FormationTask(args.formation_overrides, reward_scale=0.1 if args.settings == "tuned" else 1.0)
+        return FormationTask(args.formation_overrides, reward_scale=0.1 if args.settings in TUNED else 1.0)
     task = VmasTask.NAVIGATION.get_from_yaml()
     return task
 
@@ -158,7 +173,8 @@ def evaluate(args, task, policy) -> dict[str, float]:
         with set_exploration_type(ExplorationType.DETERMINISTIC):
             rollout = env.rollout(cfg.env.max_steps, policy, break_when_any_done=False, auto_reset=True)
         metrics = {name: float(values.nanmean()) for name, values in task_metrics(rollout, env.task).items()}
-        return {"episodes": cfg.eval.episodes, "eval_return": metrics.pop("episode_return"), **metrics}
+        note = "the policy outputs NaN (its losses went NaN in training)" if rollout["agents", "action"].isnan().any() else ""
+        return {"episodes": cfg.eval.episodes, "eval_return": metrics.pop("episode_return"), **metrics, "note": note}
     env = TransformedEnv(task.get_env_fun(EVAL_EPISODES_NAVIGATION, True, EVAL_SEED_NAVIGATION, "cpu")(),
                          RewardSum(in_keys=[("agents", "reward")], out_keys=[("agents", "episode_reward")]))
     env.set_seed(EVAL_SEED_NAVIGATION)
@@ -174,26 +190,26 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", choices=("formation", "navigation"), required=True)
     parser.add_argument("--algorithm", choices=tuple(ALGORITHMS), required=True)
-    parser.add_argument("--settings", choices=("default", "tuned"), default="default")
+    parser.add_argument("--settings", choices=("default", *TUNED), default="default")
     parser.add_argument("--frames", type=int, required=True, help="frame budget (env steps x sub-envs, as ours)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--formation-overrides", nargs="*", default=[], help="our Hydra overrides (default: make train's config)")
     args = parser.parse_args()
-    if args.settings == "tuned" and (args.algorithm not in ON_POLICY or args.task != "formation"):
-        parser.error("--settings tuned exists for mappo / ippo on the formation task only")
+    if args.settings in TUNED and (args.algorithm not in ON_POLICY or args.task != "formation"):
+        parser.error(f"--settings {args.settings} exists for mappo / ippo on the formation task only")
     torch.set_num_threads(args.threads)
     os.environ.setdefault("WANDB_MODE", "offline")
     args.out.mkdir(parents=True, exist_ok=True)
 
     task = make_task(args)
     algorithm = ALGORITHMS[args.algorithm].get_from_yaml()
-    if args.settings == "tuned":
+    if args.settings in TUNED:
         algorithm.lmbda = 0.95
     config = experiment_config(args, args.out)
-    experiment = Experiment(task=task, algorithm_config=algorithm, model_config=MlpConfig.get_from_yaml(),
-                            critic_model_config=MlpConfig.get_from_yaml(), seed=args.seed, config=config)
+    experiment = Experiment(task=task, algorithm_config=algorithm, model_config=model_config(args),
+                            critic_model_config=model_config(args), seed=args.seed, config=config)
     start = time.perf_counter()
     experiment.run()
     wall = time.perf_counter() - start

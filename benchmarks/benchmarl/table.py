@@ -16,7 +16,8 @@ import math
 import platform
 from pathlib import Path
 
-COLUMNS = ("task", "side", "algorithm", "settings", "seed", "frames", "wall_s", "frames_per_s", "eval_return", "success", "collisions")
+COLUMNS = ("task", "side", "algorithm", "settings", "seed", "frames (M)", "wall (min)", "frames/s", "final eval return",
+           "strict success", "collisions / episode", "note")
 
 
 def our_result(run: Path, algorithm: str, seed: int) -> dict:
@@ -53,11 +54,12 @@ def table(root: Path) -> str:
     """One markdown row per ``result.json`` under ``root``, formation first, then navigation."""
     results = [json.loads(p.read_text()) for p in sorted(root.glob("*/result.json"))]
     order = {"formation": 0, "navigation": 1}
-    results.sort(key=lambda r: (order.get(r["task"], 2), r["side"] != "ours", r["algorithm"], r["settings"], r["seed"]))
-    rows = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * 5 + "---:|" * (len(COLUMNS) - 5)]
+    results.sort(key=lambda r: (order.get(r["task"], 2), -round(r["frames"], -5), r["side"] != "ours", r["algorithm"], r["settings"], r["seed"]))
+    rows = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * 5 + "---:|" * (len(COLUMNS) - 6) + "---|"]
     for r in results:
-        r = {**r, "success": r.get("success", float("nan")), "collisions": r.get("collisions", float("nan"))}
-        rows.append("| " + " | ".join(_cell(r[c]) for c in COLUMNS) + " |")
+        cells = [r["task"], r["side"], r["algorithm"], r["settings"], r["seed"], round(r["frames"] / 1e6, 2), r["wall_s"] / 60,
+                 r["frames_per_s"], r["eval_return"], r.get("success", float("nan")), r.get("collisions", float("nan")), r.get("note", "")]
+        rows.append("| " + " | ".join(_cell(c) for c in cells) + " |")
     cpus = sorted({r.get("cpu", "?") for r in results})
     return "\n".join(rows) + f"\n\nCPU: {', '.join(cpus)}; one thread per run.\n"
 
