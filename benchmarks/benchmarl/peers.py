@@ -117,7 +117,7 @@ class FormationTask(TaskClass):
         return "formation"
 
 
-def experiment_config(args, out: Path) -> ExperimentConfig:
+def experiment_config(args, out: Path, n_agents: int) -> ExperimentConfig:
     cfg = ExperimentConfig.get_from_yaml()
     cfg.max_n_frames = args.frames
     cfg.loggers = ["csv"]
@@ -128,7 +128,6 @@ def experiment_config(args, out: Path) -> ExperimentConfig:
     cfg.save_folder = str(out)
     cfg.sampling_device = cfg.train_device = cfg.buffer_device = "cpu"
     if args.settings in TUNED:  # our PPO's settings (conf/algo/mappo.yaml) in BenchMARL's keys
-        n_agents = 3
         cfg.on_policy_n_envs_per_worker = 64
         cfg.on_policy_collected_frames_per_batch = 64 * 50
         cfg.on_policy_minibatch_size = math.ceil(4096 / n_agents)
@@ -207,7 +206,7 @@ def main() -> None:
     algorithm = ALGORITHMS[args.algorithm].get_from_yaml()
     if args.settings in TUNED:
         algorithm.lmbda = 0.95
-    config = experiment_config(args, args.out)
+    config = experiment_config(args, args.out, task.formation_cfg.formation.n_agents if args.task == "formation" else 3)
     experiment = Experiment(task=task, algorithm_config=algorithm, model_config=model_config(args),
                             critic_model_config=model_config(args), seed=args.seed, config=config)
     start = time.perf_counter()
