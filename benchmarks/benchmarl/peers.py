@@ -117,9 +117,8 @@ class FormationTask(TaskClass):
         return "formation"
 
 
-def experiment_config(args, out: Path, n_agents: int) -> ExperimentConfig:
+def experiment_config(args, out: Path) -> ExperimentConfig:
     cfg = ExperimentConfig.get_from_yaml()
-    cfg.max_n_frames = args.frames
     cfg.loggers = ["csv"]
     cfg.render = False
     cfg.create_json = False
@@ -128,16 +127,22 @@ def experiment_config(args, out: Path, n_agents: int) -> ExperimentConfig:
     cfg.save_folder = str(out)
     cfg.sampling_device = cfg.train_device = cfg.buffer_device = "cpu"
     if args.settings in TUNED:  # our PPO's settings (conf/algo/mappo.yaml) in BenchMARL's keys
-        cfg.on_policy_n_envs_per_worker = 64
-        cfg.on_policy_collected_frames_per_batch = 64 * 50
-        cfg.on_policy_minibatch_size = math.ceil(4096 / n_agents)
-        cfg.on_policy_n_minibatch_iters = round(10 * cfg.on_policy_collected_frames_per_batch / cfg.on_policy_minibatch_size)
-        cfg.lr = 3e-4
-        cfg.clip_grad_val = 1.0
+        ours = our_ppo_config(args)
+        cfg.on_policy_n_envs_per_worker = ours.env.num_envs
+        cfg.on_policy_collected_frames_per_batch = ours.env.num_envs * ours.algo.rollout_steps
+        cfg.on_policy_minibatch_size = math.ceil(ours.algo.minibatch_size / ours.formation.n_agents)
+        cfg.on_policy_n_minibatch_iters = round(ours.algo.epochs * cfg.on_policy_collected_frames_per_batch / cfg.on_policy_minibatch_size)
+        cfg.lr = ours.algo.lr
+        cfg.clip_grad_val = ours.algo.max_grad_norm
     batch = cfg.on_policy_collected_frames_per_batch if args.algorithm in ON_POLICY else cfg.off_policy_collected_frames_per_batch
     cfg.max_n_frames = math.ceil(args.frames / batch) * batch
     cfg.evaluation_interval = batch * max(1, round(60_000 / batch))  # BenchMARL's own 10-episode curve
     return cfg
+
+
+def our_ppo_config(args):
+    """Our ``algo=mappo`` config on this task: the source of ``--settings ppo-settings`` / ``tuned``."""
+    return formation_config([*args.formation_overrides, "algo=mappo"])
 
 
 def model_config(args) -> MlpConfig:
@@ -154,7 +159,8 @@ def model_config(args) -> MlpConfig:
 
 def make_task(args):
     if args.task == "formation":
-        return FormationTask(args.formation_overrides, reward_scale=0.1 if args.settings in TUNED else 1.0)
+        scale = our_ppo_config(args).algo.reward_scale if args.settings in TUNED else 1.0
+        return FormationTask(args.formation_overrides, reward_scale=scale)
     task = VmasTask.NAVIGATION.get_from_yaml()
     return task
 
@@ -205,8 +211,8 @@ def main() -> None:
     task = make_task(args)
     algorithm = ALGORITHMS[args.algorithm].get_from_yaml()
     if args.settings in TUNED:
-        algorithm.lmbda = 0.95
-    config = experiment_config(args, args.out, task.formation_cfg.formation.n_agents if args.task == "formation" else 3)
+        algorithm.lmbda = our_ppo_config(args).algo.gae_lambda
+    config = experiment_config(args, args.out)
     experiment = Experiment(task=task, algorithm_config=algorithm, model_config=model_config(args),
                             critic_model_config=model_config(args), seed=args.seed, config=config)
     start = time.perf_counter()
