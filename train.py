@@ -25,7 +25,7 @@ from omegaconf import DictConfig  # noqa: E402
 
 from formation.cli import prepare_run  # noqa: E402
 from formation.rundir import discard_if_unused, release_run_dir  # noqa: E402
-from formation.config import register_configs  # noqa: E402
+from formation.config import ConfigError, register_configs  # noqa: E402
 
 register_configs()
 
@@ -37,10 +37,12 @@ def main(cfg: DictConfig) -> float:
         from formation.trainer import Trainer
 
         trainer = Trainer(config, run_dir, resume_state)
-    except BaseException:
+    except BaseException as err:
         if resume_state is None:
             discard_if_unused(run_dir)
         release_run_dir(run_dir)
+        if isinstance(err, ConfigError):  # found only once the env exists (e.g. a VMAS scenario's agent groups)
+            raise SystemExit(f"error: {err}") from None
         raise
     try:
         result = trainer.train()

@@ -21,7 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from formation.algorithms import algorithm_class, architecture_keys
 from formation.checkpoint import CheckpointError, config_mismatches, find_checkpoint, load_checkpoint, run_dir_of
-from formation.config import Config, ConfigError, EnvBackend, as_config, to_dict
+from formation.config import FORMATION_SCENARIO, Config, ConfigError, EnvBackend, as_config, to_dict
 from formation.env import resolve_device
 from formation.models import validate_model_config
 from formation.rundir import RunDirError, claim_run_dir, discard_if_unused, record_hydra
@@ -44,6 +44,8 @@ def validate(config: Config) -> None:
     for key, value in _non_finite(config)[:1]:
         raise ConfigError(f"{key} must be a finite number, got {value}")
     validate_task_config(config.env, config.reward, make_formation_from_config(config))
+    if config.env.scenario != FORMATION_SCENARIO and EnvBackend(config.env.backend) is not EnvBackend.vmas:
+        raise ConfigError(f"env.scenario = {config.env.scenario!r} is a VMAS scenario: it needs env=vmas (env.backend = vmas)")
     if EnvBackend(config.env.backend) is EnvBackend.vmas:
         from formation.vmas_env import validate_vmas_config  # VMAS is imported only when asked for
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Any, List, Optional
+from typing import Any, Dict, List, Optional
 
 from hydra.core.config_store import ConfigStore
 
@@ -39,6 +39,7 @@ __all__ = [
     "EvalConfig",
     "Config",
     "ConfigError",
+    "FORMATION_SCENARIO",
     "register_configs",
     "as_config",
     "default_config",
@@ -48,6 +49,9 @@ __all__ = [
 
 class ConfigError(ValueError):
     """A configuration value that is well typed but not usable."""
+
+
+FORMATION_SCENARIO = "formation"  # env.scenario of the formation task itself (the other names are VMAS's scenarios)
 
 
 class ObservationMode(str, Enum):
@@ -127,6 +131,10 @@ class ObstacleConfig:
 class EnvConfig:
     backend: EnvBackend = EnvBackend.native
     vmas: VmasConfig = field(default_factory=VmasConfig)  # backend = vmas only
+    # backend = vmas only: "formation" (ours), or a scenario of VMAS's own (e.g. navigation) with
+    # formation.n_agents agents, scenario_kwargs passed to it, and none of the formation task's keys
+    scenario: str = FORMATION_SCENARIO
+    scenario_kwargs: Dict[str, Any] = field(default_factory=dict)
     num_envs: int = 64
     max_steps: int = 100
     dt: float = 0.1

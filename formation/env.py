@@ -21,7 +21,7 @@ from torch import Tensor
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from formation.config import Config, ConfigError, EnvBackend, EnvConfig, RewardConfig, SlotAssignment
+from formation.config import FORMATION_SCENARIO, Config, ConfigError, EnvBackend, EnvConfig, RewardConfig, SlotAssignment
 from formation.shapes import Formation
 from formation.task import INFO_KEYS, Episodes, FormationTask, TaskView, make_formation_from_config, observation_dim
 
@@ -256,13 +256,20 @@ class FormationEnv(TaskView, EnvBase):
 def make_env(config: Config, *, num_envs: int | None = None, seed: int | None = None, device=None, replicas: int = 1,
              **overrides) -> FormationEnv:
     """A ``FormationEnv`` from a typed ``Config`` (``formation``, ``env``, ``reward``, ``seed``, ``device``); with
-    ``env.backend: vmas`` the same task under VMAS physics (``formation.vmas_env.FormationVmasEnv``, the same keys).
+    ``env.backend: vmas`` the same task under VMAS physics (``formation.vmas_env.FormationVmasEnv``, the same keys);
+    with ``env.scenario`` another than ``formation``, that scenario of VMAS's own (``formation.vmas_env.VmasScenarioEnv``).
 
     ``num_envs``, ``seed``, ``device`` and ``overrides`` (EnvConfig fields) take precedence over the
     config, so that evaluation envs can share a training config.
     """
     if num_envs is not None:
         overrides["num_envs"] = num_envs
+    if EnvBackend(config.env.backend) is EnvBackend.vmas and config.env.scenario != FORMATION_SCENARIO:
+        from formation.vmas_env import VmasScenarioEnv  # a scenario of VMAS's own: no task core
+
+        return VmasScenarioEnv(dataclasses.replace(config.env, **overrides), config.formation.n_agents,
+                               device=resolve_device(device or config.device), seed=config.seed if seed is None else seed,
+                               replicas=replicas)
     if EnvBackend(config.env.backend) is EnvBackend.vmas:
         from formation.vmas_env import FormationVmasEnv  # VMAS is imported only when asked for
 

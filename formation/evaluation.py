@@ -62,10 +62,11 @@ def _markdown(rows: list[tuple[str, dict[str, dict[str, float]]]]) -> str:
 def _aggregate(rows: list[tuple[str, dict[str, dict[str, float]]]], names=("success", "collisions", "final_worst_error")) -> str:
     """Across runs (seeds): IQM [95 % bootstrap CI] and the worst run of each per-run mean."""
     lines = [f"Across {len(rows)} runs (IQM [95 % CI over runs], worst run):", ""]
+    names = [n for n in names if n in rows[0][1]] or ["episode_return"]  # a VMAS scenario of its own: its return
     for metric in names:
         values = torch.tensor([summary[metric]["mean"] for _, summary in rows], dtype=torch.float64)
         mid, low, high = iqm_ci(values)
-        worst = values.min() if metric == "success" else values.max()
+        worst = values.min() if metric in ("success", "episode_return") else values.max()
         lines.append(f"* {metric}: {mid:.3g} [{low:.3g}, {high:.3g}], worst {worst:.3g}")
     return "\n".join(lines) + "\n"
 
@@ -81,6 +82,8 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
         policy = make_actor(env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"], config.model, env.device)
         load_policy(policy, actor_state)
     elif policy_kind == "classical":
+        if task is None:
+            raise ConfigError(f"eval.policy = classical flies the formation task; env.scenario = {config.env.scenario!r} has none")
         policy = make_classical_policy(task.formation, env.config.v_max, ClassicalGains(ev.k_f, ev.k_g, ev.k_r, ev.r_rep))
     elif policy_kind == "random":
         policy = None
@@ -92,6 +95,12 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
     (out / "metrics.json").write_text(json.dumps({"policy": policy_kind, "summary": summary, "config": to_dict(config)}, indent=2))
     table = _markdown([(label or policy_kind, summary)])
     (out / "summary.md").write_text(table)
+    if task is None:  # a VMAS scenario of its own: no formation to draw; VMAS's renderer draws the episode
+        if ev.gif:
+            from formation.vmas_env import render_episode
+
+            render_episode(make_env(config, num_envs=1, seed=ev.seed), policy, out / "episode_vmas.gif")
+        return out, table, summary
     title = f"{label or policy_kind}: {task.formation.name}-{task.n_agents}"
     plot_error_histogram(metrics["final_worst_error"], config.reward.d_wp, out / "errors.png", title=title)
     if env.mixed:  # the pictures draw one formation; evaluate the policy on a fixed team for them

@@ -32,7 +32,7 @@ from torch import Tensor
 
 from formation.reward import pairwise_distances
 
-__all__ = ["first_episode_mask", "episode_metrics", "task_metrics", "summarize", "iqm", "iqm_ci", "METRICS"]
+__all__ = ["first_episode_mask", "episode_metrics", "scenario_metrics", "task_metrics", "summarize", "iqm", "iqm_ci", "METRICS"]
 
 METRICS = (
     "success",
@@ -45,6 +45,8 @@ METRICS = (
     "path_ratio",
     "episode_return",
     "final_worst_error",
+    "scenario_done",
+    "episode_length",
 )
 
 
@@ -126,9 +128,29 @@ def episode_metrics(rollout: TensorDictBase, a_fm: Tensor, active: Tensor, d_saf
     }
 
 
+def scenario_metrics(rollout: TensorDictBase) -> dict[str, Tensor]:
+    """Per-episode metrics ``(E,)`` of a scenario without a task core (``env.scenario=navigation``):
+    ``episode_return`` (summed mean per-agent reward), ``episode_length`` (steps) and ``scenario_done``
+    (1 where the scenario ended the episode itself before the time limit; navigation: every agent on
+    its goal), of the first episode of every sub-env of an ``(E, T)`` rollout."""
+    done = rollout["next", "done"].squeeze(-1)
+    mask = first_episode_mask(done)
+    steps = mask.float()
+    last = mask.sum(-1) - 1
+    reward = rollout["next", "agents", "reward"].squeeze(-1).mean(-1)  # (E, T)
+    return {
+        "episode_return": (reward * steps).sum(-1),
+        "episode_length": steps.sum(-1),
+        "scenario_done": _take_last(rollout["next", "terminated"].squeeze(-1), last).float(),
+    }
+
+
 def task_metrics(rollout: TensorDictBase, task) -> dict[str, Tensor]:
     """:func:`episode_metrics` of a rollout of ``task`` (a ``formation.task.FormationTask``, or any
-    description with ``a_fm``, ``active``, ``d_safe`` and ``edges``); of a mixture, with each episode's team."""
+    description with ``a_fm``, ``active``, ``d_safe`` and ``edges``); of a mixture, with each episode's team;
+    ``task`` None (a VMAS scenario of VMAS's own): :func:`scenario_metrics`."""
+    if task is None:
+        return scenario_metrics(rollout)
     team_index = rollout["team"][:, 0, 0] if "team" in rollout.keys() else None
     slot_of = rollout["agents", "slot"][:, 0] if ("agents", "slot") in rollout.keys(True) else None
     roles = rollout["agents", "role"][:, 0] if ("agents", "role") in rollout.keys(True) else None

@@ -56,10 +56,11 @@ INFO_KEYS = ("goal_error", "formation_error", "collisions", "r_goal", "r_formati
 
 # Config keys that fix the meaning of an agent's observation: a checkpoint runs only where they agree.
 TASK_KEYS = ("formation.name", "formation.n_agents", "env.observation", "env.observed_neighbours", "env.obstacles.observed",
-             "env.observe_goal")
+             "env.observe_goal", "env.scenario", "env.scenario_kwargs")
 # ... of which these alone with ``env.observation: slot``, whose observation does not depend on the team
 # (the observed slot does depend on how slots are oriented)
-ANY_TEAM_KEYS = ("env.observation", "env.observed_neighbours", "env.obstacles.observed", "env.observe_goal", "reward.slot_frame")
+ANY_TEAM_KEYS = ("env.observation", "env.observed_neighbours", "env.obstacles.observed", "env.observe_goal", "reward.slot_frame",
+                 "env.scenario", "env.scenario_kwargs")
 
 _FAR_AWAY = 1.0e4  # where obstacles that found no free spot are parked (effectively absent)
 

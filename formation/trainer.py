@@ -138,7 +138,7 @@ class Trainer:
     def _evaluate_and_keep_best(self) -> list[dict[str, float]]:
         per_seed = self.evaluate_seeds()
         for k, metrics in enumerate(per_seed):
-            score = (metrics["success"], metrics["episode_return"])
+            score = (metrics.get("success", 0.0), metrics["episode_return"])  # a VMAS scenario of its own: the return
             if score > self.best[k]:
                 self.best[k] = score
                 if self.n_seeds == 1:
@@ -278,10 +278,11 @@ class Trainer:
         result = {"frames": self.frames, "updates": self.updates, **last_eval,
                   "best_success": sum(b[0] for b in self.best) / self.n_seeds, "minutes": self.minutes}
         if self.n_seeds > 1 and seed_evals:
-            final = torch.tensor([m["success"] for m in seed_evals], dtype=torch.float64)
-            result.update({"seeds": self.n_seeds, "success_iqm": float(iqm(final)), "success_worst": float(final.min())})
+            name = "success" if "success" in seed_evals[0] else "episode_return"
+            final = torch.tensor([m[name] for m in seed_evals], dtype=torch.float64)
+            result.update({"seeds": self.n_seeds, f"{name}_iqm": float(iqm(final)), f"{name}_worst": float(final.min())})
             for k, metrics in enumerate(seed_evals):
-                print(f"seed_{k}: success={metrics['success']:.4g} best_success={self.best[k][0]:.4g} -> {self.member_dir(k)}")
+                print(f"seed_{k}: {name}={metrics[name]:.4g} best_success={self.best[k][0]:.4g} -> {self.member_dir(k)}")
         return result
 
 
@@ -291,12 +292,14 @@ def mean_over_seeds(per_seed: list[dict[str, float]]) -> dict[str, float]:
 
 
 def episode_stats(batch) -> dict[str, float]:
-    """Means over the episodes that ended in a collected batch ``(E, T)``: return, length, formation reached."""
+    """Means over the episodes that ended in a collected batch ``(E, T)``: return, length, formation reached (where known)."""
     ended = batch["next", "done"].squeeze(-1)
     if not ended.any():
         return {}
-    return {
+    stats = {
         "train/episode_return": batch["next", "agents", "episode_reward"].mean(-2).squeeze(-1)[ended].mean().item(),
         "train/episode_length": batch["next", "step_count"].squeeze(-1)[ended].float().mean().item(),
-        "train/formation_reached": batch["next", "formation_reached"].squeeze(-1)[ended].float().mean().item(),
     }
+    if ("next", "formation_reached") in batch.keys(True):  # not in a VMAS scenario of VMAS's own
+        stats["train/formation_reached"] = batch["next", "formation_reached"].squeeze(-1)[ended].float().mean().item()
+    return stats

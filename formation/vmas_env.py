@@ -21,6 +21,9 @@ entries, ``goal``, ``rings_reached``, ``formation_reached`` (and ``obstacles``, 
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torch import Tensor
@@ -30,12 +33,12 @@ from vmas.simulator.controllers.velocity_controller import VelocityController
 from vmas.simulator.core import Agent, Landmark, Sphere, World
 from vmas.simulator.scenario import BaseScenario
 
-from formation.config import ConfigError, EnvConfig, RewardConfig, SlotAssignment, VmasConfig, VmasDynamics
+from formation.config import FORMATION_SCENARIO, ConfigError, EnvConfig, RewardConfig, SlotAssignment, VmasConfig, VmasDynamics
 from formation.shapes import Formation
 from formation.task import Episodes, FormationTask, Measurement, TaskView
 from formation.teams import TeamPool
 
-__all__ = ["FormationScenario", "FormationVmasEnv", "validate_vmas_config"]
+__all__ = ["FormationScenario", "FormationVmasEnv", "VmasScenarioEnv", "validate_vmas_config"]
 
 _AGENT_COLOURS = [(0.22, 0.49, 0.72), (1.0, 0.5, 0.0), (0.3, 0.69, 0.29), (0.97, 0.51, 0.75), (0.6, 0.31, 0.64),
                   (0.89, 0.1, 0.11), (0.87, 0.87, 0.0)]
@@ -43,6 +46,12 @@ _AGENT_COLOURS = [(0.22, 0.49, 0.72), (1.0, 0.5, 0.0), (0.3, 0.69, 0.29), (0.97,
 
 def validate_vmas_config(config: EnvConfig) -> None:
     """Reject VMAS settings that cannot work, naming the value."""
+    import vmas as vmas_package
+
+    known = sorted(vmas_package.scenarios + vmas_package.mpe_scenarios + vmas_package.debug_scenarios)
+    if config.scenario != FORMATION_SCENARIO and config.scenario not in known:
+        raise ConfigError(f"env.scenario = {config.scenario!r} is neither 'formation' nor a VMAS scenario; known: "
+                          f"formation, {', '.join(known)}")
     vmas = config.vmas
     if VmasDynamics(vmas.dynamics) is VmasDynamics.kinematic and vmas.substeps != 1:
         raise ConfigError(f"env.vmas.substeps = {vmas.substeps}: kinematic dynamics set the velocity once per step, use 1 "
@@ -354,7 +363,7 @@ class FormationVmasEnv(TaskView, VmasEnv):
 
 
 @torch.no_grad()
-def render_episode(env: FormationVmasEnv, policy, path, env_index: int = 0, fps: int = 10):
+def render_episode(env: FormationVmasEnv | VmasScenarioEnv, policy, path, env_index: int = 0, fps: int = 10):
     """One episode of ``policy`` (None: random) drawn by VMAS's own renderer, as a GIF at ``path``.
 
     Headless through EGL where it is available (as here), else it needs a display (e.g. Xvfb). The
@@ -365,12 +374,13 @@ def render_episode(env: FormationVmasEnv, policy, path, env_index: int = 0, fps:
 
     td = env.reset()
     scenario = env.scenario
-    start = scenario.positions[env_index].mean(0)
-    goal = scenario.episodes.goal[env_index]
-    reach = float(scenario.team.a_gfm.max()) + scenario.task.reward_config.d_safe
-    scenario.render_origin = tuple(((start + goal) / 2).tolist())
-    half_width = float((goal - start).norm() / 2 + reach + 1.0)
-    scenario.viewer_zoom = half_width ** 0.5  # VMAS shows max(zoom^2, what fits the agents) either side of the origin
+    if env.task is not None:  # VMAS's own scenarios set their view themselves
+        start = scenario.positions[env_index].mean(0)
+        goal = scenario.episodes.goal[env_index]
+        reach = float(scenario.team.a_gfm.max()) + scenario.task.reward_config.d_safe
+        scenario.render_origin = tuple(((start + goal) / 2).tolist())
+        half_width = float((goal - start).norm() / 2 + reach + 1.0)
+        scenario.viewer_zoom = half_width ** 0.5  # VMAS shows max(zoom^2, what fits the agents) either side of the origin
     frames = [env._env.render(mode="rgb_array", env_index=env_index)]
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         for _ in range(env.config.max_steps):
@@ -382,3 +392,94 @@ def render_episode(env: FormationVmasEnv, policy, path, env_index: int = 0, fps:
     images = [Image.fromarray(frame) for frame in frames]
     images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
     return path
+
+
+class VmasScenarioEnv(VmasEnv):
+    """A scenario of VMAS's own (``env=vmas env.scenario=navigation``) behind the interface the trainer,
+    the algorithms and ``evaluate.py`` use: one agent group ``"agents"``, time-outs at
+    ``env.max_steps`` as ``truncated`` (``VmasEnv``'s own ``max_steps`` reports them as ``terminated``,
+    and TD3 would not bootstrap through them), and no task core (``task`` is None: the metrics are the
+    return, the episode length and how often the scenario ended the episode itself; see
+    ``formation.metrics.scenario_metrics``).
+
+    VMAS scenarios draw their episodes from torch's global random state, and VMAS's ``seed`` resets
+    it; each call into VMAS here runs on a random state of this env's own, so that seeding an
+    evaluation env does not replay the trainer's exploration noise, and the env's episodes depend on
+    its seed alone. A scenario's episodes are not saved in checkpoints: a resumed run continues the
+    learner exactly and starts new episodes. With ``replicas`` (stacked seeds) every seed is
+    evaluated on episodes of its own, not on copies of the same ones.
+    """
+
+    task = None
+    mixed = False
+    n_obstacles = 0
+
+    def __init__(self, config: EnvConfig, n_agents: int, *, device: torch.device | str = "cpu", seed: int | None = None,
+                 replicas: int = 1) -> None:
+        validate_vmas_config(config)
+        self.replicas = replicas
+        self._own_state: Tensor | None = None
+        self._rng_device = torch.device(device)
+        with self._own_random_state():
+            super().__init__(config.scenario, num_envs=config.num_envs, continuous_actions=True, max_steps=None, device=device,
+                             seed=seed, n_agents=n_agents, **dict(config.scenario_kwargs))
+        if list(self.group_map) != ["agents"] or isinstance(self.observation_spec["agents", "observation"], Composite):
+            raise ConfigError(f"env.scenario = {config.scenario!r}: its agents form the groups {dict(self.group_map)}; the "
+                              "trainer needs one group 'agents' whose agents each observe one tensor")
+        high = self.full_action_spec_unbatched["agents", "action"].space.high
+        if high.shape[-1] != 2 or not bool((high == high.flatten()[0]).all()):
+            raise ConfigError(f"env.scenario = {config.scenario!r}: its actions {tuple(high.shape)} in [-{high.tolist()}, ...] "
+                              "are not one 2-D velocity bounded alike on both axes")
+        self.config = dataclasses.replace(config, v_max=float(high.flatten()[0]))  # the algorithms scale their noise by it
+        self._steps = torch.zeros(self.batch_size[0], dtype=torch.long, device=self.device)
+
+    @property
+    def obs_dim(self) -> int:
+        return self.full_observation_spec_unbatched["agents", "observation"].shape[-1]
+
+    @contextlib.contextmanager
+    def _own_random_state(self):
+        """Run VMAS on this env's random state, and leave the caller's as it was."""
+        cuda = [self._rng_device] if self._rng_device.type == "cuda" else []
+        with torch.random.fork_rng(devices=cuda, device_type="cuda"):
+            if self._own_state is not None:
+                torch.set_rng_state(self._own_state[0])
+                if cuda:
+                    torch.cuda.set_rng_state(self._own_state[1], self._rng_device)
+            yield
+            self._own_state = (torch.get_rng_state(), *([torch.cuda.get_rng_state(self._rng_device)] if cuda else []))
+
+    def _make_specs(self, env) -> None:
+        super()._make_specs(env)
+        flag = Categorical(2, shape=(1,), dtype=torch.bool, device=self.device)
+        self.full_done_spec_unbatched = Composite(done=flag.clone(), terminated=flag.clone(), truncated=flag.clone(),
+                                                  device=self.device)
+
+    def _set_seed(self, seed: int | None) -> None:
+        with self._own_random_state():
+            super()._set_seed(seed)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        reset = None if tensordict is None else tensordict.get("_reset", None)
+        with self._own_random_state():
+            out = super()._reset(tensordict, **kwargs)
+        self._steps = torch.zeros_like(self._steps) if reset is None else torch.where(reset.reshape(-1), 0, self._steps)
+        no = torch.zeros(self.batch_size[0], 1, dtype=torch.bool, device=self.device)
+        out.update({"done": no, "terminated": no.clone(), "truncated": no.clone()})
+        return out
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        with self._own_random_state():
+            out = super()._step(tensordict)
+        self._steps = self._steps + 1
+        terminated = out["terminated"].reshape(-1, 1)
+        truncated = (self._steps >= self.config.max_steps).unsqueeze(-1) & ~terminated
+        out.update({"terminated": terminated, "truncated": truncated, "done": terminated | truncated})
+        return out
+
+    def get_state(self) -> dict[str, Tensor]:
+        """Nothing: a foreign scenario's episodes cannot be saved (see the class docstring)."""
+        return {}
+
+    def restore_state_on_next_reset(self, state: dict[str, Tensor]) -> None:
+        """A resumed run starts new episodes (the learner, its buffer and RNG are restored exactly)."""

@@ -186,3 +186,35 @@ def test_a_slot_policy_evaluates_on_teams_it_never_trained_on(tmp_path):
     assert summary["config"]["env"]["noncooperative_prob"] == 0.5  # no roles written: the training's distribution
     proc = run_evaluate(f"run={run}", "formation=v", "env.observed_neighbours=2", f"hydra.run.dir={tmp_path}", check=False)
     assert proc.returncode != 0 and "env.observed_neighbours: 4 in the checkpoint, 2 requested" in proc.stderr
+
+
+def test_scenario_metrics_of_a_hand_built_rollout():
+    """Episode 0 ends by the scenario itself at step 2 (then a second episode starts), episode 1 runs to the time limit."""
+    from formation.metrics import scenario_metrics
+
+    terminated = torch.tensor([[False, True, False, False], [False, False, False, False]]).unsqueeze(-1)
+    truncated = torch.tensor([[False, False, False, False], [False, False, False, True]]).unsqueeze(-1)
+    reward = torch.tensor([[1.0, 3.0], [2.0, 2.0], [9.0, 9.0], [9.0, 9.0]]).expand(2, 4, 2).clone().unsqueeze(-1)  # (E, T, N, 1)
+    rollout = TensorDict({"next": {"terminated": terminated, "done": terminated | truncated,
+                                   "agents": TensorDict({"reward": reward}, batch_size=(2, 4, 2))}}, batch_size=(2, 4))
+    metrics = scenario_metrics(rollout)
+    torch.testing.assert_close(metrics["episode_return"], torch.tensor([2.0 + 2.0, 2.0 + 2.0 + 9.0 + 9.0]))
+    torch.testing.assert_close(metrics["episode_length"], torch.tensor([2.0, 4.0]))
+    torch.testing.assert_close(metrics["scenario_done"], torch.tensor([1.0, 0.0]))
+
+
+def test_a_vmas_scenario_of_its_own_trains_and_evaluates(tmp_path):
+    """env=navigation (VMAS's own scenario with BenchMARL's settings): TD3 trains on it, evaluate.py reports
+    its return, episode length and how often every agent reached its goal, and refuses the classical controller."""
+    from tests.test_train import TINY, run_train
+
+    run = tmp_path / "run"
+    run_train(*TINY, "env=navigation", "run.total_frames=200", f"hydra.run.dir={run}")
+    run_evaluate(f"run={run}", "episodes=4", "eval.gif=false", f"hydra.run.dir={tmp_path}")
+    saved = json.loads((run / "eval" / "rl" / "metrics.json").read_text())
+    summary = saved["summary"]
+    assert set(summary) == {"episode_return", "episode_length", "scenario_done"}
+    assert saved["config"]["env"]["scenario"] == "navigation" and saved["config"]["env"]["scenario_kwargs"]["shared_rew"] is False
+    assert summary["episode_length"]["mean"] == 100 or summary["scenario_done"]["mean"] > 0
+    proc = run_evaluate(f"run={run}", "policy=classical", "episodes=4", f"hydra.run.dir={tmp_path}", check=False)
+    assert proc.returncode != 0 and "eval.policy = classical flies the formation task" in proc.stderr

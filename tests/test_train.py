@@ -137,6 +137,8 @@ def test_resume_through_the_command_line(tmp_path):
         ("env.num_envs=0", "env.num_envs must be >= 1, got 0"),
         ("run.eval_every_frames=0", "run.eval_every_frames = 0 must be >= 1"),
         ("reward.margin=0.5", "reward.margin = 0.5 must lie in [0, reward.d_wp = 0.5)"),
+        ("env.scenario=navigation", "env.scenario = 'navigation' is a VMAS scenario: it needs env=vmas"),
+        ("env=vmas env.scenario=navigaton", "env.scenario = 'navigaton' is neither 'formation' nor a VMAS scenario"),
     ],
 )
 def test_bad_configs_are_rejected_before_work_starts(tmp_path, override, message):

@@ -158,3 +158,44 @@ def test_vmas_renderer_draws_an_episode_as_a_gif(tmp_path):
     path = render_episode(env, None, tmp_path / "episode.gif")
     with Image.open(path) as gif:
         assert gif.n_frames == 13 and gif.size == (700, 700)  # the reset and 12 steps of random actions
+
+
+def navigation(**env):
+    from formation.vmas_env import VmasScenarioEnv
+
+    config = EnvConfig(backend="vmas", scenario="navigation", scenario_kwargs={"shared_rew": False}, **{"num_envs": 4, **env})
+    return VmasScenarioEnv(config, n_agents=3, seed=3)
+
+
+def test_a_vmas_scenario_of_its_own_keeps_our_keys_and_time_outs():
+    env = navigation(max_steps=5)
+    check_env_specs(env, seed=0)
+    assert env.obs_dim == 18 and env.config.v_max == 1.0 and env.task is None  # navigation: u_range 1, 12 lidar rays
+    env.reset()
+    for step in range(5):
+        out = env.step(env.rand_action())["next"]
+        assert out["agents", "reward"].shape == (4, 3, 1)
+        assert bool(out["truncated"].all()) == (step == 4)  # the time-out is truncated, not terminated
+        assert not out["terminated"].any()
+
+
+def test_a_vmas_scenario_draws_on_its_own_random_state():
+    torch.manual_seed(0)
+    before = torch.get_rng_state()
+    first = navigation(max_steps=4)
+    first.set_seed(7)
+    positions = first.reset()["agents", "observation"][..., :2]
+    assert torch.equal(torch.get_rng_state(), before)  # VMAS reseeds torch's global RNG; the caller's is untouched
+    torch.rand(100)  # the caller draws in between
+    second = navigation(max_steps=4)
+    second.set_seed(7)
+    torch.testing.assert_close(second.reset()["agents", "observation"][..., :2], positions)
+    second.set_seed(8)
+    assert not torch.allclose(second.reset()["agents", "observation"][..., :2], positions)
+
+
+def test_a_vmas_scenario_with_agent_groups_is_refused_by_name():
+    from formation.vmas_env import VmasScenarioEnv
+
+    with pytest.raises(ConfigError, match="env.scenario = 'simple_tag': its agents form the groups"):
+        VmasScenarioEnv(EnvConfig(backend="vmas", scenario="simple_tag", num_envs=2), n_agents=3)

@@ -4,9 +4,10 @@
 #   our formation task (make train's config), FRAMES each: our TD3 (algo=td3_fast, make train's), our MAPPO, BenchMARL MAPPO / IPPO
 #     tuned (our PPO's settings and network; peers.py says what that means); DEFAULT_FRAMES each:
 #     BenchMARL MAPPO / IPPO at its defaults (about 2.5x slower per frame);
-#   VMAS navigation, NAV_FRAMES each: BenchMARL MAPPO / IPPO / MADDPG / IDDPG at their defaults;
+#   VMAS navigation, NAV_FRAMES each: BenchMARL MAPPO / IPPO / MADDPG / IDDPG at their defaults, and
+#     (part ours-navigation) our TD3 and MAPPO at ours, with env=navigation (BenchMARL's task settings);
 # and prints the table (benchmarks/benchmarl/table.py). Runs whose result.json exists are skipped,
-# so a stopped comparison continues where it stopped; PARTS picks what runs (default: all four).
+# so a stopped comparison continues where it stopped; PARTS picks what runs (default: all five).
 #   FRAMES=1000000 DEFAULT_FRAMES=300000 NAV_FRAMES=120000 SEEDS="0 1 2" PARTS="ours tuned" bash benchmarks/benchmarl/compare.sh
 set -u
 cd "$(dirname "$0")/../.."
@@ -15,7 +16,7 @@ DEFAULT_FRAMES=${DEFAULT_FRAMES:-300000}
 NAV_FRAMES=${NAV_FRAMES:-120000}
 SEEDS=${SEEDS:-0}
 OUT=${OUT:-outputs/peers}
-PARTS=${PARTS:-"ours tuned defaults navigation"}
+PARTS=${PARTS:-"ours tuned defaults navigation ours-navigation"}
 PEERS=.venv-benchmarl
 export RL_WARNINGS=False WANDB_MODE=offline
 
@@ -32,22 +33,25 @@ peer() {  # task algorithm settings frames seed
     --seed "$5" --out "$dir" > "$dir.log" 2>&1 || echo "   failed: see $dir.log"
 }
 
-ours() {  # algorithm frames seed
-  local dir="$OUT/ours_formation_$1_$(($2 / 1000))k_s$3"
+ours() {  # task algorithm frames seed
+  local dir="$OUT/ours_$1_$2_$(($3 / 1000))k_s$4" task=() evaluation=()
   [ -f "$dir/result.json" ] && return
-  echo "== ours $1 on formation, $2 frames, seed $3"
-  .venv/bin/python train.py algo="$1" seed="$3" run.total_frames="$2" run.threads=1 run.time_limit_minutes=0 \
+  # navigation: VMAS's scenario with BenchMARL's settings (conf/env/navigation.yaml), evaluated as peers.py does
+  [ "$1" = navigation ] && task=(env=navigation) && evaluation=(eval.episodes=200 eval.seed=2024)
+  echo "== ours $2 on $1, $3 frames, seed $4"
+  .venv/bin/python train.py "${task[@]}" algo="$2" seed="$4" run.total_frames="$3" run.threads=1 run.time_limit_minutes=0 \
     run.progress=false hydra.run.dir="$dir" > "$dir.log" 2>&1 &&
-  .venv/bin/python evaluate.py run="$dir" eval.gif=false eval.name=final >> "$dir.log" 2>&1 &&
-  .venv/bin/python benchmarks/benchmarl/table.py --result-of "$dir" "$1" "$3" || echo "   failed: see $dir.log"
+  .venv/bin/python evaluate.py run="$dir" "${evaluation[@]}" eval.gif=false eval.name=final >> "$dir.log" 2>&1 &&
+  .venv/bin/python benchmarks/benchmarl/table.py --result-of "$dir" "$2" "$4" || echo "   failed: see $dir.log"
 }
 
 mkdir -p "$OUT"
 part() { [[ " $PARTS " == *" $1 "* ]]; }
 for seed in $SEEDS; do
-  if part ours; then for algo in td3_fast mappo; do ours "$algo" "$FRAMES" "$seed"; done; fi  # td3_fast: make train's TD3
+  if part ours; then for algo in td3_fast mappo; do ours formation "$algo" "$FRAMES" "$seed"; done; fi  # td3_fast: make train's TD3
   if part tuned; then for algo in mappo ippo; do peer formation "$algo" tuned "$FRAMES" "$seed"; done; fi
   if part defaults; then for algo in mappo ippo; do peer formation "$algo" default "$DEFAULT_FRAMES" "$seed"; done; fi
   if part navigation; then for algo in mappo ippo maddpg iddpg; do peer navigation "$algo" default "$NAV_FRAMES" "$seed"; done; fi
+  if part ours-navigation; then for algo in td3_fast mappo; do ours navigation "$algo" "$NAV_FRAMES" "$seed"; done; fi
 done
 python3 benchmarks/benchmarl/table.py "$OUT"

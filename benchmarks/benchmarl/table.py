@@ -4,8 +4,9 @@
     python benchmarks/benchmarl/table.py --result-of RUN ALGO SEED      # (our venv) RUN's result.json
 
 A result: frames, wall seconds, frames/s and the final policy's evaluation. Ours are read from the
-run's ``last.pt`` counters and ``evaluate.py``'s ``eval/final/metrics.json`` (the same 1,000 seeded
-episodes the BenchMARL side is evaluated on).
+run's ``last.pt`` counters and ``evaluate.py``'s ``eval/final/metrics.json`` (formation: the same 1,000
+seeded episodes the BenchMARL side is evaluated on; navigation: 200 episodes of seed 2024 on each side,
+drawn by each side's own VMAS env, so the same distribution but not the same episodes).
 """
 
 from __future__ import annotations
@@ -21,16 +22,19 @@ COLUMNS = ("task", "side", "algorithm", "settings", "seed", "frames (M)", "wall 
 
 
 def our_result(run: Path, algorithm: str, seed: int) -> dict:
-    """``result.json`` of our run ``run``: what ``peers.py`` writes for BenchMARL's, from our files."""
+    """``result.json`` of our run ``run``: what ``peers.py`` writes for BenchMARL's, from our files (the task
+    from the run's ``env.scenario``: ``navigation`` for ``env=navigation``, else our formation task)."""
     import torch
 
     counters = torch.load(run / "checkpoints" / "last.pt", weights_only=True, map_location="cpu")["counters"]
-    summary = json.loads((run / "eval" / "final" / "metrics.json").read_text())["summary"]
+    saved = json.loads((run / "eval" / "final" / "metrics.json").read_text())
+    summary = saved["summary"]
+    scenario = saved["config"]["env"].get("scenario", "formation")
     wall = counters["minutes"] * 60
     means = {name: values["mean"] for name, values in summary.items()}
-    result = {"side": "ours", "task": "formation", "algorithm": algorithm, "settings": "ours", "seed": seed,
+    result = {"side": "ours", "task": scenario, "algorithm": algorithm, "settings": "ours", "seed": seed,
               "frames": counters["frames"], "wall_s": wall, "frames_per_s": counters["frames"] / wall, "threads": 1,
-              "cpu": cpu_name(), "episodes": 1000, "eval_return": means.pop("episode_return"), **means}
+              "cpu": cpu_name(), "episodes": summary["episode_return"]["n"], "eval_return": means.pop("episode_return"), **means}
     (run / "result.json").write_text(json.dumps(result, indent=2))
     return result
 
