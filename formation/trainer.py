@@ -240,7 +240,8 @@ class Trainer:
                     start_minutes + (time.perf_counter() - start) / 60 > run.time_limit_minutes)
                 stopping = bool(self._stop_signal) or out_of_time or self.frames >= run.total_frames
                 # a stopping run evaluates the policy it is about to save: its last words describe last.pt
-                if self.frames >= next_eval or stopping:
+                evaluated = self.frames >= next_eval or stopping
+                if evaluated:
                     next_eval = (self.frames // run.eval_every_frames + 1) * run.eval_every_frames
                     seed_evals = self._evaluate_and_keep_best()
                     last_eval = mean_over_seeds(seed_evals)
@@ -251,7 +252,7 @@ class Trainer:
                 self.minutes = start_minutes + elapsed / 60
                 logs["time/minutes"] = self.minutes
                 logs["time/fps"] = (self.frames - start_frames) / max(elapsed, 1e-9)  # per seed
-                if self.frames >= next_log or "eval/success" in logs:
+                if self.frames >= next_log or evaluated:
                     next_log += cfg.logger.log_every_frames
                     self._log(logs)
                     for k, stats in enumerate(member_logs):

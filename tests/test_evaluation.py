@@ -209,7 +209,9 @@ def test_a_vmas_scenario_of_its_own_trains_and_evaluates(tmp_path):
     from tests.test_train import TINY, run_train
 
     run = tmp_path / "run"
-    run_train(*TINY, "env=navigation", "run.total_frames=200", f"hydra.run.dir={run}")
+    run_train(*TINY, "env=navigation", "run.total_frames=400", "logger.log_every_frames=100000", f"hydra.run.dir={run}")
+    evaluations = (run / "logs" / "train" / "scalars" / "eval" / "episode_return.csv").read_text().splitlines()
+    assert [int(line.split(",")[0]) for line in evaluations] == [200, 400]  # every evaluation is logged, not only success's
     run_evaluate(f"run={run}", "episodes=4", "eval.gif=false", f"hydra.run.dir={tmp_path}")
     saved = json.loads((run / "eval" / "rl" / "metrics.json").read_text())
     summary = saved["summary"]

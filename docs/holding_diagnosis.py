@@ -1,0 +1,67 @@
+"""How a policy holds its formation at the end of an episode: still, jittering, or stalled off its slot.
+
+    .venv/bin/python docs/holding_diagnosis.py outputs/<run>/seed_*/checkpoints/last.pt [--episodes 200]
+
+For each checkpoint, on ``evaluate.py``'s seeded scenarios (``eval.seed``, the run's own config),
+at the last step of every episode:
+
+* ``oscillating``: agents that flip between two points (moved > 0.1 in the last step, but within
+  0.02 of where they were two steps before): a period-2 limit cycle of the deterministic policy;
+* ``moving``: agents still commanding a speed > 0.5 (v_max = 2);
+* ``stalled``: agents more than 0.4 from their slot (fitted as the slot term fits it) that command
+  a speed < 0.1: parked off their place;
+* ``worst slot error``: the largest distance of an agent to its slot (d_wp = 0.5 bounds the
+  edges and rings; slot errors below d_wp / 2 imply both).
+
+Means per episode. Single-seed checkpoints only (each ``seed_<k>/`` of a ``run.seeds`` run).
+"""
+
+import argparse
+
+import torch
+from omegaconf import OmegaConf
+
+from formation.checkpoint import load_checkpoint
+from formation.cli import load_config
+from formation.env import make_env
+from formation.evaluation import run_episodes
+from formation.models import load_policy, make_actor
+from formation.reward import slot_errors
+
+
+def diagnose(path: str, episodes: int) -> dict[str, float]:
+    state = load_checkpoint(path)
+    config = load_config(OmegaConf.create(state["config"]))
+    env = make_env(config, num_envs=episodes, seed=config.eval.seed)
+    actor = make_actor(env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"], config.model, env.device)
+    load_policy(actor, state["actor"])
+    rollout = run_episodes(env, actor, seed=config.eval.seed)
+    positions = rollout["next", "agents", "position"]  # (E, T, N, 2)
+    last_step = torch.linalg.vector_norm(positions[:, -1] - positions[:, -2], dim=-1)  # (E, N)
+    two_back = torch.linalg.vector_norm(positions[:, -1] - positions[:, -3], dim=-1)
+    speed = torch.linalg.vector_norm(rollout["agents", "action"][:, -1], dim=-1)
+    slot_error = slot_errors(positions[:, -1], rollout["goal"][:, -1], env.formation.offsets)
+    per_episode = lambda flags: flags.sum(-1).float().mean().item()  # noqa: E731
+    return {
+        "oscillating": per_episode((last_step > 0.1) & (two_back < 0.02)),
+        "moving": per_episode(speed > 0.5),
+        "stalled": per_episode((slot_error > 0.4) & (speed < 0.1)),
+        "worst slot error": slot_error.amax(-1).mean().item(),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("checkpoints", nargs="+")
+    parser.add_argument("--episodes", type=int, default=200)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    print("| checkpoint | oscillating / episode | moving / episode | stalled / episode | worst slot error |")
+    print("|---|---:|---:|---:|---:|")
+    for path in args.checkpoints:
+        d = diagnose(path, args.episodes)
+        print(f"| {path} | {d['oscillating']:.2f} | {d['moving']:.2f} | {d['stalled']:.2f} | {d['worst slot error']:.2f} |")
+
+
+if __name__ == "__main__":
+    main()
