@@ -41,6 +41,8 @@ __all__ = ["PPO"]
 warnings.filterwarnings("ignore", message="You requested advantage normalization")
 
 LOG_PROB_KEY = ("agents", "action_log_prob")
+# what ClipPPOLoss reads from a minibatch once the advantage and value target are in it
+MINIBATCH_KEYS = (("agents", "observation"), ("agents", "action"), LOG_PROB_KEY, ("agents", "advantage"), ("agents", "value_target"))
 
 
 class PPO(Algorithm):
@@ -144,7 +146,7 @@ class PPO(Algorithm):
             self.loss.value_estimator(batch, params=self.loss.critic_network_params,
                                       target_params=self.loss.target_critic_network_params)
         self.buffer.empty()
-        self.buffer.extend(batch.reshape(-1))
+        self.buffer.extend(batch.select(*MINIBATCH_KEYS).reshape(-1))  # what the loss reads once GAE is done, nothing else
         losses: dict[str, list[float]] = {}
         per_epoch = max(1, len(self.buffer) // self.minibatch_items)
         for _ in range(algo.epochs):
