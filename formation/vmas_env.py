@@ -418,7 +418,7 @@ class VmasScenarioEnv(VmasEnv):
                  replicas: int = 1) -> None:
         validate_vmas_config(config)
         self.replicas = replicas
-        self._own_state: Tensor | None = None
+        self._own_state: tuple[Tensor, ...] | None = None  # (CPU, [CUDA]) generator states
         self._rng_device = torch.device(device)
         with self._own_random_state():
             super().__init__(config.scenario, num_envs=config.num_envs, continuous_actions=True, max_steps=None, device=device,
