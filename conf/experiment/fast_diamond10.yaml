@@ -1,15 +1,21 @@
 # @package _global_
-# Diamond-10 with slot shaping, a near-miss ramp, nearest-neighbour observations and the CPU-tuned
-# TD3 (README, "X-5 and diamond-10").
+# Diamond-10: the reward that holds with a near-miss ramp, each agent told its own slot, slots assigned
+# nearest first in a fixed orientation, nearest-neighbour observations and the CPU-tuned TD3 (README,
+# "X-5 and diamond-10": with the index-ordered observation 1 seed of 5 ended above 0 %).
 defaults:
   - override /formation: diamond
-  - override /reward: slots   # team reward alone did not learn at N = 10 (README)
+  - override /reward: hold
 formation:
   n_agents: 10
 env:
   num_envs: 24              # 24 x 10 = 240 agent transitions per step, near V-3's 64 x 3: more reuse per update
   max_steps: 150            # the diamond is 10 units across: more time to fly into place
   observed_neighbours: 4    # the 4 nearest agents again, nearest first: collisions are a nearest-neighbour matter
+  observation: slot         # [goal, own slot, 4 nearest] - p_i: no agent has to work out its slot from ten positions
+  slot_assignment: greedy   # slots given to agents from their starts, nearest pairs first: fewer crossing paths
+reward:
+  c_near: -10.0             # per pair, ramping from 0 at d_near = 1.5 to -10 at d_safe
+  slot_frame: world         # slots at goal + offset: with fitted slots the observed slot turns with the team, and it learned to rotate
 run:
   total_frames: 100000000   # the time limit ends the run
   time_limit_minutes: 60
