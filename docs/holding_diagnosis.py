@@ -8,7 +8,7 @@ at the last step of every episode:
 * ``oscillating``: agents that flip between two points (moved > 0.1 in the last step, but within
   0.02 of where they were two steps before): a period-2 limit cycle of the deterministic policy;
 * ``moving``: agents still commanding a speed > 0.5 (v_max = 2);
-* ``stalled``: agents more than 0.4 from their slot (fitted as the slot term fits it) that command
+* ``stalled``: agents more than 0.4 from their slot (the slot term's: assigned and oriented as the run's config says) that command
   a speed < 0.1: parked off their place;
 * ``worst slot error``: the largest distance of an agent to its slot (d_wp = 0.5 bounds the
   edges and rings; slot errors below d_wp / 2 imply both).
@@ -23,6 +23,7 @@ from omegaconf import OmegaConf
 
 from formation.checkpoint import load_checkpoint
 from formation.cli import load_config
+from formation.config import SlotFrame
 from formation.env import make_env
 from formation.evaluation import run_episodes
 from formation.models import load_policy, make_actor
@@ -40,7 +41,10 @@ def diagnose(path: str, episodes: int) -> dict[str, float]:
     last_step = torch.linalg.vector_norm(positions[:, -1] - positions[:, -2], dim=-1)  # (E, N)
     two_back = torch.linalg.vector_norm(positions[:, -1] - positions[:, -3], dim=-1)
     speed = torch.linalg.vector_norm(rollout["agents", "action"][:, -1], dim=-1)
-    slot_error = slot_errors(positions[:, -1], rollout["goal"][:, -1], env.formation.offsets)
+    slot_of = rollout["agents", "slot"][:, 0] if ("agents", "slot") in rollout.keys(True) else None  # greedy assignment
+    team = env.task.episode_team(None, slot_of)
+    fit = SlotFrame(config.reward.slot_frame) is SlotFrame.fit
+    slot_error = slot_errors(positions[:, -1], rollout["goal"][:, -1], team.offsets, None, fit)
     per_episode = lambda flags: flags.sum(-1).float().mean().item()  # noqa: E731
     return {
         "oscillating": per_episode((last_step > 0.1) & (two_back < 0.02)),
