@@ -1,7 +1,7 @@
 # The formation task (formation/env.py). Schema: formation.config.EnvConfig.
 backend: native           # native: p <- p + clip(a) dt (this file) | vmas: the same task under VMAS physics (env=vmas)
 scenario: formation       # with env=vmas, a scenario of VMAS's own instead (e.g. navigation), with formation.n_agents agents
-scenario_kwargs: {}       # ... and these arguments to it (e.g. {shared_rew: false}); the formation keys below do not apply to it
+scenario_kwargs: {}       # ... and these arguments to it (command line: +env.scenario_kwargs.shared_rew=false); the formation keys below do not apply to it
 num_envs: 64              # batched sub-environments E stepped together
 max_steps: 100            # time limit; reaching it sets `truncated` (never `terminated`)
 dt: 0.1                   # integration step: p <- p + clip(a, -v_max, v_max) * dt

@@ -10,7 +10,7 @@ formation:
 env:
   num_envs: 24              # 24 x 10 = 240 agent transitions per step, near V-3's 64 x 3: more reuse per update
   max_steps: 150            # the diamond is 10 units across: more time to fly into place
-  observed_neighbours: 4    # the 4 nearest agents again, nearest first: collisions are a nearest-neighbour matter
+  observed_neighbours: 4    # the 4 nearest agents, nearest first: collisions are a nearest-neighbour matter
   observation: slot         # [goal, own slot, 4 nearest] - p_i: no agent has to work out its slot from ten positions
   slot_assignment: greedy   # slots given to agents from their starts, nearest pairs first: fewer crossing paths
 reward:
