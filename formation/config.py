@@ -22,6 +22,7 @@ __all__ = [
     "SlotAssignment",
     "EnvBackend",
     "VmasDynamics",
+    "DeployedActor",
     "VmasConfig",
     "FormationConfig",
     "ObstacleConfig",
@@ -180,6 +181,11 @@ class CriticKind(str, Enum):
     centralized = "centralized"  # MATD3: all observations and actions in, one value per agent
 
 
+class DeployedActor(str, Enum):
+    online = "online"  # the actor the gradient steps move (TD3's Algorithm 1)
+    target = "target"  # its Polyak average, the target actor of the loss: evaluated, saved and exported
+
+
 class LoggerBackend(str, Enum):
     csv = "csv"
     wandb = "wandb"
@@ -215,6 +221,7 @@ class TD3Config(AlgoConfig):
     noise_clip: float = 0.5  # clip of the smoothing noise, times v_max
     policy_delay: int = 2  # critic steps per actor step
     critic: CriticKind = CriticKind.local
+    deploy: DeployedActor = DeployedActor.online  # which actor is evaluated, kept as best/last and exported
     updates_per_step: float = 1.0  # gradient steps per batched env step
     warmup_frames: int = 5_000  # sub-env steps with uniform random actions before learning
     reward_scale: float = 1.0  # rewards are multiplied by this in the critic's targets

@@ -212,6 +212,40 @@ def test_the_last_words_describe_the_saved_policy(tmp_path):
     assert int(float(logged[-1].split(",")[0])) == 440
 
 
+@pytest.mark.parametrize("seeds", [1, 2])
+def test_the_deployed_actor_is_the_polyak_average(tmp_path, seeds):
+    """algo.deploy=target (td3_fast's): what is evaluated and saved as last.pt (each seed's too) acts
+    as the loss's target actor, not as the online one; the online actor is saved beside it for resumes."""
+    import torch
+    from tensordict import TensorDict
+    from formation.models import make_actor
+    from formation.trainer import Trainer
+
+    config = compose_config(TINY + ["run.total_frames=400", f"run.seeds={seeds}"])
+    assert config.algo.deploy == "target"
+    trainer = Trainer(config, tmp_path)
+    trainer.train()
+    algo, env = trainer.algorithm, trainer.eval_env
+    obs = TensorDict({("agents", "observation"): torch.randn(seeds * 6, env.n_agents, env.obs_dim)}, batch_size=[seeds * 6])
+    act = lambda actor, td: actor(td.clone())["agents", "action"]  # noqa: E731
+    with algo.loss.target_actor_network_params.to_module(algo.loss.actor_network):
+        target = act(algo.loss.actor_network, obs)
+    online = act(algo._actor, obs)
+    assert not torch.allclose(target, online, atol=1e-4)  # 80 updates: the average lags the online actor
+    torch.testing.assert_close(act(algo.actor, obs), target)
+
+    saved = load_checkpoint(tmp_path / "checkpoints" / "last.pt")
+    spec = env.full_action_spec_unbatched["agents", "action"]
+    for key, expected in (("actor", target), ("online_actor", online)):
+        actor = make_actor(env.n_agents, env.obs_dim, spec, config.model, n_seeds=seeds)
+        actor.load_state_dict(saved[key])
+        torch.testing.assert_close(act(actor, obs), expected)
+    if seeds > 1:  # seed 1's own checkpoint: the target actor's block of seed 1 (seed-major rows 6-11)
+        member = make_actor(env.n_agents, env.obs_dim, spec, config.model)
+        member.load_state_dict(load_checkpoint(tmp_path / "seed_1" / "checkpoints" / "last.pt")["actor"])
+        torch.testing.assert_close(act(member, obs[6:]), target[6:])
+
+
 def test_sigterm_writes_a_last_checkpoint(tmp_path):
     import signal
     import time

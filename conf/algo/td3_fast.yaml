@@ -11,3 +11,4 @@ exploration_noise_end: 0.05    # * ... annealed down for precise formations
 exploration_anneal_frames: 600000
 warmup_frames: 6400            # 100 batched steps of 64 envs
 lr_actor: 3.0e-4               # * faster actor (measured: lower formation error than 1e-4 at equal frames)
+deploy: target                 # * evaluate, save and export the Polyak-averaged actor: its evaluations do not dip with single updates

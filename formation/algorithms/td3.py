@@ -13,6 +13,11 @@ update-to-data ratio.
 k's column holds only seed k's data) sampled with independent indices per seed, one loss over the
 seed-major batch times K (each seed's gradient is then exactly its own mean loss's), and one Adam
 over the stacked parameters (elementwise, so equal to K independent ones).
+
+``algo.deploy = target`` evaluates, saves and exports the loss's target actor, the Polyak average
+of the online one, instead of the online actor itself; the collector still explores around the
+online actor. (README, "The deployed actor": the online actor's evaluations dip when single
+updates move it; the average does not follow them.)
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
 from formation.algorithms.base import Algorithm, require
-from formation.config import Config, CriticKind, TD3Config
+from formation.config import Config, CriticKind, DeployedActor, TD3Config
 from formation.env import FormationEnv
 from formation.models import make_actor, make_critic, member_actor
 
@@ -67,6 +72,10 @@ class TD3(Algorithm):
 
         self.loss = make_td3_loss(self._actor, critic, action_spec, algo, v_max)
         self.target_updater = SoftUpdate(self.loss, eps=algo.polyak)
+        # the target actor as a module of its own, refreshed from the loss's target parameters when asked for
+        self._deploy_target = DeployedActor(algo.deploy) is DeployedActor.target
+        self._deployed = (make_actor(n, env.obs_dim, action_spec, config.model, device, n_seeds=self.n_seeds)
+                          if self._deploy_target else self._actor)
         # The loss trains its own copy of the critic parameters, not `critic`'s.
         self.critic_params = list(self.loss.qvalue_network_params.values(True, True))
         self.actor_params = list(self._actor.parameters())
@@ -120,13 +129,16 @@ class TD3(Algorithm):
 
     @property
     def actor(self) -> TensorDictSequential:
-        return self._actor
+        """The deployed actor (``algo.deploy``): the online actor, or a copy of the target actor's current parameters."""
+        if self._deploy_target:
+            TensorDict.from_module(self._deployed).data.update_(self.loss.target_actor_network_params.data)
+        return self._deployed
 
     def member_actor(self, k: int) -> TensorDictSequential:
         if self.n_seeds == 1:
-            return self._actor
+            return self.actor
         env = self.env
-        return member_actor(self._actor, k, env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"],
+        return member_actor(self.actor, k, env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"],
                             self.config.model, self.device)
 
     def collector_kwargs(self, frames_done: int) -> dict[str, Any]:
@@ -210,7 +222,8 @@ class TD3(Algorithm):
     # ---------------------------------------------------------------------------------- state
     def state_dict(self, with_buffer: bool = False) -> dict[str, Any]:
         state = {
-            "actor": self._actor.state_dict(),
+            "actor": self.actor.state_dict(),  # the deployed one: what evaluation and export load
+            "online_actor": self._actor.state_dict(),
             "exploration": self.exploration.state_dict(),
             "loss": self.loss.state_dict(),
             "optim_actor": self.optim_actor.state_dict(),
@@ -223,7 +236,7 @@ class TD3(Algorithm):
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self._actor.load_state_dict(state["actor"])
+        self._actor.load_state_dict(state.get("online_actor", state["actor"]))  # before it: "actor" was the online one
         self.exploration.load_state_dict(state["exploration"])
         self.loss.load_state_dict(state["loss"])
         self.optim_actor.load_state_dict(state["optim_actor"])
