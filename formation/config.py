@@ -183,7 +183,8 @@ class CriticKind(str, Enum):
 
 class DeployedActor(str, Enum):
     online = "online"  # the actor the gradient steps move (TD3's Algorithm 1)
-    target = "target"  # its Polyak average, the target actor of the loss: evaluated, saved and exported
+    target = "target"  # its Polyak average, the target actor of the loss (rate algo.polyak)
+    average = "average"  # a slower Polyak average of its own (rate algo.deploy_polyak)
 
 
 class LoggerBackend(str, Enum):
@@ -222,6 +223,7 @@ class TD3Config(AlgoConfig):
     policy_delay: int = 2  # critic steps per actor step
     critic: CriticKind = CriticKind.local
     deploy: DeployedActor = DeployedActor.online  # which actor is evaluated, kept as best/last and exported
+    deploy_polyak: float = 0.9995  # deploy=average: average <- rho average + (1 - rho) online, per actor step
     updates_per_step: float = 1.0  # gradient steps per batched env step
     warmup_frames: int = 5_000  # sub-env steps with uniform random actions before learning
     reward_scale: float = 1.0  # rewards are multiplied by this in the critic's targets

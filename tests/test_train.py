@@ -73,7 +73,7 @@ def test_other_loggers_write_inside_the_run_directory(tmp_path, logger, marker):
     assert any(marker in str(p) for p in (tmp_path / "logs").rglob("*")), list((tmp_path / "logs").rglob("*"))
 
 
-@pytest.mark.parametrize("seeds, team", [(1, ["env.obs_noise=0.05"]), (2, []), (1, ["experiment=generalist", "formation.n_agents=5", "algo.batch_size=32",
+@pytest.mark.parametrize("seeds, team", [(1, ["env.obs_noise=0.05"]), (2, ["algo.deploy=average"]), (1, ["experiment=generalist", "formation.n_agents=5", "algo.batch_size=32",
                                                                  "run.time_limit_minutes=0", "env.noncooperative_prob=0.5"]),
                                         (1, ["env=vmas", "env.vmas.dynamics=pid", "env.obs_noise=0.05"]), (1, ["algo=mappo"])],
                          ids=["one-seed", "two-seeds", "mixture", "vmas-pid-noise", "mappo"])
@@ -82,7 +82,8 @@ def test_resumed_run_continues_exactly_where_it_stopped(tmp_path, seeds, team):
 
     # with the learning rates annealing over 600 frames (15 batches of 40), so the schedule must resume too;
     # run.seeds = 2: the stacked state (networks, per-seed buffer columns, bests) resumes as exactly;
-    # a mixture: each sub-env's team, slot assignment and roles resume with the episode
+    # a mixture: each sub-env's team, slot assignment and roles resume with the episode; deploy=average:
+    # the deployed average resumes too (the evaluations, hence the bests, would differ otherwise)
     ppo = tiny_for(team) is PPO_TINY
     anneal = [] if ppo else ["algo.lr_anneal_frames=600"]
     common = team + tiny_for(team) + ["logger=none", "run.eval_every_frames=400", *anneal, f"run.seeds={seeds}"]
@@ -168,8 +169,9 @@ EASY_TASK = [
 def test_short_training_really_learns(tmp_path):
     """A fixed frame budget (not a time) on an easy task: the policy the run ends with succeeds far
     more often than a random one. Seed 0 here, seeds 1-2 in tests/test_seeds.py (stacked). Measured
-    with the default reward=hold on 5 stacked seeds (Intel Xeon): at 80k frames 0.36-1.0, from 100k
-    frames 0.99-1.0, at 120k all 1.0. Hence 160k frames and a 0.9 bar: room for another CPU's rounding."""
+    with the default reward=hold and the deployed target actor on 5 stacked seeds (Intel Xeon): at 80k
+    frames 0.69-1.0, from 100k frames all 1.0 (the online actor: 0.36-1.0 at 80k, 0.99-1.0 at 100k).
+    Hence 160k frames and a 0.9 bar: room for another CPU's rounding."""
     from formation.evaluation import episode_metrics, run_episodes
     from formation.trainer import Trainer
 
@@ -212,17 +214,19 @@ def test_the_last_words_describe_the_saved_policy(tmp_path):
     assert int(float(logged[-1].split(",")[0])) == 440
 
 
-@pytest.mark.parametrize("seeds", [1, 2])
-def test_the_deployed_actor_is_the_polyak_average(tmp_path, seeds):
+@pytest.mark.parametrize("seeds, deploy", [(1, []), (2, []), (2, ["algo.deploy=average", "algo.deploy_polyak=0.995"])],
+                         ids=["target", "target-two-seeds", "average-at-the-target-rate"])
+def test_the_deployed_actor_is_the_polyak_average(tmp_path, seeds, deploy):
     """algo.deploy=target (td3_fast's): what is evaluated and saved as last.pt (each seed's too) acts
-    as the loss's target actor, not as the online one; the online actor is saved beside it for resumes."""
+    as the loss's target actor, not as the online one; the online actor is saved beside it for resumes.
+    deploy=average keeps an average of its own: at the target's rate (polyak 0.995) it is the target."""
     import torch
     from tensordict import TensorDict
     from formation.models import make_actor
     from formation.trainer import Trainer
 
-    config = compose_config(TINY + ["run.total_frames=400", f"run.seeds={seeds}"])
-    assert config.algo.deploy == "target"
+    config = compose_config(TINY + ["run.total_frames=400", f"run.seeds={seeds}"] + deploy)
+    assert config.algo.deploy == ("average" if deploy else "target") and config.algo.polyak == 0.995
     trainer = Trainer(config, tmp_path)
     trainer.train()
     algo, env = trainer.algorithm, trainer.eval_env

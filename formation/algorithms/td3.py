@@ -15,8 +15,9 @@ seed-major batch times K (each seed's gradient is then exactly its own mean loss
 over the stacked parameters (elementwise, so equal to K independent ones).
 
 ``algo.deploy = target`` evaluates, saves and exports the loss's target actor, the Polyak average
-of the online one, instead of the online actor itself; the collector still explores around the
-online actor. (README, "The deployed actor": the online actor's evaluations dip when single
+of the online one, instead of the online actor itself; ``average``, a slower average of its own
+(``algo.deploy_polyak``, updated with the target). The collector explores around the online actor
+either way, so the training itself does not change. (README, "The deployed actor": the online actor's evaluations dip when single
 updates move it; the average does not follow them.)
 """
 
@@ -73,9 +74,12 @@ class TD3(Algorithm):
         self.loss = make_td3_loss(self._actor, critic, action_spec, algo, v_max)
         self.target_updater = SoftUpdate(self.loss, eps=algo.polyak)
         # the target actor as a module of its own, refreshed from the loss's target parameters when asked for
-        self._deploy_target = DeployedActor(algo.deploy) is DeployedActor.target
-        self._deployed = (make_actor(n, env.obs_dim, action_spec, config.model, device, n_seeds=self.n_seeds)
-                          if self._deploy_target else self._actor)
+        self.deploy = DeployedActor(algo.deploy)
+        self._deployed = self._actor
+        if self.deploy is not DeployedActor.online:
+            self._deployed = make_actor(n, env.obs_dim, action_spec, config.model, device, n_seeds=self.n_seeds)
+            self._deployed.load_state_dict(self._actor.state_dict())
+            self._deployed.requires_grad_(False)
         # The loss trains its own copy of the critic parameters, not `critic`'s.
         self.critic_params = list(self.loss.qvalue_network_params.values(True, True))
         self.actor_params = list(self._actor.parameters())
@@ -101,6 +105,7 @@ class TD3(Algorithm):
             (algo.loss_function in ("l1", "l2", "smooth_l1"), f"algo.loss_function = {algo.loss_function!r}; known: l1, l2, smooth_l1"),
             (0 < algo.gamma <= 1, f"algo.gamma = {algo.gamma} must lie in (0, 1]"),
             (0 <= algo.polyak < 1, f"algo.polyak = {algo.polyak} must lie in [0, 1)"),
+            (0 <= algo.deploy_polyak < 1, f"algo.deploy_polyak = {algo.deploy_polyak} must lie in [0, 1)"),
             (algo.batch_size >= 1, f"algo.batch_size = {algo.batch_size} must be >= 1"),
             (algo.buffer_size >= algo.batch_size, f"algo.buffer_size = {algo.buffer_size} is smaller than algo.batch_size = {algo.batch_size}"),
             (algo.policy_delay >= 1, f"algo.policy_delay = {algo.policy_delay} must be >= 1"),
@@ -129,8 +134,9 @@ class TD3(Algorithm):
 
     @property
     def actor(self) -> TensorDictSequential:
-        """The deployed actor (``algo.deploy``): the online actor, or a copy of the target actor's current parameters."""
-        if self._deploy_target:
+        """The deployed actor (``algo.deploy``): the online actor, a copy of the target actor's current
+        parameters, or the slower average."""
+        if self.deploy is DeployedActor.target:
             TensorDict.from_module(self._deployed).data.update_(self.loss.target_actor_network_params.data)
         return self._deployed
 
@@ -196,6 +202,9 @@ class TD3(Algorithm):
         if self.updates % algo.policy_delay == 0:
             out["loss_actor"] = self._descend(self.loss.actor_loss, batch, self.optim_actor, self.actor_params)
             self.target_updater.step()
+            if self.deploy is DeployedActor.average:  # SoftUpdate's lerp, on a module outside the loss
+                with torch.no_grad():
+                    torch._foreach_lerp_(list(self._deployed.parameters()), self.actor_params, 1 - algo.deploy_polyak)
         return out
 
     def _descend(self, loss_fn, batch, optimizer, params) -> float:
@@ -237,6 +246,8 @@ class TD3(Algorithm):
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self._actor.load_state_dict(state.get("online_actor", state["actor"]))  # before it: "actor" was the online one
+        if self.deploy is DeployedActor.average:
+            self._deployed.load_state_dict(state["actor"])
         self.exploration.load_state_dict(state["exploration"])
         self.loss.load_state_dict(state["loss"])
         self.optim_actor.load_state_dict(state["optim_actor"])
