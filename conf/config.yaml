@@ -5,7 +5,7 @@ defaults:
   - formation: v
   - env: default          # env=vmas: the same task under VMAS physics
   - reward: hold          # team_slot held to the time limit: every seed's final policy >= 95 % (README); team_slot ends on entry, reward=paper for eq. 4-7 as written
-  - algo: td3_fast        # Table 1 values in algo/td3.yaml; td3_fast = tuned for minutes on a CPU; mappo, ippo: PPO
+  - algo: td3_fast        # Table 1 values in algo/td3.yaml; td3_fast = tuned for minutes on a CPU, deploys the Polyak-averaged actor; mappo, ippo: PPO
   - model: mlp
   - logger: csv
   - _self_

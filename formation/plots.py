@@ -246,19 +246,20 @@ def plot_seed_curves(groups: dict[str, Sequence[str | Path]], path: str | Path, 
     return Path(path)
 
 
-def _final_success(run: str | Path, eval_name: str | None) -> float:
-    """The success of the policy a run ended with: ``<run>/eval/<eval_name>/metrics.json`` (an
-    ``evaluate.py`` run of ``last.pt``) if given and present, else the run's last training evaluation."""
+def _final_success(run: str | Path, eval_names: Sequence[str] = ()) -> float:
+    """The success of the policy a run ended with: ``<run>/eval/<name>/metrics.json`` (an
+    ``evaluate.py`` run of ``last.pt``) of the first of ``eval_names`` present, else the run's last
+    training evaluation."""
     import json
 
-    if eval_name:
-        file = Path(run) / "eval" / eval_name / "metrics.json"
+    for name in eval_names:
+        file = Path(run) / "eval" / name / "metrics.json"
         if file.is_file():
             return json.loads(file.read_text())["summary"]["success"]["mean"]
     return read_scalar(run, "eval/success")[1][-1]
 
 
-def seed_table(groups: dict[str, Sequence[str | Path]], eval_name: str | None = None) -> str:
+def seed_table(groups: dict[str, Sequence[str | Path]], eval_names: Sequence[str] = ()) -> str:
     """A markdown table, one row per configuration: IQM [95 % CI] and worst seed of the minutes and
     frames to 90 % / 95 % success, of the best and of the final success, and the lowest training
     evaluation over each run's last quarter as a fraction of that run's best."""
@@ -284,7 +285,7 @@ def seed_table(groups: dict[str, Sequence[str | Path]], eval_name: str | None = 
             best.append(max(values))
             quarter = [v for s, v in zip(steps, values) if s >= 0.75 * steps[-1]]
             low_ratio.append(min(quarter) / max(max(values), 1e-9))
-        final = [_final_success(r, eval_name) for r in runs]
+        final = [_final_success(r, eval_names) for r in runs]
         rows.append(f"| {label} | {len(runs)} | {cell(t90, worst=max)} | {cell([m for _, m in t95], worst=max)} "
                     f"| {cell([f / 1e6 for f, _ in t90_both], worst=max)} | {cell([f / 1e6 for f, _ in t95], worst=max)} | {cell(best)} | {cell(final)} | {cell(low_ratio, '{:.2f}')} |")
     return "\n".join(rows) + "\n"
@@ -306,7 +307,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--metrics", nargs="+", default=["eval/success", "eval/episode_return"])
     parser.add_argument("--compare", action="store_true", help="runs of different configurations: one labelled line each, no mean")
     parser.add_argument("--table", help="seeds: also write the markdown table here")
-    parser.add_argument("--eval-name", default="rl", help="seeds: final success from <run>/eval/<name>/metrics.json when present")
+    parser.add_argument("--eval-name", nargs="+", default=["rl", "final"],
+                        help="seeds: final success from <run>/eval/<name>/metrics.json, the first name present")
     args = parser.parse_args(argv)
     if args.kind == "curves":
         print(plot_learning_curves(args.runs, args.out, names=args.metrics, x=args.x, compare=args.compare))

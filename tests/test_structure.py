@@ -18,10 +18,13 @@ GOLDEN_LOSSES = json.loads(
     ' "centralized": [[120, 0.14146654903888703], [160, 0.02858181521296501], [200, 0.3277409582398832], [240, 0.31952996449545024]],'
     ' "slots_x5": [[120, 9.010965645313263], [160, 8.302436065673827], [200, 6.95963346362114], [240, 4.66149417757988]]}'
 )
-GOLDEN_OVERRIDES = {  # the default reward was `team` when they were recorded
-    "local": ["reward=team"],
-    "centralized": ["reward=team", "algo.critic=centralized"],
-    "slots_x5": ["formation=x", "formation.n_agents=5", "reward=slots", "env.observed_neighbours=2"],
+# The default reward was `team` when they were recorded, and the online actor was the one deployed
+# (algo.deploy=target builds a copy of the actor at the start, whose initialisation draws from the seed's stream).
+_THEN = ["algo.deploy=online"]
+GOLDEN_OVERRIDES = {
+    "local": ["reward=team", *_THEN],
+    "centralized": ["reward=team", "algo.critic=centralized", *_THEN],
+    "slots_x5": ["formation=x", "formation.n_agents=5", "reward=slots", "env.observed_neighbours=2", *_THEN],
 }
 
 

@@ -1,7 +1,8 @@
 # @package _global_
 # Diamond-10: the reward that holds with a near-miss ramp, each agent told its own slot, slots assigned
 # nearest first in a fixed orientation, nearest-neighbour observations and the CPU-tuned TD3 (README,
-# "X-5 and diamond-10": with the index-ordered observation 1 seed of 5 ended above 0 %).
+# "X-5 and diamond-10": with the index-ordered observation 1 seed of 5 ended above 0 %; "The deployed
+# actor": with this preset 5 stacked seeds end at 92.1-95.0 % after 60 minutes).
 defaults:
   - override /formation: diamond
   - override /reward: hold

@@ -1,6 +1,6 @@
 # @package _global_
 # X-5 with the reward that holds, a near-miss ramp, its 2 nearest agents observed and the CPU-tuned
-# TD3 (README, "X-5 and diamond-10": 5 stacked seeds end at 96.7-99.2 %).
+# TD3 (README, "The deployed actor": 5 stacked seeds end at 97.0-98.9 % on 1,000 episodes).
 defaults:
   - override /formation: x
   - override /reward: hold
