@@ -17,8 +17,9 @@ over the stacked parameters (elementwise, so equal to K independent ones).
 ``algo.deploy = target`` evaluates, saves and exports the loss's target actor, the Polyak average
 of the online one, instead of the online actor itself; ``average``, a slower average of its own
 (``algo.deploy_polyak``, updated with the target). The collector explores around the online actor
-either way, so the training itself does not change. (README, "The deployed actor": the online actor's evaluations dip when single
-updates move it; the average does not follow them.)
+either way, and the updates are TD3's (the copy's initialisation draws from the seed's stream, so a
+seed's trajectory differs from its ``deploy=online`` one). README, "The deployed actor": the online
+actor's evaluations dip when single updates move it; the average does not follow them.
 """
 
 from __future__ import annotations
@@ -73,7 +74,8 @@ class TD3(Algorithm):
 
         self.loss = make_td3_loss(self._actor, critic, action_spec, algo, v_max)
         self.target_updater = SoftUpdate(self.loss, eps=algo.polyak)
-        # the target actor as a module of its own, refreshed from the loss's target parameters when asked for
+        # the deployed average as a module of its own: for `target` refreshed from the loss's target
+        # parameters when asked for (`actor`), for `average` moved after each actor step (`update`)
         self.deploy = DeployedActor(algo.deploy)
         self._deployed = self._actor
         if self.deploy is not DeployedActor.online:
