@@ -30,6 +30,7 @@ ARROW = "formation=custom formation.n_agents=null formation.points=[[0,0],[-2,2]
 SCENARIOS = {
     "v3": ("V-3", "formation=v formation.n_agents=3"),
     "x5": ("X-5", "formation=x formation.n_agents=5"),
+    "v7": ("V-7", "formation=v formation.n_agents=7"),
     "diamond10": ("diamond-10", "formation=diamond formation.n_agents=10"),
     "circle15": ("circle-15 (N held out)", "formation=circle formation.n_agents=15"),
     "grid20": ("grid-20 (N held out)", "formation=grid formation.n_agents=20"),

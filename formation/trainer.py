@@ -196,11 +196,22 @@ class Trainer:
         return save_checkpoint(state, self.member_dir(k) / "checkpoints" / name)
 
     def _save_periodic(self) -> None:
+        """``checkpoints/frames_<F>.pt`` and, in a stacked run, each seed's own ``seed_<k>/checkpoints/frames_<F>.pt``
+        (evaluable like any one-seed checkpoint); the oldest beyond ``run.keep_checkpoints`` go."""
         name = f"frames_{self.frames:010d}.pt"
         self.save(name)
+        if self.n_seeds > 1:
+            # a member's actor is built fresh, and building draws from the global RNG: fork it, so a
+            # periodic checkpoint never changes the run's trajectory
+            with torch.random.fork_rng(devices=[self.device] if self.device.type == "cuda" else []):
+                for k in range(self.n_seeds):
+                    self._save_member(k, name)
         self.periodic.append(name)
         while len(self.periodic) > self.cfg.run.keep_checkpoints:
-            (self.ckpt_dir / self.periodic.pop(0)).unlink(missing_ok=True)
+            old = self.periodic.pop(0)
+            members = [self.member_dir(k) / "checkpoints" for k in range(self.n_seeds)] if self.n_seeds > 1 else []
+            for folder in [self.ckpt_dir, *members]:
+                (folder / old).unlink(missing_ok=True)
 
     # ---------------------------------------------------------------------------------- the loop
     def _on_signal(self, signum, frame) -> None:

@@ -250,6 +250,28 @@ def test_the_deployed_actor_is_the_polyak_average(tmp_path, seeds, deploy):
         torch.testing.assert_close(act(member, obs[6:]), target[6:])
 
 
+def test_each_seed_keeps_its_periodic_checkpoints_without_changing_the_run(tmp_path):
+    """run.seeds = 2: every periodic checkpoint is also written per seed (seed_<k>/checkpoints/frames_<F>.pt,
+    a one-seed checkpoint evaluate.py takes), pruned with the stacked ones, and writing them leaves the
+    trajectory as it was (the member actor is built under a forked RNG)."""
+    from formation.trainer import Trainer
+
+    common = TINY + ["logger=none", "run.total_frames=600", "run.seeds=2", "run.keep_checkpoints=2"]
+    rare = Trainer(compose_config(common + ["run.checkpoint_every_frames=100000"]), tmp_path / "rare")
+    rare.train()
+    often = Trainer(compose_config(common), tmp_path / "often")
+    often.train()
+    assert often.loss_history == rare.loss_history and often.best == rare.best
+    stacked = sorted(p.name for p in (tmp_path / "often" / "checkpoints").glob("frames_*.pt"))
+    assert stacked == ["frames_0000000400.pt", "frames_0000000600.pt"]  # every 200 frames, the oldest (200) pruned
+    for k in range(2):
+        folder = tmp_path / "often" / f"seed_{k}" / "checkpoints"
+        assert sorted(p.name for p in folder.glob("frames_*.pt")) == stacked
+        state = load_checkpoint(folder / "frames_0000000400.pt")
+        assert state["member"]["index"] == k and state["counters"]["frames"] == 400 and state["config"]["seed"] == k
+    assert not list((tmp_path / "rare" / "seed_0" / "checkpoints").glob("frames_*.pt"))
+
+
 def test_sigterm_writes_a_last_checkpoint(tmp_path):
     import signal
     import time
