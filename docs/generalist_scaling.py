@@ -22,6 +22,7 @@ import math
 from pathlib import Path
 
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -37,7 +38,7 @@ from formation.env import make_env  # noqa: E402
 from formation.evaluation import run_episodes  # noqa: E402
 from formation.metrics import iqm, summarize, task_metrics  # noqa: E402
 from formation.models import load_policy, make_actor  # noqa: E402
-from formation.plots import time_to_threshold  # noqa: E402
+from formation.plots import read_scalar, time_to_threshold  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -59,9 +60,9 @@ def team_config(run_config: dict, team: str, episodes: int, eval_seed: int):
     return load_config(merged)
 
 
-def generalist_times(run: Path, team: str, threshold: float, episodes: int, eval_seed: int) -> list[tuple[float, float, list]]:
+def generalist_times(run: Path, team: str, threshold: float, episodes: int, eval_seed: int) -> list[tuple]:
     """Per seed: ``(frames, minutes)`` of the first checkpoint reaching ``threshold`` on ``team`` (NaN:
-    none did), and every ``(frames, success)`` on the way."""
+    none did), ``(frames, minutes)`` of its last checkpoint, and every ``(frames, success)`` on the way."""
     seeds = members(run)
     first = load_checkpoint(seeds[0] / "checkpoints" / "last.pt")
     config = team_config(first["config"], team, episodes, eval_seed)
@@ -72,24 +73,29 @@ def generalist_times(run: Path, team: str, threshold: float, episodes: int, eval
     out = []
     for member in seeds:
         files = sorted((member / "checkpoints").glob("frames_*.pt")) + [member / "checkpoints" / "last.pt"]
-        curve, hit = [], (math.nan, math.nan)
+        curve, hit, end = [], (math.nan, math.nan), (math.nan, math.nan)
         for file in files:
             state = load_checkpoint(file)
             load_policy(actor, state["actor"])
             success = summarize(task_metrics(run_episodes(env, actor, seed=eval_seed), env.task))["success"]["mean"]
-            frames, minutes = state["counters"]["frames"], state["counters"]["minutes"]
+            frames, minutes = end = state["counters"]["frames"], state["counters"]["minutes"]
             curve.append((frames, success))
             print(f"{member.name} {team} {frames:>9} frames {minutes:6.1f} min: {success:.3f}", flush=True)
             if success >= threshold and math.isnan(hit[0]):
                 hit = (frames, minutes)
-        out.append((*hit, curve))
+        out.append((*hit, *end, curve))
     return out
 
 
-def specialist_times(run: Path, threshold: float) -> tuple[int, list[tuple[float, float]]]:
-    """N of the run's team and, per seed, ``(frames, minutes)`` to ``threshold`` from its training log."""
+def specialist_times(run: Path, threshold: float) -> tuple[int, list[tuple]]:
+    """N of the run's team and, per seed, ``(frames, minutes)`` to ``threshold`` from its training log
+    (NaN: never) and at the end of the run."""
     n = load_checkpoint(members(run)[0] / "checkpoints" / "last.pt")["config"]["formation"]["n_agents"]
-    return n, [time_to_threshold(member, threshold) for member in members(run)]
+    out = []
+    for member in members(run):
+        frames, minutes = read_scalar(member, "time/minutes")
+        out.append((*time_to_threshold(member, threshold), frames[-1], minutes[-1]))
+    return n, out
 
 
 def summary(values: list[float]) -> str:
@@ -128,6 +134,8 @@ def main() -> None:
             for x, points, marker, color in ((n - 0.12, special, "o", "C0"), (n + 0.12, general, "s", "C1")):
                 ys = [p[i] * scale for p in points if not math.isnan(p[i])]
                 ax.plot([x] * len(ys), ys, marker, color=color, alpha=0.35, ms=4)
+                never = [p[2 + i] * scale for p in points if math.isnan(p[i])]  # not by the end: a lower bound
+                ax.plot([x] * len(never), never, "x", color=color, ms=6)
                 if ys:
                     ax.plot([x], [iqm(torch.tensor(ys, dtype=torch.float64))], marker, color=color, ms=9, mfc="none", mew=2)
         rows.append(f"| {SCENARIOS[team][0]} | {n} | {summary([p[0] / 1e6 for p in special])} | {summary([p[1] for p in special])} "
@@ -137,8 +145,10 @@ def main() -> None:
         ax.set_xlabel("agents N")
         ax.set_ylabel(f"{label} to {args.threshold:.0%} success")
         ax.grid(alpha=0.3)
+        ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
     axes[0].plot([], [], "o", color="C0", label="specialist: one run per team (seeds thin, IQM ring)")
     axes[0].plot([], [], "s", color="C1", label="generalist: one run, each team evaluated")
+    axes[0].plot([], [], "x", color="gray", label="not reached by the end of the run (drawn at the end)")
     for ax in axes:
         ax.legend(fontsize=7)
     fig.tight_layout()

@@ -6,7 +6,7 @@ classical controller beside it, and print the Markdown table.
 Each scenario is one `evaluate.py` command (printed as it runs; rerun any of them alone): the run's
 last checkpoints (every `seed_<k>/`) on `--episodes` seeded episodes, results in
 `<run>/seed_<k>/eval/<name>/` and, over seeds, `<run>/eval/<name>/comparison.md`; the classical
-controller's in `outputs/eval/classical/<name>/`. A scenario already evaluated is read, not rerun.
+controller's in `outputs/eval/classical/<name>_<episodes>/`. A scenario already evaluated is read, not rerun.
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ SCENARIOS = {
     "fail1": ("diamond-10, agent 3 fails at step 20", "formation=diamond formation.n_agents=10 env.failed_agents=[3] env.fail_step=20"),
     "fail2": ("diamond-10, agents 3, 7 fail at step 20", "formation=diamond formation.n_agents=10 env.failed_agents=[3,7] env.fail_step=20"),
     "noise": ("diamond-10, observation noise 0.1", "formation=diamond formation.n_agents=10 env.obs_noise=0.1"),
+    "obstacles": ("diamond-10, 3 obstacles it does not see", "formation=diamond formation.n_agents=10 env.obstacles.count=3"),
 }
 
 
@@ -64,26 +65,28 @@ def main() -> None:
     args = parser.parse_args()
     run = Path(args.run)
     members = sorted(run.glob("seed_*")) or [run]
-    rows = ["| scenario | generalist success: IQM [95 % CI], worst seed | per seed | collisions / episode | classical |",
-            "|---|---|---|---:|---:|"]
+    rows = ["| scenario | generalist success: IQM [95 % CI], worst seed | per seed | collisions / episode | obstacle contacts / episode | classical |",
+            "|---|---|---|---:|---:|---:|"]
     for name in args.only:
         label, scenario = SCENARIOS[name]
         files = [m / "eval" / name / "metrics.json" for m in members]
         if not all(f.is_file() for f in files):  # the scenario as written: no random roles of the training's
             evaluate([f"eval.run={run}", *scenario.split(), "env.noncooperative_prob=0", "env.failure_prob=0", f"eval.episodes={args.episodes}", "eval.gif=false", f"eval.name={name}",
                       f"hydra.run.dir={run / 'eval' / name}"])
-        classical = ROOT / "outputs" / "eval" / "classical" / name
+        classical = ROOT / "outputs" / "eval" / "classical" / f"{name}_{args.episodes}"
         if not (classical / "classical" / "metrics.json").is_file():
             generalist = json.loads(files[0].read_text())["config"]
             evaluate(["eval.policy=classical", *scenario.split(), f"env.max_steps={generalist['env']['max_steps']}",
                       f"eval.episodes={args.episodes}", "eval.gif=false", f"hydra.run.dir={classical}"])
         values = success_of(files)
         mid, low, high = iqm_ci(values)
-        collisions = sum(json.loads(f.read_text())["summary"]["collisions"]["mean"] for f in files) / len(files)
+        summaries = [json.loads(f.read_text())["summary"] for f in files]
+        collisions = sum(s["collisions"]["mean"] for s in summaries) / len(files)
+        obstacles = f"{sum(s['obstacle_contacts']['mean'] for s in summaries) / len(files):.3f}" if "obstacle_contacts" in summaries[0] else "—"
         per_seed = " / ".join(f"{100 * v:.1f}" for v in values.tolist())
         baseline = success_of([classical / "classical" / "metrics.json"])[0]
         rows.append(f"| {label} | {100 * mid:.1f} [{100 * low:.1f}, {100 * high:.1f}], worst {100 * values.min():.1f} | "
-                    f"{per_seed} | {collisions:.3f} | {100 * baseline:.1f} |")
+                    f"{per_seed} | {collisions:.3f} | {obstacles} | {100 * baseline:.1f} |")
     print("\n".join(rows))
 
 

@@ -19,7 +19,10 @@ Per-episode metrics (each ``(E,)``):
 * ``episode_return``: sum over steps of the mean per-agent reward;
 * ``final_worst_error``: at the last step, the largest ring error | |p_i - p_g| - A_GFM_i | or edge
   error over cooperative agents: success needs it below d_wp, so its distribution shows how much
-  margin the policy keeps (given ``a_gfm``).
+  margin the policy keeps (given ``a_gfm``);
+* ``obstacle_contacts`` (with obstacles in the rollout): a cooperative agent (a disc of diameter
+  d_safe) touching an obstacle, counted once per contact like ``collisions``. Reported, not part of
+  ``success``: the paper's success has no obstacles.
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ METRICS = (
     "path_ratio",
     "episode_return",
     "final_worst_error",
+    "obstacle_contacts",
     "scenario_done",
     "episode_length",
 )
@@ -114,6 +118,8 @@ def episode_metrics(rollout: TensorDictBase, a_fm: Tensor, active: Tensor, d_saf
         worst_ring = ring_error.masked_fill(~per_step(active), 0.0).amax(-1)
         worst_edge = ((pair - per_step(a_fm)).abs() * per_step(edges)).flatten(-2).amax(-1)
         extra["final_worst_error"] = _take_last(torch.maximum(worst_ring, worst_edge), last)
+    if "obstacles" in rollout.keys() and rollout["obstacles"].shape[-2]:
+        extra["obstacle_contacts"] = obstacle_contacts(start, positions, rollout["obstacles"], per_step(active), mask, d_safe)
     return {
         "success": (final_formation & ~collided).float(),
         "goal_reached": _take_last(rollout["next", "rings_reached"].squeeze(-1), last).float(),
@@ -126,6 +132,20 @@ def episode_metrics(rollout: TensorDictBase, a_fm: Tensor, active: Tensor, d_saf
         "episode_return": (reward * steps).sum(-1),
         **extra,
     }
+
+
+def obstacle_contacts(start: Tensor, positions: Tensor, obstacles: Tensor, active: Tensor, mask: Tensor, d_safe: float) -> Tensor:
+    """``(E,)`` contacts of cooperative agents with obstacles, each counted once per contact.
+
+    ``start`` ``(E, N, 2)``, ``positions`` ``(E, T, N, 2)`` after each step, ``obstacles`` ``(E, T, M, 3)``
+    ``(x, y, radius)``, ``active`` ``(N,)`` or ``(E, 1, N)`` bool, ``mask`` ``(E, T)`` the steps counted.
+    """
+    def touching(p: Tensor, o: Tensor) -> Tensor:  # (..., N, 2), (..., M, 3) -> (..., N, M)
+        return torch.cdist(p, o[..., :2]) < o[..., 2].unsqueeze(-2) + d_safe / 2
+
+    now = touching(positions, obstacles) & active.unsqueeze(-1)  # (E, T, N, M)
+    before = torch.cat([touching(start, obstacles[:, 0]).unsqueeze(1), now[:, :-1]], dim=1)
+    return ((now & ~before).flatten(-2).sum(-1) * mask).sum(-1).float()
 
 
 def scenario_metrics(rollout: TensorDictBase) -> dict[str, Tensor]:

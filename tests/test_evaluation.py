@@ -74,6 +74,22 @@ def test_collisions_are_counted_once_per_contact_and_spoil_success():
     assert m["success"].item() == 0.0 and m["min_distance"].item() == pytest.approx(0.5)
 
 
+def test_obstacle_contacts_are_counted_once_per_contact_and_leave_success_alone():
+    a_fm = torch.tensor([[0.0, 2.0], [2.0, 0.0]])
+    start = torch.tensor([[0.0, 0.0], [2.0, 0.0]])
+    # obstacles of radius 0.5 at (0, 3) and (2, 3): an agent touches one when closer than 0.5 + d_safe / 2 = 1
+    ys = [1.0, 2.5, 2.1, 1.0, 2.5, 1.0]  # apart, contact, same contact, apart, new contact, apart
+    steps = torch.tensor([[[0.0, y], [2.0, y]] for y in ys])  # agent 0 below the first, agent 1 below the second
+    rollout = hand_rollout(start, steps, done_at=5, reached_at=5)
+    rollout["obstacles"] = torch.tensor([[0.0, 3.0, 0.5], [2.0, 3.0, 0.5]]).expand(1, 6, 2, 3)
+    both = episode_metrics(rollout, a_fm, torch.tensor([True, True]), d_safe=1.0)
+    assert both["obstacle_contacts"].item() == 4  # two contacts each
+    only_agent_0 = episode_metrics(rollout, a_fm, torch.tensor([True, False]), d_safe=1.0)
+    assert only_agent_0["obstacle_contacts"].item() == 2  # a non-cooperative agent's contacts are not counted
+    assert both["success"].item() == 1.0
+    assert "obstacle_contacts" not in episode_metrics(hand_rollout(start, steps, done_at=5), a_fm, torch.tensor([True, True]))
+
+
 def test_never_reached_gives_nan_time_and_summary_ignores_it():
     a_fm = torch.tensor([[0.0, 2.0], [2.0, 0.0]])
     start = torch.tensor([[0.0, 0.0], [5.0, 0.0]])
