@@ -49,10 +49,11 @@ def members(run: Path) -> list[Path]:
     return found or [run]
 
 
-def team_config(run_config: dict, team: str, episodes: int, eval_seed: int):
-    """The generalist's config flying one fixed team of ``SCENARIOS`` (no random roles)."""
+def team_config(run_config: dict, overrides: str, episodes: int, eval_seed: int):
+    """The generalist's config flying one fixed team, e.g. ``overrides = "formation=x formation.n_agents=5"``
+    (no random roles)."""
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        composed = compose("config", overrides=SCENARIOS[team][1].split())
+        composed = compose("config", overrides=overrides.split())
     merged = OmegaConf.create(run_config)
     merged.formation = composed.formation
     merged.env.noncooperative_prob = merged.env.failure_prob = 0.0
@@ -65,7 +66,7 @@ def generalist_times(run: Path, team: str, threshold: float, episodes: int, eval
     none did), ``(frames, minutes)`` of its last checkpoint, and every ``(frames, success)`` on the way."""
     seeds = members(run)
     first = load_checkpoint(seeds[0] / "checkpoints" / "last.pt")
-    config = team_config(first["config"], team, episodes, eval_seed)
+    config = team_config(first["config"], SCENARIOS[team][1], episodes, eval_seed)
     if ObservationMode(config.env.observation) is not ObservationMode.slot:
         raise SystemExit(f"error: {run} observes env.observation = {config.env.observation}: only a slot policy flies other teams")
     env = make_env(config, num_envs=episodes, seed=eval_seed)
