@@ -1,22 +1,27 @@
 # @package _global_
 # One policy for any team (README, "One policy for any team"): teams of 3-12 agents in six shapes,
 # drawn per episode inside one batched env, seen through the slot observation (goal, own slot and
-# the k nearest others relative to the agent: nothing depends on N or on agent indices).
-# Measured (README): with these settings and a 1M-row buffer, 85-91 % on the mixture after 0.5-1 M
-# frames, then a collapse; the 4M-row buffer below is the suspected fix, not yet measured. Random
-# roles (env.noncooperative_prob / env.failure_prob), reward=hold and env.observe_goal=false
-# together learned far less (58 % best): off here.
+# the k nearest others relative to the agent: nothing depends on N or on agent indices), with the
+# diamond-10 specialist's reward (hold + near-miss ramp, world-frame slots).
+# Measured (README, v3): 3 stacked seeds in 60 minutes, final policies 99.7 % on V-3 and 98.4 % on
+# X-5 (1,000 episodes), every team of 3-5 agents 97-100 %, but teams of 7 or more 0 %. Random roles
+# (env.noncooperative_prob / env.failure_prob 0.3) learned less (mixture 16 % against 45 %): off here.
 defaults:
   - override /formation: mixed
-  - override /reward: team_slot
+  - override /reward: hold
 env:
   observation: slot
   observed_neighbours: 4    # the 4 nearest others, nearest first (fewer: marked absent)
   slot_assignment: greedy   # slots assigned from the starts, nearest first: fewer crossing paths
   max_steps: 150            # a 12-agent circle is 8 units across: time to fly into place
+reward:
+  c_near: -10.0             # per pair, ramping from 0 at d_near = 1.5 to -10 at d_safe
+  slot_frame: world         # slots at goal + offset: fitted slots turn with the team, and the diamond learned to rotate
 algo:
   batch_size: 512           # agent rows per update, absent ones included (about 40 % of them)
   buffer_size: 4000000      # agent rows: 333k env transitions of 12 agent slots, the same history as V-3's 1M / 3
 run:
   total_frames: 100000000   # the time limit ends the run
   time_limit_minutes: 60
+  checkpoint_every_frames: 192000  # each seed's frames_*.pt: what docs/generalist_scaling.py plays on fixed teams
+  keep_checkpoints: 40
