@@ -18,13 +18,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
 
-from generalist_scaling import members, team_config  # noqa: E402  (this folder)
+from generalist_scaling import members, team_player  # noqa: E402  (this folder)
 from formation.checkpoint import load_checkpoint  # noqa: E402
 from formation.config import register_configs  # noqa: E402
-from formation.env import make_env  # noqa: E402
-from formation.evaluation import run_episodes  # noqa: E402
-from formation.metrics import summarize, task_metrics  # noqa: E402
-from formation.models import load_policy, make_actor  # noqa: E402
 from formation.shapes import BUILTIN_SHAPES  # noqa: E402
 
 SHAPES = ("v", "x", "diamond", "line", "circle", "grid")
@@ -46,13 +42,8 @@ def main() -> None:
         for j, n in enumerate(SIZES):
             if not BUILTIN_SHAPES[shape].accepts(n):
                 continue
-            config = team_config(states[0]["config"], f"formation={shape} formation.n_agents={n}", args.episodes, args.eval_seed)
-            env = make_env(config, num_envs=args.episodes, seed=args.eval_seed)
-            actor = make_actor(env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"], config.model, env.device)
-            per_seed = []
-            for state in states:
-                load_policy(actor, state["actor"])
-                per_seed.append(summarize(task_metrics(run_episodes(env, actor, seed=args.eval_seed), env.task))["success"]["mean"])
+            play = team_player(states[0]["config"], f"formation={shape} formation.n_agents={n}", args.episodes, args.eval_seed)
+            per_seed = [play(state) for state in states]
             success[i, j] = sum(per_seed) / len(per_seed)
             print(f"{shape}-{n}: " + " / ".join(f"{100 * s:.1f}" for s in per_seed), flush=True)
 

@@ -61,30 +61,39 @@ def team_config(run_config: dict, overrides: str, episodes: int, eval_seed: int)
     return load_config(merged)
 
 
-def generalist_times(run: Path, team: str, threshold: float, episodes: int, eval_seed: int) -> list[tuple]:
-    """Per seed: ``(frames, minutes)`` of the first checkpoint reaching ``threshold`` on ``team`` (NaN:
-    none did), ``(frames, minutes)`` of its last checkpoint, and every ``(frames, success)`` on the way."""
-    seeds = members(run)
-    first = load_checkpoint(seeds[0] / "checkpoints" / "last.pt")
-    config = team_config(first["config"], SCENARIOS[team][1], episodes, eval_seed)
+def team_player(run_config: dict, overrides: str, episodes: int, eval_seed: int):
+    """A function ``checkpoint state -> strict success`` of a slot policy on one fixed team, its
+    ``episodes`` seeded episodes built once."""
+    config = team_config(run_config, overrides, episodes, eval_seed)
     if ObservationMode(config.env.observation) is not ObservationMode.slot:
-        raise SystemExit(f"error: {run} observes env.observation = {config.env.observation}: only a slot policy flies other teams")
+        raise SystemExit(f"error: env.observation = {config.env.observation}: only a slot policy flies other teams")
     env = make_env(config, num_envs=episodes, seed=eval_seed)
     actor = make_actor(env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"], config.model, env.device)
+
+    def success(state: dict) -> float:
+        load_policy(actor, state["actor"])
+        return summarize(task_metrics(run_episodes(env, actor, seed=eval_seed), env.task))["success"]["mean"]
+
+    return success
+
+
+def generalist_times(run: Path, team: str, threshold: float, episodes: int, eval_seed: int) -> list[tuple]:
+    """Per seed: ``(frames, minutes)`` of the first checkpoint reaching ``threshold`` on ``team`` (NaN:
+    none did), then ``(frames, minutes)`` of its last checkpoint."""
+    seeds = members(run)
+    play = team_player(load_checkpoint(seeds[0] / "checkpoints" / "last.pt")["config"], SCENARIOS[team][1], episodes, eval_seed)
     out = []
     for member in seeds:
         files = sorted((member / "checkpoints").glob("frames_*.pt")) + [member / "checkpoints" / "last.pt"]
-        curve, hit, end = [], (math.nan, math.nan), (math.nan, math.nan)
+        hit, end = (math.nan, math.nan), (math.nan, math.nan)
         for file in files:
             state = load_checkpoint(file)
-            load_policy(actor, state["actor"])
-            success = summarize(task_metrics(run_episodes(env, actor, seed=eval_seed), env.task))["success"]["mean"]
+            success = play(state)
             frames, minutes = end = state["counters"]["frames"], state["counters"]["minutes"]
-            curve.append((frames, success))
             print(f"{member.name} {team} {frames:>9} frames {minutes:6.1f} min: {success:.3f}", flush=True)
             if success >= threshold and math.isnan(hit[0]):
                 hit = (frames, minutes)
-        out.append((*hit, *end, curve))
+        out.append((*hit, *end))
     return out
 
 
