@@ -117,6 +117,7 @@ class FormationConfig:
     # min_agents .. n_agents (the env's agent slots; smaller teams are padded)
     shapes: List[str] = field(default_factory=list)
     min_agents: int = 3
+    size_power: float = 0.0  # within a shape, size n drawn with probability proportional to n ** size_power (0: uniform)
 
 
 @dataclass

@@ -20,8 +20,9 @@ SLOT_OBS = EnvConfig(observation="slot", observed_neighbours=4)
 SHAPES = ["v", "x", "diamond", "line", "circle", "grid"]
 
 
-def pool(n_agents=12, shapes=SHAPES, min_agents=3):
-    return TeamPool(FormationConfig(name="mixed", n_agents=n_agents, shapes=list(shapes), min_agents=min_agents), d_safe=1.0)
+def pool(n_agents=12, shapes=SHAPES, min_agents=3, size_power=0.0):
+    config = FormationConfig(name="mixed", n_agents=n_agents, shapes=list(shapes), min_agents=min_agents, size_power=size_power)
+    return TeamPool(config, d_safe=1.0)
 
 
 def mixed_env(num_envs=16, **kw):
@@ -50,11 +51,25 @@ def test_pool_draws_shapes_uniformly_then_sizes():
     assert abs(share[0] / share.sum() - 0.5) < 0.03
 
 
+def test_size_power_weights_sizes_within_a_shape():
+    p = pool(size_power=2.0)
+    index = p.sample(torch.Generator().manual_seed(0), 60000)
+    per_shape = torch.bincount(p.shape_of[index], minlength=len(SHAPES)).float() / 60000
+    torch.testing.assert_close(per_shape, torch.full((6,), 1 / 6), atol=0.01, rtol=0)  # shapes stay uniform
+    count = torch.bincount(index, minlength=len(p)).float()
+    x5, x9 = p.names.index("x-5"), p.names.index("x-9")
+    assert abs(count[x9] / (count[x5] + count[x9]) - 81 / (25 + 81)) < 0.02
+    v = [k for k, name in enumerate(p.names) if name.startswith("v-")]  # v-3, 5, 7, 9, 11
+    want = torch.tensor([3.0, 5, 7, 9, 11]) ** 2
+    torch.testing.assert_close(count[v] / count[v].sum(), want / want.sum(), atol=0.015, rtol=0)
+
+
 @pytest.mark.parametrize("config, message", [
     (dict(shapes=["v", "hexagon"]), "unknown \\['hexagon'\\]"),
     (dict(shapes=["x"], n_agents=4), "'x' takes N = 4k \\+ 1"),
     (dict(shapes=[], n_agents=12), "needs formation.n_agents"),
     (dict(min_agents=1), "min_agents"),
+    (dict(size_power=float("nan")), "size_power = nan"),
 ])
 def test_bad_mixtures_are_named(config, message):
     base = dict(shapes=SHAPES, n_agents=12, min_agents=3)
