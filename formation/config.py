@@ -148,6 +148,7 @@ class EnvConfig:
     observed_neighbours: int = 0  # beyond the paper: the k nearest other agents again, nearest first (x, y)
     slot_assignment: SlotAssignment = SlotAssignment.fixed  # beyond the paper: which agent flies which slot
     observe_goal: bool = True  # slot observation only: also the goal relative to the agent (its norm grows with the formation)
+    neighbour_radius: float = 0.0  # slot observation only: others farther than this are observed as absent (0: no limit)
     obs_noise: float = 0.0
     noncooperative: List[int] = field(default_factory=list)
     noncoop_speed: float = 1.0

@@ -56,10 +56,11 @@ INFO_KEYS = ("goal_error", "formation_error", "collisions", "r_goal", "r_formati
 
 # Config keys that fix the meaning of an agent's observation: a checkpoint runs only where they agree.
 TASK_KEYS = ("formation.name", "formation.n_agents", "env.observation", "env.observed_neighbours", "env.obstacles.observed",
-             "env.observe_goal", "env.scenario", "env.scenario_kwargs")
+             "env.observe_goal", "env.neighbour_radius", "env.scenario", "env.scenario_kwargs")
 # ... of which these alone with ``env.observation: slot``, whose observation does not depend on the team
 # (the observed slot does depend on how slots are oriented)
-ANY_TEAM_KEYS = ("env.observation", "env.observed_neighbours", "env.obstacles.observed", "env.observe_goal", "reward.slot_frame",
+ANY_TEAM_KEYS = ("env.observation", "env.observed_neighbours", "env.obstacles.observed", "env.observe_goal", "env.neighbour_radius",
+                 "reward.slot_frame",
                  "env.scenario", "env.scenario_kwargs")
 
 _FAR_AWAY = 1.0e4  # where obstacles that found no free spot are parked (effectively absent)
@@ -206,8 +207,13 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
     )
     grid = config.start_grid or math.ceil(math.sqrt(2 * n_agents))
     check(grid * grid >= n_agents, f"env.start_grid = {grid} has {grid * grid} start cells for {n_agents} agents")
+    check(config.neighbour_radius >= 0, f"env.neighbour_radius must be >= 0 (0: no limit), got {config.neighbour_radius}")
     if ObservationMode(config.observation) is ObservationMode.slot:  # fewer others than k: entries marked absent
         check(config.observed_neighbours >= 0, f"env.observed_neighbours must be >= 0, got {config.observed_neighbours}")
+        check(
+            not config.neighbour_radius or config.observed_neighbours,
+            f"env.neighbour_radius = {config.neighbour_radius} limits the observed neighbours, and env.observed_neighbours is 0",
+        )
         check(
             offsets is not None,
             f"env.observation = slot needs slot offsets, and formation {name!r} was given only by its "
@@ -215,6 +221,11 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
         )
     else:
         check(not mixed, f"formation.name = mixed (teams of several sizes) needs env.observation = slot, got {ObservationMode(config.observation).value}")
+        check(
+            not config.neighbour_radius,
+            f"env.neighbour_radius = {config.neighbour_radius} needs env.observation = slot (whose neighbours carry present flags), "
+            f"got {ObservationMode(config.observation).value}",
+        )
         check(
             0 <= config.observed_neighbours <= n_agents - 1,
             f"env.observed_neighbours = {config.observed_neighbours} must lie in 0..{n_agents - 1} (the other agents)",
@@ -537,7 +548,9 @@ class FormationTask:
         first), k present flags, obstacles]. No agent index and no index-ordered block, so one policy runs
         on any team: the slot s_i (``reward.slot_frame``, as in the slot term) carries agent i's role.
         Absent agents are nobody's neighbour, and observe zeros. ``env.observe_goal=false`` drops g - p_i
-        (whose norm at the slot is the formation's size): the rest looks the same on a formation of any size."""
+        (whose norm at the slot is the formation's size): the rest looks the same on a formation of any size.
+        ``env.neighbour_radius`` r > 0: others farther than r are absent too, so an agent on its slot, whose
+        neighbours stand >= formation.spacing away, sees no one, whatever the team."""
         slots = R.slot_targets(positions, goal_b[:, 0], team.offsets, team.active, self.slot_frame is SlotFrame.fit)
         parts = [goal_b - positions, slots - positions] if self.config.observe_goal else [slots - positions]
         k = self.config.observed_neighbours
@@ -545,6 +558,8 @@ class FormationTask:
             pair_dist = R.pairwise_distances(positions) if pair_dist is None else pair_dist
             if self.pool is not None:
                 pair_dist = pair_dist.masked_fill(~team.present.unsqueeze(-2), math.inf)
+            if self.config.neighbour_radius:
+                pair_dist = pair_dist.masked_fill(pair_dist > self.config.neighbour_radius, math.inf)
             neighbours, present = self.nearest_neighbours(positions, pair_dist, with_presence=True)
             parts += [neighbours.flatten(-2), present]
         observed = self._with_obstacles_and_noise(parts, positions, obstacles, rng)

@@ -82,6 +82,27 @@ def test_slot_observation_layout_and_any_team_size():
         assert other.obs_dim == env.obs_dim
 
 
+def test_neighbour_radius_hides_the_others_beyond_it():
+    world = RewardConfig(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
+    env = FormationEnv(make_formation("v"), reward=world, num_envs=2, seed=0, observation="slot", observed_neighbours=3,
+                       neighbour_radius=3.5)
+    place(env, [[0.0, 0.0], [3.0, 0.0], [0.0, -4.0]], goal=[1.0, 1.0])
+    obs = env.step(zero_action(env))["next", "agents", "observation"][0]
+    # agent 2 sees agent 0 at 4 and agent 1 at 5, both beyond 3.5: no one; agent 0 sees agent 1 at 3 only
+    torch.testing.assert_close(obs[2, 4:], torch.zeros(9))
+    torch.testing.assert_close(obs[0, 4:], torch.tensor([3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0]))
+
+
+@pytest.mark.parametrize("kw, message", [
+    (dict(observation="slot", observed_neighbours=3, neighbour_radius=-1.0), "env.neighbour_radius must be >= 0"),
+    (dict(observation="slot", observed_neighbours=0, neighbour_radius=2.0), "env.observed_neighbours is 0"),
+    (dict(observation="relative", observed_neighbours=2, neighbour_radius=2.0), "needs env.observation = slot"),
+])
+def test_bad_neighbour_radius_is_named(kw, message):
+    with pytest.raises(ConfigError, match=message):
+        FormationEnv(make_formation("v"), num_envs=2, **kw)
+
+
 def test_slot_observation_needs_slot_offsets():
     matrices = make_formation("custom", a_fm=[[0, 2], [2, 0]], a_gfm=[1, 1])
     with pytest.raises(ConfigError, match="env.observation = slot needs slot offsets"):

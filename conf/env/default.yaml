@@ -11,6 +11,7 @@ goal_distance_max: 8.0    # ... in a uniform random direction, anew every episod
 start_grid: 0             # random starts on a G x G jittered grid of pitch 2 d_safe; 0 = ceil(sqrt(2 N))
 observation: relative     # relative: [p_g, p_j...] - p_i + one-hot (learns ~4x faster) | paper: absolute positions
 observed_neighbours: 0    # beyond the paper: also the k nearest other agents, nearest first (relative like the rest)
+neighbour_radius: 0.0     # slot observation only: others farther than this are observed as absent (0: no limit)
 obs_noise: 0.0            # std of Gaussian noise added to every observed position
 noncooperative: []        # agent indices flown by the paper's script (straight to the goal, constant speed)
 noncoop_speed: 1.0        # speed of non-cooperative agents
