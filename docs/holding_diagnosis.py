@@ -1,6 +1,8 @@
 """How a policy holds its formation at the end of an episode: still, jittering, or stalled off its slot.
 
     .venv/bin/python docs/holding_diagnosis.py outputs/<run>/seed_*/checkpoints/last.pt [--episodes 200]
+    .venv/bin/python docs/holding_diagnosis.py outputs/generalist_v3_seeds3/seed_*/checkpoints/last.pt \
+        --team "formation=v formation.n_agents=7"        # a slot policy on a fixed team of its choice
 
 For each checkpoint, on ``evaluate.py``'s seeded scenarios (``eval.seed``, the run's own config),
 at the last step of every episode:
@@ -10,8 +12,10 @@ at the last step of every episode:
 * ``moving``: agents still commanding a speed > 0.5 (v_max = 2);
 * ``stalled``: agents more than 0.4 from their slot (the slot term's: assigned and oriented as the run's config says) that command
   a speed < 0.1: parked off their place;
-* ``worst slot error``: the largest distance of an agent to its slot (d_wp = 0.5 bounds the
-  edges and rings; slot errors below d_wp / 2 imply both).
+* ``mean slot error``, ``worst slot error``: the mean and the largest distance of an agent to its
+  slot (d_wp = 0.5 bounds the edges and rings; slot errors below d_wp / 2 imply both);
+* ``worst edge error``: the largest | |p_i - p_j| - A_FM_ij | over the formation's edges: slot errors
+  that move the team as one (a translated formation) leave it small, independent ones do not.
 
 Means per episode. Single-seed checkpoints only (each ``seed_<k>/`` of a ``run.seeds`` run).
 """
@@ -21,18 +25,22 @@ import argparse
 import torch
 from omegaconf import OmegaConf
 
+from generalist_scaling import team_config  # noqa: E402  (this folder)
 from formation.checkpoint import load_checkpoint
 from formation.cli import load_config
-from formation.config import SlotFrame
+from formation.config import SlotFrame, register_configs
 from formation.env import make_env
 from formation.evaluation import run_episodes
 from formation.models import load_policy, make_actor
-from formation.reward import slot_errors
+from formation.reward import pairwise_distances, slot_errors
 
 
-def diagnose(path: str, episodes: int) -> dict[str, float]:
+def diagnose(path: str, episodes: int, team_overrides: str | None = None) -> dict[str, float]:
     state = load_checkpoint(path)
-    config = load_config(OmegaConf.create(state["config"]))
+    if team_overrides:
+        config = team_config(state["config"], team_overrides, episodes, state["config"]["eval"]["seed"])
+    else:
+        config = load_config(OmegaConf.create(state["config"]))
     env = make_env(config, num_envs=episodes, seed=config.eval.seed)
     actor = make_actor(env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"], config.model, env.device)
     load_policy(actor, state["actor"])
@@ -45,12 +53,15 @@ def diagnose(path: str, episodes: int) -> dict[str, float]:
     team = env.task.episode_team(None, slot_of)
     fit = SlotFrame(config.reward.slot_frame) is SlotFrame.fit
     slot_error = slot_errors(positions[:, -1], rollout["goal"][:, -1], team.offsets, None, fit)
+    edge_error = (pairwise_distances(positions[:, -1]) - team.a_fm).abs().masked_fill(~team.edges, 0.0)  # (E, N, N)
     per_episode = lambda flags: flags.sum(-1).float().mean().item()  # noqa: E731
     return {
         "oscillating": per_episode((last_step > 0.1) & (two_back < 0.02)),
         "moving": per_episode(speed > 0.5),
         "stalled": per_episode((slot_error > 0.4) & (speed < 0.1)),
+        "mean slot error": slot_error.mean().item(),
         "worst slot error": slot_error.amax(-1).mean().item(),
+        "worst edge error": edge_error.flatten(1).amax(-1).mean().item(),
     }
 
 
@@ -58,13 +69,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("checkpoints", nargs="+")
     parser.add_argument("--episodes", type=int, default=200)
+    parser.add_argument("--team", default=None, help='a fixed team for a slot policy, e.g. "formation=v formation.n_agents=7"')
     args = parser.parse_args()
+    register_configs()
     torch.set_num_threads(1)
-    print("| checkpoint | oscillating / episode | moving / episode | stalled / episode | worst slot error |")
-    print("|---|---:|---:|---:|---:|")
+    print("| checkpoint | oscillating / episode | moving / episode | stalled / episode | mean slot error | worst slot error | worst edge error |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
     for path in args.checkpoints:
-        d = diagnose(path, args.episodes)
-        print(f"| {path} | {d['oscillating']:.2f} | {d['moving']:.2f} | {d['stalled']:.2f} | {d['worst slot error']:.2f} |")
+        d = diagnose(path, args.episodes, args.team)
+        print(f"| {path} | {d['oscillating']:.2f} | {d['moving']:.2f} | {d['stalled']:.2f} | {d['mean slot error']:.2f} "
+              f"| {d['worst slot error']:.2f} | {d['worst edge error']:.2f} |")
 
 
 if __name__ == "__main__":
