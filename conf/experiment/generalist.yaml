@@ -1,17 +1,19 @@
 # @package _global_
 # One policy for any team (README, "One policy for any team"): teams of 3-12 agents in six shapes,
 # drawn per episode inside one batched env, seen through the slot observation (goal, own slot and
-# the k nearest others relative to the agent: nothing depends on N or on agent indices), with the
-# diamond-10 specialist's reward (hold + near-miss ramp, world-frame slots).
-# Measured (README, v3): 3 stacked seeds in 60 minutes, final policies 99.7 % on V-3 and 98.4 % on
-# X-5 (1,000 episodes), every team of 3-5 agents 97-100 %, but teams of 7 or more 0 %. Random roles
-# (env.noncooperative_prob / env.failure_prob 0.3) learned less (mixture 16 % against 45 %): off here.
+# the k nearest others within a radius, relative to the agent: nothing depends on N or on agent
+# indices), with the diamond-10 specialist's recipe (hold + near-miss ramp, world-frame slots, 24 sub-envs).
+# Measured (README, v4): 3 stacked seeds in 60 minutes, the mixture at 86-91.5 % at the end (v3, with
+# 64 sub-envs and no radius: 43-48 %). Random roles (env.noncooperative_prob / env.failure_prob 0.3)
+# learned less in v3 (mixture 16 % against 45 %): off here.
 defaults:
   - override /formation: mixed
   - override /reward: hold
 env:
+  num_envs: 24              # the diamond-10 specialist's: 2.3x the updates per agent transition of 64 (v3); V-7 0 -> 95-97 % on 2 seeds of 3
   observation: slot
   observed_neighbours: 4    # the 4 nearest others, nearest first (fewer: marked absent)
+  neighbour_radius: 1.8     # ... and only those closer than 1.8 (slots are >= 2 apart): on its slot an agent sees no one, whatever the team
   slot_assignment: greedy   # slots assigned from the starts, nearest first: fewer crossing paths
   max_steps: 150            # a 12-agent circle is 8 units across: time to fly into place
 reward:
