@@ -60,8 +60,7 @@ TASK_KEYS = ("formation.name", "formation.n_agents", "env.observation", "env.obs
 # ... of which these alone with ``env.observation: slot``, whose observation does not depend on the team
 # (the observed slot does depend on how slots are oriented)
 ANY_TEAM_KEYS = ("env.observation", "env.observed_neighbours", "env.obstacles.observed", "env.observe_goal", "env.neighbour_radius",
-                 "reward.slot_frame",
-                 "env.scenario", "env.scenario_kwargs")
+                 "reward.slot_frame", "env.scenario", "env.scenario_kwargs")
 
 _FAR_AWAY = 1.0e4  # where obstacles that found no free spot are parked (effectively absent)
 
