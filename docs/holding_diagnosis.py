@@ -3,6 +3,7 @@
     .venv/bin/python docs/holding_diagnosis.py outputs/<run>/seed_*/checkpoints/last.pt [--episodes 200]
     .venv/bin/python docs/holding_diagnosis.py outputs/generalist_v3_seeds3/seed_*/checkpoints/last.pt \
         --team "formation=v formation.n_agents=7"        # a slot policy on a fixed team of its choice
+    .venv/bin/python docs/holding_diagnosis.py outputs/amd_d10_seeds5/seed_1/checkpoints/last.pt --per-slot
 
 For each checkpoint, on ``evaluate.py``'s seeded scenarios (``eval.seed``, the run's own config),
 at the last step of every episode:
@@ -16,6 +17,10 @@ at the last step of every episode:
   slot (d_wp = 0.5 bounds the edges and rings; slot errors below d_wp / 2 imply both);
 * ``worst edge error``: the largest | |p_i - p_j| - A_FM_ij | over the formation's edges: slot errors
   that move the team as one (a translated formation) leave it small, independent ones do not.
+
+``--per-slot`` adds, for each slot of the formation, the agents' mean final distance to it, the
+share of episodes that end more than 0.4 from it, and the mean offset toward the goal (a policy
+that stalls beside one slot in every episode shows up here).
 
 Means per episode. Single-seed checkpoints only (each ``seed_<k>/`` of a ``run.seeds`` run).
 """
@@ -35,7 +40,7 @@ from formation.models import load_policy, make_actor
 from formation.reward import pairwise_distances, slot_errors
 
 
-def diagnose(path: str, episodes: int, team_overrides: str | None = None) -> dict[str, float]:
+def diagnose(path: str, episodes: int, team_overrides: str | None = None, per_slot: bool = False) -> dict:
     state = load_checkpoint(path)
     if team_overrides:
         config = team_config(state["config"], team_overrides, episodes, state["config"]["eval"]["seed"])
@@ -55,7 +60,7 @@ def diagnose(path: str, episodes: int, team_overrides: str | None = None) -> dic
     slot_error = slot_errors(positions[:, -1], rollout["goal"][:, -1], team.offsets, None, fit)
     edge_error = (pairwise_distances(positions[:, -1]) - team.a_fm).abs().masked_fill(~team.edges, 0.0)  # (E, N, N)
     per_episode = lambda flags: flags.sum(-1).float().mean().item()  # noqa: E731
-    return {
+    result = {
         "oscillating": per_episode((last_step > 0.1) & (two_back < 0.02)),
         "moving": per_episode(speed > 0.5),
         "stalled": per_episode((slot_error > 0.4) & (speed < 0.1)),
@@ -63,6 +68,29 @@ def diagnose(path: str, episodes: int, team_overrides: str | None = None) -> dic
         "worst slot error": slot_error.amax(-1).mean().item(),
         "worst edge error": edge_error.flatten(1).amax(-1).mean().item(),
     }
+    if per_slot:
+        result["slots"] = slot_table(positions[:, -1], rollout["goal"][:, -1], team.offsets, slot_error, slot_of, fit)
+    return result
+
+
+def slot_table(positions, goal, offsets, slot_error, slot_of, fit: bool) -> list[tuple[int, float, float, float]]:
+    """Per slot k: (k, mean final slot error, share of episodes > 0.4, mean offset toward the goal) of the agents
+    flying it; ``positions`` ``(E, N, 2)``, ``goal`` ``(E, 2)``, ``offsets`` ``(E or 1, N, 2)`` each agent's own slot
+    offset (world frame, the assignment applied), ``slot_error`` ``(E, N)``, ``slot_of`` ``(E, N)`` each agent's slot
+    index, or None (agent i flies slot i)."""
+    if fit:
+        raise SystemExit("--per-slot needs world-frame slots (reward.slot_frame=world): fitted slots turn with the team")
+    e, n = slot_error.shape
+    slot_of = torch.arange(n).expand(e, n) if slot_of is None else slot_of
+    slots = goal.unsqueeze(1) + offsets.expand(e, -1, -1)
+    outward = torch.nn.functional.normalize(slots - goal.unsqueeze(1), dim=-1)  # (E, N, 2)
+    inward_offset = -((positions - slots) * outward).sum(-1)  # (E, N): + toward the goal
+    rows = []
+    for k in range(n):  # a table of N rows, not a hot path
+        flying = slot_of == k
+        rows.append((k, slot_error[flying].mean().item(), (slot_error[flying] > 0.4).float().mean().item(),
+                     inward_offset[flying].mean().item()))
+    return rows
 
 
 def main() -> None:
@@ -70,15 +98,20 @@ def main() -> None:
     parser.add_argument("checkpoints", nargs="+")
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--team", default=None, help='a fixed team for a slot policy, e.g. "formation=v formation.n_agents=7"')
+    parser.add_argument("--per-slot", action="store_true", help="a table per slot after each checkpoint's row")
     args = parser.parse_args()
     register_configs()
     torch.set_num_threads(1)
     print("| checkpoint | oscillating / episode | moving / episode | stalled / episode | mean slot error | worst slot error | worst edge error |")
     print("|---|---:|---:|---:|---:|---:|---:|")
-    for path in args.checkpoints:
-        d = diagnose(path, args.episodes, args.team)
+    results = {path: diagnose(path, args.episodes, args.team, args.per_slot) for path in args.checkpoints}
+    for path, d in results.items():
         print(f"| {path} | {d['oscillating']:.2f} | {d['moving']:.2f} | {d['stalled']:.2f} | {d['mean slot error']:.2f} "
               f"| {d['worst slot error']:.2f} | {d['worst edge error']:.2f} |")
+    for path, d in results.items() if args.per_slot else ():
+        print(f"\n{path}\n\n| slot | mean slot error | episodes > 0.4 | offset toward the goal |\n|---:|---:|---:|---:|")
+        for k, error, share, inward in d["slots"]:
+            print(f"| {k} | {error:.2f} | {share:.2f} | {inward:+.2f} |")
 
 
 if __name__ == "__main__":

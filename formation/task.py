@@ -250,6 +250,13 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
         f"reward.c_slot = {reward.c_slot} needs slot offsets, and formation {name!r} "
         "was given only by its matrices: set reward.c_slot=0 or give formation.points",
     )
+    check(math.isfinite(reward.slot_bonus) and reward.slot_bonus >= 0,
+          f"reward.slot_bonus = {reward.slot_bonus}: need a bonus >= 0 (0 = off)")
+    check(
+        not (reward.slot_bonus and offsets is None),
+        f"reward.slot_bonus = {reward.slot_bonus} needs slot offsets, and formation {name!r} "
+        "was given only by its matrices: set reward.slot_bonus=0 or give formation.points",
+    )
 
 
 class FormationTask:
@@ -481,9 +488,14 @@ class FormationTask:
             c_f=rc.c_f, c_g=rc.c_g, team_done=formation_goal if self.goal_bonus is GoalBonus.team else None,
             team_size=team.size.unsqueeze(-1) if self.pool is not None else None,
         )
-        if rc.c_slot:
+        if rc.c_slot or rc.slot_bonus:
             slot_error = R.slot_errors(positions, goal, team.offsets, active, self.slot_frame is SlotFrame.fit)
-            terms = terms._replace(formation=terms.formation + rc.c_slot * slot_error)
+            if rc.c_slot:
+                terms = terms._replace(formation=terms.formation + rc.c_slot * slot_error)
+            if rc.slot_bonus:  # the team bonus pays nobody while one agent is off; this pays each agent that
+                # holds its own place (within half the tolerance: every slot there implies its rings and edges)
+                on_slot = (slot_error < d_goal / 2).to(slot_error.dtype)
+                terms = terms._replace(goal=terms.goal + rc.slot_bonus * on_slot)
         if rc.c_near:
             near = R.proximity_sums(pair_dist, rc.d_safe, rc.d_near)
             terms = terms._replace(collision=terms.collision + rc.c_near * near)

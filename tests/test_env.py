@@ -171,6 +171,29 @@ def test_slot_shaping_needs_slot_offsets():
         FormationEnv(no_offsets, reward=RewardConfig(c_slot=-1.0))
 
 
+@pytest.mark.parametrize("margin, paid", [(0.0, [0.7, 0.7, 0.0]), (0.2, [0.7, 0.0, 0.0])])
+def test_slot_bonus_pays_each_agent_within_half_the_tolerance_of_its_own_slot(margin, paid):
+    world = dict(TEAM.__dict__, slot_frame="world", margin=margin)
+    plain, bonus = (v3_env(reward=RewardConfig(**{**world, "slot_bonus": b})) for b in (0.0, 0.7))
+    goal = torch.tensor([9.0, 9.0])
+    # agent 0 on its slot, agent 1 0.2 off (inside d_wp / 2 = 0.25, outside (d_wp - 0.2) / 2), agent 2 0.3 off
+    positions = goal + plain.formation.offsets + torch.tensor([[0.0, 0.0], [0.2, 0.0], [0.0, 0.3]])
+    for env in (plain, bonus):
+        place(env, positions, goal=goal)
+    delta = (bonus.step(zero_action(bonus))["next", "agents", "info", "r_goal"]
+             - plain.step(zero_action(plain))["next", "agents", "info", "r_goal"])
+    torch.testing.assert_close(delta[0].squeeze(-1), torch.tensor(paid))
+
+
+def test_slot_bonus_must_be_a_bonus_and_needs_slot_offsets():
+    with pytest.raises(ConfigError, match=r"reward.slot_bonus = -1.0: need a bonus >= 0"):
+        v3_env(reward=RewardConfig(slot_bonus=-1.0))
+    formation = make_formation("v")
+    no_offsets = type(formation)("custom", formation.a_fm, formation.a_gfm, formation.edge_mask, None)
+    with pytest.raises(ConfigError, match="reward.slot_bonus = 1.0 needs slot offsets"):
+        FormationEnv(no_offsets, reward=RewardConfig(slot_bonus=1.0))
+
+
 def test_starts_are_collision_free_and_goals_in_range():
     env = FormationEnv(make_formation("diamond"), num_envs=512, seed=3, goal_distance_min=5, goal_distance_max=6)
     td = env.reset()

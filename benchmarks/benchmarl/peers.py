@@ -201,9 +201,13 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--formation-overrides", nargs="*", default=[], help="our Hydra overrides (default: make train's config)")
+    parser.add_argument("--scale-min", type=float, default=None,
+                        help="mappo / ippo: a floor on the policy's scale (BenchMARL's biased_softplus keeps 0.01 by default)")
     args = parser.parse_args()
     if args.settings in TUNED and (args.algorithm not in ON_POLICY or args.task != "formation"):
         parser.error(f"--settings {args.settings} exists for mappo / ippo on the formation task only")
+    if args.scale_min is not None and (args.algorithm not in ON_POLICY or not 0 < args.scale_min < 1):
+        parser.error(f"--scale-min {args.scale_min}: a number in (0, 1), for mappo / ippo only")
     torch.set_num_threads(args.threads)
     os.environ.setdefault("WANDB_MODE", "offline")
     args.out.mkdir(parents=True, exist_ok=True)
@@ -212,6 +216,8 @@ def main() -> None:
     algorithm = ALGORITHMS[args.algorithm].get_from_yaml()
     if args.settings in TUNED:
         algorithm.lmbda = our_ppo_config(args).algo.gae_lambda
+    if args.scale_min is not None:  # torchrl's mapping "biased_softplus_<bias>_<min>": scale = softplus(x + b) + min
+        algorithm.scale_mapping = f"biased_softplus_1.0_{args.scale_min}"
     config = experiment_config(args, args.out)
     experiment = Experiment(task=task, algorithm_config=algorithm, model_config=model_config(args),
                             critic_model_config=model_config(args), seed=args.seed, config=config)
@@ -219,7 +225,8 @@ def main() -> None:
     experiment.run()
     wall = time.perf_counter() - start
     result = {
-        "side": "benchmarl", "task": args.task, "algorithm": args.algorithm, "settings": args.settings, "seed": args.seed,
+        "side": "benchmarl", "task": args.task, "algorithm": args.algorithm, "seed": args.seed,
+        "settings": args.settings if args.scale_min is None else f"{args.settings}, scale >= {args.scale_min:g}",
         "frames": experiment.total_frames, "wall_s": wall, "frames_per_s": experiment.total_frames / wall,
         "threads": args.threads, "cpu": cpu_name(), **evaluate(args, task, experiment.policy),
     }
