@@ -46,6 +46,8 @@ def diagnose(path: str, episodes: int, team_overrides: str | None = None, per_sl
         config = team_config(state["config"], team_overrides, episodes, state["config"]["eval"]["seed"])
     else:
         config = load_config(OmegaConf.create(state["config"]))
+    if per_slot and SlotFrame(config.reward.slot_frame) is SlotFrame.fit:
+        raise SystemExit(f"{path}: --per-slot needs world-frame slots (reward.slot_frame=world): fitted slots turn with the team")
     env = make_env(config, num_envs=episodes, seed=config.eval.seed)
     actor = make_actor(env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"], config.model, env.device)
     load_policy(actor, state["actor"])
@@ -69,17 +71,15 @@ def diagnose(path: str, episodes: int, team_overrides: str | None = None, per_sl
         "worst edge error": edge_error.flatten(1).amax(-1).mean().item(),
     }
     if per_slot:
-        result["slots"] = slot_table(positions[:, -1], rollout["goal"][:, -1], team.offsets, slot_error, slot_of, fit)
+        result["slots"] = slot_table(positions[:, -1], rollout["goal"][:, -1], team.offsets, slot_error, slot_of)
     return result
 
 
-def slot_table(positions, goal, offsets, slot_error, slot_of, fit: bool) -> list[tuple[int, float, float, float]]:
+def slot_table(positions, goal, offsets, slot_error, slot_of) -> list[tuple[int, float, float, float]]:
     """Per slot k: (k, mean final slot error, share of episodes > 0.4, mean offset toward the goal) of the agents
     flying it; ``positions`` ``(E, N, 2)``, ``goal`` ``(E, 2)``, ``offsets`` ``(E or 1, N, 2)`` each agent's own slot
     offset (world frame, the assignment applied), ``slot_error`` ``(E, N)``, ``slot_of`` ``(E, N)`` each agent's slot
     index, or None (agent i flies slot i)."""
-    if fit:
-        raise SystemExit("--per-slot needs world-frame slots (reward.slot_frame=world): fitted slots turn with the team")
     e, n = slot_error.shape
     slot_of = torch.arange(n).expand(e, n) if slot_of is None else slot_of
     slots = goal.unsqueeze(1) + offsets.expand(e, -1, -1)
