@@ -245,18 +245,15 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
         not reward.c_near or reward.d_near > reward.d_safe,
         f"reward.d_near = {reward.d_near} must exceed reward.d_safe = {reward.d_safe} when reward.c_near != 0",
     )
-    check(
-        not (reward.c_slot and offsets is None),
-        f"reward.c_slot = {reward.c_slot} needs slot offsets, and formation {name!r} "
-        "was given only by its matrices: set reward.c_slot=0 or give formation.points",
-    )
     check(math.isfinite(reward.slot_bonus) and reward.slot_bonus >= 0,
           f"reward.slot_bonus = {reward.slot_bonus}: need a bonus >= 0 (0 = off)")
-    check(
-        not (reward.slot_bonus and offsets is None),
-        f"reward.slot_bonus = {reward.slot_bonus} needs slot offsets, and formation {name!r} "
-        "was given only by its matrices: set reward.slot_bonus=0 or give formation.points",
-    )
+    for key in ("c_slot", "slot_bonus"):  # the terms measured from each agent's slot
+        value = getattr(reward, key)
+        check(
+            not (value and offsets is None),
+            f"reward.{key} = {value} needs slot offsets, and formation {name!r} "
+            f"was given only by its matrices: set reward.{key}=0 or give formation.points",
+        )
 
 
 class FormationTask:
