@@ -43,44 +43,68 @@ class _ConcatObsAction(nn.Module):
 class SeedStackedMLP(nn.Module):
     """K independent MLPs, one per seed, applied to the K blocks of a seed-major batch.
 
-    Input ``(K * B, ..., n_in)`` (rows ``k * B .. (k + 1) * B - 1`` belong to seed k), output
-    ``(K * B, ..., n_out)``; layer l holds ``weight_l`` ``(K, out, in)`` and ``bias_l`` ``(K, out)``,
-    initialised as ``nn.Linear`` is. Written by hand because it is the cost of every seed run:
+    Input ``(K * B, ..., N, n_in)`` (rows ``k * B .. (k + 1) * B - 1`` belong to seed k), output
+    ``(K * B, ..., N, n_out)``. ``n_agents = 1``: one network per seed shared by the agents (as
+    ``MultiAgentMLP(share_params=True)``); ``n_agents = N``: N networks per seed, one per agent
+    (``share_params=False``), each on its own agent's input or, ``centralized``, on every agent's
+    input concatenated (``(N * n_in)``, ``MultiAgentMLP``'s order). Layer l holds ``weight_l``
+    ``(K * n_agents, out, in)`` and ``bias_l`` ``(K * n_agents, out)``, seed-major, initialised as
+    ``nn.Linear`` is. Written by hand because it is the cost of every seed run:
     ``MultiAgentMLP(share_params=False)`` (vmap over parameter sets) made a 5-seed TD3 update
     2.1x a one-seed update here, these batched matmuls 1.5x (2 cores, 128 cells, 258 rows a seed).
     """
 
-    def __init__(self, n_seeds: int, n_in: int, n_out: int, cells: list[int], activation: str, device=None) -> None:
+    def __init__(self, n_seeds: int, n_in: int, n_out: int, cells: list[int], activation: str, device=None, *,
+                 n_agents: int = 1, centralized: bool = False) -> None:
         super().__init__()
-        self.n_seeds = n_seeds
+        if centralized and n_agents == 1:
+            raise ConfigError("a centralized stacked network needs one network per agent (n_agents = N)")
+        self.n_seeds, self.n_agents, self.centralized = n_seeds, n_agents, centralized
         self.activation = ACTIVATIONS[activation]()
-        sizes = [n_in, *cells, n_out]
+        sizes = [n_in * (n_agents if centralized else 1), *cells, n_out]
         self.weights, self.biases = nn.ParameterList(), nn.ParameterList()
+        nets = n_seeds * n_agents
         for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
             bound = 1 / math.sqrt(fan_in)  # nn.Linear's default init, for weight and bias
-            self.weights.append(nn.Parameter(torch.empty(n_seeds, fan_out, fan_in, device=device).uniform_(-bound, bound)))
-            self.biases.append(nn.Parameter(torch.empty(n_seeds, fan_out, device=device).uniform_(-bound, bound)))
+            self.weights.append(nn.Parameter(torch.empty(nets, fan_out, fan_in, device=device).uniform_(-bound, bound)))
+            self.biases.append(nn.Parameter(torch.empty(nets, fan_out, device=device).uniform_(-bound, bound)))
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        lead = x.shape[:-1]
-        h = x.reshape(self.n_seeds, -1, x.shape[-1])
+    def _layers(self, h: torch.Tensor) -> torch.Tensor:
+        """``(nets, B, in)`` -> ``(nets, B, out)``: every network on its own rows."""
         for layer, (weight, bias) in enumerate(zip(self.weights, self.biases)):
             h = torch.baddbmm(bias.unsqueeze(1), h, weight.transpose(1, 2))
             if layer < len(self.weights) - 1:
                 h = self.activation(h)
-        return h.reshape(*lead, h.shape[-1])
+        return h
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        k, n = self.n_seeds, self.n_agents
+        if n == 1:
+            lead = x.shape[:-1]
+            h = self._layers(x.reshape(k, -1, x.shape[-1]))
+            return h.reshape(*lead, h.shape[-1])
+        *lead, agents, dim = x.shape
+        if agents != n:
+            raise ValueError(f"SeedStackedMLP holds networks for {n} agents; the input has {agents}: {tuple(x.shape)}")
+        h = x.reshape(k, -1, n, dim)  # (K, B, N, D)
+        if self.centralized:
+            h = h.reshape(k, -1, 1, n * dim).expand(-1, -1, n, -1)  # every agent's network sees all agents
+        h = self._layers(h.transpose(1, 2).reshape(k * n, -1, h.shape[-1]))  # (K * N, B, out)
+        return h.reshape(k, n, -1, h.shape[-1]).transpose(1, 2).reshape(*lead, n, h.shape[-1])
 
     def copy_member_to(self, k: int, mlp: MultiAgentMLP) -> None:
-        """Write seed ``k``'s parameters into a shared ``MultiAgentMLP`` of the same sizes."""
+        """Write seed ``k``'s parameters into a ``MultiAgentMLP`` of the same sizes (and sharing)."""
+        g = self.n_agents
         for name, weight, bias in zip(_linear_names(mlp), self.weights, self.biases):
-            mlp.params[name]["weight"].data.copy_(weight[k])
-            mlp.params[name]["bias"].data.copy_(bias[k])
+            for target, source in ((mlp.params[name]["weight"], weight), (mlp.params[name]["bias"], bias)):
+                target.data.copy_(source.data[k * g:(k + 1) * g].reshape(target.shape))
 
     def copy_member_from(self, k: int, mlp: MultiAgentMLP) -> None:
-        """Seed ``k``'s parameters := those of a shared ``MultiAgentMLP`` of the same sizes."""
+        """Seed ``k``'s parameters := those of a ``MultiAgentMLP`` of the same sizes (and sharing)."""
+        g = self.n_agents
         for name, weight, bias in zip(_linear_names(mlp), self.weights, self.biases):
-            weight.data[k].copy_(mlp.params[name]["weight"].data)
-            bias.data[k].copy_(mlp.params[name]["bias"].data)
+            for source, target in ((mlp.params[name]["weight"], weight), (mlp.params[name]["bias"], bias)):
+                target.data[k * g:(k + 1) * g].copy_(source.data.reshape(g, *target.shape[1:]))
 
 
 def _linear_names(mlp: MultiAgentMLP) -> list[str]:
@@ -101,9 +125,10 @@ def _mlp(n_in: int, n_out: int, n_agents: int, cells: list[int], activation: str
          n_seeds: int = 1):
     validate_model_config(ModelConfig(activation=activation))
     if n_seeds > 1:
-        if centralized or not share:
-            raise ConfigError("run.seeds > 1 stacks shared local networks only; algo.critic = centralized needs run.seeds = 1")
-        return SeedStackedMLP(n_seeds, n_in, n_out, cells, activation, device=device)
+        if centralized and share:
+            raise ConfigError("run.seeds > 1 stacks shared local networks and per-agent networks; not a shared centralized one")
+        return SeedStackedMLP(n_seeds, n_in, n_out, cells, activation, device=device, n_agents=1 if share else n_agents,
+                              centralized=centralized)
     return MultiAgentMLP(
         n_agent_inputs=n_in,
         n_agent_outputs=n_out,

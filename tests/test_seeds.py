@@ -10,7 +10,7 @@ from torchrl.modules import MultiAgentMLP
 
 from formation.checkpoint import load_checkpoint
 from formation.models import SeedStackedMLP, _linear_names
-from tests.test_train import EASY_TASK, ROOT, TINY, compose_config, run_train
+from tests.test_train import EASY_TASK, PPO_TINY, ROOT, TINY, compose_config, run_train
 
 
 def test_a_stacked_network_is_k_independent_networks():
@@ -29,17 +29,28 @@ def test_a_stacked_network_is_k_independent_networks():
     torch.testing.assert_close(back(x), singles[1](x))
 
 
-def _member_slices(stacked: TensorDict, k: int, single: TensorDict, names: list[str], grad: bool = False) -> dict:
-    """Seed k's slices of a TD3Loss parameter TensorDict of stacked networks (or of their gradients),
+def _member_slices(stacked: TensorDict, k: int, single: TensorDict, names: list[str], grad: bool = False, n_seeds: int = 2) -> dict:
+    """Seed k's slices of a loss's parameter TensorDict of stacked networks (or of their gradients),
     keyed as in one of plain networks: plain ``(..., "params", "<layer>", "weight")`` <-> stacked
-    ``(..., "weights", "<index>")``. The tanh head's bounds (no "params" in the key) are left out."""
+    ``(..., "weights", "<index>")``, whose seed dim holds ``n_seeds`` blocks (of one network, or of
+    one per agent), and PPO's ``state_independent_scale`` ``(2,)`` <-> ``(K, 2)``. The tanh head's
+    bounds are left out."""
     out = {}
     for key in single.keys(True, True):
         if "params" in key:
             *prefix, _, layer, kind = key
             source = stacked.get((*prefix, "weights" if kind == "weight" else "biases", str(names.index(layer))))
-            source = source.grad if grad else source.data
-            out[key] = None if source is None else source.select(source.dim() - (3 if kind == "weight" else 2), k)
+            seed_dim = source.dim() - (3 if kind == "weight" else 2)  # TD3Loss puts its twin critics in front
+        elif key[-1] == "state_independent_scale":
+            source, seed_dim = stacked.get(key), 0
+        else:
+            continue
+        source = source.grad if grad else source.data
+        if source is None:
+            out[key] = None
+            continue
+        per_seed = source.shape[seed_dim] // n_seeds
+        out[key] = source.narrow(seed_dim, k * per_seed, per_seed).reshape(single.get(key).shape)
     return out
 
 
@@ -48,13 +59,16 @@ def _copy_member_params(stacked: TensorDict, k: int, single: TensorDict, names: 
         single.get(key).data.copy_(value)
 
 
-def test_one_update_of_k_seeds_equals_k_independent_updates(tmp_path):
+@pytest.mark.parametrize("extra", [[], ["algo.critic=centralized"], ["algo.max_grad_norm=0.05"]],
+                         ids=["local", "centralized", "clipped"])
+def test_one_update_of_k_seeds_equals_k_independent_updates(tmp_path, extra):
     """Same parameters, same data: one stacked TD3 update (critic, actor, targets) moves each seed's
-    networks exactly as that seed's own update would (loss scaling, per-seed Adam)."""
+    networks exactly as that seed's own update would (loss scaling, per-seed Adam; per-agent
+    centralized critics; the gradient clipped per seed)."""
     from formation.algorithms.td3 import TD3
     from formation.env import make_env
 
-    common = TINY + ["algo.policy_noise=0", "algo.policy_delay=1", "logger=none"]
+    common = TINY + ["algo.policy_noise=0", "algo.policy_delay=1", "logger=none", *extra]
     stacked_cfg, single_cfg = compose_config(common + ["run.seeds=2"]), compose_config(common)
     stacked = TD3(stacked_cfg, make_env(stacked_cfg, num_envs=16), 40, torch.device("cpu"), tmp_path)
     singles = [TD3(single_cfg, make_env(single_cfg), 40, torch.device("cpu"), tmp_path) for _ in range(2)]
@@ -85,6 +99,52 @@ def test_one_update_of_k_seeds_equals_k_independent_updates(tmp_path):
             assert grads
             for key, value in grads.items():
                 torch.testing.assert_close(value, mine.get(key).grad, rtol=1e-4, atol=1e-7, msg=f"grad {attr} {key} seed {k}")
+
+
+@pytest.mark.parametrize("algo", ["mappo", "ippo"])
+@pytest.mark.parametrize("max_grad_norm", ["null", "0.5"], ids=["unclipped", "clipped"])  # 0.5: below both seeds' norms
+def test_one_ppo_update_of_k_seeds_equals_k_independent_updates(tmp_path, algo, max_grad_norm):
+    """Same parameters, same data: one stacked PPO batch (GAE, the advantage normalised per seed, one
+    minibatch per seed, the gradient clipped per seed, Adam) moves each seed's policy, scale and value
+    (centralized, per-agent networks for MAPPO; local for IPPO) exactly as that seed's own update."""
+    from formation.algorithms.ppo import PPO
+    from formation.env import make_env
+
+    # one minibatch of the whole batch per seed: the draw order cannot matter
+    common = PPO_TINY + [f"algo={algo}", "logger=none", "algo.epochs=1", "algo.minibatch_size=100000", f"algo.max_grad_norm={max_grad_norm}"]
+    stacked_cfg, single_cfg = compose_config(common + ["run.seeds=2"]), compose_config(common)
+    cpu = torch.device("cpu")
+    stacked = PPO(stacked_cfg, make_env(stacked_cfg, num_envs=16), 40, cpu, tmp_path)
+    singles = [PPO(single_cfg, make_env(single_cfg), 40, cpu, tmp_path) for _ in range(2)]
+    names = _linear_names(singles[0].actor[0].module)
+    params = ("actor_network_params", "critic_network_params")
+    env = make_env(single_cfg, num_envs=2 * 8)
+    with torch.no_grad():
+        batch = env.rollout(5, policy=singles[0].policy, break_when_any_done=False)  # (16, 5): 8 envs per seed
+    for key in ("done", "terminated"):
+        batch["next", "agents", key] = batch["next", key].unsqueeze(-2).expand(*batch.shape, env.n_agents, 1)
+    for k, single in enumerate(singles):
+        for attr in params:
+            _copy_member_params(getattr(stacked.loss, attr), k, getattr(single.loss, attr), names)
+        with torch.no_grad():
+            single.scale.state_independent_scale.add_(0.1 * (k + 1))  # off the data's policy: a gradient for the scale
+            stacked.scale.state_independent_scale[k].copy_(single.scale.state_independent_scale)
+    stacked.loss.target_critic_network_params.update_(stacked.loss.critic_network_params.data)
+    blocks = batch.chunk(2)
+    stacked_losses = stacked.learn(torch.cat([b.clone() for b in blocks]), 40)
+    single_losses = [single.learn(block.clone(), 40) for single, block in zip(singles, blocks)]
+    for name in ("loss_objective", "loss_critic"):
+        assert stacked_losses[name][0] == pytest.approx(sum(s[name][0] for s in single_losses) / 2, rel=1e-4)
+    for k, single in enumerate(singles):
+        for attr in params:
+            mine = getattr(single.loss, attr)
+            moved = _member_slices(getattr(stacked.loss, attr), k, mine, names)
+            grads = _member_slices(getattr(stacked.loss, attr), k, mine, names, grad=True)
+            assert moved and any(g is not None for g in grads.values())
+            for key, value in grads.items():
+                torch.testing.assert_close(value, mine.get(key).grad, rtol=1e-4, atol=1e-7, msg=f"grad {attr} {key} seed {k}")
+            for key, value in moved.items():
+                torch.testing.assert_close(value, mine.get(key).data, rtol=1e-4, atol=1e-6, msg=f"{attr} {key} seed {k}")
 
 
 def test_a_seeds_run_keeps_each_member_and_evaluates_each(tmp_path):

@@ -75,8 +75,9 @@ def test_other_loggers_write_inside_the_run_directory(tmp_path, logger, marker):
 
 @pytest.mark.parametrize("seeds, team", [(1, ["env.obs_noise=0.05"]), (2, ["algo.deploy=average"]), (1, ["experiment=generalist", "formation.n_agents=5", "algo.batch_size=32",
                                                                  "run.time_limit_minutes=0", "env.noncooperative_prob=0.5"]),
-                                        (1, ["env=vmas", "env.vmas.dynamics=pid", "env.obs_noise=0.05"]), (1, ["algo=mappo"])],
-                         ids=["one-seed", "two-seeds", "mixture", "vmas-pid-noise", "mappo"])
+                                        (1, ["env=vmas", "env.vmas.dynamics=pid", "env.obs_noise=0.05"]), (1, ["algo=mappo"]),
+                                        (2, ["algo=mappo"])],
+                         ids=["one-seed", "two-seeds", "mixture", "vmas-pid-noise", "mappo", "mappo-two-seeds"])
 def test_resumed_run_continues_exactly_where_it_stopped(tmp_path, seeds, team):
     from formation.trainer import Trainer
 
@@ -184,13 +185,17 @@ def test_short_training_really_learns(tmp_path):
 
 
 def test_short_mappo_training_really_learns(tmp_path):
-    """algo=mappo on the same task and bar: the final policy of seed 0 after 100k frames. Measured on
-    seeds 0-4 (Intel Xeon): 0.38-0.69 at 20k frames, 0.90-1.0 at 40k, 1.0 from 60k on. Hence 100k."""
+    """algo=mappo on the same task and bar: the final policies of seeds 0 and 1, stacked in one run,
+    after 100k frames. Measured one seed at a time on seeds 0-4 (Intel Xeon): 0.38-0.69 at 20k
+    frames, 0.90-1.0 at 40k, 1.0 from 60k on; stacked, seeds 0-4 (AMD EPYC): 0.83-0.99 at 40k,
+    all 1.0 at 100k. Hence 100k."""
     from formation.trainer import Trainer
 
     task = [o for o in EASY_TASK if not o.startswith(("algo.", "run.total_frames"))]
-    result = Trainer(compose_config(task + ["algo=mappo", "run.total_frames=100000", "seed=0"]), tmp_path).train()
-    assert result["success"] >= 0.9, result
+    trainer = Trainer(compose_config(task + ["algo=mappo", "run.total_frames=100000", "seed=0", "run.seeds=2"]), tmp_path)
+    trainer.train()
+    final = [m["success"] for m in trainer.evaluate_seeds()]
+    assert min(final) >= 0.9, final
 
 
 def test_the_last_words_describe_the_saved_policy(tmp_path):
@@ -335,8 +340,6 @@ def test_every_experiment_preset_builds_its_env(preset):
         ("run.keep_checkpoints=-1", "run.keep_checkpoints = -1 must be >= 0"),
         ("run.threads=-1", "run.threads = -1 must be >= 0"),
         ("run.seeds=0", "run.seeds = 0 must be >= 1"),
-        ("run.seeds=2 algo.critic=centralized", "run.seeds = 2 stacks local critics only"),
-        ("run.seeds=2 algo.max_grad_norm=1", "run.seeds = 2: algo.max_grad_norm would clip all seeds' gradients together"),
         ("logger.wandb_mode=loud", "logger.wandb_mode = 'loud'; known: offline, online, disabled"),
         ("device=tpu", "device = 'tpu' is not a device"),
         ("device=cuda:x", "device = 'cuda:x' is not a device"),

@@ -6,10 +6,16 @@ One policy shared by all agents: the shared MLP of ``models.make_actor`` gives t
 (``AddStateIndependentNormalScale``), inside TorchRL's ``ProbabilisticActor``. Its deterministic
 action, ``v_max * tanh(loc)``, is exactly ``make_actor``'s ``TanhModule`` output, so the actor that
 is evaluated, saved and exported is ``make_actor``'s, sharing that MLP: a PPO checkpoint loads
-wherever a TD3 one does. The value is ``MultiAgentMLP``: centralized (MAPPO: every agent's
+wherever a TD3 one does. The value is a ``MultiAgentMLP`` (``models._mlp``): centralized (MAPPO: every agent's
 observation in, one value per agent out, per-agent networks since rewards are per agent) or
 local (IPPO: one network on the agent's own observation). ``ClipPPOLoss`` with GAE; each collected
 batch ``(E, T)`` is used for ``epochs`` passes of minibatches drawn without replacement.
+
+``run.seeds = K > 1`` stacks K independent runs as TD3 does (``formation.algorithms.td3``):
+seed-stacked policy, scale and value (``models.SeedStackedMLP``, per-agent networks for the
+centralized value), GAE over the seed-major batch ``(K * E, T)``, minibatches drawn per seed from
+its own rows, the advantage normalised per seed, the loss times K, gradients clipped per seed, one
+Adam over the stacked parameters.
 """
 
 from __future__ import annotations
@@ -26,13 +32,13 @@ from tensordict.nn.distributions import AddStateIndependentNormalScale
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.data.replay_buffers import SamplerWithoutReplacement
 from torchrl.envs.transforms import DoneTransform
-from torchrl.modules import MultiAgentMLP, ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
-from formation.algorithms.base import Algorithm, require
+from formation.algorithms.base import Algorithm, clip_grad_norm_per_seed_, require
 from formation.config import Config, CriticKind, PPOConfig
 from formation.env import FormationEnv
-from formation.models import ACTIVATIONS, make_actor
+from formation.models import _mlp, make_actor, member_actor
 
 __all__ = ["PPO"]
 
@@ -43,6 +49,22 @@ warnings.filterwarnings("ignore", message="You requested advantage normalization
 LOG_PROB_KEY = ("agents", "action_log_prob")
 # what ClipPPOLoss reads from a minibatch once the advantage and value target are in it
 MINIBATCH_KEYS = (("agents", "observation"), ("agents", "action"), LOG_PROB_KEY, ("agents", "advantage"), ("agents", "value_target"))
+
+
+class SeedStackedNormalScale(torch.nn.Module):
+    """``AddStateIndependentNormalScale`` (exp mapping) with one learned log-scale per seed:
+    ``loc`` ``(K * B, ..., 2)`` seed-major -> ``(loc, scale)``, seed k's rows scaled by
+    ``exp(state_independent_scale[k])``. Written by hand: TensorDict's module holds one scale."""
+
+    def __init__(self, n_seeds: int, size: int, init_value: float, device=None) -> None:
+        super().__init__()
+        self.n_seeds = n_seeds
+        self.state_independent_scale = torch.nn.Parameter(torch.full((n_seeds, size), float(init_value), device=device))
+
+    def forward(self, loc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        scale = self.state_independent_scale.exp().clamp_min(1e-4)  # the library's lower bound
+        blocks = loc.reshape(self.n_seeds, -1, loc.shape[-1])
+        return loc, scale.unsqueeze(1).expand_as(blocks).reshape(loc.shape)
 
 
 class PPO(Algorithm):
@@ -56,10 +78,14 @@ class PPO(Algorithm):
         n, obs_dim = env.n_agents, env.obs_dim
         action_spec = env.full_action_spec_unbatched["agents", "action"]
         v_max = env.config.v_max
+        self.n_seeds = k = config.run.seeds
 
-        self._actor = make_actor(n, obs_dim, action_spec, config.model, device)  # deterministic: v_max tanh(loc)
+        self._actor = make_actor(n, obs_dim, action_spec, config.model, device, n_seeds=k)  # deterministic: v_max tanh(loc)
         loc_net = self._actor[0].module  # the shared MLP, trained through the stochastic policy below
-        self.scale = scale = AddStateIndependentNormalScale(2, init_value=algo.init_log_std, device=device)
+        if k == 1:
+            self.scale = scale = AddStateIndependentNormalScale(2, init_value=algo.init_log_std, device=device)
+        else:
+            self.scale = scale = SeedStackedNormalScale(k, 2, algo.init_log_std, device=device)
         self._policy = ProbabilisticActor(
             TensorDictSequential(
                 TensorDictModule(loc_net, in_keys=[("agents", "observation")], out_keys=[("agents", "loc")]),
@@ -74,16 +100,14 @@ class PPO(Algorithm):
             log_prob_key=LOG_PROB_KEY,
         )
         centralized = CriticKind(algo.critic) is CriticKind.centralized
-        value_net = MultiAgentMLP(
-            n_agent_inputs=obs_dim, n_agent_outputs=1, n_agents=n, centralized=centralized, share_params=not centralized,
-            num_cells=list(config.model.critic_cells), activation_class=ACTIVATIONS[config.model.activation], device=device,
-        )
+        value_net = _mlp(obs_dim, 1, n, config.model.critic_cells, config.model.activation, centralized=centralized,
+                         share=not centralized, device=device, n_seeds=k)
         self.value = ValueOperator(value_net, in_keys=[("agents", "observation")], out_keys=[("agents", "state_value")])
 
         self.loss = ClipPPOLoss(
             self._policy, self.value, clip_epsilon=algo.clip_epsilon, entropy_bonus=algo.entropy_coeff > 0,
             entropy_coeff=algo.entropy_coeff or None, critic_coeff=algo.critic_coeff, loss_critic_type="smooth_l1",
-            normalize_advantage=algo.normalize_advantage,
+            normalize_advantage=algo.normalize_advantage and k == 1,  # K seeds: per seed, in `_minibatches`
         )
         self.loss.set_keys(reward=("agents", "reward"), action=("agents", "action"), sample_log_prob=LOG_PROB_KEY,
                            value=("agents", "state_value"), done=("agents", "done"), terminated=("agents", "terminated"),
@@ -92,10 +116,11 @@ class PPO(Algorithm):
         self.optim = torch.optim.Adam(self.loss.parameters(), lr=algo.lr)
         self.optim_actor = self.optim  # what the loop reports as the learning rate
 
-        items = frames_per_batch  # one item per sub-env step, N agent transitions each
+        items = frames_per_batch  # one item per sub-env step, N agent transitions each (per seed: K seeds' columns)
         self.minibatch_items = max(1, min(items, math.ceil(algo.minibatch_size / n)))
         self.buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(items, device=device),
                                              sampler=SamplerWithoutReplacement(), batch_size=self.minibatch_items)
+        self.params = list(self.loss.parameters())
         self.updates = 0
 
     @staticmethod
@@ -119,8 +144,6 @@ class PPO(Algorithm):
             (algo.reward_scale > 0, f"algo.reward_scale = {algo.reward_scale} must be > 0"),
             (algo.name != "ippo" or CriticKind(algo.critic) is CriticKind.local,
              f"algo.name = ippo has a local critic (independent learners); algo.critic = {CriticKind(algo.critic).value} is algo=mappo"),
-            (config.run.seeds == 1, f"run.seeds = {config.run.seeds}: seed stacking is TD3's; run PPO seeds as a multirun "
-                                    "(python train.py -m algo=mappo seed=0,1,2,3,4)"),
         ]
         require(checks)
 
@@ -131,6 +154,13 @@ class PPO(Algorithm):
     @property
     def actor(self) -> TensorDictSequential:
         return self._actor
+
+    def member_actor(self, k: int) -> TensorDictSequential:
+        if self.n_seeds == 1:
+            return self._actor
+        env = self.env
+        return member_actor(self._actor, k, env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"],
+                            self.config.model, self.device)
 
     def collector_kwargs(self, frames_done: int) -> dict[str, Any]:
         # the loss reads per-agent done flags; the env sets them at the root
@@ -146,23 +176,46 @@ class PPO(Algorithm):
             self.loss.value_estimator(batch, params=self.loss.critic_network_params,
                                       target_params=self.loss.target_critic_network_params)
         self.buffer.empty()
-        self.buffer.extend(batch.select(*MINIBATCH_KEYS).reshape(-1))  # what the loss reads once GAE is done, nothing else
+        data = batch.select(*MINIBATCH_KEYS)  # what the loss reads once GAE is done, nothing else
+        self.buffer.extend(data.reshape(-1) if self.n_seeds == 1 else data.reshape(self.n_seeds, -1).transpose(0, 1))
         losses: dict[str, list[float]] = {}
-        per_epoch = max(1, len(self.buffer) // self.minibatch_items)
         for _ in range(algo.epochs):
-            for _ in range(per_epoch):
-                values = self.loss(self.buffer.sample())
+            for minibatch in self._minibatches():
+                values = self.loss(minibatch)
                 total = values["loss_objective"] + values["loss_critic"] + values.get("loss_entropy", 0.0)
+                if self.n_seeds > 1:
+                    total = total * self.n_seeds  # the mean over K seeds' rows, times K: each seed's own mean loss
                 self.optim.zero_grad(set_to_none=True)
                 total.backward()
                 if algo.max_grad_norm:
-                    torch.nn.utils.clip_grad_norm_(self.loss.parameters(), algo.max_grad_norm)
+                    clip_grad_norm_per_seed_(self.params, algo.max_grad_norm, self.n_seeds)
                 self.optim.step()
                 self.updates += 1
                 for key in ("loss_objective", "loss_critic", "loss_entropy"):
                     if key in values:
                         losses.setdefault(key, []).append(values[key].item())
         return losses
+
+    def _minibatches(self):
+        """One epoch of minibatches: ``(M,)`` items from TorchRL's sampler without replacement, or for
+        K seeds ``(K * M,)`` seed-major, each seed's rows drawn from its own permutation (one sampler
+        would give every seed the same index sequence) and its advantage normalised over its own rows."""
+        per_epoch = max(1, len(self.buffer) // self.minibatch_items)
+        if self.n_seeds == 1:
+            for _ in range(per_epoch):
+                yield self.buffer.sample()
+            return
+        k, size = self.n_seeds, self.minibatch_items
+        order = torch.rand(k, len(self.buffer), device=self.device).argsort(dim=1)
+        seeds = torch.arange(k, device=self.device).unsqueeze(-1).expand(k, size)
+        for j in range(per_epoch):
+            minibatch = self.buffer.storage.get((order[:, j * size:(j + 1) * size], seeds)).reshape(-1)
+            if self.config.algo.normalize_advantage:  # ClipPPOLoss's rule (mean, std over all elements), per seed
+                advantage = minibatch.get(("agents", "advantage"))
+                blocks = advantage.reshape(k, -1)
+                blocks = (blocks - blocks.mean(1, keepdim=True)) / blocks.std(1, keepdim=True).clamp_min(1e-6)
+                minibatch.set(("agents", "advantage"), blocks.reshape(advantage.shape))
+            yield minibatch
 
     def log_values(self) -> dict[str, float]:
         return {"train/action_scale": self.scale.state_independent_scale.exp().mean().item(), "train/lr_actor": self.optim.param_groups[0]["lr"],

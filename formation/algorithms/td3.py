@@ -11,8 +11,9 @@ update-to-data ratio.
 ``run.seeds = K > 1`` trains K independent runs as one: seed-stacked networks
 (``models.SeedStackedMLP``), a replay buffer whose items hold one transition of every seed (seed
 k's column holds only seed k's data) sampled with independent indices per seed, one loss over the
-seed-major batch times K (each seed's gradient is then exactly its own mean loss's), and one Adam
-over the stacked parameters (elementwise, so equal to K independent ones).
+seed-major batch times K (each seed's gradient is then exactly its own mean loss's), gradient
+clipping per seed, and one Adam over the stacked parameters (elementwise, so equal to K independent
+ones). Local and centralized critics stack alike.
 
 ``algo.deploy = target`` evaluates, saves and exports the loss's target actor, the Polyak average
 of the online one, instead of the online actor itself; ``average``, a slower average of its own
@@ -37,7 +38,7 @@ from torchrl.envs.transforms import DoneTransform
 from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
-from formation.algorithms.base import Algorithm, require
+from formation.algorithms.base import Algorithm, clip_grad_norm_per_seed_, require
 from formation.config import Config, CriticKind, DeployedActor, TD3Config
 from formation.env import FormationEnv
 from formation.models import make_actor, make_critic, member_actor
@@ -123,10 +124,6 @@ class TD3(Algorithm):
             (algo.warmup_frames >= 0, f"algo.warmup_frames = {algo.warmup_frames} must be >= 0"),
             (algo.reward_scale > 0, f"algo.reward_scale = {algo.reward_scale} must be > 0"),
             (algo.max_grad_norm is None or algo.max_grad_norm > 0, f"algo.max_grad_norm = {algo.max_grad_norm} must be > 0 (or null: no clipping)"),
-            (config.run.seeds == 1 or CriticKind(algo.critic) is CriticKind.local,
-             f"run.seeds = {config.run.seeds} stacks local critics only; algo.critic = centralized needs run.seeds = 1"),
-            (config.run.seeds == 1 or not algo.max_grad_norm,
-             f"run.seeds = {config.run.seeds}: algo.max_grad_norm would clip all seeds' gradients together; it needs run.seeds = 1"),
         ]
         require(checks)
 
@@ -198,7 +195,7 @@ class TD3(Algorithm):
         algo = self.config.algo
         if algo.reward_scale != 1.0:
             batch.set(("next", "agents", "reward"), batch.get(("next", "agents", "reward")) * algo.reward_scale)
-        value_loss = self._descend(self.loss.value_loss, batch, self.optim_critic, self.critic_params)
+        value_loss = self._descend(self.loss.value_loss, batch, self.optim_critic, self.critic_params, seed_dim=1)  # twins first
         out = {"loss_qvalue": value_loss}
         self.updates += 1
         if self.updates % algo.policy_delay == 0:
@@ -209,7 +206,7 @@ class TD3(Algorithm):
                     torch._foreach_lerp_(list(self._deployed.parameters()), self.actor_params, 1 - algo.deploy_polyak)
         return out
 
-    def _descend(self, loss_fn, batch, optimizer, params) -> float:
+    def _descend(self, loss_fn, batch, optimizer, params, seed_dim: int = 0) -> float:
         """One optimizer step on ``loss_fn(batch)`` (bf16 autocast and gradient clipping as configured)."""
         algo = self.config.algo
         with torch.autocast(self.device.type, dtype=torch.bfloat16) if algo.bf16 else nullcontext():
@@ -219,7 +216,7 @@ class TD3(Algorithm):
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if algo.max_grad_norm:
-            torch.nn.utils.clip_grad_norm_(params, algo.max_grad_norm)
+            clip_grad_norm_per_seed_(params, algo.max_grad_norm, self.n_seeds, seed_dim)
         optimizer.step()
         return loss.item() / self.n_seeds
 
