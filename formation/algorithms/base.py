@@ -19,6 +19,7 @@ from tensordict.nn import TensorDictModuleBase
 
 from formation.config import Config, ConfigError
 from formation.env import FormationEnv
+from formation.models import member_actor
 
 __all__ = ["Algorithm", "require", "clip_grad_norm_per_seed_"]
 
@@ -93,10 +94,13 @@ class Algorithm(ABC):
         """The deterministic policy: ``("agents", "observation")`` -> ``("agents", "action")``."""
 
     def member_actor(self, k: int) -> TensorDictModuleBase:
-        """Seed ``k``'s deterministic policy as the plain one-seed actor (``run.seeds > 1``)."""
+        """Seed ``k``'s deterministic policy as the plain one-seed actor; for ``run.seeds > 1``, ``actor``
+        must be a seed-stacked ``models.make_actor`` actor."""
         if self.config.run.seeds == 1:
             return self.actor
-        raise NotImplementedError(f"{type(self).__name__} does not train several seeds at once (run.seeds = 1)")
+        env = self.env
+        return member_actor(self.actor, k, env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"],
+                            self.config.model, self.device)
 
     def collector_kwargs(self, frames_done: int) -> dict[str, Any]:
         """Extra ``torchrl.collectors.Collector`` arguments (e.g. random warm-up frames)."""

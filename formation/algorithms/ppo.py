@@ -38,7 +38,7 @@ from torchrl.objectives import ClipPPOLoss, ValueEstimators
 from formation.algorithms.base import Algorithm, clip_grad_norm_per_seed_, require
 from formation.config import Config, CriticKind, PPOConfig
 from formation.env import FormationEnv
-from formation.models import _mlp, make_actor, member_actor
+from formation.models import _mlp, make_actor
 
 __all__ = ["PPO"]
 
@@ -154,13 +154,6 @@ class PPO(Algorithm):
     @property
     def actor(self) -> TensorDictSequential:
         return self._actor
-
-    def member_actor(self, k: int) -> TensorDictSequential:
-        if self.n_seeds == 1:
-            return self._actor
-        env = self.env
-        return member_actor(self._actor, k, env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"],
-                            self.config.model, self.device)
 
     def collector_kwargs(self, frames_done: int) -> dict[str, Any]:
         # the loss reads per-agent done flags; the env sets them at the root

@@ -41,7 +41,7 @@ from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 from formation.algorithms.base import Algorithm, clip_grad_norm_per_seed_, require
 from formation.config import Config, CriticKind, DeployedActor, TD3Config
 from formation.env import FormationEnv
-from formation.models import make_actor, make_critic, member_actor
+from formation.models import make_actor, make_critic
 
 __all__ = ["TD3", "BUFFER_KEYS", "make_exploration", "make_td3_loss", "make_replay_buffer"]
 
@@ -138,13 +138,6 @@ class TD3(Algorithm):
         if self.deploy is DeployedActor.target:
             TensorDict.from_module(self._deployed).data.update_(self.loss.target_actor_network_params.data)
         return self._deployed
-
-    def member_actor(self, k: int) -> TensorDictSequential:
-        if self.n_seeds == 1:
-            return self.actor
-        env = self.env
-        return member_actor(self.actor, k, env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"],
-                            self.config.model, self.device)
 
     def collector_kwargs(self, frames_done: int) -> dict[str, Any]:
         return {
