@@ -13,18 +13,23 @@ from formation.models import SeedStackedMLP, _linear_names
 from tests.test_train import EASY_TASK, PPO_TINY, ROOT, TINY, compose_config, run_train
 
 
-def test_a_stacked_network_is_k_independent_networks():
+@pytest.mark.parametrize("centralized, share", [(False, True), (True, False), (False, False)],
+                         ids=["shared", "per-agent-centralized", "per-agent-local"])
+def test_a_stacked_network_is_k_independent_networks(centralized, share):
     torch.manual_seed(0)
-    singles = [MultiAgentMLP(n_agent_inputs=6, n_agent_outputs=2, n_agents=3, centralized=False, share_params=True,
-                             num_cells=[16, 16], activation_class=torch.nn.Tanh) for _ in range(3)]
-    stacked = SeedStackedMLP(3, 6, 2, [16, 16], "tanh")
+
+    def plain():
+        return MultiAgentMLP(n_agent_inputs=6, n_agent_outputs=2, n_agents=3, centralized=centralized, share_params=share,
+                             num_cells=[16, 16], activation_class=torch.nn.Tanh)
+
+    singles = [plain() for _ in range(3)]
+    stacked = SeedStackedMLP(3, 6, 2, [16, 16], "tanh", n_agents=1 if share else 3, centralized=centralized)
     for k, single in enumerate(singles):
         stacked.copy_member_from(k, single)
-    x = torch.randn(3 * 5, 3, 6)  # seed-major: rows 5k .. 5k + 4 are seed k's
+    x = torch.randn(3 * 5, 4, 3, 6)  # seed-major: rows 5k .. 5k + 4 are seed k's
     expected = torch.cat([single(block) for single, block in zip(singles, x.chunk(3))])
     torch.testing.assert_close(stacked(x), expected)
-    back = MultiAgentMLP(n_agent_inputs=6, n_agent_outputs=2, n_agents=3, centralized=False, share_params=True,
-                         num_cells=[16, 16], activation_class=torch.nn.Tanh)
+    back = plain()
     stacked.copy_member_to(1, back)
     torch.testing.assert_close(back(x), singles[1](x))
 
