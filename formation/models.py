@@ -28,7 +28,7 @@ from torchrl.modules import MultiAgentMLP, TanhModule
 
 from formation.config import ConfigError, ModelConfig
 
-__all__ = ["make_actor", "make_critic", "member_actor", "load_policy", "SeedStackedMLP", "validate_model_config", "ACTIVATIONS"]
+__all__ = ["make_actor", "make_critic", "make_mlp", "member_actor", "load_policy", "SeedStackedMLP", "validate_model_config", "ACTIVATIONS"]
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 
@@ -121,8 +121,10 @@ def validate_model_config(config: ModelConfig) -> None:
             raise ConfigError(f"model.{key} = {cells}: every hidden layer needs >= 1 cell ([] = no hidden layer)")
 
 
-def _mlp(n_in: int, n_out: int, n_agents: int, cells: list[int], activation: str, *, centralized: bool, share: bool, device,
-         n_seeds: int = 1):
+def make_mlp(n_in: int, n_out: int, n_agents: int, cells: list[int], activation: str, *, centralized: bool, share: bool, device,
+             n_seeds: int = 1):
+    """A multi-agent MLP ``(..., N, n_in)`` -> ``(..., N, n_out)``: ``MultiAgentMLP`` for one seed, a
+    ``SeedStackedMLP`` over a seed-major batch for ``n_seeds > 1``."""
     validate_model_config(ModelConfig(activation=activation))
     if n_seeds > 1:
         if centralized and share:
@@ -147,8 +149,8 @@ def make_actor(n_agents: int, obs_dim: int, action_spec: Bounded, config: ModelC
     ``action_spec``: the leaf action spec of one env, shape ``(N, 2)``; ``n_seeds > 1``: one policy
     per seed over a seed-major batch.
     """
-    net = _mlp(obs_dim, 2, n_agents, config.actor_cells, config.activation, centralized=False, share=True, device=device,
-               n_seeds=n_seeds)
+    net = make_mlp(obs_dim, 2, n_agents, config.actor_cells, config.activation, centralized=False, share=True, device=device,
+                   n_seeds=n_seeds)
     return TensorDictSequential(
         TensorDictModule(net, in_keys=[("agents", "observation")], out_keys=[("agents", "param")]),
         TanhModule(in_keys=[("agents", "param")], out_keys=[("agents", "action")], spec=action_spec),
@@ -177,8 +179,8 @@ def make_critic(n_agents: int, obs_dim: int, config: ModelConfig, kind: str = "l
     if kind not in ("local", "centralized"):
         raise ValueError(f"algo.critic = {kind!r}; known: local, centralized")
     centralized = kind == "centralized"
-    net = _mlp(obs_dim + 2, 1, n_agents, config.critic_cells, config.activation, centralized=centralized, share=not centralized,
-               device=device, n_seeds=n_seeds)
+    net = make_mlp(obs_dim + 2, 1, n_agents, config.critic_cells, config.activation, centralized=centralized, share=not centralized,
+                   device=device, n_seeds=n_seeds)
     return TensorDictSequential(
         TensorDictModule(_ConcatObsAction(), in_keys=[("agents", "observation"), ("agents", "action")], out_keys=[("agents", "obs_action")]),
         TensorDictModule(net, in_keys=[("agents", "obs_action")], out_keys=[("agents", "state_action_value")]),

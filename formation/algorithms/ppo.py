@@ -6,7 +6,7 @@ One policy shared by all agents: the shared MLP of ``models.make_actor`` gives t
 (``AddStateIndependentNormalScale``), inside TorchRL's ``ProbabilisticActor``. Its deterministic
 action, ``v_max * tanh(loc)``, is exactly ``make_actor``'s ``TanhModule`` output, so the actor that
 is evaluated, saved and exported is ``make_actor``'s, sharing that MLP: a PPO checkpoint loads
-wherever a TD3 one does. The value is a ``MultiAgentMLP`` (``models._mlp``): centralized (MAPPO: every agent's
+wherever a TD3 one does. The value is a ``MultiAgentMLP`` (``models.make_mlp``): centralized (MAPPO: every agent's
 observation in, one value per agent out, per-agent networks since rewards are per agent) or
 local (IPPO: one network on the agent's own observation). ``ClipPPOLoss`` with GAE; each collected
 batch ``(E, T)`` is used for ``epochs`` passes of minibatches drawn without replacement.
@@ -38,7 +38,7 @@ from torchrl.objectives import ClipPPOLoss, ValueEstimators
 from formation.algorithms.base import Algorithm, clip_grad_norm_per_seed_, require
 from formation.config import Config, CriticKind, PPOConfig
 from formation.env import FormationEnv
-from formation.models import _mlp, make_actor
+from formation.models import make_actor, make_mlp
 
 __all__ = ["PPO"]
 
@@ -100,8 +100,8 @@ class PPO(Algorithm):
             log_prob_key=LOG_PROB_KEY,
         )
         centralized = CriticKind(algo.critic) is CriticKind.centralized
-        value_net = _mlp(obs_dim, 1, n, config.model.critic_cells, config.model.activation, centralized=centralized,
-                         share=not centralized, device=device, n_seeds=k)
+        value_net = make_mlp(obs_dim, 1, n, config.model.critic_cells, config.model.activation, centralized=centralized,
+                             share=not centralized, device=device, n_seeds=k)
         self.value = ValueOperator(value_net, in_keys=[("agents", "observation")], out_keys=[("agents", "state_value")])
 
         self.loss = ClipPPOLoss(
