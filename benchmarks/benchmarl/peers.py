@@ -191,6 +191,13 @@ def evaluate(args, task, policy) -> dict[str, float]:
     return {"episodes": int(done.sum()), "eval_return": float(returns.mean())}
 
 
+def settings_label(args) -> str:
+    """``--settings`` plus what ``--scale-min`` / ``--entropy-coef`` changed, for the table."""
+    extras = [f"scale >= {args.scale_min:g}"] if args.scale_min is not None else []
+    extras += [f"entropy {args.entropy_coef:g}"] if args.entropy_coef is not None else []
+    return ", ".join([args.settings, *extras])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", choices=("formation", "navigation"), required=True)
@@ -203,11 +210,15 @@ def main() -> None:
     parser.add_argument("--formation-overrides", nargs="*", default=[], help="our Hydra overrides (default: make train's config)")
     parser.add_argument("--scale-min", type=float, default=None,
                         help="mappo / ippo: a floor on the policy's scale (BenchMARL's biased_softplus keeps 0.01 by default)")
+    parser.add_argument("--entropy-coef", type=float, default=None,
+                        help="mappo / ippo: an entropy bonus (BenchMARL's default 0.0); keeps the policy from saturating its tanh")
     args = parser.parse_args()
     if args.settings in TUNED and (args.algorithm not in ON_POLICY or args.task != "formation"):
         parser.error(f"--settings {args.settings} exists for mappo / ippo on the formation task only")
     if args.scale_min is not None and (args.algorithm not in ON_POLICY or not 0 < args.scale_min < 1):
         parser.error(f"--scale-min {args.scale_min}: a number in (0, 1), for mappo / ippo only")
+    if args.entropy_coef is not None and (args.algorithm not in ON_POLICY or args.entropy_coef < 0):
+        parser.error(f"--entropy-coef {args.entropy_coef}: a number >= 0, for mappo / ippo only")
     torch.set_num_threads(args.threads)
     os.environ.setdefault("WANDB_MODE", "offline")
     args.out.mkdir(parents=True, exist_ok=True)
@@ -218,6 +229,8 @@ def main() -> None:
         algorithm.lmbda = our_ppo_config(args).algo.gae_lambda
     if args.scale_min is not None:  # torchrl's mapping "biased_softplus_<bias>_<min>": scale = softplus(x + b) + min
         algorithm.scale_mapping = f"biased_softplus_1.0_{args.scale_min}"
+    if args.entropy_coef is not None:
+        algorithm.entropy_coef = args.entropy_coef
     config = experiment_config(args, args.out)
     experiment = Experiment(task=task, algorithm_config=algorithm, model_config=model_config(args),
                             critic_model_config=model_config(args), seed=args.seed, config=config)
@@ -226,7 +239,7 @@ def main() -> None:
     wall = time.perf_counter() - start
     result = {
         "side": "benchmarl", "task": args.task, "algorithm": args.algorithm, "seed": args.seed,
-        "settings": args.settings if args.scale_min is None else f"{args.settings}, scale >= {args.scale_min:g}",
+        "settings": settings_label(args),
         "frames": experiment.total_frames, "wall_s": wall, "frames_per_s": experiment.total_frames / wall,
         "threads": args.threads, "cpu": cpu_name(), **evaluate(args, task, experiment.policy),
     }
