@@ -22,6 +22,11 @@ at the last step of every episode:
 share of episodes that end more than 0.4 from it, and the mean offset toward the goal (a policy
 that stalls beside one slot in every episode shows up here).
 
+``--per-agent`` adds, for each agent, its mean final ring error | |p_i - g| - A_GFM_i |, the share of
+episodes it ends outside its ring (> d_wp), the share in which one of its formation edges ends
+outside d_wp, and its mean slot error. It works with fitted slots too (V-3's ``slot_frame=fit``):
+it says which condition a failing team misses, and whose.
+
 Means per episode. Single-seed checkpoints only (each ``seed_<k>/`` of a ``run.seeds`` run).
 """
 
@@ -37,10 +42,11 @@ from formation.config import SlotFrame, register_configs
 from formation.env import make_env
 from formation.evaluation import run_episodes
 from formation.models import load_policy, make_actor
-from formation.reward import pairwise_distances, slot_errors
+from formation.reward import goal_distances, pairwise_distances, slot_errors
 
 
-def diagnose(path: str, episodes: int, team_overrides: str | None = None, per_slot: bool = False) -> dict:
+def diagnose(path: str, episodes: int, team_overrides: str | None = None, per_slot: bool = False,
+             per_agent: bool = False) -> dict:
     state = load_checkpoint(path)
     if team_overrides:
         config = team_config(state["config"], team_overrides, episodes, state["config"]["eval"]["seed"])
@@ -72,7 +78,20 @@ def diagnose(path: str, episodes: int, team_overrides: str | None = None, per_sl
     }
     if per_slot:
         result["slots"] = slot_table(positions[:, -1], rollout["goal"][:, -1], team.offsets, slot_error, slot_of)
+    if per_agent:
+        ring_error = (goal_distances(positions[:, -1], rollout["goal"][:, -1]) - team.a_gfm).abs()  # (E, N)
+        result["agents"] = agent_table(ring_error, edge_error, slot_error, config.reward.d_wp)
     return result
+
+
+def agent_table(ring_error, edge_error, slot_error, d_wp: float) -> list[tuple[int, float, float, float, float]]:
+    """Per agent i: (i, mean final ring error, share of episodes with ring error > d_wp, share with one of its
+    edges > d_wp, mean slot error); ``ring_error`` ``(E, N)``, ``edge_error`` ``(E, N, N)`` (0 off the edges),
+    ``slot_error`` ``(E, N)``."""
+    edge_out = (edge_error > d_wp).any(-1).float().mean(0)  # (N,)
+    ring_out = (ring_error > d_wp).float().mean(0)
+    return [(i, ring_error[:, i].mean().item(), ring_out[i].item(), edge_out[i].item(), slot_error[:, i].mean().item())
+            for i in range(ring_error.shape[1])]
 
 
 def slot_table(positions, goal, offsets, slot_error, slot_of) -> list[tuple[int, float, float, float]]:
@@ -99,12 +118,13 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--team", default=None, help='a fixed team for a slot policy, e.g. "formation=v formation.n_agents=7"')
     parser.add_argument("--per-slot", action="store_true", help="a table per slot after each checkpoint's row")
+    parser.add_argument("--per-agent", action="store_true", help="a table per agent (ring, edges, slot) after each row")
     args = parser.parse_args()
     register_configs()
     torch.set_num_threads(1)
     print("| checkpoint | oscillating / episode | moving / episode | stalled / episode | mean slot error | worst slot error | worst edge error |")
     print("|---|---:|---:|---:|---:|---:|---:|")
-    results = {path: diagnose(path, args.episodes, args.team, args.per_slot) for path in args.checkpoints}
+    results = {path: diagnose(path, args.episodes, args.team, args.per_slot, args.per_agent) for path in args.checkpoints}
     for path, d in results.items():
         print(f"| {path} | {d['oscillating']:.2f} | {d['moving']:.2f} | {d['stalled']:.2f} | {d['mean slot error']:.2f} "
               f"| {d['worst slot error']:.2f} | {d['worst edge error']:.2f} |")
@@ -112,6 +132,10 @@ def main() -> None:
         print(f"\n{path}\n\n| slot | mean slot error | episodes > 0.4 | offset toward the goal |\n|---:|---:|---:|---:|")
         for k, error, share, inward in d["slots"]:
             print(f"| {k} | {error:.2f} | {share:.2f} | {inward:+.2f} |")
+    for path, d in results.items() if args.per_agent else ():
+        print(f"\n{path}\n\n| agent | mean ring error | ring > d_wp | an edge > d_wp | mean slot error |\n|---:|---:|---:|---:|---:|")
+        for i, ring, ring_out, edge_out, slot in d["agents"]:
+            print(f"| {i} | {ring:.2f} | {ring_out:.2f} | {edge_out:.2f} | {slot:.2f} |")
 
 
 if __name__ == "__main__":
