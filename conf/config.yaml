@@ -4,7 +4,7 @@ defaults:
   - base_config
   - formation: v
   - env: default          # env=vmas: the same task under VMAS physics
-  - reward: hold          # team_slot held to the time limit: every seed's final policy >= 95 % (README); team_slot ends on entry, reward=paper for eq. 4-7 as written
+  - reward: hold_slot     # hold + a per-agent slot bonus, one orientation, the near-miss ramp: ten seeds of V-3 end at 98.5-99.5 % (README, "Where the team comes to rest"); hold, team_slot, paper: the steps before
   - algo: td3_fast        # Table 1 values in algo/td3.yaml; td3_fast = tuned for minutes on a CPU, deploys the Polyak-averaged actor; mappo, ippo: PPO
   - model: mlp
   - logger: csv

@@ -170,8 +170,9 @@ EASY_TASK = [
 def test_short_training_really_learns(tmp_path):
     """A fixed frame budget (not a time) on an easy task: the policy the run ends with succeeds far
     more often than a random one. Seed 0 here, seeds 1-2 in tests/test_seeds.py (stacked). Measured
-    with the default reward=hold and the deployed target actor on 5 stacked seeds (Intel Xeon): at 80k
-    frames 0.69-1.0, from 100k frames all 1.0 (the online actor: 0.36-1.0 at 80k, 0.99-1.0 at 100k).
+    with reward=hold and the deployed target actor on 5 stacked seeds (Intel Xeon): at 80k frames
+    0.69-1.0, from 100k frames all 1.0 (the online actor: 0.36-1.0 at 80k, 0.99-1.0 at 100k); with
+    today's default reward=hold_slot, seeds 0-4 stacked (AMD EPYC): 1.0 each at 160k.
     Hence 160k frames and a 0.9 bar: room for another CPU's rounding."""
     from formation.evaluation import episode_metrics, run_episodes
     from formation.trainer import Trainer
@@ -188,7 +189,7 @@ def test_short_mappo_training_really_learns(tmp_path):
     """algo=mappo on the same task and bar: the final policies of seeds 0 and 1, stacked in one run,
     after 100k frames. Measured one seed at a time on seeds 0-4 (Intel Xeon): 0.38-0.69 at 20k
     frames, 0.90-1.0 at 40k, 1.0 from 60k on; stacked, seeds 0-4 (AMD EPYC): 0.83-0.99 at 40k,
-    all 1.0 at 100k. Hence 100k."""
+    all 1.0 at 100k; with today's default reward=hold_slot: 1.0 / 1.0 / 0.97 / 1.0 / 1.0 at 100k. Hence 100k."""
     from formation.trainer import Trainer
 
     task = [o for o in EASY_TASK if not o.startswith(("algo.", "run.total_frames"))]

@@ -9,13 +9,16 @@
 # and prints the table (benchmarks/benchmarl/table.py). Runs whose result.json exists are skipped,
 # so a stopped comparison continues where it stopped; PARTS picks what runs (default: all five).
 #   FRAMES=1000000 DEFAULT_FRAMES=300000 NAV_FRAMES=120000 SEEDS="0 1 2" PARTS="ours tuned" bash benchmarks/benchmarl/compare.sh
+# REWARD is the formation task's reward on both sides: hold, the README table's (make train's until reward=hold_slot
+# became the default); REWARD=hold_slot for today's default (its runs go to OUT=outputs/peers_hold_slot).
 set -u
 cd "$(dirname "$0")/../.."
 FRAMES=${FRAMES:-1000000}
 DEFAULT_FRAMES=${DEFAULT_FRAMES:-300000}
 NAV_FRAMES=${NAV_FRAMES:-120000}
 SEEDS=${SEEDS:-0}
-OUT=${OUT:-outputs/peers}
+REWARD=${REWARD:-hold}
+OUT=${OUT:-outputs/peers$([ "$REWARD" = hold ] || echo "_$REWARD")}
 PARTS=${PARTS:-"ours tuned defaults navigation ours-navigation"}
 PEERS=.venv-benchmarl
 export RL_WARNINGS=False WANDB_MODE=offline
@@ -30,11 +33,12 @@ peer() {  # task algorithm settings frames seed
   [ -f "$dir/result.json" ] && return
   echo "== BenchMARL $2 ($3) on $1, $4 frames, seed $5"
   "$PEERS/bin/python" benchmarks/benchmarl/peers.py --task "$1" --algorithm "$2" --settings "$3" --frames "$4" \
-    --seed "$5" --out "$dir" > "$dir.log" 2>&1 || echo "   failed: see $dir.log"
+    --seed "$5" --out "$dir" $([ "$1" = formation ] && echo "--formation-overrides reward=$REWARD") > "$dir.log" 2>&1 ||
+    echo "   failed: see $dir.log"
 }
 
 ours() {  # task algorithm frames seed
-  local dir="$OUT/ours_$1_$2_$(($3 / 1000))k_s$4" task=() evaluation=()
+  local dir="$OUT/ours_$1_$2_$(($3 / 1000))k_s$4" task=(reward="$REWARD") evaluation=()
   [ -f "$dir/result.json" ] && return
   # navigation: VMAS's scenario with BenchMARL's settings (conf/env/navigation.yaml), evaluated as peers.py does
   [ "$1" = navigation ] && task=(env=navigation) && evaluation=(eval.episodes=200 eval.seed=2024)
