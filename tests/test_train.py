@@ -307,7 +307,8 @@ def test_experiment_presets_win_over_the_root_config():
     assert paper.env.observation.value == "paper"
     fast = compose_config(["experiment=fast_diamond10"])
     assert (fast.formation.name, fast.formation.n_agents, fast.env.max_steps, fast.run.time_limit_minutes) == ("diamond", 10, 150, 60)
-    assert (fast.reward.name, fast.reward.c_slot, fast.reward.c_near, fast.reward.termination.value) == ("hold", -1.0, -10.0, "never")
+    assert (fast.reward.name, fast.reward.c_slot, fast.reward.c_near, fast.reward.termination.value) == ("hold", -1.0, -25.0, "never")
+    assert fast.reward.slot_bonus == 1.0
     assert (fast.env.observed_neighbours, fast.env.num_envs, fast.env.observation.value) == (4, 24, "slot")
     assert (fast.env.slot_assignment.value, fast.reward.slot_frame.value) == ("greedy", "world")
 

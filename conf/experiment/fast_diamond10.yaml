@@ -2,7 +2,8 @@
 # Diamond-10: the reward that holds with a near-miss ramp, each agent told its own slot, slots assigned
 # nearest first in a fixed orientation, nearest-neighbour observations and the CPU-tuned TD3 (README,
 # "X-5 and diamond-10": with the index-ordered observation 1 seed of 5 ended above 0 %; "The deployed
-# actor": with this preset 5 stacked seeds end at 92.1-95.0 % after 60 minutes).
+# actor": with this preset before its slot bonus, 5 stacked seeds ended at 92.1-95.0 % after 60 minutes;
+# with the bonus and the stronger ramp, 5 seeds on an AMD EPYC end at 96.9-98.5 %).
 defaults:
   - override /formation: diamond
   - override /reward: hold
@@ -15,7 +16,8 @@ env:
   observation: slot         # [goal, own slot, 4 nearest] - p_i: no agent has to work out its slot from ten positions
   slot_assignment: greedy   # slots given to agents from their starts, nearest pairs first: fewer crossing paths
 reward:
-  c_near: -10.0             # per pair, ramping from 0 at d_near = 1.5 to -10 at d_safe
+  c_near: -25.0             # per pair, ramping from 0 at d_near = 1.5 to -25 at d_safe: the bonus makes paths bolder, this keeps them apart
+  slot_bonus: 1.0           # per agent, per step within (d_wp - margin) / 2 of its own slot: no agent rests beside its slot (README, "On an AMD EPYC")
   slot_frame: world         # slots at goal + offset: with fitted slots the observed slot turns with the team, and it learned to rotate
 run:
   total_frames: 100000000   # the time limit ends the run
