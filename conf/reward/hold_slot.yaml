@@ -1,7 +1,7 @@
 # Hold, with each agent paid for holding its own slot (README, "Where the team comes to rest"). Schema: RewardConfig.
 # A deterministic policy on relative observations brings the team to one rest point, the same in every
-# episode. With hold alone that point wanders with training by up to 0.6 (the apex of the V), and when
-# it crosses d_wp every episode fails at once: the knife edge. The per-agent bonus keeps each agent's
+# episode. With hold and the ramp but no bonus it wandered by up to 0.6 (the apex of the V), and when
+# it crossed d_wp every episode failed at once: the knife edge. The per-agent bonus keeps each agent's
 # rest point inside (d_wp - margin) / 2 of its slot; one fixed orientation leaves one way to come to
 # rest (with fitted slots a second, squeezed one appeared); the near-miss ramp takes the contacts.
 defaults:
