@@ -3,7 +3,8 @@
 # episode. With hold and the ramp but no bonus it wandered by up to 0.6 (the apex of the V), and when
 # it crossed d_wp every episode failed at once: the knife edge. The per-agent bonus keeps each agent's
 # rest point inside (d_wp - margin) / 2 of its slot; one fixed orientation leaves one way to come to
-# rest (with fitted slots a second, squeezed one appeared); the near-miss ramp takes the contacts.
+# rest (with fitted slots a second, squeezed one appeared; on V-3 the orientation alone held, in an
+# ablation of five seeds); the near-miss ramp takes the contacts.
 defaults:
   - hold
   - _self_
