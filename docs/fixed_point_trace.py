@@ -26,23 +26,16 @@ from omegaconf import OmegaConf  # noqa: E402
 from formation.checkpoint import load_checkpoint  # noqa: E402
 from formation.cli import load_config  # noqa: E402
 from formation.config import SlotFrame, register_configs  # noqa: E402
-from formation.env import make_env  # noqa: E402
-from formation.evaluation import run_episodes  # noqa: E402
 from formation.metrics import task_metrics  # noqa: E402
-from formation.models import load_policy, make_actor  # noqa: E402
 from formation.reward import slot_errors  # noqa: E402
+from holding_diagnosis import play  # noqa: E402  (this folder)
 
 
 def rest_points(path: Path, episodes: int) -> dict:
     """Strict success and per-agent final slot error (mean and std over episodes, each ``(N,)``) of one checkpoint."""
     state = load_checkpoint(path)
     config = load_config(OmegaConf.create(state["config"]))
-    env = make_env(config, num_envs=episodes, seed=config.eval.seed)
-    actor = make_actor(env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"], config.model, env.device)
-    load_policy(actor, state["actor"])
-    rollout = run_episodes(env, actor, seed=config.eval.seed)
-    slot_of = rollout["agents", "slot"][:, 0] if ("agents", "slot") in rollout.keys(True) else None
-    team = env.task.episode_team(None, slot_of)
+    env, rollout, team = play(state, config, episodes)
     fit = SlotFrame(config.reward.slot_frame) is SlotFrame.fit
     error = slot_errors(rollout["next", "agents", "position"][:, -1], rollout["goal"][:, -1], team.offsets, None, fit)  # (E, N)
     success = task_metrics(rollout, env.task)["success"].nanmean().item()

@@ -45,6 +45,17 @@ from formation.models import load_policy, make_actor
 from formation.reward import goal_distances, pairwise_distances, slot_errors
 
 
+def play(state: dict, config, episodes: int):
+    """The checkpoint's actor on ``evaluate.py``'s seeded scenarios (``eval.seed``): the env, the rollout
+    ``(E, T)`` and each episode's team (slots as assigned, greedy or fixed)."""
+    env = make_env(config, num_envs=episodes, seed=config.eval.seed)
+    actor = make_actor(env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"], config.model, env.device)
+    load_policy(actor, state["actor"])
+    rollout = run_episodes(env, actor, seed=config.eval.seed)
+    slot_of = rollout["agents", "slot"][:, 0] if ("agents", "slot") in rollout.keys(True) else None  # greedy assignment
+    return env, rollout, env.task.episode_team(None, slot_of)
+
+
 def diagnose(path: str, episodes: int, team_overrides: str | None = None, per_slot: bool = False,
              per_agent: bool = False) -> dict:
     state = load_checkpoint(path)
@@ -54,16 +65,12 @@ def diagnose(path: str, episodes: int, team_overrides: str | None = None, per_sl
         config = load_config(OmegaConf.create(state["config"]))
     if per_slot and SlotFrame(config.reward.slot_frame) is SlotFrame.fit:
         raise SystemExit(f"{path}: --per-slot needs world-frame slots (reward.slot_frame=world): fitted slots turn with the team")
-    env = make_env(config, num_envs=episodes, seed=config.eval.seed)
-    actor = make_actor(env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"], config.model, env.device)
-    load_policy(actor, state["actor"])
-    rollout = run_episodes(env, actor, seed=config.eval.seed)
+    env, rollout, team = play(state, config, episodes)
     positions = rollout["next", "agents", "position"]  # (E, T, N, 2)
     last_step = torch.linalg.vector_norm(positions[:, -1] - positions[:, -2], dim=-1)  # (E, N)
     two_back = torch.linalg.vector_norm(positions[:, -1] - positions[:, -3], dim=-1)
     speed = torch.linalg.vector_norm(rollout["agents", "action"][:, -1], dim=-1)
     slot_of = rollout["agents", "slot"][:, 0] if ("agents", "slot") in rollout.keys(True) else None  # greedy assignment
-    team = env.task.episode_team(None, slot_of)
     fit = SlotFrame(config.reward.slot_frame) is SlotFrame.fit
     slot_error = slot_errors(positions[:, -1], rollout["goal"][:, -1], team.offsets, None, fit)
     edge_error = (pairwise_distances(positions[:, -1]) - team.a_fm).abs().masked_fill(~team.edges, 0.0)  # (E, N, N)
