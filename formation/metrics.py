@@ -8,13 +8,14 @@ Per-episode metrics (each ``(E,)``):
 
 * ``success``: at the episode's last step every cooperative agent is within d_wp of its goal
   distance and every formation edge between cooperative agents within d_wp of its length, and
-  no two agents came closer than d_safe during the episode;
+  no cooperative agent came closer than d_safe to another agent during the episode (two
+  non-cooperative or failed agents meeting are not counted: no policy flies either);
 * ``goal_reached``: the paper's terminal condition alone (rings) at the last step;
 * ``time_to_goal``: steps until the formation condition first held (NaN if never);
 * ``final_formation_error`` / ``mean_formation_error``: mean | |p_i - p_j| - A_FM_ij | over
   cooperative edges, at the last step / averaged over the episode's steps;
-* ``min_distance``: smallest inter-agent distance over the episode;
-* ``collisions``: contacts, i.e. pairs closer than d_safe, each counted once per contact;
+* ``min_distance``: smallest distance between a cooperative agent and another agent over the episode;
+* ``collisions``: contacts, i.e. such pairs closer than d_safe, each counted once per contact;
 * ``path_ratio``: path length over the straight start-to-end distance, mean over cooperative agents;
 * ``episode_return``: sum over steps of the mean per-agent reward;
 * ``final_worst_error``: at the last step, the largest ring error | |p_i - p_g| - A_GFM_i | or edge
@@ -94,13 +95,16 @@ def episode_metrics(rollout: TensorDictBase, a_fm: Tensor, active: Tensor, d_saf
     reached = rollout["next", "formation_reached"].squeeze(-1) & mask
     first_reach = torch.where(reached.any(-1), reached.float().argmax(-1).float() + 1, torch.full_like(last, math.nan, dtype=torch.float))
 
+    # Pairs with at least one cooperative agent: two scripted agents (the paper's Fig. 7 sends both
+    # non-cooperative agents to the goal, where they meet in every episode) are no policy's contact.
     upper = torch.triu(torch.ones(n, n, dtype=torch.bool, device=pair.device), diagonal=1)
-    close = (pair < d_safe) & upper  # (E, T, N, N)
-    close_before = torch.cat([((pairwise_distances(start) < d_safe) & upper).unsqueeze(1), close[:, :-1]], dim=1)
+    counted = upper & (active.unsqueeze(-1) | active.unsqueeze(-2))  # (N, N) or (E, N, N)
+    close = (pair < d_safe) & per_step(counted)  # (E, T, N, N)
+    close_before = torch.cat([((pairwise_distances(start) < d_safe) & counted).unsqueeze(1), close[:, :-1]], dim=1)
     contacts = ((close & ~close_before).flatten(-2).sum(-1) * mask).sum(-1)  # (E,)
     collided = (close.flatten(-2).any(-1) & mask).any(-1)
 
-    off_diag = pair.masked_fill(eye, math.inf).flatten(-2).min(-1).values  # (E, T)
+    off_diag = pair.masked_fill(~per_step(counted | counted.transpose(-1, -2)), math.inf).flatten(-2).min(-1).values  # (E, T)
     min_distance = off_diag.masked_fill(~mask, math.inf).min(-1).values
 
     path = torch.cat([start.unsqueeze(1), positions], dim=1)

@@ -21,14 +21,14 @@ TEAM = RewardConfig(name="team", c_f=-1.0, c_g=-1.0, goal_bonus="team", terminat
 
 
 def hand_rollout(start, steps, done_at, reached_at=None, rewards=None):
-    """One episode of 2 agents: positions (T, 2, 2) after each step, done at step index done_at."""
+    """One episode of N agents: positions (T, N, 2) after each step, done at step index done_at."""
     t = steps.shape[0]
     done = torch.zeros(1, t, 1, dtype=torch.bool)
     done[0, done_at] = True
     reached = torch.zeros(1, t, 1, dtype=torch.bool)
     if reached_at is not None:
         reached[0, reached_at:] = True
-    reward = torch.ones(1, t, 2, 1) if rewards is None else rewards
+    reward = torch.ones(1, t, steps.shape[1], 1) if rewards is None else rewards
     return TensorDict(
         {
             ("agents", "position"): torch.cat([start.unsqueeze(0), steps[:-1]]).unsqueeze(0),
@@ -72,6 +72,28 @@ def test_collisions_are_counted_once_per_contact_and_spoil_success():
     m = episode_metrics(hand_rollout(start, steps, done_at=4, reached_at=4), a_fm, torch.tensor([True, True]))
     assert m["collisions"].item() == 2
     assert m["success"].item() == 0.0 and m["min_distance"].item() == pytest.approx(0.5)
+
+
+def test_two_non_cooperative_agents_meeting_are_no_contact_but_touching_a_cooperative_one_is():
+    """The paper's Fig. 7 sends both non-cooperative agents to the goal: they meet there in every
+    episode, whatever the policy does, so success and contacts count only pairs with a cooperative agent."""
+    a_fm = torch.tensor([[0.0, 2.0, 2.0], [2.0, 0.0, 2.0], [2.0, 2.0, 0.0]])
+    start = torch.tensor([[0.0, 0.0], [5.0, 0.0], [8.0, 0.0]])
+    meet = torch.tensor([[[0.0, 0.0], [6.0, 0.0], [6.0, 0.0]]] * 3)  # agents 1 and 2 stand on one point
+    cooperative_0 = torch.tensor([True, False, False])
+    m = episode_metrics(hand_rollout(start, meet, done_at=2, reached_at=2), a_fm, cooperative_0)
+    assert m["collisions"].item() == 0 and m["success"].item() == 1.0
+    assert m["min_distance"].item() == pytest.approx(6.0)  # agent 0 to the others, not the scripted pair's 0
+    assert episode_metrics(hand_rollout(start, meet, done_at=2, reached_at=2), a_fm, torch.ones(3, dtype=torch.bool))["success"].item() == 0.0
+    touch = meet.clone()
+    touch[1:, 0] = torch.tensor([5.5, 0.0])  # agent 0 walks into the scripted pair at step 1
+    m = episode_metrics(hand_rollout(start, touch, done_at=2, reached_at=2), a_fm, cooperative_0)
+    assert m["collisions"].item() == 2 and m["success"].item() == 0.0  # two pairs, each a contact of agent 0
+    # a mixture: each episode its own cooperative agents, (E, N)
+    both = torch.cat([hand_rollout(start, meet, done_at=2, reached_at=2), hand_rollout(start, meet, done_at=2, reached_at=2)])
+    m = episode_metrics(both, a_fm.expand(2, 3, 3), torch.tensor([[True, False, False], [True, True, False]]),
+                        a_gfm=None, present=torch.ones(2, 3, dtype=torch.bool))
+    assert m["success"].tolist() == [1.0, 0.0]
 
 
 def test_obstacle_contacts_are_counted_once_per_contact_and_leave_success_alone():
