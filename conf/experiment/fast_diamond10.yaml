@@ -3,7 +3,7 @@
 # nearest first in a fixed orientation, nearest-neighbour observations and the CPU-tuned TD3 (README,
 # "X-5 and diamond-10": with the index-ordered observation 1 seed of 5 ended above 0 %; "The deployed
 # actor": with this preset before its slot bonus, 5 stacked seeds ended at 92.1-95.0 % after 60 minutes;
-# with the bonus and the stronger ramp, 5 seeds on an AMD EPYC end at 96.9-98.5 %).
+# with the bonus and the stronger ramp, 10 seeds on an AMD EPYC end at 96.9-99.0 %).
 defaults:
   - override /formation: diamond
   - override /reward: hold
