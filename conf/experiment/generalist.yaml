@@ -2,10 +2,10 @@
 # One policy for any team (README, "One policy for any team"): teams of 3-12 agents in six shapes,
 # drawn per episode inside one batched env, seen through the slot observation (goal, own slot and
 # the k nearest others within a radius, relative to the agent: nothing depends on N or on agent
-# indices), with the diamond-10 specialist's recipe (hold + near-miss ramp, world-frame slots, 24 sub-envs).
-# Measured (README, v4): 3 stacked seeds in 60 minutes, the mixture at 86-91.5 % at the end (v3, with
-# 64 sub-envs and no radius: 43-48 %). Random roles (env.noncooperative_prob / env.failure_prob 0.3)
-# learned less in v3 (mixture 16 % against 45 %): off here.
+# indices), with the diamond-10 specialist's recipe (hold + slot bonus 1 + near-miss ramp -25, world-frame
+# slots, 24 sub-envs). Measured (README, v5, AMD EPYC): 3 stacked seeds in 60 minutes, the mixture at
+# 92.5-95 % at the end, diamond-10 98.0-99.0 % (v4, without the bonus: the mixture 86-91.5 %, diamond-10
+# 28-95 %). Random roles (env.noncooperative_prob / env.failure_prob 0.3) learned less in v3 and v4: off here.
 defaults:
   - override /formation: mixed
   - override /reward: hold
@@ -17,7 +17,8 @@ env:
   slot_assignment: greedy   # slots assigned from the starts, nearest first: fewer crossing paths
   max_steps: 150            # a 12-agent circle is 8 units across: time to fly into place
 reward:
-  c_near: -10.0             # per pair, ramping from 0 at d_near = 1.5 to -10 at d_safe
+  slot_bonus: 1.0           # per agent, per step within 0.25 of its own slot: each agent paid for holding its place (v5)
+  c_near: -25.0             # per pair, ramping from 0 at d_near = 1.5 to -25 at d_safe: the bonus makes paths bolder (v5; v4: -10)
   slot_frame: world         # slots at goal + offset: fitted slots turn with the team, and the diamond learned to rotate
 algo:
   batch_size: 512           # agent rows per update, absent ones included (about 40 % of them)
