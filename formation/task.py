@@ -247,6 +247,8 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
     )
     check(math.isfinite(reward.slot_bonus) and reward.slot_bonus >= 0,
           f"reward.slot_bonus = {reward.slot_bonus}: need a bonus >= 0 (0 = off)")
+    check(0 <= reward.slot_bonus_depth <= 1,
+          f"reward.slot_bonus_depth = {reward.slot_bonus_depth} must lie in [0, 1] (0 = a step, 1 = a cone)")
     for key in ("c_slot", "slot_bonus"):  # the terms measured from each agent's slot
         value = getattr(reward, key)
         check(
@@ -491,8 +493,8 @@ class FormationTask:
                 terms = terms._replace(formation=terms.formation + rc.c_slot * slot_error)
             if rc.slot_bonus:  # the team bonus pays nobody while one agent is off; this pays each agent that
                 # holds its own place (within half the tolerance: every slot there implies its rings and edges)
-                on_slot = (slot_error < d_goal / 2).to(slot_error.dtype)
-                terms = terms._replace(goal=terms.goal + rc.slot_bonus * on_slot)
+                paid = R.slot_bonus_shares(slot_error, d_goal / 2, rc.slot_bonus_depth)
+                terms = terms._replace(goal=terms.goal + rc.slot_bonus * paid)
         if rc.c_near:
             near = R.proximity_sums(pair_dist, rc.d_safe, rc.d_near)
             terms = terms._replace(collision=terms.collision + rc.c_near * near)

@@ -185,9 +185,25 @@ def test_slot_bonus_pays_each_agent_within_half_the_tolerance_of_its_own_slot(ma
     torch.testing.assert_close(delta[0].squeeze(-1), torch.tensor(paid))
 
 
+@pytest.mark.parametrize("depth, paid", [(0.5, [0.7, 0.35 + 0.35 * 0.2, 0.0]), (1.0, [0.7, 0.7 * 0.2, 0.0])])
+def test_slot_bonus_depth_pays_more_nearer_the_slot(depth, paid):
+    world = dict(TEAM.__dict__, slot_frame="world")
+    plain, bonus = (v3_env(reward=RewardConfig(**{**world, "slot_bonus": b, "slot_bonus_depth": depth})) for b in (0.0, 0.7))
+    goal = torch.tensor([9.0, 9.0])
+    # agent 0 on its slot (depth 1), agent 1 0.2 off the radius d_wp / 2 = 0.25 (depth 0.2), agent 2 outside
+    positions = goal + plain.formation.offsets + torch.tensor([[0.0, 0.0], [0.2, 0.0], [0.0, 0.3]])
+    for env in (plain, bonus):
+        place(env, positions, goal=goal)
+    delta = (bonus.step(zero_action(bonus))["next", "agents", "info", "r_goal"]
+             - plain.step(zero_action(plain))["next", "agents", "info", "r_goal"])
+    torch.testing.assert_close(delta[0].squeeze(-1), torch.tensor(paid))
+
+
 def test_slot_bonus_must_be_a_bonus_and_needs_slot_offsets():
     with pytest.raises(ConfigError, match=r"reward.slot_bonus = -1.0: need a bonus >= 0"):
         v3_env(reward=RewardConfig(slot_bonus=-1.0))
+    with pytest.raises(ConfigError, match=r"reward.slot_bonus_depth = 1.5 must lie in \[0, 1\]"):
+        v3_env(reward=RewardConfig(slot_bonus_depth=1.5))
     formation = make_formation("v")
     no_offsets = type(formation)("custom", formation.a_fm, formation.a_gfm, formation.edge_mask, None)
     with pytest.raises(ConfigError, match="reward.slot_bonus = 1.0 needs slot offsets"):
