@@ -51,12 +51,17 @@ def members(run: Path) -> list[Path]:
 
 def team_config(run_config: dict, overrides: str, episodes: int, eval_seed: int):
     """The generalist's config flying one fixed team, e.g. ``overrides = "formation=x formation.n_agents=5"``
-    (no random roles)."""
+    (no random roles); ``env.*`` keys in ``overrides`` (fixed roles such as ``env.failed_agents``, or
+    ``env.slot_assignment``) and ``eval.noncooperative`` replace the run's too."""
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         composed = compose("config", overrides=overrides.split())
     merged = OmegaConf.create(run_config)
     merged.formation = composed.formation
     merged.env.noncooperative_prob = merged.env.failure_prob = 0.0
+    for key in (o.split("=", 1)[0] for o in overrides.split() if o.startswith("env.")):  # roles, slot_assignment ...
+        OmegaConf.update(merged, key, OmegaConf.select(composed, key))
+    if composed.eval.noncooperative is not None:  # evaluate.py's spelling of env.noncooperative
+        merged.env.noncooperative = list(composed.eval.noncooperative)
     merged.eval.episodes, merged.eval.seed = episodes, eval_seed
     return load_config(merged)
 

@@ -2,11 +2,14 @@
 classical controller beside it, and print the Markdown table.
 
     .venv/bin/python docs/generalist_table.py outputs/generalist_seeds3 [--episodes 1000] [--only v3 x5]
+    .venv/bin/python docs/generalist_table.py <run> --override env.slot_assignment=swap env.reassign_on_failure=true --tag _swap
 
 Each scenario is one `evaluate.py` command (printed as it runs; rerun any of them alone): the run's
 last checkpoints (every `seed_<k>/`) on `--episodes` seeded episodes, results in
 `<run>/seed_<k>/eval/<name>/` and, over seeds, `<run>/eval/<name>/comparison.md`; the classical
 controller's in `outputs/eval/classical/<name>_<episodes>/`. A scenario already evaluated is read, not rerun.
+`--override` adds settings to the generalist's scenarios (not the classical controller's), and `--tag`
+keeps their results apart (`eval/<name><tag>/`).
 """
 
 from __future__ import annotations
@@ -62,17 +65,22 @@ def main() -> None:
     parser.add_argument("run")
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--only", nargs="+", default=list(SCENARIOS))
+    parser.add_argument("--override", nargs="+", default=[], help="more settings for the generalist, e.g. env.slot_assignment=swap")
+    parser.add_argument("--tag", default="", help="suffix of the evaluation names (needed with --override)")
     args = parser.parse_args()
+    if args.override and not args.tag:
+        raise SystemExit("error: --override needs a --tag, or its results would be read as the run's own")
     run = Path(args.run)
     members = sorted(run.glob("seed_*")) or [run]
     rows = ["| scenario | generalist success: IQM [95 % CI], worst seed | per seed | collisions / episode | obstacle contacts / episode | classical |",
             "|---|---|---|---:|---:|---:|"]
     for name in args.only:
         label, scenario = SCENARIOS[name]
-        files = [m / "eval" / name / "metrics.json" for m in members]
+        tagged = name + args.tag
+        files = [m / "eval" / tagged / "metrics.json" for m in members]
         if not all(f.is_file() for f in files):  # the scenario as written: no random roles of the training's
-            evaluate([f"eval.run={run}", *scenario.split(), "env.noncooperative_prob=0", "env.failure_prob=0", f"eval.episodes={args.episodes}", "eval.gif=false", f"eval.name={name}",
-                      f"hydra.run.dir={run / 'eval' / name}"])
+            evaluate([f"eval.run={run}", *scenario.split(), "env.noncooperative_prob=0", "env.failure_prob=0", *args.override,
+                      f"eval.episodes={args.episodes}", "eval.gif=false", f"eval.name={tagged}", f"hydra.run.dir={run / 'eval' / tagged}"])
         classical = ROOT / "outputs" / "eval" / "classical" / f"{name}_{args.episodes}"
         if not (classical / "classical" / "metrics.json").is_file():
             generalist = json.loads(files[0].read_text())["config"]

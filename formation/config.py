@@ -75,6 +75,7 @@ class GoalBonus(str, Enum):
 class SlotAssignment(str, Enum):
     fixed = "fixed"  # agent i flies slot i (the paper's A_FM indices)
     greedy = "greedy"  # each episode, slots assigned to agents from their starts (nearest pairs first)
+    swap = "swap"  # greedy, then pair swaps while one lowers the summed squared start-to-slot distance (CAPT)
 
 
 class SlotFrame(str, Enum):
@@ -148,12 +149,14 @@ class EnvConfig:
     observed_neighbours: int = 0  # beyond the paper: the k nearest other agents again, nearest first (x, y)
     slot_assignment: SlotAssignment = SlotAssignment.fixed  # beyond the paper: which agent flies which slot
     observe_goal: bool = True  # slot observation only: also the goal relative to the agent (its norm grows with the formation)
+    goal_clip: float = 0.0  # slot observation only: the observed goal shortened to at most this norm, direction kept (0: no limit)
     neighbour_radius: float = 0.0  # slot observation only: others farther than this are observed as absent (0: no limit)
     obs_noise: float = 0.0
     noncooperative: List[int] = field(default_factory=list)
     noncoop_speed: float = 1.0
     failed_agents: List[int] = field(default_factory=list)
     fail_step: int = -1  # step at which failed_agents stop for good (-1 = never)
+    reassign_on_failure: bool = False  # beyond the paper: when an agent stops, slots are assigned again (teams.failure_reassignment)
     noncooperative_prob: float = 0.0  # beyond the paper: per episode, one random agent is non-cooperative with this probability
     failure_prob: float = 0.0  # ... and one other stops for good at a random step in [0, max_steps / 2)
     obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)

@@ -72,7 +72,7 @@ class FormationEnv(TaskView, EnvBase):
         self._observation: Tensor | None = None  # the last one returned
         self.mixed = self.task.pool is not None
         self._team_index = torch.zeros(e, dtype=torch.long, device=dev) if self.mixed else None
-        self.assigned = SlotAssignment(config.slot_assignment) is SlotAssignment.greedy
+        self.assigned = SlotAssignment(config.slot_assignment) is not SlotAssignment.fixed
         self._slot_of = torch.arange(n, device=dev).expand(e, n).clone() if self.assigned else None
         self.draws_roles = self.task.draws_roles
         self._roles = torch.zeros(e, n, dtype=torch.long, device=dev) if self.draws_roles else None
@@ -231,6 +231,9 @@ class FormationEnv(TaskView, EnvBase):
          self._fail_at) = episodes
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if self.config.reassign_on_failure:  # agents that stop now leave their slots to the others
+            self._slot_of = self.task.failure_slots(self._positions, self._goal, self._steps, self._team_index, self._slot_of,
+                                                    self._roles, self._fail_at)
         team = self.team
         velocity = self.task.velocities(tensordict.get(("agents", "action")), self._positions, self._goal, self._steps, team,
                                         self._fail_at)

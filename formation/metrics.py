@@ -172,11 +172,14 @@ def scenario_metrics(rollout: TensorDictBase) -> dict[str, Tensor]:
 def task_metrics(rollout: TensorDictBase, task) -> dict[str, Tensor]:
     """:func:`episode_metrics` of a rollout of ``task`` (a ``formation.task.FormationTask``, or any
     description with ``a_fm``, ``active``, ``d_safe`` and ``edges``); of a mixture, with each episode's team;
-    ``task`` None (a VMAS scenario of VMAS's own): :func:`scenario_metrics`."""
+    with assigned slots, each episode's slots at its end; ``task`` None (a VMAS scenario of VMAS's own): :func:`scenario_metrics`."""
     if task is None:
         return scenario_metrics(rollout)
     team_index = rollout["team"][:, 0, 0] if "team" in rollout.keys() else None
-    slot_of = rollout["agents", "slot"][:, 0] if ("agents", "slot") in rollout.keys(True) else None
+    slot_of = None
+    if ("agents", "slot") in rollout.keys(True):  # the slots at the episode's end (env.reassign_on_failure changes them)
+        last = first_episode_mask(rollout["next", "done"].squeeze(-1)).sum(-1) - 1
+        slot_of = _take_last(rollout["next", "agents", "slot"], last)
     roles = rollout["agents", "role"][:, 0] if ("agents", "role") in rollout.keys(True) else None
     if team_index is not None or slot_of is not None or roles is not None:  # each episode its own team, slots or roles
         team = task.episode_team(team_index, slot_of, roles)

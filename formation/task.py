@@ -44,7 +44,9 @@ from formation.config import (
     Termination,
 )
 from formation.shapes import Formation, make_formation
-from formation.teams import MIXED, Team, TeamPool, fixed_team, greedy_assignment, random_roles
+from formation.teams import (
+    MIXED, Team, TeamPool, failure_reassignment, fixed_team, greedy_assignment, random_roles, swap_refined_assignment,
+)
 
 __all__ = [
     "FormationTask", "TaskView", "Episodes", "Measurement", "INFO_KEYS", "TASK_KEYS", "ANY_TEAM_KEYS", "observation_dim", "validate_task_config",
@@ -56,11 +58,11 @@ INFO_KEYS = ("goal_error", "formation_error", "collisions", "r_goal", "r_formati
 
 # Config keys that fix the meaning of an agent's observation: a checkpoint runs only where they agree.
 TASK_KEYS = ("formation.name", "formation.n_agents", "env.observation", "env.observed_neighbours", "env.obstacles.observed",
-             "env.observe_goal", "env.neighbour_radius", "env.scenario", "env.scenario_kwargs")
+             "env.observe_goal", "env.goal_clip", "env.neighbour_radius", "env.scenario", "env.scenario_kwargs")
 # ... of which these alone with ``env.observation: slot``, whose observation does not depend on the team
 # (the observed slot does depend on how slots are oriented)
-ANY_TEAM_KEYS = ("env.observation", "env.observed_neighbours", "env.obstacles.observed", "env.observe_goal", "env.neighbour_radius",
-                 "reward.slot_frame", "env.scenario", "env.scenario_kwargs")
+ANY_TEAM_KEYS = ("env.observation", "env.observed_neighbours", "env.obstacles.observed", "env.observe_goal", "env.goal_clip",
+                 "env.neighbour_radius", "reward.slot_frame", "env.scenario", "env.scenario_kwargs")
 
 _FAR_AWAY = 1.0e4  # where obstacles that found no free spot are parked (effectively absent)
 
@@ -177,7 +179,7 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
     check(config.noncoop_speed >= 0, f"env.noncoop_speed must be >= 0, got {config.noncoop_speed}")
     check(
         SlotAssignment(config.slot_assignment) is SlotAssignment.fixed or offsets is not None,
-        f"env.slot_assignment = greedy needs slot offsets, and formation {name!r} was given only by its matrices",
+        f"env.slot_assignment = {config.slot_assignment} needs slot offsets, and formation {name!r} was given only by its matrices",
     )
     check(config.start_grid >= 0, f"env.start_grid must be >= 0 (0 = automatic), got {config.start_grid}")
     check(config.fail_step >= -1, f"env.fail_step must be a step >= 0, or -1 for never, got {config.fail_step}")
@@ -204,9 +206,14 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
         len(set(config.noncooperative) | set(config.failed_agents)) < n_agents,
         "at least one agent must be cooperative and never fail",
     )
+    check(
+        not config.reassign_on_failure or SlotAssignment(config.slot_assignment) is not SlotAssignment.fixed,
+        "env.reassign_on_failure assigns the slots again when an agent stops: it needs env.slot_assignment = greedy or swap",
+    )
     grid = config.start_grid or math.ceil(math.sqrt(2 * n_agents))
     check(grid * grid >= n_agents, f"env.start_grid = {grid} has {grid * grid} start cells for {n_agents} agents")
     check(config.neighbour_radius >= 0, f"env.neighbour_radius must be >= 0 (0: no limit), got {config.neighbour_radius}")
+    check(config.goal_clip >= 0, f"env.goal_clip must be >= 0 (0: no limit), got {config.goal_clip}")
     if ObservationMode(config.observation) is ObservationMode.slot:  # fewer others than k: entries marked absent
         check(config.observed_neighbours >= 0, f"env.observed_neighbours must be >= 0, got {config.observed_neighbours}")
         check(
@@ -225,6 +232,7 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
             f"env.neighbour_radius = {config.neighbour_radius} needs env.observation = slot (whose neighbours carry present flags), "
             f"got {ObservationMode(config.observation).value}",
         )
+        check(not config.goal_clip, f"env.goal_clip = {config.goal_clip} needs env.observation = slot, got {ObservationMode(config.observation).value}")
         check(
             0 <= config.observed_neighbours <= n_agents - 1,
             f"env.observed_neighbours = {config.observed_neighbours} must lie in 0..{n_agents - 1} (the other agents)",
@@ -338,9 +346,12 @@ class FormationTask:
         else:
             obstacles = torch.zeros(e, 0, 3, device=self.device)
         slot_of = None
-        if self.slot_assignment is SlotAssignment.greedy:
+        if self.slot_assignment is not SlotAssignment.fixed:
             team = self.episode_team(team_index, roles=roles)
-            slot_of = greedy_assignment(starts, self.start_slots(starts, goal, team), team.active)
+            slots = self.start_slots(starts, goal, team)
+            slot_of = greedy_assignment(starts, slots, team.active)
+            if self.slot_assignment is SlotAssignment.swap:
+                slot_of = swap_refined_assignment(starts, slots, team.active, slot_of)
         return Episodes(starts, goal, obstacles, team_index, slot_of, roles, fail_at)
 
     def start_slots(self, starts: Tensor, goal: Tensor, team: Team) -> Tensor:
@@ -355,6 +366,21 @@ class FormationTask:
         cos, sin = angle.cos().unsqueeze(-1), angle.sin().unsqueeze(-1)
         ox, oy = offsets[..., 0], offsets[..., 1]
         return goal.unsqueeze(1) + torch.stack([cos * ox - sin * oy, sin * ox + cos * oy], dim=-1)
+
+    def failure_slots(self, positions: Tensor, goal: Tensor, steps: Tensor, team_index: Tensor | None, slot_of: Tensor,
+                      roles: Tensor | None, fail_at: Tensor | None) -> Tensor:
+        """``(E, N)`` the slots of ``env.reassign_on_failure``: ``slot_of`` ``(E, N)``, assigned again
+        (:func:`formation.teams.failure_reassignment`, from ``positions`` ``(E, N, 2)``) in the episodes whose
+        failing agents stop at this step, ``steps`` ``(E,)`` (``fail_at`` ``(E,)``, or ``env.fail_step``)."""
+        fail_at = torch.full_like(steps, self.config.fail_step) if fail_at is None else fail_at
+        now = (steps == fail_at) & (fail_at >= 0)  # (E,)
+        if not now.any():  # once per failure: no assignment rounds on the other steps
+            return slot_of
+        team = self.episode_team(team_index, roles=roles)
+        e, n = positions.shape[:2]
+        cooperative = (team.present & ~team.noncooperative).expand(e, n)
+        new = failure_reassignment(positions, self.start_slots(positions, goal, team), cooperative, team.failing.expand(e, n))
+        return torch.where(now.unsqueeze(-1), new, slot_of)
 
     def episode_team(self, team_index: Tensor | None, slot_of: Tensor | None = None, roles: Tensor | None = None) -> Team:
         """The team of each episode: ``pool`` rows ``team_index`` ``(E,)`` (batched), or the run's one team;
@@ -558,11 +584,17 @@ class FormationTask:
         first), k present flags, obstacles]. No agent index and no index-ordered block, so one policy runs
         on any team: the slot s_i (``reward.slot_frame``, as in the slot term) carries agent i's role.
         Absent agents are nobody's neighbour, and observe zeros. ``env.observe_goal=false`` drops g - p_i
-        (whose norm at the slot is the formation's size): the rest looks the same on a formation of any size.
+        (whose norm at the slot is the formation's size): the rest looks the same on a formation of any size;
+        ``env.goal_clip`` c > 0 keeps its direction and shortens it to at most c, so that a slot farther
+        from the goal than any trained one (a 50-agent circle) looks like one trained on.
         ``env.neighbour_radius`` r > 0: others farther than r are absent too, so an agent on its slot, whose
         neighbours stand >= formation.spacing away, sees no one, whatever the team."""
         slots = R.slot_targets(positions, goal_b[:, 0], team.offsets, team.active, self.slot_frame is SlotFrame.fit)
-        parts = [goal_b - positions, slots - positions] if self.config.observe_goal else [slots - positions]
+        to_goal = goal_b - positions
+        if self.config.goal_clip:
+            norm = torch.linalg.vector_norm(to_goal, dim=-1, keepdim=True)
+            to_goal = to_goal * (self.config.goal_clip / norm.clamp_min(1e-12)).clamp(max=1.0)
+        parts = [to_goal, slots - positions] if self.config.observe_goal else [slots - positions]
         k = self.config.observed_neighbours
         if k:
             pair_dist = R.pairwise_distances(positions) if pair_dist is None else pair_dist

@@ -23,7 +23,7 @@ from torch import Tensor
 from formation.config import ConfigError, FormationConfig
 from formation.shapes import BUILTIN_SHAPES, Formation, FormationError, make_formation
 
-__all__ = ["Team", "TeamPool", "fixed_team", "greedy_assignment", "random_roles", "MIXED", "ROLE_COOPERATIVE",
+__all__ = ["Team", "TeamPool", "fixed_team", "failure_reassignment", "greedy_assignment", "random_roles", "swap_refined_assignment", "MIXED", "ROLE_COOPERATIVE",
            "ROLE_NONCOOPERATIVE", "ROLE_FAILING"]
 
 MIXED = "mixed"  # formation.name of a mixture of teams
@@ -180,9 +180,16 @@ def greedy_assignment(starts: Tensor, slots: Tensor, active: Tensor) -> Tensor:
     e, n = starts.shape[:2]
     active = active.expand(e, n)
     cost = torch.cdist(starts, slots)  # (E, agent, slot)
-    cost = cost.masked_fill(~(active.unsqueeze(-1) & active.unsqueeze(-2)), float("inf"))
-    slot_of = torch.arange(n, device=starts.device).expand(e, n).clone()
-    rows = torch.arange(e, device=starts.device)
+    return _greedy_rounds(cost.masked_fill(~(active.unsqueeze(-1) & active.unsqueeze(-2)), float("inf")))
+
+
+def _greedy_rounds(cost: Tensor) -> Tensor:
+    """``(E, agent, slot)`` costs, inf where a pair is not allowed -> ``(E, N)`` slot of each agent: the
+    cheapest free pair first, N rounds; an agent left without a finite pair keeps its own slot."""
+    e, n = cost.shape[:2]
+    cost = cost.clone()
+    slot_of = torch.arange(n, device=cost.device).expand(e, n).clone()
+    rows = torch.arange(e, device=cost.device)
     for _ in range(n):
         flat = cost.flatten(1).argmin(-1)  # (E,)
         agent, slot = flat // n, flat % n
@@ -191,6 +198,58 @@ def greedy_assignment(starts: Tensor, slots: Tensor, active: Tensor) -> Tensor:
         cost[rows[free], agent[free], :] = float("inf")
         cost[rows[free], :, slot[free]] = float("inf")
     return slot_of
+
+
+def swap_refined_assignment(starts: Tensor, slots: Tensor, active: Tensor, slot_of: Tensor, max_rounds: int | None = None) -> Tensor:
+    """``(E, N)`` long: ``slot_of`` ``(E, N)`` (e.g. :func:`greedy_assignment`) improved by swapping the slots
+    of two active agents, the best swap of each episode per round, while one lowers the summed squared
+    distance from ``starts`` ``(E, N, 2)`` to ``slots`` ``(E, N, 2)`` (slot k at ``slots[:, k]``).
+
+    At the end no swap of two agents lowers that sum. That pairwise condition is all the collision
+    argument of CAPT (Turpin, Michael & Kumar 2014) uses: on straight paths flown in the same time, two
+    agents whose starts and slots are more than 2 sqrt(2) r apart never come within 2 r. Nearest-first
+    greedy has no such property: its last pairs take what is left, across the others' paths. Written by
+    hand: the optimal assignment (Hungarian) solves one episode at a time; these rounds are batched over
+    episodes (at most ``max_rounds``, default N^2; each lowers the sum, so they end).
+    """
+    e, n = starts.shape[:2]
+    active = active.expand(e, n)
+    pair = active.unsqueeze(-1) & active.unsqueeze(-2) & ~torch.eye(n, dtype=torch.bool, device=starts.device)
+    cost = torch.cdist(starts, slots).square()  # (E, agent, slot)
+    slot_of = slot_of.clone()
+    rows = torch.arange(e, device=starts.device)
+    for _ in range(n * n if max_rounds is None else max_rounds):
+        own = cost.gather(2, slot_of.unsqueeze(-1)).squeeze(-1)  # (E, N) each agent's cost on its slot
+        theirs = cost.gather(2, slot_of.unsqueeze(1).expand(e, n, n))  # (E, i, j) agent i on j's slot
+        gain = own.unsqueeze(-1) + own.unsqueeze(-2) - theirs - theirs.transpose(1, 2)  # (E, i, j)
+        gain = gain.masked_fill(~pair, 0.0)
+        best, flat = gain.flatten(1).max(-1)
+        better = best > 1e-9
+        if not better.any():
+            break
+        r, i, j = rows[better], (flat // n)[better], (flat % n)[better]
+        slot_i, slot_j = slot_of[r, i], slot_of[r, j]
+        slot_of[r, i], slot_of[r, j] = slot_j, slot_i
+    return slot_of
+
+
+def failure_reassignment(positions: Tensor, slots: Tensor, cooperative: Tensor, stopped: Tensor) -> Tensor:
+    """``(E, N)`` long: the slots assigned again when agents stop, from where the agents are now,
+    ``positions`` ``(E, N, 2)``; slot k at ``slots[:, k]``, ``cooperative`` ``(E, N)`` the agents that fly a
+    slot (present, not scripted: their slots are the ones shared), ``stopped`` ``(E, N)`` those of them that
+    have stopped.
+
+    A stopped agent stands where it stopped, maybe on or beside another agent's slot; so the stopped
+    agents take the slots nearest to them first (nearest pairs first), and the flying agents share the
+    slots left (greedy, then :func:`swap_refined_assignment`). Scripted agents keep their own slot.
+    """
+    e, n = positions.shape[:2]
+    cooperative, stopped = cooperative.expand(e, n), stopped.expand(e, n) & cooperative.expand(e, n)
+    cost = torch.cdist(positions, slots)  # (E, agent, slot)
+    first = cost.amax((-1, -2), keepdim=True) + 1.0  # stopped agents' pairs rank before every flying agent's
+    cost = torch.where(stopped.unsqueeze(-1), cost, cost + first)
+    cost = cost.masked_fill(~(cooperative.unsqueeze(-1) & cooperative.unsqueeze(-2)), float("inf"))
+    return swap_refined_assignment(positions, slots, cooperative & ~stopped, _greedy_rounds(cost))
 
 
 def random_roles(rng: torch.Generator, team: Team, e: int, noncooperative_prob: float, failure_prob: float,

@@ -52,6 +52,8 @@ def validate_vmas_config(config: EnvConfig) -> None:
     if config.scenario != FORMATION_SCENARIO and config.scenario not in known:
         raise ConfigError(f"env.scenario = {config.scenario!r} is neither 'formation' nor a VMAS scenario; known: "
                           f"formation, {', '.join(known)}")
+    if config.reassign_on_failure:
+        raise ConfigError("env.reassign_on_failure = true is implemented for env.backend = native only")
     vmas = config.vmas
     if VmasDynamics(vmas.dynamics) is VmasDynamics.kinematic and vmas.substeps != 1:
         raise ConfigError(f"env.vmas.substeps = {vmas.substeps}: kinematic dynamics set the velocity once per step, use 1 "
@@ -234,7 +236,7 @@ class FormationVmasEnv(TaskView, VmasEnv):
         task = FormationTask(formation, config, reward, device)
         self.task, self.config, self.reward_config, self.replicas = task, config, reward, replicas
         self.mixed = task.pool is not None
-        self.assigned = SlotAssignment(config.slot_assignment) is SlotAssignment.greedy
+        self.assigned = SlotAssignment(config.slot_assignment) is not SlotAssignment.fixed
         self.draws_roles = task.draws_roles
         self._pending_state = None
         super().__init__(FormationScenario(), num_envs=config.num_envs, continuous_actions=True, max_steps=None,

@@ -93,8 +93,22 @@ def test_neighbour_radius_hides_the_others_beyond_it():
     torch.testing.assert_close(obs[0, 4:], torch.tensor([3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0]))
 
 
+def test_goal_clip_shortens_the_observed_goal_and_keeps_its_direction():
+    world = RewardConfig(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
+    plain, clipped = (FormationEnv(make_formation("v"), reward=world, num_envs=2, seed=0, observation="slot", goal_clip=c)
+                      for c in (0.0, 4.0))
+    for env in (plain, clipped):
+        place(env, [[0.0, 0.0], [3.0, 0.0], [0.0, -4.0]], goal=[6.0, 8.0])  # agent 0: goal 10 away; agent 1: 8.5
+    a, b = (env.step(zero_action(env))["next", "agents", "observation"][0] for env in (plain, clipped))
+    torch.testing.assert_close(b[0, :2], torch.tensor([2.4, 3.2]))  # (6, 8) shortened to norm 4
+    torch.testing.assert_close(b[:, :2].norm(dim=-1), torch.full((3,), 4.0))
+    torch.testing.assert_close(b[:, 2:], a[:, 2:])  # the slot and the rest unchanged
+
+
 @pytest.mark.parametrize("kw, message", [
     (dict(observation="slot", observed_neighbours=3, neighbour_radius=-1.0), "env.neighbour_radius must be >= 0"),
+    (dict(observation="slot", goal_clip=-1.0), "env.goal_clip must be >= 0"),
+    (dict(observation="relative", goal_clip=4.0), "env.goal_clip = 4.0 needs env.observation = slot"),
     (dict(observation="slot", observed_neighbours=0, neighbour_radius=2.0), "env.observed_neighbours is 0"),
     (dict(observation="relative", observed_neighbours=2, neighbour_radius=2.0), "needs env.observation = slot"),
 ])

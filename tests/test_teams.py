@@ -13,7 +13,7 @@ from formation.env import FormationEnv
 from formation.evaluation import run_episodes
 from formation.metrics import task_metrics
 from formation.shapes import make_formation
-from formation.teams import TeamPool, greedy_assignment
+from formation.teams import TeamPool, failure_reassignment, greedy_assignment, swap_refined_assignment
 
 TEAM_SLOT = RewardConfig(name="team_slot", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation", c_slot=-1.0)
 SLOT_OBS = EnvConfig(observation="slot", observed_neighbours=4)
@@ -130,6 +130,82 @@ def test_greedy_assignment_is_a_permutation_of_the_active_agents_nearest_first()
     assert (many.sort(-1).values == torch.arange(12)).all()
 
 
+def squared_cost(starts, slots, slot_of):
+    """``(E,)`` summed squared distance of each agent's start to its assigned slot."""
+    return (starts - slots.gather(1, slot_of.unsqueeze(-1).expand(-1, -1, 2))).square().sum((-1, -2))
+
+
+def test_swap_refinement_uncrosses_the_paths_greedy_leaves():
+    # greedy takes the nearest pair (agent 0 -> slot 1, 0.96 away) and leaves agent 1 to fly through agent 0
+    # to slot 0; swapping them costs 1.1 + 2.25 squared instead of 0.92 + 12.25
+    starts = torch.tensor([[[1.05, 0.1], [3.5, 0.0]]])
+    slots = torch.tensor([[[0.0, 0.0], [2.0, 0.0]]])
+    active = torch.ones(2, dtype=torch.bool)
+    greedy = greedy_assignment(starts, slots, active)
+    assert greedy.tolist() == [[1, 0]]
+    assert swap_refined_assignment(starts, slots, active, greedy).tolist() == [[0, 1]]
+
+
+def test_swap_refinement_is_a_permutation_no_pair_swap_improves_and_inactive_agents_keep_their_slot():
+    gen = torch.Generator().manual_seed(0)
+    starts, slots = torch.rand(128, 9, 2, generator=gen) * 10, torch.rand(128, 9, 2, generator=gen) * 10
+    active = torch.ones(9, dtype=torch.bool)
+    active[4] = False
+    greedy = greedy_assignment(starts, slots, active)
+    swapped = swap_refined_assignment(starts, slots, active, greedy)
+    assert (swapped.sort(-1).values == torch.arange(9)).all() and (swapped[:, 4] == 4).all()
+    before, after = squared_cost(starts, slots, greedy), squared_cost(starts, slots, swapped)
+    assert (after <= before + 1e-4).all() and (after < before - 1e-4).float().mean() > 0.5  # greedy is rarely pair-stable
+    for i in range(9):  # the stopping condition: no swap of two active agents lowers the sum
+        for j in range(i + 1, 9):
+            if active[i] and active[j]:
+                other = swapped.clone()
+                other[:, [i, j]] = other[:, [j, i]]
+                assert (squared_cost(starts, slots, other) >= after - 1e-4).all()
+
+
+def test_a_stopped_agent_takes_the_slot_it_stands_on_and_the_others_share_the_rest():
+    slots = torch.tensor([[[0.0, 0.0], [2.0, 0.0], [4.0, 0.0], [6.0, 0.0]]])
+    # agent 0 stopped on slot 2; agent 1 scripted; agents 2, 3 fly, beside slots 0 and 1 (their own: 2 and 3)
+    positions = torch.tensor([[[4.1, 0.0], [9.0, 9.0], [0.2, 1.0], [2.2, 1.0]]])
+    cooperative = torch.tensor([[True, False, True, True]])
+    stopped = torch.tensor([[True, False, False, False]])
+    slot_of = failure_reassignment(positions, slots, cooperative, stopped)
+    # the scripted agent keeps slot 1, so slots 0, 2, 3 are shared: the stopped agent on 2, the flying ones 0 and 3
+    assert slot_of.tolist() == [[2, 1, 0, 3]]
+
+
+def test_reassign_on_failure_frees_the_slot_a_stopped_agent_blocks():
+    """X-5, agent 4 stops at step 2 standing on agent 0's slot: from that step agent 4 holds slot 0 and
+    the others the rest, and the team placed on them holds the formation (success follows the new slots)."""
+    config = dataclasses.replace(SLOT_OBS, slot_assignment="greedy", failed_agents=[4], fail_step=2, reassign_on_failure=True)
+    env = FormationEnv(make_formation("x", 5), config, dataclasses.replace(TEAM_SLOT, slot_frame="world"), num_envs=8, seed=0)
+    check_env_specs(env)
+    td = env.reset()
+    before = td["agents", "slot"].clone()
+    zero = TensorDict({("agents", "action"): torch.zeros(8, 5, 2)}, [8])
+    env.step(zero)  # step 0 -> 1: nothing stops
+    assert (env._slot_of == before).all()
+    slots = env._goal.unsqueeze(1) + env.task.team.offsets  # (E, N, 2) slot k at [:, k] (world frame)
+    blocked = before[:, 0]  # agent 0's slot
+    positions = env._positions.clone()
+    positions[:, 4] = slots[torch.arange(8), blocked]  # agent 4 stands on it when it stops
+    env._positions = positions
+    env.step(zero)  # step 1 -> 2
+    out = env.step(zero)  # step 2: agent 4 stops, the slots are assigned again
+    slot_of = out["next", "agents", "slot"]
+    assert (slot_of[:, 4] == blocked).all() and (slot_of.sort(-1).values == torch.arange(5)).all()
+    team = env.team
+    env._positions = torch.where(team.active.unsqueeze(-1), env._goal.unsqueeze(1) + team.offsets, env._positions)
+    assert env.step(zero)["next", "formation_reached"].all()
+
+
+def test_reassign_on_failure_needs_assigned_slots():
+    config = dataclasses.replace(SLOT_OBS, failed_agents=[4], fail_step=2, reassign_on_failure=True)
+    with pytest.raises(ConfigError, match="env.reassign_on_failure .* needs env.slot_assignment = greedy or swap"):
+        FormationEnv(make_formation("x", 5), config, TEAM_SLOT, num_envs=2, seed=0)
+
+
 def test_assigned_slots_shorten_the_flight_and_metrics_follow_them():
     """V-5 with greedy assignment: the summed start-to-slot distance falls, and an episode placed on its
     assigned slots counts as the formation (the metrics read each episode's assignment)."""
@@ -149,6 +225,14 @@ def test_assigned_slots_shorten_the_flight_and_metrics_follow_them():
     greedy._positions = b["goal"].unsqueeze(1) + team.offsets  # every agent on its assigned slot
     out = greedy.step(TensorDict({("agents", "action"): torch.zeros(256, 5, 2)}, [256]))
     assert out["next", "formation_reached"].all()
+    swap = FormationEnv(make_formation("v", 5), dataclasses.replace(SLOT_OBS, slot_assignment="swap"), TEAM_SLOT,
+                        num_envs=256, seed=0)
+    check_env_specs(swap)
+    swap.set_seed(0)
+    c = swap.reset()
+    torch.testing.assert_close(c["agents", "position"], b["agents", "position"])
+    assert (squared_cost(c["agents", "position"], slots, c["agents", "slot"])
+            <= squared_cost(b["agents", "position"], slots, b["agents", "slot"]) + 1e-4).all()
 
 
 def test_random_roles_one_scripted_and_one_failing_agent_per_episode():
