@@ -185,26 +185,17 @@ def test_slot_shaping_needs_slot_offsets():
         FormationEnv(no_offsets, reward=RewardConfig(c_slot=-1.0))
 
 
-@pytest.mark.parametrize("margin, paid", [(0.0, [0.7, 0.7, 0.0]), (0.2, [0.7, 0.0, 0.0])])
-def test_slot_bonus_pays_each_agent_within_half_the_tolerance_of_its_own_slot(margin, paid):
-    world = dict(TEAM.__dict__, slot_frame="world", margin=margin)
+@pytest.mark.parametrize("margin, depth, paid", [
+    (0.0, 0.0, [0.7, 0.7, 0.0]),
+    (0.2, 0.0, [0.7, 0.0, 0.0]),
+    (0.0, 0.5, [0.7, 0.35 + 0.35 * 0.2, 0.0]),  # half the bonus for being inside, half times the depth 1 - 0.2 / 0.25
+    (0.0, 1.0, [0.7, 0.7 * 0.2, 0.0]),
+])
+def test_slot_bonus_pays_each_agent_within_half_the_tolerance_of_its_own_slot(margin, depth, paid):
+    world = dict(TEAM.__dict__, slot_frame="world", margin=margin, slot_bonus_depth=depth)
     plain, bonus = (v3_env(reward=RewardConfig(**{**world, "slot_bonus": b})) for b in (0.0, 0.7))
     goal = torch.tensor([9.0, 9.0])
     # agent 0 on its slot, agent 1 0.2 off (inside d_wp / 2 = 0.25, outside (d_wp - 0.2) / 2), agent 2 0.3 off
-    positions = goal + plain.formation.offsets + torch.tensor([[0.0, 0.0], [0.2, 0.0], [0.0, 0.3]])
-    for env in (plain, bonus):
-        place(env, positions, goal=goal)
-    delta = (bonus.step(zero_action(bonus))["next", "agents", "info", "r_goal"]
-             - plain.step(zero_action(plain))["next", "agents", "info", "r_goal"])
-    torch.testing.assert_close(delta[0].squeeze(-1), torch.tensor(paid))
-
-
-@pytest.mark.parametrize("depth, paid", [(0.5, [0.7, 0.35 + 0.35 * 0.2, 0.0]), (1.0, [0.7, 0.7 * 0.2, 0.0])])
-def test_slot_bonus_depth_pays_more_nearer_the_slot(depth, paid):
-    world = dict(TEAM.__dict__, slot_frame="world")
-    plain, bonus = (v3_env(reward=RewardConfig(**{**world, "slot_bonus": b, "slot_bonus_depth": depth})) for b in (0.0, 0.7))
-    goal = torch.tensor([9.0, 9.0])
-    # agent 0 on its slot (depth 1), agent 1 0.2 off the radius d_wp / 2 = 0.25 (depth 0.2), agent 2 outside
     positions = goal + plain.formation.offsets + torch.tensor([[0.0, 0.0], [0.2, 0.0], [0.0, 0.3]])
     for env in (plain, bonus):
         place(env, positions, goal=goal)
