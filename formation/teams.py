@@ -10,6 +10,10 @@ never moving, never observed, never rewarded (their reward is 0, their observati
 ``TeamPool`` is the mixture: every (shape, size) pair the config allows, padded once at start-up;
 ``sample`` draws a shape uniformly, then one of its sizes (uniformly, or weighted by n ** size_power),
 for each sub-env.
+
+Slot assignment (``env.slot_assignment``): ``greedy_assignment`` hands out slots nearest pair first,
+``swap_refined_assignment`` then swaps pairs until no swap shortens the summed squared flight, and
+``failure_reassignment`` hands them out again when agents stop (``env.reassign_on_failure``).
 """
 
 from __future__ import annotations
@@ -23,8 +27,8 @@ from torch import Tensor
 from formation.config import ConfigError, FormationConfig
 from formation.shapes import BUILTIN_SHAPES, Formation, FormationError, make_formation
 
-__all__ = ["Team", "TeamPool", "fixed_team", "failure_reassignment", "greedy_assignment", "random_roles", "swap_refined_assignment", "MIXED", "ROLE_COOPERATIVE",
-           "ROLE_NONCOOPERATIVE", "ROLE_FAILING"]
+__all__ = ["Team", "TeamPool", "fixed_team", "failure_reassignment", "greedy_assignment", "random_roles", "swap_refined_assignment",
+           "MIXED", "ROLE_COOPERATIVE", "ROLE_NONCOOPERATIVE", "ROLE_FAILING"]
 
 MIXED = "mixed"  # formation.name of a mixture of teams
 ROLE_COOPERATIVE, ROLE_NONCOOPERATIVE, ROLE_FAILING = 0, 1, 2  # per-episode roles (env.noncooperative_prob, env.failure_prob)
