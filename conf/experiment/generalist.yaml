@@ -14,7 +14,9 @@ env:
   observation: slot
   observed_neighbours: 4    # the 4 nearest others, nearest first (fewer: marked absent)
   neighbour_radius: 1.8     # ... and only those closer than 1.8 (slots are >= 2 apart): on its slot an agent sees no one, whatever the team
-  slot_assignment: greedy   # slots assigned from the starts, nearest first: fewer crossing paths
+  slot_assignment: greedy   # slots assigned from the starts, nearest first: fewer crossing paths (v5 trained so; evaluate
+                            # with env.slot_assignment=swap: pair swaps uncross the rest, grid-20 27 -> 99.7 %, README)
+  reassign_on_failure: true # an agent that stops gives up its slot for the one it stands beside (failures 78 / 60 -> 97 / 94 %)
   max_steps: 150            # a 12-agent circle is 8 units across: time to fly into place
 reward:
   slot_bonus: 1.0           # per agent, per step within 0.25 of its own slot: each agent paid for holding its place (v5)
