@@ -38,7 +38,7 @@ def contact_classes(positions, goal, team, d_safe: float, d_wp: float, fit: bool
     close = pairwise_distances(positions) < d_safe  # (E, T, N, N)
     present, active = team.present.expand(e, n), team.active.expand(e, n)  # a fixed team's roles are (N,)
     counted = present.unsqueeze(-1) & present.unsqueeze(-2) & (active.unsqueeze(-1) | active.unsqueeze(-2))
-    counted = counted & torch.ones(n, n, dtype=torch.bool).triu(1)  # (E, N, N) each pair once
+    counted = counted & torch.ones(n, n, dtype=torch.bool, device=positions.device).triu(1)  # (E, N, N) each pair once
     close = close & counted.unsqueeze(1)
     begins = close & ~torch.cat([torch.zeros_like(close[:, :1]), close[:, :-1]], dim=1)  # (E, T, N, N)
     offsets = team.offsets.expand(e, n, 2).unsqueeze(1).expand(e, t, n, 2)
