@@ -231,7 +231,7 @@ class FormationEnv(TaskView, EnvBase):
          self._fail_at) = episodes
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        if self.config.reassign_on_failure:  # agents that stop now leave their slots to the others
+        if self.task.reassigns:  # agents that stop now leave their slots to the others
             self._slot_of = self.task.failure_slots(self._positions, self._goal, self._steps, self._team_index, self._slot_of,
                                                     self._roles, self._fail_at)
         team = self.team

@@ -292,6 +292,9 @@ class FormationTask:
         self.slot_frame = SlotFrame(reward.slot_frame)
         self.slot_assignment = SlotAssignment(config.slot_assignment)
         self.draws_roles = config.noncooperative_prob > 0 or config.failure_prob > 0
+        # env.reassign_on_failure where an agent can fail: elsewhere (the generalist preset trains without
+        # failures) the per-step check of failure_slots would be work for nothing
+        self.reassigns = config.reassign_on_failure and (config.failure_prob > 0 or (bool(config.failed_agents) and config.fail_step >= 0))
         self.n_obstacles = config.obstacles.count
         self.start_grid = config.start_grid or math.ceil(math.sqrt(2 * n))
 

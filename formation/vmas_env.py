@@ -52,8 +52,6 @@ def validate_vmas_config(config: EnvConfig) -> None:
     if config.scenario != FORMATION_SCENARIO and config.scenario not in known:
         raise ConfigError(f"env.scenario = {config.scenario!r} is neither 'formation' nor a VMAS scenario; known: "
                           f"formation, {', '.join(known)}")
-    if config.reassign_on_failure:
-        raise ConfigError("env.reassign_on_failure = true is implemented for env.backend = native only")
     vmas = config.vmas
     if VmasDynamics(vmas.dynamics) is VmasDynamics.kinematic and vmas.substeps != 1:
         raise ConfigError(f"env.vmas.substeps = {vmas.substeps}: kinematic dynamics set the velocity once per step, use 1 "
@@ -234,6 +232,8 @@ class FormationVmasEnv(TaskView, VmasEnv):
         if replicas < 1 or config.num_envs % replicas:
             raise ConfigError(f"env: {config.num_envs} sub-envs cannot form {replicas} equal replica blocks")
         task = FormationTask(formation, config, reward, device)
+        if task.reassigns:
+            raise ConfigError("env.reassign_on_failure = true with failing agents is implemented for env.backend = native only")
         self.task, self.config, self.reward_config, self.replicas = task, config, reward, replicas
         self.mixed = task.pool is not None
         self.assigned = SlotAssignment(config.slot_assignment) is not SlotAssignment.fixed
