@@ -178,6 +178,7 @@ class RewardConfig:
     c_slot: float = 0.0  # beyond the paper: weight of each agent's distance to its slot (0 = off)
     slot_bonus: float = 0.0  # beyond the paper: paid to an agent every step it is within (d_wp - margin) / 2 of its own slot (0 = off)
     slot_bonus_depth: float = 0.0  # the share of slot_bonus that grows from 0 at that radius to all of it on the slot (0 = a step)
+    slot_bonus_radius: float = 0.0  # the bonus's radius about the slot, at most (d_wp - margin) / 2 (0 = that)
     slot_frame: SlotFrame = SlotFrame.fit
     c_near: float = 0.0  # beyond the paper: per pair, times the near-miss ramp (0 at d_near, 1 at d_safe); 0 = off
     d_near: float = 1.5  # where the near-miss ramp starts (> d_safe)

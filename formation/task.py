@@ -257,6 +257,9 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
           f"reward.slot_bonus = {reward.slot_bonus}: need a bonus >= 0 (0 = off)")
     check(0 <= reward.slot_bonus_depth <= 1,
           f"reward.slot_bonus_depth = {reward.slot_bonus_depth} must lie in [0, 1] (0 = a step, 1 = a cone)")
+    check(0 <= reward.slot_bonus_radius <= (reward.d_wp - reward.margin) / 2,
+          f"reward.slot_bonus_radius = {reward.slot_bonus_radius} must lie in [0, (d_wp - margin) / 2 = "
+          f"{(reward.d_wp - reward.margin) / 2:g}] (0 = all of it): beyond, a slot held no longer implies its edges")
     for key in ("c_slot", "slot_bonus"):  # the terms measured from each agent's slot
         value = getattr(reward, key)
         check(
@@ -522,7 +525,7 @@ class FormationTask:
                 terms = terms._replace(formation=terms.formation + rc.c_slot * slot_error)
             if rc.slot_bonus:  # the team bonus pays nobody while one agent is off; this pays each agent that
                 # holds its own place (within half the tolerance: every slot there implies its rings and edges)
-                paid = R.slot_bonus_shares(slot_error, d_goal / 2, rc.slot_bonus_depth)
+                paid = R.slot_bonus_shares(slot_error, rc.slot_bonus_radius or d_goal / 2, rc.slot_bonus_depth)
                 terms = terms._replace(goal=terms.goal + rc.slot_bonus * paid)
         if rc.c_near:
             near = R.proximity_sums(pair_dist, rc.d_safe, rc.d_near)

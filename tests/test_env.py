@@ -185,14 +185,16 @@ def test_slot_shaping_needs_slot_offsets():
         FormationEnv(no_offsets, reward=RewardConfig(c_slot=-1.0))
 
 
-@pytest.mark.parametrize("margin, depth, paid", [
-    (0.0, 0.0, [0.7, 0.7, 0.0]),
-    (0.2, 0.0, [0.7, 0.0, 0.0]),
-    (0.0, 0.5, [0.7, 0.35 + 0.35 * 0.2, 0.0]),  # half the bonus for being inside, half times the depth 1 - 0.2 / 0.25
-    (0.0, 1.0, [0.7, 0.7 * 0.2, 0.0]),
+@pytest.mark.parametrize("margin, depth, radius, paid", [
+    (0.0, 0.0, 0.0, [0.7, 0.7, 0.0]),
+    (0.2, 0.0, 0.0, [0.7, 0.0, 0.0]),
+    (0.0, 0.5, 0.0, [0.7, 0.35 + 0.35 * 0.2, 0.0]),  # half the bonus for being inside, half times the depth 1 - 0.2 / 0.25
+    (0.0, 1.0, 0.0, [0.7, 0.7 * 0.2, 0.0]),
+    (0.0, 0.0, 0.15, [0.7, 0.0, 0.0]),  # a narrower radius than d_wp / 2: agent 1, 0.2 off, is outside it
+    (0.0, 0.0, 0.21, [0.7, 0.7, 0.0]),  # just wider than agent 1's 0.2: inside
 ])
-def test_slot_bonus_pays_each_agent_within_half_the_tolerance_of_its_own_slot(margin, depth, paid):
-    world = dict(TEAM.__dict__, slot_frame="world", margin=margin, slot_bonus_depth=depth)
+def test_slot_bonus_pays_each_agent_within_half_the_tolerance_of_its_own_slot(margin, depth, radius, paid):
+    world = dict(TEAM.__dict__, slot_frame="world", margin=margin, slot_bonus_depth=depth, slot_bonus_radius=radius)
     plain, bonus = (v3_env(reward=RewardConfig(**{**world, "slot_bonus": b})) for b in (0.0, 0.7))
     goal = torch.tensor([9.0, 9.0])
     # agent 0 on its slot, agent 1 0.2 off (inside d_wp / 2 = 0.25, outside (d_wp - 0.2) / 2), agent 2 0.3 off
@@ -209,6 +211,8 @@ def test_slot_bonus_must_be_a_bonus_and_needs_slot_offsets():
         v3_env(reward=RewardConfig(slot_bonus=-1.0))
     with pytest.raises(ConfigError, match=r"reward.slot_bonus_depth = 1.5 must lie in \[0, 1\]"):
         v3_env(reward=RewardConfig(slot_bonus_depth=1.5))
+    with pytest.raises(ConfigError, match=r"reward.slot_bonus_radius = 0.3 must lie in \[0, \(d_wp - margin\) / 2 = 0.25\]"):
+        v3_env(reward=RewardConfig(slot_bonus_radius=0.3))
     formation = make_formation("v")
     no_offsets = type(formation)("custom", formation.a_fm, formation.a_gfm, formation.edge_mask, None)
     with pytest.raises(ConfigError, match="reward.slot_bonus = 1.0 needs slot offsets"):
