@@ -10,7 +10,7 @@ from torchrl.modules import MultiAgentMLP
 
 from formation.checkpoint import load_checkpoint
 from formation.models import SeedStackedMLP, _linear_names
-from tests.test_train import EASY_TASK, PPO_TINY, ROOT, TINY, compose_config, run_train
+from tests.test_train import PPO_TINY, ROOT, TINY, compose_config, run_train
 
 
 @pytest.mark.parametrize("centralized, share", [(False, True), (True, False), (False, False)],
@@ -199,14 +199,3 @@ def test_members_evaluate_as_the_run_evaluated_them(tmp_path):
         actor.load_state_dict(load_checkpoint(tmp_path / f"seed_{k}" / "checkpoints" / "last.pt")["actor"])
         alone = task_metrics(run_episodes(env, actor, seed=single.run.eval_seed), env.task)
         assert alone["episode_return"].mean().item() == pytest.approx(final[k]["episode_return"], rel=1e-4)
-
-
-def test_several_seeds_really_learn(tmp_path):
-    """The learning test's task for seeds 1 and 2, stacked in one run: every member's final policy
-    learns (checked for 10 members, base seeds 0 and 20 with run.seeds=5: all ended at 1.0)."""
-    from formation.trainer import Trainer
-
-    trainer = Trainer(compose_config(EASY_TASK + ["run.seeds=2", "seed=1"]), tmp_path)
-    trainer.train()
-    final = [m["success"] for m in trainer.evaluate_seeds()]
-    assert min(final) >= 0.9, final

@@ -168,21 +168,24 @@ EASY_TASK = [
 
 
 def test_short_training_really_learns(tmp_path):
-    """A fixed frame budget (not a time) on an easy task: the policy the run ends with succeeds far
-    more often than a random one. Seed 0 here, seeds 1-2 in tests/test_seeds.py (stacked). Measured
-    with reward=hold and the deployed target actor on 5 stacked seeds (Intel Xeon): at 80k frames
-    0.69-1.0, from 100k frames all 1.0 (the online actor: 0.36-1.0 at 80k, 0.99-1.0 at 100k); with
-    today's default reward=hold_slot, seeds 0-4 stacked (AMD EPYC): 1.0 each at 160k.
-    Hence 160k frames and a 0.9 bar: room for another CPU's rounding."""
+    """A fixed frame budget (not a time) on an easy task: the policy each seed's run ends with succeeds
+    far more often than a random one. Seeds 0, 1 and 2, stacked in one run (`run.seeds=3`; one update
+    of K stacked seeds equals K independent ones, tests/test_seeds.py), so three trajectories cost
+    about one. Measured with today's default reward=hold_slot and the deployed target actor, 5 stacked
+    seeds (AMD EPYC): 1.0 each at 160k frames, for base seeds 0 and 20 (ten members); with reward=hold
+    (Intel Xeon) 0.69-1.0 at 80k, all 1.0 from 100k. Hence 160k frames and a 0.9 bar for every
+    member: room for another CPU's rounding."""
     from formation.evaluation import episode_metrics, run_episodes
     from formation.trainer import Trainer
 
-    trainer = Trainer(compose_config(EASY_TASK + ["seed=0"]), tmp_path)
+    trainer = Trainer(compose_config(EASY_TASK + ["seed=0", "run.seeds=3"]), tmp_path)
     result = trainer.train()
     env = trainer.eval_env
-    random = episode_metrics(run_episodes(env, None, seed=1), env.formation.a_fm, env.active_agents)["success"].mean().item()
-    assert random < 0.15
-    assert result["success"] >= 0.9, result  # the final policy, not only the best checkpoint
+    random = episode_metrics(run_episodes(env, None, seed=1), env.formation.a_fm, env.active_agents)["success"]
+    assert random.mean().item() < 0.15
+    final = [m["success"] for m in trainer.evaluate_seeds()]  # the final policies, not only the best checkpoints
+    assert min(final) >= 0.9, final
+    assert result["success_worst"] == min(final), result  # what the run reports at its end is what it saved
 
 
 def test_short_mappo_training_really_learns(tmp_path):
