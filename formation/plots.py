@@ -222,13 +222,23 @@ def _aligned(runs: Sequence[str | Path], metric: str, x: str = "frames") -> tupl
     return xs, torch.tensor([values[:length] for _, values in series]).T
 
 
+def group_colors(n: int) -> list:
+    """``n`` distinct colours: the default cycle's 10, then tab20's 20, then a continuous map (a zip over
+    the default cycle alone dropped every group after the tenth)."""
+    if n <= 10:
+        return plt.rcParams["axes.prop_cycle"].by_key()["color"][:n]
+    cmap = plt.get_cmap("tab20" if n <= 20 else "turbo")
+    return [cmap(i if n <= 20 else i / (n - 1)) for i in range(n)]
+
+
 def plot_seed_curves(groups: dict[str, Sequence[str | Path]], path: str | Path, metrics: Sequence[str] = ("eval/success",),
                      x: str = "frames") -> Path:
     """Learning curves of configurations run over several seeds: per configuration the IQM over
     seeds with its 95 % bootstrap CI band, each seed thin."""
     fig, axes = plt.subplots(1, len(metrics), figsize=(5.5 * len(metrics), 3.8), squeeze=False)
+    colors = group_colors(len(groups))
     for ax, metric in zip(axes[0], metrics):
-        for (label, runs), color in zip(groups.items(), plt.rcParams["axes.prop_cycle"].by_key()["color"]):
+        for (label, runs), color in zip(groups.items(), colors):
             xs, values = _aligned(runs, metric, x)
             if not len(xs):
                 continue

@@ -2,7 +2,7 @@
 
 import math
 
-from formation.plots import main, plot_learning_curves, time_to_threshold
+from formation.plots import group_colors, main, plot_learning_curves, time_to_threshold
 
 
 def fake_run(root, name, n_agents, success):
@@ -40,3 +40,9 @@ def test_seed_table_reports_frames_and_minutes_to_each_threshold(tmp_path):
     assert row[2].endswith("worst 1.5") and row[3].endswith("worst 2")  # minutes: 0.5 per 1000 frames
     assert row[4].endswith("worst 0.003") and row[5].endswith("worst 0.004")
     assert row[7].startswith("0.965") and row[7].endswith("worst 0.96")  # final: each run's last evaluation
+
+
+def test_every_group_gets_its_own_colour():
+    for n in (3, 10, 12, 25):  # past the default cycle's 10, groups were dropped from the figure
+        colors = [tuple(map(float, c)) if not isinstance(c, str) else c for c in group_colors(n)]
+        assert len(colors) == n and len(set(colors)) == n, n
