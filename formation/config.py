@@ -148,6 +148,7 @@ class EnvConfig:
     observation: ObservationMode = ObservationMode.paper
     observed_neighbours: int = 0  # beyond the paper: the k nearest other agents again, nearest first (x, y)
     slot_assignment: SlotAssignment = SlotAssignment.fixed  # beyond the paper: which agent flies which slot
+    swap_prob: float = 0.0  # slot_assignment greedy only: the share of episodes whose slots are then swap-refined (0: none)
     observe_goal: bool = True  # slot observation only: also the goal relative to the agent (its norm grows with the formation)
     goal_clip: float = 0.0  # slot observation only: the observed goal shortened to at most this norm, direction kept (0: no limit)
     neighbour_radius: float = 0.0  # slot observation only: others farther than this are observed as absent (0: no limit)
@@ -179,6 +180,8 @@ class RewardConfig:
     slot_bonus: float = 0.0  # beyond the paper: paid to an agent every step it is within (d_wp - margin) / 2 of its own slot (0 = off)
     slot_bonus_depth: float = 0.0  # the share of slot_bonus that grows from 0 at that radius to all of it on the slot (0 = a step)
     slot_bonus_radius: float = 0.0  # the bonus's radius about the slot, at most (d_wp - margin) / 2 (0 = that)
+    slot_bonus_narrow_to: float = 0.0  # once a seed's training evaluation first reaches slot_bonus_narrow_at, its radius becomes this (0: never)
+    slot_bonus_narrow_at: float = 0.9  # ... that success rate
     slot_frame: SlotFrame = SlotFrame.fit
     c_near: float = 0.0  # beyond the paper: per pair, times the near-miss ramp (0 at d_near, 1 at d_safe); 0 = off
     d_near: float = 1.5  # where the near-miss ramp starts (> d_safe)

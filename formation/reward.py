@@ -271,8 +271,9 @@ def slot_errors(positions: Tensor, goal: Tensor, offsets: Tensor, active: Tensor
     return torch.linalg.vector_norm(positions - slot_targets(positions, goal, offsets, active, fit_rotation), dim=-1)
 
 
-def slot_bonus_shares(slot_error: Tensor, radius: float, depth: float = 0.0) -> Tensor:
-    """``(..., N)`` slot errors -> ``(..., N)`` share of the slot bonus each agent is paid, in [0, 1].
+def slot_bonus_shares(slot_error: Tensor, radius: float | Tensor, depth: float = 0.0) -> Tensor:
+    """``(..., N)`` slot errors -> ``(..., N)`` share of the slot bonus each agent is paid, in [0, 1]
+    (``radius`` a number, or a tensor that broadcasts, e.g. ``(E, 1)`` per episode).
 
     Within ``radius`` of its slot an agent gets ``1 - depth`` for being there plus ``depth`` times its
     depth ``1 - error / radius``; outside, 0. ``depth = 0`` is a step (the same pay anywhere inside,

@@ -210,6 +210,12 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
         not config.reassign_on_failure or SlotAssignment(config.slot_assignment) is not SlotAssignment.fixed,
         "env.reassign_on_failure assigns the slots again when an agent stops: it needs env.slot_assignment = greedy or swap",
     )
+    check(0 <= config.swap_prob <= 1, f"env.swap_prob is a probability in [0, 1], got {config.swap_prob}")
+    check(
+        not config.swap_prob or SlotAssignment(config.slot_assignment) is SlotAssignment.greedy,
+        f"env.swap_prob = {config.swap_prob} swap-refines a share of the greedy assignments: it needs env.slot_assignment = greedy, "
+        f"got {SlotAssignment(config.slot_assignment).value}",
+    )
     grid = config.start_grid or math.ceil(math.sqrt(2 * n_agents))
     check(grid * grid >= n_agents, f"env.start_grid = {grid} has {grid * grid} start cells for {n_agents} agents")
     check(config.neighbour_radius >= 0, f"env.neighbour_radius must be >= 0 (0: no limit), got {config.neighbour_radius}")
@@ -260,6 +266,13 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
     check(0 <= reward.slot_bonus_radius <= (reward.d_wp - reward.margin) / 2,
           f"reward.slot_bonus_radius = {reward.slot_bonus_radius} must lie in [0, (d_wp - margin) / 2 = "
           f"{(reward.d_wp - reward.margin) / 2:g}] (0 = all of it): beyond, a slot held no longer implies its edges")
+    radius = reward.slot_bonus_radius or (reward.d_wp - reward.margin) / 2
+    check(0 <= reward.slot_bonus_narrow_to <= radius,
+          f"reward.slot_bonus_narrow_to = {reward.slot_bonus_narrow_to} must lie in [0, the bonus radius {radius:g}] (0 = never narrow)")
+    check(not reward.slot_bonus_narrow_to or reward.slot_bonus,
+          f"reward.slot_bonus_narrow_to = {reward.slot_bonus_narrow_to} narrows the slot bonus, and reward.slot_bonus is 0")
+    check(0 < reward.slot_bonus_narrow_at <= 1,
+          f"reward.slot_bonus_narrow_at = {reward.slot_bonus_narrow_at} is a success rate in (0, 1]")
     for key in ("c_slot", "slot_bonus"):  # the terms measured from each agent's slot
         value = getattr(reward, key)
         check(
@@ -299,6 +312,8 @@ class FormationTask:
         # failures) the per-step check of failure_slots would be work for nothing
         self.reassigns = config.reassign_on_failure and (config.failure_prob > 0 or (bool(config.failed_agents) and config.fail_step >= 0))
         self.n_obstacles = config.obstacles.count
+        #: the slot bonus's radius: a number, or ``(E, 1)`` per episode once set by ``set_slot_bonus_radius``
+        self.slot_bonus_radius: float | Tensor = reward.slot_bonus_radius or (reward.d_wp - reward.margin) / 2
         self.start_grid = config.start_grid or math.ceil(math.sqrt(2 * n))
 
         #: the run's one team (of a mixture: the pool's teams are drawn per episode by ``sample_episodes``)
@@ -332,6 +347,11 @@ class FormationTask:
         return observation_dim(self.n_agents, self.observation_mode, self.config.obstacles.observed, self.config.observed_neighbours,
                                self.config.observe_goal)
 
+    def set_slot_bonus_radius(self, radius: Tensor) -> None:
+        """The slot bonus's radius per episode from now on, ``radius`` ``(E,)`` (``reward.slot_bonus_narrow_to``:
+        the trainer narrows it seed by seed)."""
+        self.slot_bonus_radius = radius.to(self.device, torch.float32).unsqueeze(-1)
+
     # ------------------------------------------------------------------------------ episodes
     def sample_episodes(self, rng: torch.Generator, e: int) -> Episodes:
         """``E`` new ``Episodes``; absent agents (of a mixture's smaller teams) start parked far apart."""
@@ -358,6 +378,9 @@ class FormationTask:
             slot_of = greedy_assignment(starts, slots, team.active)
             if self.slot_assignment is SlotAssignment.swap:
                 slot_of = swap_refined_assignment(starts, slots, team.active, slot_of)
+            elif self.config.swap_prob:  # a share of episodes with swap slots: fewer crossings there, the rest still teach avoidance
+                swapped = self._rand(rng, e) < self.config.swap_prob
+                slot_of = torch.where(swapped.unsqueeze(-1), swap_refined_assignment(starts, slots, team.active, slot_of), slot_of)
         return Episodes(starts, goal, obstacles, team_index, slot_of, roles, fail_at)
 
     def start_slots(self, starts: Tensor, goal: Tensor, team: Team) -> Tensor:
@@ -525,7 +548,7 @@ class FormationTask:
                 terms = terms._replace(formation=terms.formation + rc.c_slot * slot_error)
             if rc.slot_bonus:  # the team bonus pays nobody while one agent is off; this pays each agent that
                 # holds its own place (within half the tolerance: every slot there implies its rings and edges)
-                paid = R.slot_bonus_shares(slot_error, rc.slot_bonus_radius or d_goal / 2, rc.slot_bonus_depth)
+                paid = R.slot_bonus_shares(slot_error, self.slot_bonus_radius, rc.slot_bonus_depth)
                 terms = terms._replace(goal=terms.goal + rc.slot_bonus * paid)
         if rc.c_near:
             near = R.proximity_sums(pair_dist, rc.d_safe, rc.d_near)

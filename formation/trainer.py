@@ -71,6 +71,7 @@ class Trainer:
         self._stop_signal: str | None = None
         if resume_state is not None:
             self._load(resume_state)
+        self._narrow_slot_bonus()
 
         self.collector = Collector(
             self.env,
@@ -145,7 +146,21 @@ class Trainer:
                     self.save("best.pt")
                 else:
                     self._save_member(k, "best.pt")
+        self._narrow_slot_bonus()
         return per_seed
+
+    def _narrow_slot_bonus(self) -> None:
+        """``reward.slot_bonus_narrow_to``: each seed whose best evaluation has reached ``slot_bonus_narrow_at``
+        trains from now on with the narrower slot bonus (a margin once learned: a wide bonus is found early,
+        a narrow one holds the team off the rim of d_wp, README). A function of ``best``: resumes agree."""
+        rc = self.cfg.reward
+        if not rc.slot_bonus_narrow_to:
+            return
+        task = self.env.base_env.task
+        wide = rc.slot_bonus_radius or (rc.d_wp - rc.margin) / 2
+        radius = torch.tensor([rc.slot_bonus_narrow_to if best >= rc.slot_bonus_narrow_at else wide for best, _ in self.best])
+        if not isinstance(task.slot_bonus_radius, float) or (radius != wide).any():
+            task.set_slot_bonus_radius(radius.repeat_interleave(self.cfg.env.num_envs))  # seed-major blocks of E
 
     # ---------------------------------------------------------------------------------- checkpoints
     def state(self, with_buffer: bool = False) -> dict[str, Any]:

@@ -206,6 +206,20 @@ def test_slot_bonus_pays_each_agent_within_half_the_tolerance_of_its_own_slot(ma
     torch.testing.assert_close(delta[0].squeeze(-1), torch.tensor(paid))
 
 
+def test_slot_bonus_radius_set_per_episode_pays_by_each_episodes_radius():
+    world = dict(TEAM.__dict__, slot_frame="world", slot_bonus=0.7)
+    env = v3_env(reward=RewardConfig(**world), num_envs=2)
+    plain = v3_env(reward=RewardConfig(**{**world, "slot_bonus": 0.0}), num_envs=2)
+    env.task.set_slot_bonus_radius(torch.tensor([0.25, 0.15]))  # episode 1 narrowed
+    goal = torch.tensor([9.0, 9.0])
+    positions = goal + env.formation.offsets + torch.tensor([[0.0, 0.0], [0.2, 0.0], [0.0, 0.3]])
+    for e in (env, plain):
+        place(e, positions, goal=goal)
+    delta = (env.step(zero_action(env))["next", "agents", "info", "r_goal"]
+             - plain.step(zero_action(plain))["next", "agents", "info", "r_goal"]).squeeze(-1)
+    torch.testing.assert_close(delta, torch.tensor([[0.7, 0.7, 0.0], [0.7, 0.0, 0.0]]))  # agent 1, 0.2 off: outside 0.15
+
+
 def test_slot_bonus_must_be_a_bonus_and_needs_slot_offsets():
     with pytest.raises(ConfigError, match=r"reward.slot_bonus = -1.0: need a bonus >= 0"):
         v3_env(reward=RewardConfig(slot_bonus=-1.0))
@@ -213,6 +227,12 @@ def test_slot_bonus_must_be_a_bonus_and_needs_slot_offsets():
         v3_env(reward=RewardConfig(slot_bonus_depth=1.5))
     with pytest.raises(ConfigError, match=r"reward.slot_bonus_radius = 0.3 must lie in \[0, \(d_wp - margin\) / 2 = 0.25\]"):
         v3_env(reward=RewardConfig(slot_bonus_radius=0.3))
+    with pytest.raises(ConfigError, match=r"reward.slot_bonus_narrow_to = 0.3 must lie in \[0, the bonus radius 0.2\]"):
+        v3_env(reward=RewardConfig(slot_bonus=1.0, slot_bonus_radius=0.2, slot_bonus_narrow_to=0.3))
+    with pytest.raises(ConfigError, match=r"reward.slot_bonus_narrow_to = 0.1 narrows the slot bonus, and reward.slot_bonus is 0"):
+        v3_env(reward=RewardConfig(slot_bonus_narrow_to=0.1))
+    with pytest.raises(ConfigError, match=r"reward.slot_bonus_narrow_at = 0.0 is a success rate in \(0, 1\]"):
+        v3_env(reward=RewardConfig(slot_bonus=1.0, slot_bonus_narrow_to=0.1, slot_bonus_narrow_at=0.0))
     formation = make_formation("v")
     no_offsets = type(formation)("custom", formation.a_fm, formation.a_gfm, formation.edge_mask, None)
     with pytest.raises(ConfigError, match="reward.slot_bonus = 1.0 needs slot offsets"):

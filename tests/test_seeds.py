@@ -199,3 +199,22 @@ def test_members_evaluate_as_the_run_evaluated_them(tmp_path):
         actor.load_state_dict(load_checkpoint(tmp_path / f"seed_{k}" / "checkpoints" / "last.pt")["actor"])
         alone = task_metrics(run_episodes(env, actor, seed=single.run.eval_seed), env.task)
         assert alone["episode_return"].mean().item() == pytest.approx(final[k]["episode_return"], rel=1e-4)
+
+
+def test_each_seed_narrows_its_slot_bonus_once_it_has_learned_and_a_resume_agrees(tmp_path):
+    """reward.slot_bonus_narrow_to: a seed whose best evaluation reached slot_bonus_narrow_at trains with the
+    narrower radius (its block of sub-envs), the others keep theirs; the radius follows ``best``, so a resume
+    from a checkpoint narrows the same seeds."""
+    from formation.trainer import Trainer
+
+    config = compose_config(TINY + ["run.seeds=2", "logger=none", "reward.slot_bonus=1", "reward.slot_bonus_narrow_to=0.1",
+                                    "reward.slot_bonus_narrow_at=0.9"])
+    trainer = Trainer(config, tmp_path)
+    assert trainer.env.base_env.task.slot_bonus_radius == 0.25  # nothing learned yet: the radius of the config
+    trainer.best = [(0.5, 0.0), (0.95, 0.0)]
+    trainer._narrow_slot_bonus()
+    e = config.env.num_envs
+    expected = torch.tensor([0.25] * e + [0.1] * e).unsqueeze(-1)
+    torch.testing.assert_close(trainer.env.base_env.task.slot_bonus_radius, expected)
+    resumed = Trainer(config, tmp_path / "resumed", resume_state=trainer.state())
+    torch.testing.assert_close(resumed.env.base_env.task.slot_bonus_radius, expected)

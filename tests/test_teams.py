@@ -235,6 +235,28 @@ def test_assigned_slots_shorten_the_flight_and_metrics_follow_them():
             <= squared_cost(b["agents", "position"], slots, b["agents", "slot"]) + 1e-4).all()
 
 
+def test_swap_prob_swap_refines_that_share_of_the_greedy_episodes():
+    def slots(assignment, swap_prob=0.0):
+        config = dataclasses.replace(SLOT_OBS, slot_assignment=assignment, swap_prob=swap_prob)
+        env = FormationEnv(make_formation("circle", 9), config, TEAM_SLOT, num_envs=512, seed=0)
+        env.set_seed(0)
+        return env.reset()["agents", "slot"]
+
+    greedy, swap = slots("greedy"), slots("swap")
+    torch.testing.assert_close(slots("greedy", 1.0), swap)
+    differ = (greedy != swap).any(-1)  # the episodes where swaps change greedy's slots
+    assert differ.float().mean() > 0.2
+    half = slots("greedy", 0.5)
+    as_swap, as_greedy = (half == swap).all(-1), (half == greedy).all(-1)
+    assert (as_swap | as_greedy).all()  # each episode is one or the other
+    share = as_swap[differ].float().mean()  # among those that tell them apart
+    assert 0.4 < share < 0.6
+    with pytest.raises(ConfigError, match=r"env.swap_prob = 0.5 swap-refines .* needs env.slot_assignment = greedy, got swap"):
+        FormationEnv(make_formation("v", 5), dataclasses.replace(SLOT_OBS, slot_assignment="swap", swap_prob=0.5), TEAM_SLOT)
+    with pytest.raises(ConfigError, match=r"env.swap_prob is a probability in \[0, 1\], got 1.5"):
+        FormationEnv(make_formation("v", 5), dataclasses.replace(SLOT_OBS, slot_assignment="greedy", swap_prob=1.5), TEAM_SLOT)
+
+
 def test_random_roles_one_scripted_and_one_failing_agent_per_episode():
     config = dataclasses.replace(SLOT_OBS, noncooperative_prob=1.0, failure_prob=1.0, max_steps=40)
     env = FormationEnv(make_formation("x", 5), config, TEAM_SLOT, num_envs=64, seed=0)
