@@ -8,7 +8,8 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from formation.checkpoint import load_checkpoint
-from formation.config import as_config, register_configs
+from formation.config import ConfigError, as_config, register_configs
+from formation.shapes import FormationError
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = [
@@ -121,16 +122,34 @@ def test_resume_through_the_command_line(tmp_path):
     assert buffer["agents"]["observation"].untyped_storage().nbytes() == buffer["agents"]["observation"].nbytes
 
 
+# Through the command line, each kind of failure once: Hydra's composition (unknown key, bad type, unknown
+# group option, unknown enum value) and our checks (a value, a VMAS scenario's name)
 @pytest.mark.parametrize(
     "override, message",
     [
         ("algo.gamma=2", "algo.gamma = 2.0 must lie in (0, 1]"),
-        ("formation.n_agents=4", "formation 'v' cannot take n_agents = 4; it takes odd N >= 3"),
-        ("env.noncooperative=[7]", "env.noncooperative = [7] names agents [7] outside 0..2"),
         ("algo.bogus=1", "bogus"),
         ("algo.batch_size=many", "batch_size"),
         ("formation=star", "formation/star"),
         ("env.observation=radar", "radar"),
+        ("env=vmas env.scenario=navigaton", "env.scenario = 'navigaton' is neither 'formation' nor a VMAS scenario"),
+    ],
+)
+def test_bad_configs_are_rejected_before_work_starts(tmp_path, override, message):
+    proc = run_train(*override.split(), f"hydra.run.dir={tmp_path}", check=False)
+    assert proc.returncode != 0
+    assert message in proc.stdout + proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "checkpoints").exists()
+
+
+# The value checks behind that command line (cli.load_config, which train.py and evaluate.py call before any
+# work), in process: a train.py subprocess each would cost 8.5 s of start-up
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("formation.n_agents=4", "formation 'v' cannot take n_agents = 4; it takes odd N >= 3"),
+        ("env.noncooperative=[7]", "env.noncooperative = [7] names agents [7] outside 0..2"),
         ("model.activation=swish", "model.activation = 'swish'; known: relu, tanh, elu"),
         ("algo.lr_end_fraction=0", "algo.lr_end_fraction = 0.0 must lie in (0, 1]"),
         ("reward.d_near=0.5 reward.c_near=-1", "reward.d_near = 0.5 must exceed reward.d_safe = 1.0"),
@@ -140,14 +159,15 @@ def test_resume_through_the_command_line(tmp_path):
         ("run.eval_every_frames=0", "run.eval_every_frames = 0 must be >= 1"),
         ("reward.margin=0.5", "reward.margin = 0.5 must lie in [0, reward.d_wp = 0.5)"),
         ("env.scenario=navigation", "env.scenario = 'navigation' is a VMAS scenario: it needs env=vmas"),
-        ("env=vmas env.scenario=navigaton", "env.scenario = 'navigaton' is neither 'formation' nor a VMAS scenario"),
+        ("env.swap_prob=0.5", "env.swap_prob = 0.5 swap-refines a share of the greedy assignments"),
     ],
 )
-def test_bad_configs_are_rejected_before_work_starts(tmp_path, override, message):
-    proc = run_train(*override.split(), f"hydra.run.dir={tmp_path}", check=False)
-    assert proc.returncode != 0
-    assert message in proc.stdout + proc.stderr
-    assert not (tmp_path / "checkpoints").exists()
+def test_bad_values_are_rejected_by_the_config_check(override, message):
+    from formation.cli import load_config
+
+    with pytest.raises((ConfigError, FormationError)) as err:  # FormationError: a ValueError of formation.shapes
+        load_config(compose_config(override.split()))
+    assert message in str(err.value)
 
 
 def test_two_job_multirun(tmp_path):
@@ -366,7 +386,7 @@ def test_bad_values_are_named(override, message):
 
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         cfg = compose("evaluate", overrides=override.split())
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises((ConfigError, FormationError)) as err:  # FormationError: a ValueError of formation.shapes
         load_config(cfg)
     assert message in str(err.value)
 
