@@ -270,6 +270,7 @@ class ModelConfig:
     actor_cells: List[int] = field(default_factory=lambda: [128, 128])
     critic_cells: List[int] = field(default_factory=lambda: [128, 128])
     activation: str = "relu"
+    critic_norm: bool = False  # LayerNorm after each hidden layer of the critic (before its activation)
 
 
 @dataclass

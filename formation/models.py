@@ -49,13 +49,14 @@ class SeedStackedMLP(nn.Module):
     (``share_params=False``), each on its own agent's input or, ``centralized``, on every agent's
     input concatenated (``(N * n_in)``, ``MultiAgentMLP``'s order). Layer l holds ``weight_l``
     ``(K * n_agents, out, in)`` and ``bias_l`` ``(K * n_agents, out)``, seed-major, initialised as
-    ``nn.Linear`` is. Written by hand because it is the cost of every seed run:
+    ``nn.Linear`` is; ``norm``: a LayerNorm after each hidden layer, its affine ``(K * n_agents, width)``
+    (``MLP(norm_class=nn.LayerNorm)``'s place: before the activation). Written by hand because it is the cost of every seed run:
     ``MultiAgentMLP(share_params=False)`` (vmap over parameter sets) made a 5-seed TD3 update
     2.1x a one-seed update here, these batched matmuls 1.5x (2 cores, 128 cells, 258 rows a seed).
     """
 
     def __init__(self, n_seeds: int, n_in: int, n_out: int, cells: list[int], activation: str, device=None, *,
-                 n_agents: int = 1, centralized: bool = False) -> None:
+                 n_agents: int = 1, centralized: bool = False, norm: bool = False) -> None:
         super().__init__()
         if centralized and n_agents == 1:
             raise ConfigError("a centralized stacked network needs one network per agent (n_agents = N)")
@@ -68,12 +69,19 @@ class SeedStackedMLP(nn.Module):
             bound = 1 / math.sqrt(fan_in)  # nn.Linear's default init, for weight and bias
             self.weights.append(nn.Parameter(torch.empty(nets, fan_out, fan_in, device=device).uniform_(-bound, bound)))
             self.biases.append(nn.Parameter(torch.empty(nets, fan_out, device=device).uniform_(-bound, bound)))
+        self.norm_weights, self.norm_biases = nn.ParameterList(), nn.ParameterList()
+        for width in cells if norm else []:
+            self.norm_weights.append(nn.Parameter(torch.ones(nets, width, device=device)))
+            self.norm_biases.append(nn.Parameter(torch.zeros(nets, width, device=device)))
 
     def _layers(self, h: torch.Tensor) -> torch.Tensor:
         """``(nets, B, in)`` -> ``(nets, B, out)``: every network on its own rows."""
         for layer, (weight, bias) in enumerate(zip(self.weights, self.biases)):
             h = torch.baddbmm(bias.unsqueeze(1), h, weight.transpose(1, 2))
             if layer < len(self.weights) - 1:
+                if self.norm_weights:
+                    h = torch.nn.functional.layer_norm(h, h.shape[-1:])
+                    h = torch.addcmul(self.norm_biases[layer].unsqueeze(1), h, self.norm_weights[layer].unsqueeze(1))
                 h = self.activation(h)
         return h
 
@@ -95,16 +103,24 @@ class SeedStackedMLP(nn.Module):
     def copy_member_to(self, k: int, mlp: MultiAgentMLP) -> None:
         """Write seed ``k``'s parameters into a ``MultiAgentMLP`` of the same sizes (and sharing)."""
         g = self.n_agents
-        for name, weight, bias in zip(_linear_names(mlp), self.weights, self.biases):
+        for name, weight, bias in self._named_parameter_pairs(mlp):
             for target, source in ((mlp.params[name]["weight"], weight), (mlp.params[name]["bias"], bias)):
                 target.data.copy_(source.data[k * g:(k + 1) * g].reshape(target.shape))
 
     def copy_member_from(self, k: int, mlp: MultiAgentMLP) -> None:
         """Seed ``k``'s parameters := those of a ``MultiAgentMLP`` of the same sizes (and sharing)."""
         g = self.n_agents
-        for name, weight, bias in zip(_linear_names(mlp), self.weights, self.biases):
+        for name, weight, bias in self._named_parameter_pairs(mlp):
             for source, target in ((mlp.params[name]["weight"], weight), (mlp.params[name]["bias"], bias)):
                 target.data[k * g:(k + 1) * g].copy_(source.data.reshape(g, *target.shape[1:]))
+
+
+    def _named_parameter_pairs(self, mlp: MultiAgentMLP) -> list[tuple[str, nn.Parameter, nn.Parameter]]:
+        """``(name in mlp, weight, bias)`` of every linear layer, then of every LayerNorm."""
+        norms = [name for name, module in mlp._empty_net.named_modules() if isinstance(module, nn.LayerNorm)]
+        if len(norms) != len(self.norm_weights):
+            raise ValueError(f"the MultiAgentMLP has {len(norms)} LayerNorms, this stacked network {len(self.norm_weights)}")
+        return [*zip(_linear_names(mlp), self.weights, self.biases), *zip(norms, self.norm_weights, self.norm_biases)]
 
 
 def _linear_names(mlp: MultiAgentMLP) -> list[str]:
@@ -122,15 +138,15 @@ def validate_model_config(config: ModelConfig) -> None:
 
 
 def make_mlp(n_in: int, n_out: int, n_agents: int, cells: list[int], activation: str, *, centralized: bool, share: bool, device,
-             n_seeds: int = 1):
+             n_seeds: int = 1, norm: bool = False):
     """A multi-agent MLP ``(..., N, n_in)`` -> ``(..., N, n_out)``: ``MultiAgentMLP`` for one seed, a
-    ``SeedStackedMLP`` over a seed-major batch for ``n_seeds > 1``."""
+    ``SeedStackedMLP`` over a seed-major batch for ``n_seeds > 1``; ``norm``: LayerNorm after each hidden layer."""
     validate_model_config(ModelConfig(activation=activation))
     if n_seeds > 1:
         if centralized and share:
             raise ConfigError("run.seeds > 1 stacks shared local networks and per-agent networks; not a shared centralized one")
         return SeedStackedMLP(n_seeds, n_in, n_out, cells, activation, device=device, n_agents=1 if share else n_agents,
-                              centralized=centralized)
+                              centralized=centralized, norm=norm)
     return MultiAgentMLP(
         n_agent_inputs=n_in,
         n_agent_outputs=n_out,
@@ -140,6 +156,7 @@ def make_mlp(n_in: int, n_out: int, n_agents: int, cells: list[int], activation:
         num_cells=list(cells),
         activation_class=ACTIVATIONS[activation],
         device=device,
+        **(dict(norm_class=nn.LayerNorm, norm_kwargs=[{"normalized_shape": c} for c in cells]) if norm else {}),
     )
 
 
@@ -180,7 +197,7 @@ def make_critic(n_agents: int, obs_dim: int, config: ModelConfig, kind: str = "l
         raise ValueError(f"algo.critic = {kind!r}; known: local, centralized")
     centralized = kind == "centralized"
     net = make_mlp(obs_dim + 2, 1, n_agents, config.critic_cells, config.activation, centralized=centralized, share=not centralized,
-                   device=device, n_seeds=n_seeds)
+                   device=device, n_seeds=n_seeds, norm=config.critic_norm)
     return TensorDictSequential(
         TensorDictModule(_ConcatObsAction(), in_keys=[("agents", "observation"), ("agents", "action")], out_keys=[("agents", "obs_action")]),
         TensorDictModule(net, in_keys=[("agents", "obs_action")], out_keys=[("agents", "state_action_value")]),

@@ -13,17 +13,24 @@ from formation.models import SeedStackedMLP, _linear_names
 from tests.test_train import PPO_TINY, ROOT, TINY, compose_config, run_train
 
 
-@pytest.mark.parametrize("centralized, share", [(False, True), (True, False), (False, False)],
-                         ids=["shared", "per-agent-centralized", "per-agent-local"])
-def test_a_stacked_network_is_k_independent_networks(centralized, share):
+@pytest.mark.parametrize("centralized, share, norm", [(False, True, False), (True, False, False), (False, False, False),
+                                                      (False, True, True), (True, False, True)],
+                         ids=["shared", "per-agent-centralized", "per-agent-local", "shared-layernorm", "per-agent-centralized-layernorm"])
+def test_a_stacked_network_is_k_independent_networks(centralized, share, norm):
     torch.manual_seed(0)
+    norm_kwargs = dict(norm_class=torch.nn.LayerNorm, norm_kwargs=[{"normalized_shape": 16}] * 2) if norm else {}
 
     def plain():
         return MultiAgentMLP(n_agent_inputs=6, n_agent_outputs=2, n_agents=3, centralized=centralized, share_params=share,
-                             num_cells=[16, 16], activation_class=torch.nn.Tanh)
+                             num_cells=[16, 16], activation_class=torch.nn.Tanh, **norm_kwargs)
 
     singles = [plain() for _ in range(3)]
-    stacked = SeedStackedMLP(3, 6, 2, [16, 16], "tanh", n_agents=1 if share else 3, centralized=centralized)
+    if norm:  # LayerNorm's affine away from its initial 1 and 0, so that the copy is tested
+        for single in singles:
+            for key, value in single.params.items(True, True):
+                if key[0] in ("1", "4"):  # the MLP's modules: Linear, LayerNorm, Tanh, Linear, LayerNorm, Tanh, Linear
+                    value.data.add_(torch.randn_like(value) * 0.3)
+    stacked = SeedStackedMLP(3, 6, 2, [16, 16], "tanh", n_agents=1 if share else 3, centralized=centralized, norm=norm)
     for k, single in enumerate(singles):
         stacked.copy_member_from(k, single)
     x = torch.randn(3 * 5, 4, 3, 6)  # seed-major: rows 5k .. 5k + 4 are seed k's

@@ -101,7 +101,7 @@ class PPO(Algorithm):
         )
         centralized = CriticKind(algo.critic) is CriticKind.centralized
         value_net = make_mlp(obs_dim, 1, n, config.model.critic_cells, config.model.activation, centralized=centralized,
-                             share=not centralized, device=device, n_seeds=k)
+                             share=not centralized, device=device, n_seeds=k, norm=config.model.critic_norm)
         self.value = ValueOperator(value_net, in_keys=[("agents", "observation")], out_keys=[("agents", "state_value")])
 
         self.loss = ClipPPOLoss(
