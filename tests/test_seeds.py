@@ -9,7 +9,7 @@ from tensordict import TensorDict
 from torchrl.modules import MultiAgentMLP
 
 from formation.checkpoint import load_checkpoint
-from formation.models import SeedStackedMLP, _linear_names
+from formation.models import SeedStackedMLP, _linear_names, make_critic
 from tests.test_train import PPO_TINY, ROOT, TINY, compose_config, run_train
 
 
@@ -41,18 +41,31 @@ def test_a_stacked_network_is_k_independent_networks(centralized, share, norm):
     torch.testing.assert_close(back(x), singles[1](x))
 
 
-def _member_slices(stacked: TensorDict, k: int, single: TensorDict, names: list[str], grad: bool = False, n_seeds: int = 2) -> dict:
+def _layer_map(mlp: MultiAgentMLP) -> dict[str, tuple[str, str, int]]:
+    """A plain network's layer name -> the stacked network's ``(weights, biases, index)``: linear layers
+    in ``weights`` / ``biases``, LayerNorms in ``norm_weights`` / ``norm_biases``."""
+    norms = [name for name, module in mlp._empty_net.named_modules() if isinstance(module, torch.nn.LayerNorm)]
+    return {**{name: ("weights", "biases", i) for i, name in enumerate(_linear_names(mlp))},
+            **{name: ("norm_weights", "norm_biases", i) for i, name in enumerate(norms)}}
+
+
+def _member_slices(stacked: TensorDict, k: int, single: TensorDict, names: dict | list[str], grad: bool = False,
+                   n_seeds: int = 2) -> dict:
     """Seed k's slices of a loss's parameter TensorDict of stacked networks (or of their gradients),
     keyed as in one of plain networks: plain ``(..., "params", "<layer>", "weight")`` <-> stacked
-    ``(..., "weights", "<index>")``, whose seed dim holds ``n_seeds`` blocks (of one network, or of
-    one per agent), and PPO's ``state_independent_scale`` ``(2,)`` <-> ``(K, 2)``. The tanh head's
-    bounds are left out."""
+    ``(..., "weights", "<index>")`` (``names``: the linear layers' names, or a ``_layer_map``), whose seed
+    dim holds ``n_seeds`` blocks (of one network, or of one per agent), and PPO's
+    ``state_independent_scale`` ``(2,)`` <-> ``(K, 2)``. The tanh head's bounds are left out."""
+    if isinstance(names, list):
+        names = {name: ("weights", "biases", i) for i, name in enumerate(names)}
     out = {}
     for key in single.keys(True, True):
         if "params" in key:
             *prefix, _, layer, kind = key
-            source = stacked.get((*prefix, "weights" if kind == "weight" else "biases", str(names.index(layer))))
-            seed_dim = source.dim() - (3 if kind == "weight" else 2)  # TD3Loss puts its twin critics in front
+            weights, biases, index = names[layer]
+            source = stacked.get((*prefix, weights if kind == "weight" else biases, str(index)))
+            matrix = kind == "weight" and weights == "weights"
+            seed_dim = source.dim() - (3 if matrix else 2)  # TD3Loss puts its twin critics in front
         elif key[-1] == "state_independent_scale":
             source, seed_dim = stacked.get(key), 0
         else:
@@ -71,8 +84,8 @@ def _copy_member_params(stacked: TensorDict, k: int, single: TensorDict, names: 
         single.get(key).data.copy_(value)
 
 
-@pytest.mark.parametrize("extra", [[], ["algo.critic=centralized"], ["algo.max_grad_norm=0.05"]],
-                         ids=["local", "centralized", "clipped"])
+@pytest.mark.parametrize("extra", [[], ["algo.critic=centralized"], ["algo.max_grad_norm=0.05"], ["model.critic_norm=true"]],
+                         ids=["local", "centralized", "clipped", "critic-layernorm"])
 def test_one_update_of_k_seeds_equals_k_independent_updates(tmp_path, extra):
     """Same parameters, same data: one stacked TD3 update (critic, actor, targets) moves each seed's
     networks exactly as that seed's own update would (loss scaling, per-seed Adam; per-agent
@@ -84,10 +97,15 @@ def test_one_update_of_k_seeds_equals_k_independent_updates(tmp_path, extra):
     stacked_cfg, single_cfg = compose_config(common + ["run.seeds=2"]), compose_config(common)
     stacked = TD3(stacked_cfg, make_env(stacked_cfg, num_envs=16), 40, torch.device("cpu"), tmp_path)
     singles = [TD3(single_cfg, make_env(single_cfg), 40, torch.device("cpu"), tmp_path) for _ in range(2)]
-    names = _linear_names(singles[0].actor[0].module)
+    actor_names = _layer_map(singles[0].actor[0].module)
+    critic_names = _layer_map(make_critic(3, 6, single_cfg.model, single_cfg.algo.critic)[1].module)  # layer names only
+
+    def names_of(attr):
+        return actor_names if "actor" in attr else critic_names
+
     for k, single in enumerate(singles):
         for attr in ("actor_network_params", "target_actor_network_params", "qvalue_network_params", "target_qvalue_network_params"):
-            _copy_member_params(getattr(stacked.loss, attr), k, getattr(single.loss, attr), names)
+            _copy_member_params(getattr(stacked.loss, attr), k, getattr(single.loss, attr), names_of(attr))
 
     env = make_env(single_cfg, num_envs=2 * 12)
     batch = env.rollout(3, break_when_any_done=False).reshape(-1)  # 72 transitions: 36 per seed
@@ -102,12 +120,12 @@ def test_one_update_of_k_seeds_equals_k_independent_updates(tmp_path, extra):
     for k, single in enumerate(singles):
         for attr in ("actor_network_params", "target_actor_network_params", "qvalue_network_params", "target_qvalue_network_params"):
             mine = getattr(single.loss, attr)
-            for key, value in _member_slices(getattr(stacked.loss, attr), k, mine, names).items():
+            for key, value in _member_slices(getattr(stacked.loss, attr), k, mine, names_of(attr)).items():
                 torch.testing.assert_close(value, mine.get(key).data, rtol=1e-5, atol=1e-6, msg=f"{attr} {key} seed {k}")
         # the gradients too (Adam's steps alone would not show a wrongly scaled loss)
         for attr in ("actor_network_params", "qvalue_network_params"):
             mine = getattr(single.loss, attr)
-            grads = _member_slices(getattr(stacked.loss, attr), k, mine, names, grad=True)
+            grads = _member_slices(getattr(stacked.loss, attr), k, mine, names_of(attr), grad=True)
             assert grads
             for key, value in grads.items():
                 torch.testing.assert_close(value, mine.get(key).grad, rtol=1e-4, atol=1e-7, msg=f"grad {attr} {key} seed {k}")
