@@ -50,8 +50,8 @@ class SeedStackedMLP(nn.Module):
     input concatenated (``(N * n_in)``, ``MultiAgentMLP``'s order). Layer l holds ``weight_l``
     ``(K * n_agents, out, in)`` and ``bias_l`` ``(K * n_agents, out)``, seed-major, initialised as
     ``nn.Linear`` is; ``norm``: a LayerNorm after each hidden layer, its affine ``(K * n_agents, width)``
-    (``MLP(norm_class=nn.LayerNorm)``'s place: before the activation). Written by hand because it is the cost of every seed run:
-    ``MultiAgentMLP(share_params=False)`` (vmap over parameter sets) made a 5-seed TD3 update
+    (``MLP(norm_class=nn.LayerNorm)``'s place: before the activation). Written by hand because it is
+    the cost of every seed run: ``MultiAgentMLP(share_params=False)`` (vmap over parameter sets) made a 5-seed TD3 update
     2.1x a one-seed update here, these batched matmuls 1.5x (2 cores, 128 cells, 258 rows a seed).
     """
 
@@ -113,7 +113,6 @@ class SeedStackedMLP(nn.Module):
         for name, weight, bias in self._named_parameter_pairs(mlp):
             for source, target in ((mlp.params[name]["weight"], weight), (mlp.params[name]["bias"], bias)):
                 target.data[k * g:(k + 1) * g].copy_(source.data.reshape(g, *target.shape[1:]))
-
 
     def _named_parameter_pairs(self, mlp: MultiAgentMLP) -> list[tuple[str, nn.Parameter, nn.Parameter]]:
         """``(name in mlp, weight, bias)`` of every linear layer, then of every LayerNorm."""

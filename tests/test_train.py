@@ -8,7 +8,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from formation.checkpoint import load_checkpoint
-from formation.config import ConfigError, as_config, register_configs
+from formation.config import as_config, register_configs
 from formation.shapes import FormationError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -141,33 +141,6 @@ def test_bad_configs_are_rejected_before_work_starts(tmp_path, override, message
     assert message in proc.stdout + proc.stderr
     assert "Traceback" not in proc.stderr
     assert not (tmp_path / "checkpoints").exists()
-
-
-# The value checks behind that command line (cli.load_config, which train.py and evaluate.py call before any
-# work), in process: a train.py subprocess each would cost 8.5 s of start-up
-@pytest.mark.parametrize(
-    "override, message",
-    [
-        ("formation.n_agents=4", "formation 'v' cannot take n_agents = 4; it takes odd N >= 3"),
-        ("env.noncooperative=[7]", "env.noncooperative = [7] names agents [7] outside 0..2"),
-        ("model.activation=swish", "model.activation = 'swish'; known: relu, tanh, elu"),
-        ("algo.lr_end_fraction=0", "algo.lr_end_fraction = 0.0 must lie in (0, 1]"),
-        ("reward.d_near=0.5 reward.c_near=-1", "reward.d_near = 0.5 must exceed reward.d_safe = 1.0"),
-        ("+algo.bach_size=10", "algo.bach_size: Key 'bach_size' not in 'TD3Config'"),
-        ("+seed2=3", "seed2: Key 'seed2' not in 'Config'"),
-        ("env.num_envs=0", "env.num_envs must be >= 1, got 0"),
-        ("run.eval_every_frames=0", "run.eval_every_frames = 0 must be >= 1"),
-        ("reward.margin=0.5", "reward.margin = 0.5 must lie in [0, reward.d_wp = 0.5)"),
-        ("env.scenario=navigation", "env.scenario = 'navigation' is a VMAS scenario: it needs env=vmas"),
-        ("env.swap_prob=0.5", "env.swap_prob = 0.5 swap-refines a share of the greedy assignments"),
-    ],
-)
-def test_bad_values_are_rejected_by_the_config_check(override, message):
-    from formation.cli import load_config
-
-    with pytest.raises((ConfigError, FormationError)) as err:  # FormationError: a ValueError of formation.shapes
-        load_config(compose_config(override.split()))
-    assert message in str(err.value)
 
 
 def test_two_job_multirun(tmp_path):
@@ -377,10 +350,23 @@ def test_every_experiment_preset_builds_its_env(preset):
         ("experiment=generalist env.observation=relative", "formation.name = mixed (teams of several sizes) needs env.observation = slot"),
         ("experiment=generalist env.noncooperative=[1]", "formation.name = mixed draws its teams per episode"),
         ("experiment=generalist formation.min_agents=13", "need 2 <= formation.min_agents <= formation.n_agents, got 13 and 12"),
+        # these went through a train.py subprocess each, 8.5 s of start-up: train.py runs this same check
+        ("formation.n_agents=4", "formation 'v' cannot take n_agents = 4; it takes odd N >= 3"),
+        ("env.noncooperative=[7]", "env.noncooperative = [7] names agents [7] outside 0..2"),
+        ("model.activation=swish", "model.activation = 'swish'; known: relu, tanh, elu"),
+        ("algo.lr_end_fraction=0", "algo.lr_end_fraction = 0.0 must lie in (0, 1]"),
+        ("reward.d_near=0.5 reward.c_near=-1", "reward.d_near = 0.5 must exceed reward.d_safe = 1.0"),
+        ("+algo.bach_size=10", "algo.bach_size: Key 'bach_size' not in 'TD3Config'"),
+        ("+seed2=3", "seed2: Key 'seed2' not in 'Config'"),
+        ("env.num_envs=0", "env.num_envs must be >= 1, got 0"),
+        ("run.eval_every_frames=0", "run.eval_every_frames = 0 must be >= 1"),
+        ("reward.margin=0.5", "reward.margin = 0.5 must lie in [0, reward.d_wp = 0.5)"),
+        ("env.scenario=navigation", "env.scenario = 'navigation' is a VMAS scenario: it needs env=vmas"),
+        ("env.swap_prob=0.5", "env.swap_prob = 0.5 swap-refines a share of the greedy assignments"),
     ],
 )
 def test_bad_values_are_named(override, message):
-    """In-process, the same path as train.py's: one ConfigError naming the key and the value."""
+    """In-process, the same path as train.py's: one ConfigError (a shape's own FormationError) naming the key and the value."""
     from formation.cli import load_config
     from formation.config import ConfigError
 
