@@ -50,7 +50,7 @@ from formation.teams import (
 
 __all__ = [
     "FormationTask", "TaskView", "Episodes", "Measurement", "INFO_KEYS", "TASK_KEYS", "ANY_TEAM_KEYS", "observation_dim", "validate_task_config",
-    "make_formation_from_config",
+    "make_formation_from_config", "slot_bonus_radius",
 ]
 
 # Per-agent diagnostics, each (E, N).
@@ -154,6 +154,11 @@ def _drop_diagonal(pairs: Tensor) -> Tensor:
     rows of N + 1 whose last entry is the next diagonal one; 1.7-2x faster than advanced indexing here."""
     e, n, _, d = pairs.shape
     return pairs.reshape(e, n * n, d)[:, 1:].reshape(e, n - 1, n + 1, d)[:, :, :n].reshape(e, n, n - 1, d)
+
+
+def slot_bonus_radius(reward: RewardConfig) -> float:
+    """The slot bonus's radius of a config: ``reward.slot_bonus_radius``, or (0) half the paid tolerance (d_wp - margin) / 2."""
+    return reward.slot_bonus_radius or (reward.d_wp - reward.margin) / 2
 
 
 def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: Formation | TeamPool) -> None:
@@ -266,7 +271,7 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
     check(0 <= reward.slot_bonus_radius <= (reward.d_wp - reward.margin) / 2,
           f"reward.slot_bonus_radius = {reward.slot_bonus_radius} must lie in [0, (d_wp - margin) / 2 = "
           f"{(reward.d_wp - reward.margin) / 2:g}] (0 = all of it): beyond, a slot held no longer implies its edges")
-    radius = reward.slot_bonus_radius or (reward.d_wp - reward.margin) / 2
+    radius = slot_bonus_radius(reward)
     check(0 <= reward.slot_bonus_narrow_to <= radius,
           f"reward.slot_bonus_narrow_to = {reward.slot_bonus_narrow_to} must lie in [0, the bonus radius {radius:g}] (0 = never narrow)")
     check(not reward.slot_bonus_narrow_to or reward.slot_bonus,
@@ -313,7 +318,7 @@ class FormationTask:
         self.reassigns = config.reassign_on_failure and (config.failure_prob > 0 or (bool(config.failed_agents) and config.fail_step >= 0))
         self.n_obstacles = config.obstacles.count
         #: the slot bonus's radius: a number, or ``(E, 1)`` per episode once set by ``set_slot_bonus_radius``
-        self.slot_bonus_radius: float | Tensor = reward.slot_bonus_radius or (reward.d_wp - reward.margin) / 2
+        self.slot_bonus_radius: float | Tensor = slot_bonus_radius(reward)
         self.start_grid = config.start_grid or math.ceil(math.sqrt(2 * n))
 
         #: the run's one team (of a mixture: the pool's teams are drawn per episode by ``sample_episodes``)

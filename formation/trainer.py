@@ -35,6 +35,7 @@ from formation.config import Config, LoggerBackend, to_dict
 from formation.env import make_env, resolve_device
 from formation.evaluation import run_episodes
 from formation.metrics import iqm, task_metrics
+from formation.task import slot_bonus_radius
 
 __all__ = ["Trainer"]
 
@@ -156,11 +157,10 @@ class Trainer:
         rc = self.cfg.reward
         if not rc.slot_bonus_narrow_to:
             return
-        task = self.env.base_env.task
-        wide = rc.slot_bonus_radius or (rc.d_wp - rc.margin) / 2
+        wide = slot_bonus_radius(rc)
         radius = torch.tensor([rc.slot_bonus_narrow_to if best >= rc.slot_bonus_narrow_at else wide for best, _ in self.best])
-        if not isinstance(task.slot_bonus_radius, float) or (radius != wide).any():
-            task.set_slot_bonus_radius(radius.repeat_interleave(self.cfg.env.num_envs))  # seed-major blocks of E
+        if (radius != wide).any():  # best never falls: a seed once narrowed stays so
+            self.env.base_env.task.set_slot_bonus_radius(radius.repeat_interleave(self.cfg.env.num_envs))  # seed-major blocks of E
 
     # ---------------------------------------------------------------------------------- checkpoints
     def state(self, with_buffer: bool = False) -> dict[str, Any]:
