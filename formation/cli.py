@@ -21,7 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from formation.algorithms import algorithm_class, architecture_keys
 from formation.checkpoint import CheckpointError, config_mismatches, find_checkpoint, load_checkpoint, run_dir_of
-from formation.config import FORMATION_SCENARIO, Config, ConfigError, EnvBackend, as_config, to_dict
+from formation.config import FORMATION_SCENARIO, Config, ConfigError, EnvBackend, ObservationMode, as_config, to_dict
 from formation.env import resolve_device
 from formation.models import validate_model_config
 from formation.rundir import RunDirError, claim_run_dir, discard_if_unused, record_hydra
@@ -51,6 +51,9 @@ def validate(config: Config) -> None:
 
         validate_vmas_config(config.env)
     validate_model_config(config.model)
+    if config.model.slot_gain and not (ObservationMode(config.env.observation) is ObservationMode.slot and config.env.observe_goal):
+        raise ConfigError(f"model.slot_gain = {config.model.slot_gain} pulls to the observed slot: it needs env.observation=slot "
+                          f"with env.observe_goal=true (got env.observation={config.env.observation}, env.observe_goal={config.env.observe_goal})")
     algorithm_class(config.algo.name).validate(config)
     checks = [
         (config.eval.policy in ("rl", "classical", "random"), f"eval.policy = {config.eval.policy!r}; known: rl, classical, random"),

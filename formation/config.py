@@ -271,6 +271,7 @@ class ModelConfig:
     critic_cells: List[int] = field(default_factory=lambda: [128, 128])
     activation: str = "relu"
     critic_norm: bool = False  # LayerNorm after each hidden layer of the critic (before its activation)
+    slot_gain: float = 0.0  # actor: pre-tanh output + slot_gain (s_i - p_i), norm clipped at 1 (env.observation=slot); 0 = off
 
 
 @dataclass

@@ -252,6 +252,37 @@ def test_the_deployed_actor_is_the_polyak_average(tmp_path, seeds, deploy):
         torch.testing.assert_close(act(member, obs[6:]), target[6:])
 
 
+def test_the_slot_gain_adds_a_clipped_pull_to_the_slot_and_alone_flies_each_agent_there():
+    """model.slot_gain = 2: the action is v_max tanh(network + 2 (s_i - p_i)), the added term's norm
+    clipped at 1, and an actor whose network outputs zero is a controller that parks every agent on its slot."""
+    import torch
+    from tensordict import TensorDict
+    from formation.env import make_env
+    from formation.models import make_actor
+
+    config = compose_config(["experiment=fast_diamond10", "model.slot_gain=2"])
+    env = make_env(config, num_envs=4, seed=0)
+    spec = env.full_action_spec_unbatched["agents", "action"]
+    torch.manual_seed(0)
+    plain = make_actor(env.n_agents, env.obs_dim, spec, compose_config(["experiment=fast_diamond10"]).model)
+    pulled = make_actor(env.n_agents, env.obs_dim, spec, config.model)
+    pulled[0].module.load_state_dict(plain[0].module.state_dict())  # the same network; the bounds move to module 2
+    obs = torch.randn(2, env.n_agents, env.obs_dim)
+    obs[0, 0, 2:4] = torch.tensor([0.1, 0.0])  # pull 2 * 0.1 = 0.2, under the clip
+    obs[1, 0, 2:4] = torch.tensor([3.0, 4.0])  # 2 * (3, 4) has norm 10: clipped to (0.6, 0.8)
+    with torch.no_grad():
+        param = plain(TensorDict({("agents", "observation"): obs}, [2]))["agents", "param"][:, 0]
+        action = pulled(TensorDict({("agents", "observation"): obs}, [2]))["agents", "action"][:, 0]
+    expected = config.env.v_max * torch.tanh(param + torch.tensor([[0.2, 0.0], [0.6, 0.8]]))
+    torch.testing.assert_close(action, expected)
+
+    with torch.no_grad():
+        pulled[0].module.params.zero_()  # the network says nothing: only the pull acts
+        rollout = env.rollout(config.env.max_steps, pulled)
+    final_slot_error = torch.linalg.vector_norm(rollout["next", "agents", "observation"][:, -1, :, 2:4], dim=-1)  # (E, N)
+    assert final_slot_error.max() < 0.01
+
+
 def test_each_seed_keeps_its_periodic_checkpoints_without_changing_the_run(tmp_path):
     """run.seeds = 2: every periodic checkpoint is also written per seed (seed_<k>/checkpoints/frames_<F>.pt,
     a one-seed checkpoint evaluate.py takes), pruned with the stacked ones, and writing them leaves the
@@ -363,6 +394,10 @@ def test_every_experiment_preset_builds_its_env(preset):
         ("reward.margin=0.5", "reward.margin = 0.5 must lie in [0, reward.d_wp = 0.5)"),
         ("env.scenario=navigation", "env.scenario = 'navigation' is a VMAS scenario: it needs env=vmas"),
         ("env.swap_prob=0.5", "env.swap_prob = 0.5 swap-refines a share of the greedy assignments"),
+        ("model.slot_gain=-1", "model.slot_gain = -1.0 must be >= 0"),
+        ("model.slot_gain=2", "model.slot_gain = 2.0 pulls to the observed slot: it needs env.observation=slot"),
+        ("experiment=fast_diamond10 env.observe_goal=false model.slot_gain=2", "env.observe_goal=False"),
+        ("experiment=fast_diamond10 algo=mappo model.slot_gain=2", "model.slot_gain = 2.0: the pull to the slot is TD3's actor only"),
     ],
 )
 def test_bad_values_are_named(override, message):

@@ -142,6 +142,8 @@ class PPO(Algorithm):
              f"need algo.entropy_coeff >= 0 and algo.critic_coeff > 0, got {algo.entropy_coeff} and {algo.critic_coeff}"),
             (algo.max_grad_norm is None or algo.max_grad_norm > 0, f"algo.max_grad_norm = {algo.max_grad_norm} must be > 0 (or null)"),
             (algo.reward_scale > 0, f"algo.reward_scale = {algo.reward_scale} must be > 0"),
+            (not config.model.slot_gain, f"model.slot_gain = {config.model.slot_gain}: the pull to the slot is TD3's actor only "
+                                         f"(PPO trains the network through its own Gaussian policy)"),
             (algo.name != "ippo" or CriticKind(algo.critic) is CriticKind.local,
              f"algo.name = ippo has a local critic (independent learners); algo.critic = {CriticKind(algo.critic).value} is algo=mappo"),
         ]
