@@ -46,12 +46,10 @@ class SlotPrior(nn.Module):
 
     ``param + gain * (s_i - p_i)``, the added term's norm clipped at 1 (``tanh(1) v_max = 0.76 v_max``),
     with ``s_i - p_i`` the slot entries of the ``slot`` observation ``(..., N, D)`` (after g - p_i). The
-    network learns around it (residual policy learning: Silver et al. 2018, Johannink et al. 2019). A
-    trained diamond-10 actor's own pull at rest measured 0.5-0.7 per unit of slot error, and its agents
-    rested 0.1-0.17 from their slots, where that pull meets the pull of its other inputs (README, *A pull
-    to the slot*); a stiffer pull shrinks that offset. The clip keeps tanh out of saturation far from
-    the slot, where the network must steer round the others.
-    No parameters: the gain comes from the config, and checkpoints do not change.
+    network learns around it (residual policy learning: Silver et al. 2018, Johannink et al. 2019). The
+    clip keeps tanh out of saturation far from the slot, where the network must steer round the others.
+    No parameters: the gain comes from the config. Tried on diamond-10 (README, *A pull to the slot in
+    the actor*): learned sooner, but each network learned to cancel most of the pull at rest.
     """
 
     def __init__(self, gain: float, at: int = 2) -> None:
