@@ -22,6 +22,7 @@ from formation.checkpoint import load_checkpoint
 from formation.cli import load_config
 from formation.config import ObservationMode
 from formation.models import load_policy, make_actor
+from formation.task import OBSERVED_SLOT
 
 
 def rest_pull(path: str, episodes: int) -> dict:
@@ -34,8 +35,8 @@ def rest_pull(path: str, episodes: int) -> dict:
     actor = make_actor(env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"], config.model, env.device)
     load_policy(actor, state["actor"])
     param = actor(TensorDict({("agents", "observation"): observation}, [observation.shape[0]]))["agents", "param"]  # (E, N, 2)
-    diagonal = [torch.autograd.grad(param[..., i].sum(), observation, retain_graph=True)[0][..., 2 + i] for i in range(2)]
-    slot = observation.detach()[..., 2:4]
+    diagonal = [torch.autograd.grad(param[..., i].sum(), observation, retain_graph=True)[0][..., OBSERVED_SLOT][..., i] for i in range(2)]
+    slot = observation.detach()[..., OBSERVED_SLOT]
     return {
         "pull": torch.stack(diagonal, -1).mean().item(),
         "mean slot error": torch.linalg.vector_norm(slot, dim=-1).mean().item(),

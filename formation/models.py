@@ -27,6 +27,7 @@ from torchrl.data import Bounded
 from torchrl.modules import MultiAgentMLP, TanhModule
 
 from formation.config import ConfigError, ModelConfig
+from formation.task import OBSERVED_SLOT
 
 __all__ = ["make_actor", "make_critic", "make_mlp", "member_actor", "load_policy", "SeedStackedMLP", "SlotPrior", "validate_model_config",
            "ACTIVATIONS"]
@@ -52,12 +53,12 @@ class SlotPrior(nn.Module):
     the actor*): learned sooner, but each network learned to cancel most of the pull at rest.
     """
 
-    def __init__(self, gain: float, at: int = 2) -> None:
+    def __init__(self, gain: float) -> None:
         super().__init__()
-        self.gain, self.at = gain, at
+        self.gain = gain
 
     def forward(self, observation: torch.Tensor, param: torch.Tensor) -> torch.Tensor:
-        pull = self.gain * observation[..., self.at:self.at + 2]
+        pull = self.gain * observation[..., OBSERVED_SLOT]
         return param + pull / torch.linalg.vector_norm(pull, dim=-1, keepdim=True).clamp_min(1.0)
 
 

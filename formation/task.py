@@ -50,7 +50,7 @@ from formation.teams import (
 
 __all__ = [
     "FormationTask", "TaskView", "Episodes", "Measurement", "INFO_KEYS", "TASK_KEYS", "ANY_TEAM_KEYS", "observation_dim", "validate_task_config",
-    "make_formation_from_config", "slot_bonus_radius",
+    "make_formation_from_config", "slot_bonus_radius", "OBSERVED_SLOT",
 ]
 
 # Per-agent diagnostics, each (E, N).
@@ -154,6 +154,10 @@ def _drop_diagonal(pairs: Tensor) -> Tensor:
     rows of N + 1 whose last entry is the next diagonal one; 1.7-2x faster than advanced indexing here."""
     e, n, _, d = pairs.shape
     return pairs.reshape(e, n * n, d)[:, 1:].reshape(e, n - 1, n + 1, d)[:, :, :n].reshape(e, n, n - 1, d)
+
+
+#: where s_i - p_i lies in a ``slot`` observation that observes the goal (``[g - p_i, s_i - p_i, ...]``, ``_observe_slots``)
+OBSERVED_SLOT = slice(2, 4)
 
 
 def slot_bonus_radius(reward: RewardConfig) -> float:
