@@ -20,6 +20,7 @@ __all__ = [
     "GoalBonus",
     "SlotFrame",
     "SlotAssignment",
+    "AgentFrame",
     "EnvBackend",
     "VmasDynamics",
     "DeployedActor",
@@ -81,6 +82,11 @@ class SlotAssignment(str, Enum):
 class SlotFrame(str, Enum):
     fit = "fit"  # slots rotated about the goal to best fit the agents (orientation free, as the paper's)
     world = "world"  # slots at goal + offset (orientation fixed in the world frame)
+
+
+class AgentFrame(str, Enum):
+    world = "world"  # every agent observes and acts in the world's axes
+    slot = "slot"  # each in its own axes, x from the goal towards its slot (slot observation, world slots): rotation-equivariant
 
 
 class EnvBackend(str, Enum):
@@ -152,6 +158,7 @@ class EnvConfig:
     observe_goal: bool = True  # slot observation only: also the goal relative to the agent (its norm grows with the formation)
     goal_clip: float = 0.0  # slot observation only: the observed goal shortened to at most this norm, direction kept (0: no limit)
     neighbour_radius: float = 0.0  # slot observation only: others farther than this are observed as absent (0: no limit)
+    agent_frame: AgentFrame = AgentFrame.world  # slot observation only: the axes an agent observes and acts in (AgentFrame)
     obs_noise: float = 0.0
     noncooperative: List[int] = field(default_factory=list)
     noncoop_speed: float = 1.0

@@ -8,6 +8,7 @@ checkpoints from the command line.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -22,7 +23,7 @@ from formation.baselines import ClassicalGains, make_classical_policy
 from formation.checkpoint import CheckpointError, config_mismatches, find_checkpoint, load_checkpoint, run_dir_of
 from formation.cli import load_config
 from formation.rundir import RunDirError, ensure_writable
-from formation.config import Config, ConfigError, EnvBackend, ObservationMode, to_dict
+from formation.config import AgentFrame, Config, ConfigError, EnvBackend, ObservationMode, to_dict
 from formation.env import make_env
 from formation.metrics import METRICS, episode_metrics, first_episode_mask, iqm_ci, summarize, task_metrics
 from formation.models import load_policy, make_actor
@@ -76,6 +77,9 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
     ev = config.eval
     out = Path(out_dir)
     ensure_writable(out)  # before the episodes, not after
+    if policy_kind != "rl" and AgentFrame(config.env.agent_frame) is not AgentFrame.world:
+        # the classical controller and random actions command world velocities: only the policy acts in its own axes
+        config = dataclasses.replace(config, env=dataclasses.replace(config.env, agent_frame=AgentFrame.world))
     env = make_env(config, num_envs=ev.episodes, seed=ev.seed)
     task = env.task
     if policy_kind == "rl":

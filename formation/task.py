@@ -34,6 +34,7 @@ from torch import Tensor
 
 from formation import reward as R
 from formation.config import (
+    AgentFrame,
     ConfigError,
     EnvConfig,
     GoalBonus,
@@ -51,6 +52,7 @@ from formation.teams import (
 __all__ = [
     "FormationTask", "TaskView", "Episodes", "Measurement", "INFO_KEYS", "TASK_KEYS", "ANY_TEAM_KEYS", "observation_dim", "validate_task_config",
     "make_formation_from_config", "slot_bonus_radius", "OBSERVED_SLOT",
+    "agent_axes", "to_agent_frame", "from_agent_frame",
 ]
 
 # Per-agent diagnostics, each (E, N).
@@ -58,11 +60,11 @@ INFO_KEYS = ("goal_error", "formation_error", "collisions", "r_goal", "r_formati
 
 # Config keys that fix the meaning of an agent's observation: a checkpoint runs only where they agree.
 TASK_KEYS = ("formation.name", "formation.n_agents", "env.observation", "env.observed_neighbours", "env.obstacles.observed",
-             "env.observe_goal", "env.goal_clip", "env.neighbour_radius", "env.scenario", "env.scenario_kwargs")
+             "env.observe_goal", "env.goal_clip", "env.neighbour_radius", "env.agent_frame", "env.scenario", "env.scenario_kwargs")
 # ... of which these alone with ``env.observation: slot``, whose observation does not depend on the team
 # (the observed slot does depend on how slots are oriented)
 ANY_TEAM_KEYS = ("env.observation", "env.observed_neighbours", "env.obstacles.observed", "env.observe_goal", "env.goal_clip",
-                 "env.neighbour_radius", "reward.slot_frame", "env.scenario", "env.scenario_kwargs")
+                 "env.neighbour_radius", "env.agent_frame", "reward.slot_frame", "env.scenario", "env.scenario_kwargs")
 
 _FAR_AWAY = 1.0e4  # where obstacles that found no free spot are parked (effectively absent)
 
@@ -160,6 +162,31 @@ def _drop_diagonal(pairs: Tensor) -> Tensor:
 OBSERVED_SLOT = slice(2, 4)
 
 
+def agent_axes(offsets: Tensor) -> Tensor:
+    """``(..., N, 2)`` slot offsets from the goal -> ``(..., N, 2)`` the unit x-axis of each agent's own frame
+    (``env.agent_frame=slot``): from the goal towards its slot; the world's x for a slot on the goal (the apex
+    of a V, the centre of an X), which has no direction of its own."""
+    norm = torch.linalg.vector_norm(offsets, dim=-1, keepdim=True)
+    world_x = torch.zeros_like(offsets)
+    world_x[..., 0] = 1.0
+    return torch.where(norm > 1e-6, offsets / norm.clamp_min(1e-12), world_x)
+
+
+def to_agent_frame(vectors: Tensor, axes: Tensor) -> Tensor:
+    """World vectors ``(..., 2)`` in the frame whose x-axis is ``axes`` ``(..., 2)`` (unit, broadcast against them):
+    ``(u . v, u_perp . v)`` with ``u_perp = (-u_y, u_x)``."""
+    ux, uy = axes[..., 0], axes[..., 1]
+    vx, vy = vectors[..., 0], vectors[..., 1]
+    return torch.stack([ux * vx + uy * vy, ux * vy - uy * vx], dim=-1)
+
+
+def from_agent_frame(vectors: Tensor, axes: Tensor) -> Tensor:
+    """The inverse of :func:`to_agent_frame`: ``(..., 2)`` in the frame of ``axes`` -> world, ``x u + y u_perp``."""
+    ux, uy = axes[..., 0], axes[..., 1]
+    x, y = vectors[..., 0], vectors[..., 1]
+    return torch.stack([ux * x - uy * y, uy * x + ux * y], dim=-1)
+
+
 def slot_bonus_radius(reward: RewardConfig) -> float:
     """The slot bonus's radius of a config: ``reward.slot_bonus_radius``, or (0) half the paid tolerance (d_wp - margin) / 2."""
     return reward.slot_bonus_radius or (reward.d_wp - reward.margin) / 2
@@ -229,6 +256,13 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
     check(grid * grid >= n_agents, f"env.start_grid = {grid} has {grid * grid} start cells for {n_agents} agents")
     check(config.neighbour_radius >= 0, f"env.neighbour_radius must be >= 0 (0: no limit), got {config.neighbour_radius}")
     check(config.goal_clip >= 0, f"env.goal_clip must be >= 0 (0: no limit), got {config.goal_clip}")
+    check(
+        AgentFrame(config.agent_frame) is AgentFrame.world
+        or (ObservationMode(config.observation) is ObservationMode.slot and SlotFrame(reward.slot_frame) is SlotFrame.world),
+        f"env.agent_frame = {AgentFrame(config.agent_frame).value} turns each agent's axes towards its slot: it needs "
+        f"env.observation = slot (got {ObservationMode(config.observation).value}) and reward.slot_frame = world "
+        f"(got {SlotFrame(reward.slot_frame).value})",
+    )
     if ObservationMode(config.observation) is ObservationMode.slot:  # fewer others than k: entries marked absent
         check(config.observed_neighbours >= 0, f"env.observed_neighbours must be >= 0, got {config.observed_neighbours}")
         check(
@@ -316,6 +350,7 @@ class FormationTask:
         self.goal_bonus = GoalBonus(reward.goal_bonus)
         self.slot_frame = SlotFrame(reward.slot_frame)
         self.slot_assignment = SlotAssignment(config.slot_assignment)
+        self.own_axes = AgentFrame(config.agent_frame) is AgentFrame.slot
         self.draws_roles = config.noncooperative_prob > 0 or config.failure_prob > 0
         # env.reassign_on_failure where an agent can fail: elsewhere (the generalist preset trains without
         # failures) the per-step check of failure_slots would be work for nothing
@@ -505,6 +540,8 @@ class FormationTask:
         team = self.team if team is None else team
         v = self.config.v_max
         velocity = action.clamp(-v, v)
+        if self.own_axes:  # the action is in the agent's own axes (its velocity box turns with it)
+            velocity = from_agent_frame(velocity, agent_axes(team.offsets))
         if team.noncooperative.any():
             scripted = self.scripted_velocity(positions, goal)
             velocity = torch.where(team.noncooperative.unsqueeze(-1), scripted, velocity)
@@ -632,7 +669,9 @@ class FormationTask:
         if self.config.goal_clip:
             norm = torch.linalg.vector_norm(to_goal, dim=-1, keepdim=True)
             to_goal = to_goal * (self.config.goal_clip / norm.clamp_min(1e-12)).clamp(max=1.0)
-        parts = [to_goal, slots - positions] if self.config.observe_goal else [slots - positions]
+        axes = agent_axes(team.offsets).expand_as(positions) if self.own_axes else None
+        turn = (lambda v: to_agent_frame(v, axes)) if self.own_axes else (lambda v: v)
+        parts = [turn(to_goal), turn(slots - positions)] if self.config.observe_goal else [turn(slots - positions)]
         k = self.config.observed_neighbours
         if k:
             pair_dist = R.pairwise_distances(positions) if pair_dist is None else pair_dist
@@ -641,12 +680,16 @@ class FormationTask:
             if self.config.neighbour_radius:
                 pair_dist = pair_dist.masked_fill(pair_dist > self.config.neighbour_radius, math.inf)
             neighbours, present = self.nearest_neighbours(positions, pair_dist, with_presence=True)
+            if self.own_axes:
+                neighbours = to_agent_frame(neighbours, axes.unsqueeze(2))
             parts += [neighbours.flatten(-2), present]
-        observed = self._with_obstacles_and_noise(parts, positions, obstacles, rng)
+        observed = self._with_obstacles_and_noise(parts, positions, obstacles, rng, axes)
         return observed * team.present.unsqueeze(-1) if self.pool is not None else observed
 
-    def _with_obstacles_and_noise(self, parts: list[Tensor], positions: Tensor, obstacles: Tensor, rng: torch.Generator) -> Tensor:
-        """``parts`` (each ``(E, N, D_j)``) + the k nearest obstacles, concatenated; obs_noise on the positions."""
+    def _with_obstacles_and_noise(self, parts: list[Tensor], positions: Tensor, obstacles: Tensor, rng: torch.Generator,
+                                  axes: Tensor | None = None) -> Tensor:
+        """``parts`` (each ``(E, N, D_j)``) + the k nearest obstacles, concatenated; obs_noise on the positions.
+        ``axes`` ``(E, N, 2)``: the obstacles in each agent's own axes (:func:`agent_axes`)."""
         e, n = positions.shape[:2]
         k = self.config.obstacles.observed
         if k:
@@ -654,7 +697,10 @@ class FormationTask:
             nearest = dist.topk(k, dim=-1, largest=False).indices  # (E, N, k)
             expanded = obstacles.unsqueeze(1).expand(e, n, -1, 3)
             chosen = expanded.gather(2, nearest.unsqueeze(-1).expand(e, n, k, 3))
-            relative = torch.cat([chosen[..., :2] - positions.unsqueeze(2), chosen[..., 2:]], dim=-1)
+            offset = chosen[..., :2] - positions.unsqueeze(2)
+            if axes is not None:
+                offset = to_agent_frame(offset, axes.unsqueeze(2))
+            relative = torch.cat([offset, chosen[..., 2:]], dim=-1)
             parts.append(relative.flatten(-2))
         observed = torch.cat(parts, dim=-1)
         if self.config.obs_noise > 0:  # on the observed positions only (not the one-hot, flags or obstacles)

@@ -105,6 +105,65 @@ def test_goal_clip_shortens_the_observed_goal_and_keeps_its_direction():
     torch.testing.assert_close(b[:, 2:], a[:, 2:])  # the slot and the rest unchanged
 
 
+def _circle_in_own_axes(agent_frame, goal=(3.0, -2.0)):
+    """A circle-8 env (slot observation, world slots, 2 neighbours within 3) whose every agent stands 0.3 out and 0.2
+    along from its own slot, the same offset in each agent's own axes; returns (env, that observation)."""
+    world = RewardConfig(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
+    env = FormationEnv(make_formation("circle", n_agents=8), reward=world, num_envs=2, seed=0, observation="slot",
+                       observed_neighbours=2, neighbour_radius=3.0, goal_clip=4.0, agent_frame=agent_frame)
+    offsets = env.task.formation.offsets  # (8, 2), the slots' offsets from the goal
+    radial = offsets / offsets.norm(dim=-1, keepdim=True)
+    tangential = torch.stack([-radial[:, 1], radial[:, 0]], dim=-1)
+    place(env, torch.tensor(goal) + offsets + 0.3 * radial + 0.2 * tangential, goal=list(goal))
+    return env, env.step(zero_action(env))["next", "agents", "observation"][0]
+
+
+def test_agent_frame_slot_shows_every_agent_of_a_circle_the_same_picture():
+    env, obs = _circle_in_own_axes("slot")
+    # in its own axes (x from the goal to its slot) every agent sees its slot at (-0.3, -0.2) and the same rest
+    torch.testing.assert_close(obs[:, 2:4], torch.tensor([-0.3, -0.2]).expand(8, 2))
+    # the two neighbours (left and right, equally near: in either order) and the rest of the row
+    neighbours = obs[:, 4:8].reshape(8, 2, 2)
+    neighbours = neighbours.gather(1, neighbours[..., 1].argsort(dim=1).unsqueeze(-1).expand(8, 2, 2))
+    torch.testing.assert_close(neighbours, neighbours[:1].expand_as(neighbours))
+    assert (obs[:, 8:] == 1.0).all()  # both present
+    torch.testing.assert_close(obs[:, :4], obs[:1, :4].expand(8, 4))
+    radius = env.task.formation.offsets.norm(dim=-1)[0].item()  # 2.61: the goal inwards, closer than the clip
+    torch.testing.assert_close(obs[0, :2], torch.tensor([-(radius + 0.3), -0.2]))
+    _, plain = _circle_in_own_axes("world")
+    torch.testing.assert_close(plain[:, 2:4].norm(dim=-1), obs[:, 2:4].norm(dim=-1))  # the same vectors, turned
+    assert not torch.allclose(plain[:, :4], plain[:1, :4].expand(8, 4))  # in world axes each agent sees its own picture
+
+
+def test_agent_frame_slot_turns_the_action_into_the_world():
+    env, _ = _circle_in_own_axes("slot")
+    before = env._positions.clone()
+    action = TensorDict({("agents", "action"): torch.tensor([1.0, 0.0]).expand(2, 8, 2).clone()}, env.batch_size)
+    env.step(action)
+    offsets = env.task.formation.offsets
+    # local x, 1.0 for dt = 0.1: each agent moves 0.1 outwards, away from the goal along its slot's direction
+    torch.testing.assert_close(env._positions - before, 0.1 * (offsets / offsets.norm(dim=-1, keepdim=True)).expand(2, 8, 2))
+
+
+def test_agent_frame_slot_keeps_world_axes_on_a_slot_at_the_goal():
+    from formation.task import agent_axes, from_agent_frame, to_agent_frame
+
+    axes = agent_axes(torch.tensor([[0.0, 0.0], [0.0, 3.0], [-2.0, 0.0]]))
+    torch.testing.assert_close(axes, torch.tensor([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]]))
+    v = torch.tensor([[1.0, 2.0], [1.0, 2.0], [1.0, 2.0]])
+    torch.testing.assert_close(to_agent_frame(v, axes), torch.tensor([[1.0, 2.0], [2.0, -1.0], [-1.0, -2.0]]))
+    torch.testing.assert_close(from_agent_frame(to_agent_frame(v, axes), axes), v)
+
+
+@pytest.mark.parametrize("kw, message", [
+    (dict(observation="relative", agent_frame="slot"), "env.agent_frame = slot .* needs env.observation = slot .got relative."),
+    (dict(observation="slot", agent_frame="slot"), "and reward.slot_frame = world .got fit."),
+])
+def test_agent_frame_slot_needs_the_slot_observation_and_world_slots(kw, message):
+    with pytest.raises(ConfigError, match=message):
+        FormationEnv(make_formation("v"), num_envs=2, **kw)
+
+
 @pytest.mark.parametrize("kw, message", [
     (dict(observation="slot", observed_neighbours=3, neighbour_radius=-1.0), "env.neighbour_radius must be >= 0"),
     (dict(observation="slot", goal_clip=-1.0), "env.goal_clip must be >= 0"),

@@ -12,6 +12,7 @@ start_grid: 0             # random starts on a G x G jittered grid of pitch 2 d_
 observation: relative     # relative: [p_g, p_j...] - p_i + one-hot (learns ~4x faster) | paper: absolute positions
 observed_neighbours: 0    # beyond the paper: also the k nearest other agents, nearest first (relative like the rest)
 neighbour_radius: 0.0     # slot observation only: others farther than this are observed as absent (0: no limit)
+agent_frame: world        # world | slot: each agent observes and acts in its own axes, x from the goal to its slot (slot observation, world slots)
 obs_noise: 0.0            # std of Gaussian noise added to every observed position
 noncooperative: []        # agent indices flown by the paper's script (straight to the goal, constant speed)
 noncoop_speed: 1.0        # speed of non-cooperative agents
