@@ -11,6 +11,10 @@ it from a checkpoint as a plain ``nn.Sequential`` (the ``MultiAgentMLP`` layers 
 ``torch.export`` (``.pt2``, loadable by ``torch.export.load`` / AOTInductor) and, when ``onnx`` and
 ``onnxscript`` are installed, to ONNX for onnxruntime; ``--latency`` times one decision of one
 agent on one CPU thread (median and p99) for the eager, exported and ONNX actors.
+
+With ``env.agent_frame=slot`` the observation and the command are in the agent's own axes (x from the goal
+towards its slot, ``formation.task.agent_axes``): the robot turns its sensed vectors with
+``formation.task.to_agent_frame`` and its command back with ``from_agent_frame``, as the env does.
 """
 
 from __future__ import annotations

@@ -669,9 +669,11 @@ class FormationTask:
         if self.config.goal_clip:
             norm = torch.linalg.vector_norm(to_goal, dim=-1, keepdim=True)
             to_goal = to_goal * (self.config.goal_clip / norm.clamp_min(1e-12)).clamp(max=1.0)
+        to_slot = slots - positions
         axes = agent_axes(team.offsets).expand_as(positions) if self.own_axes else None
-        turn = (lambda v: to_agent_frame(v, axes)) if self.own_axes else (lambda v: v)
-        parts = [turn(to_goal), turn(slots - positions)] if self.config.observe_goal else [turn(slots - positions)]
+        if axes is not None:
+            to_goal, to_slot = to_agent_frame(to_goal, axes), to_agent_frame(to_slot, axes)
+        parts = [to_goal, to_slot] if self.config.observe_goal else [to_slot]
         k = self.config.observed_neighbours
         if k:
             pair_dist = R.pairwise_distances(positions) if pair_dist is None else pair_dist
@@ -680,7 +682,7 @@ class FormationTask:
             if self.config.neighbour_radius:
                 pair_dist = pair_dist.masked_fill(pair_dist > self.config.neighbour_radius, math.inf)
             neighbours, present = self.nearest_neighbours(positions, pair_dist, with_presence=True)
-            if self.own_axes:
+            if axes is not None:
                 neighbours = to_agent_frame(neighbours, axes.unsqueeze(2))
             parts += [neighbours.flatten(-2), present]
         observed = self._with_obstacles_and_noise(parts, positions, obstacles, rng, axes)

@@ -258,3 +258,15 @@ def test_a_vmas_scenario_of_its_own_trains_and_evaluates(tmp_path):
     assert summary["episode_length"]["mean"] == 100 or summary["scenario_done"]["mean"] > 0
     proc = run_evaluate(f"run={run}", "policy=classical", "episodes=4", f"hydra.run.dir={tmp_path}", check=False)
     assert proc.returncode != 0 and "eval.policy = classical flies the formation task" in proc.stderr
+
+
+def test_the_classical_controller_commands_world_velocities_whatever_the_agent_frame(tmp_path):
+    """With env.agent_frame=slot the policy acts in its own axes; the classical baseline on that config still
+    flies in world axes: the same episodes, the same metrics as on the world-frame config."""
+    from formation.evaluation import evaluate_policy
+    from tests.test_train import compose_config
+
+    base = ["formation=v", "env.observation=slot", "reward.slot_frame=world", "eval.episodes=16", "eval.gif=false"]
+    _, _, world = evaluate_policy(compose_config(base), "classical", out_dir=tmp_path / "world")
+    _, _, own = evaluate_policy(compose_config([*base, "env.agent_frame=slot"]), "classical", out_dir=tmp_path / "slot")
+    assert own == world and world["success"]["mean"] > 0.5
