@@ -64,6 +64,22 @@ def test_kinematic_without_contacts_is_the_native_env_step_for_step():
     assert partial_resets > 0
 
 
+def test_kinematic_in_the_agents_own_axes_is_the_native_env_step_for_step():
+    """env.agent_frame = slot turns observations and commands in the task core: VMAS flies the same steps."""
+    world, circle = RewardConfig(slot_frame="world"), make_formation("circle", n_agents=6)
+    kw = dict(num_envs=8, observation="slot", observed_neighbours=2, agent_frame="slot")
+    vmas = vmas_env(circle, world, seed=1, vmas=VmasConfig(collisions=False), **kw)
+    native = FormationEnv(circle, dataclasses.replace(EnvConfig(), **kw), world, seed=1)
+    generator = torch.Generator().manual_seed(0)
+    td_v, td_n = vmas.reset(), native.reset()
+    for _ in range(20):
+        action = 4 * torch.rand(8, 6, 2, generator=generator) - 2
+        out_v, td_v = vmas.step_and_maybe_reset(actions(vmas, action))
+        out_n, td_n = native.step_and_maybe_reset(actions(native, action.clone()))
+        for key in [("agents", "position"), ("agents", "observation"), ("agents", "reward")]:
+            torch.testing.assert_close(out_v["next", key], out_n["next", key], atol=1e-4, rtol=1e-4)
+
+
 def test_contacts_keep_bodies_apart_where_the_native_env_lets_them_pass():
     # two agents of V-3 flown head on at each other at full speed, the third parked; d_safe = 1 (bodies of radius 0.5)
     def gaps(env):

@@ -3,9 +3,10 @@
 # drawn per episode inside one batched env, seen through the slot observation (goal, own slot and
 # the k nearest others within a radius, relative to the agent: nothing depends on N or on agent
 # indices), with the diamond-10 specialist's recipe (hold + slot bonus 1 + near-miss ramp -25, world-frame
-# slots, 24 sub-envs). Measured (README, v5, AMD EPYC): 3 stacked seeds in 60 minutes, the mixture at
-# 92.5-95 % at the end, diamond-10 98.0-99.0 % (v4, without the bonus: the mixture 86-91.5 %, diamond-10
-# 28-95 %). Random roles (env.noncooperative_prob / env.failure_prob 0.3) learned less in v3 and v4: off here.
+# slots, 24 sub-envs), each agent in its own axes with the goal clipped to 4. Measured (README, v10, AMD EPYC):
+# 3 stacked seeds in 60 minutes, deployed with swap slots: every team it trained on 97.9-99.8 %, circle-50 (held
+# out) 99.7 %, Fig. 7 94.4 % (v5, world axes and the goal unclipped: circle-50 0 %). Random roles
+# (env.noncooperative_prob / env.failure_prob 0.3) learned less in v3 and v4: off here.
 defaults:
   - override /formation: mixed
   - override /reward: hold
@@ -18,6 +19,9 @@ env:
                             # with env.slot_assignment=swap: pair swaps uncross the rest, grid-20 27 -> 99.7 %, README)
   reassign_on_failure: true # an agent that stops gives up its slot for the one it stands beside (failures 78 / 60 -> 97 / 94 %)
   max_steps: 150            # a 12-agent circle is 8 units across: time to fly into place
+  agent_frame: slot         # each agent observes and acts in its own axes, x from the goal to its slot: every agent of a circle
+                            # sees one picture, and circle-50 holds (v10: 99.7 %; v5 in world axes: 0 %)
+  goal_clip: 4.0            # the observed goal at most 4 away: a slot 16 from the goal (circle-50) looks like a trained one
 reward:
   slot_bonus: 1.0           # per agent, per step within 0.25 of its own slot: each agent paid for holding its place (v5)
   c_near: -25.0             # per pair, ramping from 0 at d_near = 1.5 to -25 at d_safe: the bonus makes paths bolder (v5; v4: -10)
