@@ -256,13 +256,6 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
     check(grid * grid >= n_agents, f"env.start_grid = {grid} has {grid * grid} start cells for {n_agents} agents")
     check(config.neighbour_radius >= 0, f"env.neighbour_radius must be >= 0 (0: no limit), got {config.neighbour_radius}")
     check(config.goal_clip >= 0, f"env.goal_clip must be >= 0 (0: no limit), got {config.goal_clip}")
-    check(
-        AgentFrame(config.agent_frame) is AgentFrame.world
-        or (ObservationMode(config.observation) is ObservationMode.slot and SlotFrame(reward.slot_frame) is SlotFrame.world),
-        f"env.agent_frame = {AgentFrame(config.agent_frame).value} turns each agent's axes towards its slot: it needs "
-        f"env.observation = slot (got {ObservationMode(config.observation).value}) and reward.slot_frame = world "
-        f"(got {SlotFrame(reward.slot_frame).value})",
-    )
     if ObservationMode(config.observation) is ObservationMode.slot:  # fewer others than k: entries marked absent
         check(config.observed_neighbours >= 0, f"env.observed_neighbours must be >= 0, got {config.observed_neighbours}")
         check(
@@ -286,6 +279,13 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
             0 <= config.observed_neighbours <= n_agents - 1,
             f"env.observed_neighbours = {config.observed_neighbours} must lie in 0..{n_agents - 1} (the other agents)",
         )
+    check(
+        AgentFrame(config.agent_frame) is AgentFrame.world
+        or (ObservationMode(config.observation) is ObservationMode.slot and SlotFrame(reward.slot_frame) is SlotFrame.world),
+        f"env.agent_frame = {AgentFrame(config.agent_frame).value} turns each agent's axes towards its slot: it needs "
+        f"env.observation = slot (got {ObservationMode(config.observation).value}) and reward.slot_frame = world "
+        f"(got {SlotFrame(reward.slot_frame).value})",
+    )
     obstacles = config.obstacles
     check(obstacles.count >= 0, f"env.obstacles.count must be >= 0, got {obstacles.count}")
     check(
