@@ -145,6 +145,24 @@ def test_agent_frame_slot_turns_the_action_into_the_world():
     torch.testing.assert_close(env._positions - before, 0.1 * (offsets / offsets.norm(dim=-1, keepdim=True)).expand(2, 8, 2))
 
 
+def test_agent_frame_slot_turns_every_observed_vector_and_nothing_else():
+    """Goal, slot, neighbours and observed obstacles are the world-axes observation turned into each agent's
+    axes; present flags and obstacle radii are left as they are."""
+    from formation.task import agent_axes, to_agent_frame
+
+    world = RewardConfig(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
+    kw = dict(reward=world, num_envs=4, seed=3, observation="slot", observed_neighbours=2, slot_assignment="greedy",
+              obstacles=ObstacleConfig(count=3, observed=2))
+    plain, own = (FormationEnv(make_formation("x"), agent_frame=frame, **kw) for frame in ("world", "slot"))
+    a, b = (env.reset()["agents", "observation"] for env in (plain, own))  # (4, 5, 4 + 3 * 2 + 3 * 2)
+    axes = agent_axes(own.team.offsets)
+    vectors = [slice(0, 2), slice(2, 4), slice(4, 6), slice(6, 8), slice(10, 12), slice(13, 15)]
+    for block in vectors:
+        torch.testing.assert_close(b[..., block], to_agent_frame(a[..., block], axes))
+    for scalar in (8, 9, 12, 15):  # present flags, obstacle radii
+        torch.testing.assert_close(b[..., scalar], a[..., scalar])
+
+
 def test_agent_frame_slot_keeps_world_axes_on_a_slot_at_the_goal():
     from formation.task import agent_axes, from_agent_frame, to_agent_frame
 
