@@ -91,14 +91,15 @@ def animate_episode(rollout, formation: Formation, path: str | Path, episode: in
     return Path(path)
 
 
-def read_scalar(run_dir: str | Path, name: str) -> tuple[list[float], list[float]]:
-    """``(frames, values)`` of scalar ``name`` (e.g. ``eval/success``) from a run's CSV logs."""
+def read_scalar(run_dir: str | Path, name: str, max_frames: float | None = None) -> tuple[list[float], list[float]]:
+    """``(frames, values)`` of scalar ``name`` (e.g. ``eval/success``) from a run's CSV logs, only the
+    rows at or before ``max_frames`` if given (the run as if it had stopped there)."""
     file = Path(run_dir) / "logs" / "train" / "scalars" / f"{name}.csv"
     steps, values = [], []
     if file.is_file():
         with open(file) as f:
             for row in csv.reader(f):
-                if len(row) >= 2:
+                if len(row) >= 2 and (max_frames is None or float(row[0]) <= max_frames):
                     steps.append(float(row[0]))
                     values.append(float(row[1]))
     return steps, values
@@ -180,9 +181,11 @@ def plot_formation(formation: Formation, ax) -> None:
     ax.set_ylim(-r, r)
 
 
-def time_to_threshold(run_dir: str | Path, threshold: float = 0.9, metric: str = "eval/success") -> tuple[float, float]:
-    """``(frames, minutes)`` at which ``metric`` first reached ``threshold`` in a run (NaN if never)."""
-    steps, values = read_scalar(run_dir, metric)
+def time_to_threshold(run_dir: str | Path, threshold: float = 0.9, metric: str = "eval/success",
+                      max_frames: float | None = None) -> tuple[float, float]:
+    """``(frames, minutes)`` at which ``metric`` first reached ``threshold`` in a run (NaN if never),
+    looking only at or before ``max_frames`` if given."""
+    steps, values = read_scalar(run_dir, metric, max_frames)
     t_steps, minutes = read_scalar(run_dir, "time/minutes")
     at = dict(zip(t_steps, minutes))
     for step, value in zip(steps, values):
@@ -210,10 +213,11 @@ def plot_time_vs_agents(run_dirs: Sequence[str | Path], path: str | Path, thresh
     return Path(path)
 
 
-def _aligned(runs: Sequence[str | Path], metric: str, x: str = "frames") -> tuple[list[float], Tensor]:
+def _aligned(runs: Sequence[str | Path], metric: str, x: str = "frames",
+             max_frames: float | None = None) -> tuple[list[float], Tensor]:
     """The evaluations of several seeds' runs at their common evaluation points: ``xs`` (frames, or
-    the first run's minutes) and values ``(T, S)``, cut to the shortest run."""
-    series = [read_scalar(run, metric) for run in runs]
+    the first run's minutes) and values ``(T, S)``, cut to the shortest run (and at ``max_frames``)."""
+    series = [read_scalar(run, metric, max_frames) for run in runs]
     length = min(len(values) for _, values in series)
     xs = series[0][0][:length]
     if x == "minutes":
@@ -232,14 +236,14 @@ def group_colors(n: int) -> list:
 
 
 def plot_seed_curves(groups: dict[str, Sequence[str | Path]], path: str | Path, metrics: Sequence[str] = ("eval/success",),
-                     x: str = "frames") -> Path:
+                     x: str = "frames", max_frames: float | None = None) -> Path:
     """Learning curves of configurations run over several seeds: per configuration the IQM over
-    seeds with its 95 % bootstrap CI band, each seed thin."""
+    seeds with its 95 % bootstrap CI band, each seed thin; cut at ``max_frames`` if given."""
     fig, axes = plt.subplots(1, len(metrics), figsize=(5.5 * len(metrics), 3.8), squeeze=False)
     colors = group_colors(len(groups))
     for ax, metric in zip(axes[0], metrics):
         for (label, runs), color in zip(groups.items(), colors):
-            xs, values = _aligned(runs, metric, x)
+            xs, values = _aligned(runs, metric, x, max_frames)
             if not len(xs):
                 continue
             mid, low, high = iqm_ci(values)
@@ -269,10 +273,14 @@ def _final_success(run: str | Path, eval_names: Sequence[str] = ()) -> float:
     return read_scalar(run, "eval/success")[1][-1]
 
 
-def seed_table(groups: dict[str, Sequence[str | Path]], eval_names: Sequence[str] = ()) -> str:
+def seed_table(groups: dict[str, Sequence[str | Path]], eval_names: Sequence[str] = (), max_frames: float | None = None) -> str:
     """A markdown table, one row per configuration: IQM [95 % CI] and worst seed of the minutes and
     frames to 90 % / 95 % success, of the best and of the final success, and the lowest training
-    evaluation over each run's last quarter as a fraction of that run's best."""
+    evaluation over each run's last quarter as a fraction of that run's best.
+
+    ``max_frames`` reads every run as if it had stopped there: runs of one time limit on machines of
+    different speed compare at equal frames. Then the last quarter is that of the cut run, and the
+    final success is its last training evaluation (``eval_names`` are of the whole run's ``last.pt``)."""
 
     def cell(values: list[float], fmt: str = "{:.3g}", worst=min) -> str:
         v = torch.tensor(values, dtype=torch.float64)
@@ -286,16 +294,17 @@ def seed_table(groups: dict[str, Sequence[str | Path]], eval_names: Sequence[str
             "| last-quarter low / best |",
             "|---|---:|---|---|---|---|---|---|---|"]
     for label, runs in groups.items():
-        t90_both = [time_to_threshold(r, 0.9) for r in runs]
+        t90_both = [time_to_threshold(r, 0.9, max_frames=max_frames) for r in runs]
         t90 = [m for _, m in t90_both]
-        t95 = [time_to_threshold(r, 0.95) for r in runs]
+        t95 = [time_to_threshold(r, 0.95, max_frames=max_frames) for r in runs]
         best, low_ratio = [], []
         for r in runs:
-            steps, values = read_scalar(r, "eval/success")
+            steps, values = read_scalar(r, "eval/success", max_frames)
             best.append(max(values))
             quarter = [v for s, v in zip(steps, values) if s >= 0.75 * steps[-1]]
             low_ratio.append(min(quarter) / max(max(values), 1e-9))
-        final = [_final_success(r, eval_names) for r in runs]
+        final = [_final_success(r, eval_names) if max_frames is None else read_scalar(r, "eval/success", max_frames)[1][-1]
+                 for r in runs]
         rows.append(f"| {label} | {len(runs)} | {cell(t90, worst=max)} | {cell([m for _, m in t95], worst=max)} "
                     f"| {cell([f / 1e6 for f, _ in t90_both], worst=max)} | {cell([f / 1e6 for f, _ in t95], worst=max)} | {cell(best)} | {cell(final)} | {cell(low_ratio, '{:.2f}')} |")
     return "\n".join(rows) + "\n"
@@ -319,6 +328,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--table", help="seeds: also write the markdown table here")
     parser.add_argument("--eval-name", nargs="+", default=["rl", "final"],
                         help="seeds: final success from <run>/eval/<name>/metrics.json, the first name present")
+    parser.add_argument("--frames", type=float, default=None,
+                        help="seeds: read every run as if it had stopped at this many frames (its last quarter, its final training evaluation)")
     args = parser.parse_args(argv)
     if args.kind == "curves":
         print(plot_learning_curves(args.runs, args.out, names=args.metrics, x=args.x, compare=args.compare))
@@ -332,8 +343,8 @@ def main(argv: Sequence[str] | None = None) -> None:
             if not runs:
                 raise SystemExit(f"error: {pattern!r} ({label}) matches no run directory")
             groups[label] = runs
-        print(plot_seed_curves(groups, args.out, metrics=args.metrics, x=args.x))
-        table = seed_table(groups, args.eval_name)
+        print(plot_seed_curves(groups, args.out, metrics=args.metrics, x=args.x, max_frames=args.frames))
+        table = seed_table(groups, args.eval_name, args.frames)
         print(table)
         if args.table:
             Path(args.table).write_text(table)

@@ -46,3 +46,17 @@ def test_every_group_gets_its_own_colour():
     for n in (3, 10, 12, 25):  # past the default cycle's 10, groups were dropped from the figure
         colors = [tuple(map(float, c)) if not isinstance(c, str) else c for c in group_colors(n)]
         assert len(colors) == n and len(set(colors)) == n, n
+
+
+def test_seed_table_cut_at_a_frame_count_reads_the_run_as_if_it_had_stopped_there(tmp_path):
+    from formation.plots import seed_table
+
+    # a dip at 5000 frames: inside the last quarter of the cut run (4000-6000 of 6000 frames), and
+    # before the last quarter of the whole run (6000-8000 of 8000 frames)
+    run = fake_run(tmp_path, "s0", 3, [0.5, 0.9, 1.0, 1.0, 0.5, 1.0, 1.0, 0.8])
+    whole = seed_table({"g": [run]}).splitlines()[2].split(" | ")
+    cut = seed_table({"g": [run]}, max_frames=6000).splitlines()[2].split(" | ")
+    assert whole[8].startswith("0.80") and cut[8].startswith("0.50")  # last-quarter low / best
+    assert whole[7].startswith("0.8") and cut[7].startswith("1")  # final: the last evaluation at or before the cut
+    late = fake_run(tmp_path, "s1", 3, [0.0, 0.0, 0.0, 0.95])
+    assert seed_table({"g": [late]}, max_frames=3000).splitlines()[2].split(" | ")[2] == "1 of 1 never"
