@@ -49,6 +49,8 @@ def main(argv=None) -> None:
         starts, exposure, quarters = [], 0.0, []
         for run in runs:
             frames, success = read_scalar(run, "eval/success")
+            if not frames:
+                raise SystemExit(f"error: {run} has no training evaluations (logs/train/scalars/eval/success.csv)")
             events, observed = dip_events(frames, success, args.ratio, args.learned)
             starts += events
             exposure += observed
