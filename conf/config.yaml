@@ -25,6 +25,7 @@ run:
   eval_seed: 12345        # the same scenarios at every evaluation
   keep_checkpoints: 3     # periodic checkpoints kept besides last.pt and best.pt
   checkpoint_every_frames: 320000
+  dip_checkpoint_ratio: 0.0  # > 0 (e.g. 0.8): dip_<F>.pt at the first evaluation of each dip below this share of a learned seed's best
   save_buffer: true       # dump the replay buffer with last.pt, for exact resumes
   progress: true          # tqdm bar: frames, rate, ETA, latest success
   threads: 0              # torch threads; 0 = torch's default

@@ -292,6 +292,7 @@ class RunConfig:
     eval_seed: int = 12345
     keep_checkpoints: int = 3  # periodic checkpoints kept besides last and best
     checkpoint_every_frames: int = 200_000
+    dip_checkpoint_ratio: float = 0.0  # > 0: dip_<F>.pt at the first evaluation of each dip below this share of a learned seed's best
     save_buffer: bool = True  # keep the replay buffer with last.pt for exact resumes
     progress: bool = True
     threads: int = 0  # torch threads (0 = torch's default)

@@ -39,6 +39,8 @@ from formation.task import slot_bonus_radius
 
 __all__ = ["Trainer"]
 
+LEARNED_SUCCESS = 0.9  # a seed whose best evaluation reached this has learned: below a share of it, a dip
+
 
 class Trainer:
     """Builds everything from a ``Config`` and trains; ``resume_state`` continues a checkpoint."""
@@ -66,6 +68,7 @@ class Trainer:
 
         self.frames = self.iteration = 0  # frames per seed
         self.best = [(-math.inf, -math.inf)] * k  # per seed: (success rate, return) of the best evaluation
+        self.in_dip = [False] * k  # per seed: its last evaluation was a dip (run.dip_checkpoint_ratio)
         self.periodic: list[str] = []
         self.loss_history: list[tuple[int, float]] = []  # (frames, mean of the first loss) per update phase
         self.minutes = 0.0  # training wall time, summed over resumes
@@ -147,8 +150,21 @@ class Trainer:
                     self.save("best.pt")
                 else:
                     self._save_member(k, "best.pt")
+            self._keep_dip(k, metrics.get("success", 0.0))
         self._narrow_slot_bonus()
         return per_seed
+
+    def _keep_dip(self, k: int, success: float) -> None:
+        """``run.dip_checkpoint_ratio``: seed ``k``'s policy as ``dip_<F>.pt`` at the first evaluation of each
+        dip, an evaluation below that share of its best once it has learned (best >= LEARNED_SUCCESS, the
+        dip events of ``docs/dip_rate.py``): the policy inside a dip, to look into (``docs/holding_diagnosis.py``)."""
+        ratio = self.cfg.run.dip_checkpoint_ratio
+        in_dip = ratio > 0 and self.best[k][0] >= LEARNED_SUCCESS and success < ratio * self.best[k][0]
+        if in_dip and not self.in_dip[k]:
+            # a member's actor is built fresh, drawing from the global RNG: forked, the run's trajectory stays
+            with torch.random.fork_rng(devices=[self.device] if self.device.type == "cuda" else []):
+                self._save_member(k, f"dip_{self.frames:010d}.pt")
+        self.in_dip[k] = in_dip
 
     def _narrow_slot_bonus(self) -> None:
         """``reward.slot_bonus_narrow_to``: each seed whose best evaluation has reached ``slot_bonus_narrow_at``

@@ -243,3 +243,25 @@ def test_each_seed_narrows_its_slot_bonus_once_it_has_learned_and_a_resume_agree
     torch.testing.assert_close(trainer.env.base_env.task.slot_bonus_radius, expected)
     resumed = Trainer(config, tmp_path / "resumed", resume_state=trainer.state())
     torch.testing.assert_close(resumed.env.base_env.task.slot_bonus_radius, expected)
+
+
+def test_a_dip_keeps_the_policy_inside_it_once_per_dip_and_leaves_the_run_as_it_was(tmp_path):
+    """run.dip_checkpoint_ratio: the first evaluation of each dip of a learned seed (below the ratio of its
+    best) saves that seed's policy; a seed that never learned saves none; the run's RNG is untouched."""
+    from formation.trainer import Trainer
+
+    config = compose_config(TINY + ["run.seeds=2", "run.dip_checkpoint_ratio=0.8", "logger=none"])
+    trainer = Trainer(config, tmp_path)
+    curves = [[0.95, 0.5, 0.4, 0.95, 0.6], [0.5, 0.1, 0.0, 0.0, 0.0]]  # seed 1 never reached 0.9
+    for t in range(5):
+        trainer.frames = 1000 * (t + 1)
+        trainer.evaluate_seeds = lambda t=t: [{"success": c[t], "episode_return": 0.0} for c in curves]
+        rng = torch.get_rng_state()
+        trainer._evaluate_and_keep_best()
+        if t:  # past the first evaluation no seed improves on its best: only dips save
+            assert torch.equal(rng, torch.get_rng_state())
+    kept = sorted(p.name for p in (tmp_path / "seed_0" / "checkpoints").glob("dip_*.pt"))
+    assert kept == ["dip_0000002000.pt", "dip_0000005000.pt"]
+    assert not list((tmp_path / "seed_1" / "checkpoints").glob("dip_*.pt"))
+    state = load_checkpoint(tmp_path / "seed_0" / "checkpoints" / "dip_0000002000.pt")
+    assert state["counters"]["frames"] == 2000 and state["config"]["seed"] == config.seed
