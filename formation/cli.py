@@ -70,6 +70,8 @@ def validate(config: Config) -> None:
          "the classical gains eval.k_f, eval.k_g, eval.k_r must be >= 0 and eval.r_rep > 0"),
         (config.run.time_limit_minutes >= 0, f"run.time_limit_minutes = {config.run.time_limit_minutes} must be >= 0 (0 = no limit)"),
         (config.run.keep_checkpoints >= 0, f"run.keep_checkpoints = {config.run.keep_checkpoints} must be >= 0"),
+        (0 <= config.run.dip_checkpoint_ratio < 1,
+         f"run.dip_checkpoint_ratio = {config.run.dip_checkpoint_ratio} must lie in [0, 1) (0: no dip checkpoints)"),
         (config.run.threads >= 0, f"run.threads = {config.run.threads} must be >= 0 (0 = torch's default)"),
         (config.logger.wandb_mode in ("offline", "online", "disabled"),
          f"logger.wandb_mode = {config.logger.wandb_mode!r}; known: offline, online, disabled"),

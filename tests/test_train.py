@@ -362,6 +362,7 @@ def test_every_experiment_preset_builds_its_env(preset):
         ("algo.exploration_noise=-0.1", "algo.exploration_noise = -0.1 and algo.exploration_noise_end = 0.05 must be >= 0"),
         ("algo.policy_noise=-1", "algo.policy_noise = -1.0 and algo.noise_clip = 0.5 must be >= 0"),
         ("algo.warmup_frames=-1", "algo.warmup_frames = -1 must be >= 0"),
+        ("run.dip_checkpoint_ratio=1.5", "run.dip_checkpoint_ratio = 1.5 must lie in [0, 1)"),
         ("algo.reward_scale=0", "algo.reward_scale = 0.0 must be > 0"),
         ("algo.max_grad_norm=0", "algo.max_grad_norm = 0.0 must be > 0 (or null: no clipping)"),
         ("model.critic_cells=[128,0]", "model.critic_cells = [128, 0]: every hidden layer needs >= 1 cell"),
