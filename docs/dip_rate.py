@@ -9,13 +9,12 @@ L frames holds with probability about exp(-r L): the number printed for each lab
 """
 
 import argparse
-import glob
 import math
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from formation.plots import read_scalar  # noqa: E402
+from formation.plots import read_scalar, seed_groups  # noqa: E402
 
 
 def dip_events(frames: list[float], success: list[float], ratio: float, learned: float) -> tuple[list[float], float]:
@@ -41,11 +40,7 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     print("| runs | seeds | dip events (frames, M) | frames after learning (M) | dips per M frames | P(last quarter holds), per seed |")
     print("|---|---:|---|---:|---:|---:|")
-    for spec in args.groups:
-        label, _, pattern = spec.partition("=")
-        runs = sorted(p for p in glob.glob(pattern) if Path(p).is_dir())
-        if not runs:
-            raise SystemExit(f"error: {pattern!r} ({label}) matches no run directory")
+    for label, runs in seed_groups(args.groups).items():
         starts, exposure, quarters = [], 0.0, []
         for run in runs:
             frames, success = read_scalar(run, "eval/success")

@@ -310,12 +310,25 @@ def seed_table(groups: dict[str, Sequence[str | Path]], eval_names: Sequence[str
     return "\n".join(rows) + "\n"
 
 
+def seed_groups(specs: Sequence[str]) -> dict[str, list[str]]:
+    """``LABEL=GLOB`` specs as ``{label: sorted run directories}``; a glob that matches none is an error."""
+    import glob
+
+    groups = {}
+    for spec in specs:
+        label, _, pattern = spec.partition("=")
+        runs = sorted(p for p in glob.glob(pattern) if Path(p).is_dir())  # a glob may also catch <run>.log files
+        if not runs:
+            raise SystemExit(f"error: {pattern!r} ({label}) matches no run directory")
+        groups[label] = runs
+    return groups
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     """``python -m formation.plots curves|time-vs-agents RUN [RUN ...] --out FILE``, or
     ``python -m formation.plots seeds LABEL=GLOB [LABEL=GLOB ...] --out FILE [--table FILE]`` (one
     configuration per LABEL, its seeds' run directories matched by GLOB)."""
     import argparse
-    import glob
 
     parser = argparse.ArgumentParser(prog="python -m formation.plots", description=main.__doc__)
     parser.add_argument("kind", choices=["curves", "time-vs-agents", "seeds"])
@@ -336,13 +349,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     elif args.kind == "time-vs-agents":
         print(plot_time_vs_agents(args.runs, args.out, threshold=args.threshold))
     else:
-        groups = {}
-        for spec in args.runs:
-            label, _, pattern = spec.partition("=")
-            runs = sorted(p for p in glob.glob(pattern) if Path(p).is_dir())  # a glob may also catch <run>.log files
-            if not runs:
-                raise SystemExit(f"error: {pattern!r} ({label}) matches no run directory")
-            groups[label] = runs
+        groups = seed_groups(args.runs)
         print(plot_seed_curves(groups, args.out, metrics=args.metrics, x=args.x, max_frames=args.frames))
         table = seed_table(groups, args.eval_name, args.frames)
         print(table)
