@@ -26,6 +26,8 @@ run:
   keep_checkpoints: 3     # periodic checkpoints kept besides last.pt and best.pt
   checkpoint_every_frames: 320000
   dip_checkpoint_ratio: 0.0  # > 0 (e.g. 0.8): dip_<F>.pt at the first evaluation of each dip below this share of a learned seed's best
+  select_episodes: 0       # > 0 (e.g. 100): deploy the policy kept by a paired test on this many fresh scenarios at each evaluation (TD7's policy checkpoints)
+  select_tolerance: 0.02   # ... the learner's actor replaces the kept one unless its success rate there is lower by more than this
   save_buffer: true       # dump the replay buffer with last.pt, for exact resumes
   progress: true          # tqdm bar: frames, rate, ETA, latest success
   threads: 0              # torch threads; 0 = torch's default

@@ -72,6 +72,8 @@ def validate(config: Config) -> None:
         (config.run.keep_checkpoints >= 0, f"run.keep_checkpoints = {config.run.keep_checkpoints} must be >= 0"),
         (0 <= config.run.dip_checkpoint_ratio < 1,
          f"run.dip_checkpoint_ratio = {config.run.dip_checkpoint_ratio} must lie in [0, 1) (0: no dip checkpoints)"),
+        (config.run.select_episodes >= 0, f"run.select_episodes = {config.run.select_episodes} must be >= 0 (0: no policy checkpoints)"),
+        (config.run.select_tolerance >= 0, f"run.select_tolerance = {config.run.select_tolerance} must be >= 0"),
         (config.run.threads >= 0, f"run.threads = {config.run.threads} must be >= 0 (0 = torch's default)"),
         (config.logger.wandb_mode in ("offline", "online", "disabled"),
          f"logger.wandb_mode = {config.logger.wandb_mode!r}; known: offline, online, disabled"),

@@ -293,6 +293,8 @@ class RunConfig:
     keep_checkpoints: int = 3  # periodic checkpoints kept besides last and best
     checkpoint_every_frames: int = 200_000
     dip_checkpoint_ratio: float = 0.0  # > 0: dip_<F>.pt at the first evaluation of each dip below this share of a learned seed's best
+    select_episodes: int = 0  # > 0: policy checkpoints (formation.selection): deploy the kept policy, tested on this many fresh scenarios per evaluation
+    select_tolerance: float = 0.02  # the candidate replaces the kept policy unless its success rate there is lower by more than this
     save_buffer: bool = True  # keep the replay buffer with last.pt for exact resumes
     progress: bool = True
     threads: int = 0  # torch threads (0 = torch's default)

@@ -17,6 +17,7 @@ its own logs, so every per-run tool works on a member as on a run.
 
 from __future__ import annotations
 
+import copy
 import math
 import signal
 import time
@@ -35,6 +36,7 @@ from formation.config import Config, LoggerBackend, to_dict
 from formation.env import make_env, resolve_device
 from formation.evaluation import run_episodes
 from formation.metrics import iqm, task_metrics
+from formation.selection import PolicySelector
 from formation.task import slot_bonus_radius
 
 __all__ = ["Trainer"]
@@ -65,6 +67,9 @@ class Trainer:
         algorithm = algorithm_class(cfg.algo.name)
         frames_per_batch = cfg.env.num_envs * algorithm.steps_per_batch(cfg)  # per seed
         self.algorithm: Algorithm = algorithm(cfg, base_env, frames_per_batch, self.device, self.run_dir)
+        # run.select_episodes: the policy the run deploys is the one kept by the paired test (formation.selection)
+        self.selector = PolicySelector(cfg, copy.deepcopy(self.algorithm.actor), self.algorithm.actor,
+                                       lambda *a, **kw: make_env(*a, device=self.device, **kw)) if cfg.run.select_episodes else None
 
         self.frames = self.iteration = 0  # frames per seed
         self.best = [(-math.inf, -math.inf)] * k  # per seed: (success rate, return) of the best evaluation
@@ -133,15 +138,24 @@ class Trainer:
         elif self.n_seeds > 1:
             self._log(values, prefix=f"seed_{k}/")
 
+    @property
+    def deployed(self):
+        """The deterministic policy the run evaluates, saves and exports: the kept one (``run.select_episodes``)
+        or the algorithm's."""
+        return self.selector.actor if self.selector is not None else self.algorithm.actor
+
     def evaluate_seeds(self) -> list[dict[str, float]]:
-        """Each seed's deterministic policy on the fixed, seeded evaluation scenarios (the same for all)."""
-        rollout = run_episodes(self.eval_env, self.algorithm.actor, seed=self.cfg.run.eval_seed)
+        """Each seed's deployed policy on the fixed, seeded evaluation scenarios (the same for all)."""
+        rollout = run_episodes(self.eval_env, self.deployed, seed=self.cfg.run.eval_seed)
         metrics = task_metrics(rollout, self.eval_env.task)
         per_seed = {name: values.reshape(self.n_seeds, -1).nanmean(-1).tolist() for name, values in metrics.items()}
         return [{name: values[k] for name, values in per_seed.items()} for k in range(self.n_seeds)]
 
     def _evaluate_and_keep_best(self) -> list[dict[str, float]]:
+        selected = self.selector.assess(self.algorithm.actor) if self.selector is not None else {}
         per_seed = self.evaluate_seeds()
+        for k, metrics in enumerate(per_seed):  # logged as eval/select_*: what the paired test saw
+            metrics.update({f"select_{name}": values[k].item() for name, values in selected.items()})
         for k, metrics in enumerate(per_seed):
             score = (metrics.get("success", 0.0), metrics["episode_return"])  # a VMAS scenario of its own: the return
             if score > self.best[k]:
@@ -161,9 +175,7 @@ class Trainer:
         ratio = self.cfg.run.dip_checkpoint_ratio
         in_dip = ratio > 0 and self.best[k][0] >= LEARNED_SUCCESS and success < ratio * self.best[k][0]
         if in_dip and not self.in_dip[k]:
-            # a member's actor is built fresh, drawing from the global RNG: forked, the run's trajectory stays
-            with torch.random.fork_rng(devices=[self.device] if self.device.type == "cuda" else []):
-                self._save_member(k, f"dip_{self.frames:010d}.pt")
+            self._save_member(k, f"dip_{self.frames:010d}.pt")
         self.in_dip[k] = in_dip
 
     def _narrow_slot_bonus(self) -> None:
@@ -182,6 +194,9 @@ class Trainer:
     def state(self, with_buffer: bool = False) -> dict[str, Any]:
         """Everything a resume needs (the replay buffer only ``with_buffer``)."""
         state = self.algorithm.state_dict(with_buffer=with_buffer)
+        if self.selector is not None:  # "actor" is what evaluation and export load: the kept policy
+            state["candidate_actor"], state["actor"] = state["actor"], self.selector.actor.state_dict()
+            state["selection"] = {"assessments": self.selector.assessments}
         best_success, best_return = ([b[i] for b in self.best] for i in (0, 1))
         if self.n_seeds == 1:
             best_success, best_return = best_success[0], best_return[0]
@@ -200,6 +215,9 @@ class Trainer:
         diffs = config_mismatches(state["config"], to_dict(self.cfg), architecture_keys(self.cfg.algo.name))
         if diffs:
             raise CheckpointError("checkpoint was trained with another configuration:\n  " + "\n  ".join(diffs))
+        if self.selector is not None:
+            self.selector.load_state_dict({"actor": state["actor"], **state["selection"]})
+            state = {**state, "actor": state["candidate_actor"]}  # the algorithm's own deployed actor
         self.algorithm.load_state_dict(state)
         c = state["counters"]
         self.frames, self.iteration = int(c["frames"]), int(c["iteration"])
@@ -214,11 +232,16 @@ class Trainer:
         return save_checkpoint(self.state(with_buffer), self.ckpt_dir / name)
 
     def _save_member(self, k: int, name: str) -> Path:
-        """Seed ``k``'s policy as a one-seed checkpoint (actor and config: what evaluation needs)."""
+        """Seed ``k``'s policy as a one-seed checkpoint (actor and config: what evaluation needs).
+
+        A member's actor is built fresh, and building draws from the global RNG: forked, so that no
+        checkpoint (best, dip, periodic, last) changes the run's trajectory."""
         config = to_dict(self.cfg)
         config["seed"], config["run"]["seeds"] = self.cfg.seed + k, 1
+        with torch.random.fork_rng(devices=[self.device] if self.device.type == "cuda" else []):
+            actor = self.algorithm.member_actor(k, self.deployed)
         state = {
-            "actor": self.algorithm.member_actor(k).state_dict(),
+            "actor": actor.state_dict(),
             "config": config,
             "counters": {"frames": self.frames, "iteration": self.iteration, "best_success": self.best[k][0],
                          "best_return": self.best[k][1], "minutes": self.minutes},
@@ -232,11 +255,8 @@ class Trainer:
         name = f"frames_{self.frames:010d}.pt"
         self.save(name)
         if self.n_seeds > 1:
-            # a member's actor is built fresh, and building draws from the global RNG: fork it, so a
-            # periodic checkpoint never changes the run's trajectory
-            with torch.random.fork_rng(devices=[self.device] if self.device.type == "cuda" else []):
-                for k in range(self.n_seeds):
-                    self._save_member(k, name)
+            for k in range(self.n_seeds):
+                self._save_member(k, name)
         self.periodic.append(name)
         while len(self.periodic) > self.cfg.run.keep_checkpoints:
             old = self.periodic.pop(0)

@@ -258,8 +258,7 @@ def test_a_dip_keeps_the_policy_inside_it_once_per_dip_and_leaves_the_run_as_it_
         trainer.evaluate_seeds = lambda t=t: [{"success": c[t], "episode_return": 0.0} for c in curves]
         rng = torch.get_rng_state()
         trainer._evaluate_and_keep_best()
-        if t:  # past the first evaluation no seed improves on its best: only dips save
-            assert torch.equal(rng, torch.get_rng_state())
+        assert torch.equal(rng, torch.get_rng_state())  # neither the best (t = 0) nor a dip checkpoint draws
     kept = sorted(p.name for p in (tmp_path / "seed_0" / "checkpoints").glob("dip_*.pt"))
     assert kept == ["dip_0000002000.pt", "dip_0000005000.pt"]
     assert not list((tmp_path / "seed_1" / "checkpoints").glob("dip_*.pt"))

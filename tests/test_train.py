@@ -165,7 +165,8 @@ def test_short_training_really_learns(tmp_path):
     far more often than a random one. Seeds 0, 1 and 2, stacked in one run (`run.seeds=3`; one update
     of K stacked seeds equals K independent ones, tests/test_seeds.py), so three trajectories cost
     about one. Measured: seeds 0-4 stacked with today's default reward=hold_slot and the deployed
-    target actor (AMD EPYC), 1.0 each at 160k frames; base seeds 0 and 20 with run.seeds=5 (ten
+    target actor (AMD EPYC), 1.0 each at 160k frames, again once the member checkpoints stopped drawing
+    from the run's RNG; base seeds 0 and 20 with run.seeds=5 (ten
     members), all ended at 1.0; with reward=hold (Intel Xeon) 0.69-1.0 at 80k, all 1.0 from 100k.
     Hence 160k frames and a 0.9 bar for every member: room for another CPU's rounding."""
     from formation.evaluation import episode_metrics, run_episodes

@@ -93,13 +93,14 @@ class Algorithm(ABC):
     def actor(self) -> TensorDictModuleBase:
         """The deterministic policy: ``("agents", "observation")`` -> ``("agents", "action")``."""
 
-    def member_actor(self, k: int) -> TensorDictModuleBase:
-        """Seed ``k``'s deterministic policy as the plain one-seed actor; for ``run.seeds > 1``, ``actor``
-        must be a seed-stacked ``models.make_actor`` actor."""
+    def member_actor(self, k: int, actor: TensorDictModuleBase | None = None) -> TensorDictModuleBase:
+        """Seed ``k``'s deterministic policy (of ``actor``, a module like ``self.actor``; default ``self.actor``)
+        as the plain one-seed actor; for ``run.seeds > 1``, it must be a seed-stacked ``models.make_actor`` actor."""
+        actor = self.actor if actor is None else actor
         if self.config.run.seeds == 1:
-            return self.actor
+            return actor
         env = self.env
-        return member_actor(self.actor, k, env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"],
+        return member_actor(actor, k, env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"],
                             self.config.model, self.device)
 
     def collector_kwargs(self, frames_done: int) -> dict[str, Any]:

@@ -1,0 +1,97 @@
+"""run.select_episodes: the run deploys the policy kept by a paired test on fresh scenarios (formation.selection)."""
+
+import copy
+
+import torch
+from tensordict import TensorDict
+
+from formation.checkpoint import load_checkpoint
+from formation.selection import selection_seed
+from tests.test_train import TINY, compose_config
+
+
+def _parameters(module) -> torch.Tensor:
+    return torch.nn.utils.parameters_to_vector(module.parameters())
+
+
+def _with(module, params: TensorDict):
+    """A copy of ``module`` holding ``params``."""
+    module = copy.deepcopy(module)
+    params.to_module(module)
+    return module
+
+
+def test_the_kept_policy_follows_each_seed_unless_its_candidate_is_worse(tmp_path):
+    """Per seed: a candidate within the tolerance replaces the kept policy, a worse one does not; evaluation,
+    the member checkpoints and a resume all use the kept policy."""
+    from formation.trainer import Trainer
+
+    config = compose_config(TINY + ["run.seeds=2", "run.select_episodes=4", "run.select_tolerance=0.05", "logger=none"])
+    trainer = Trainer(config, tmp_path)
+    selector, candidate = trainer.selector, trainer.algorithm.actor
+    first = TensorDict.from_module(candidate).clone()
+    with torch.no_grad():
+        for p in trainer.algorithm._actor.parameters():  # the learner moves: a new candidate
+            p.add_(0.1)
+        trainer.algorithm.loss.target_actor_network_params.data.update_(TensorDict.from_module(trainer.algorithm._actor).data)
+    second = TensorDict.from_module(trainer.algorithm.actor).clone()
+    # seed 0's candidate is 0.04 worse (within 0.05): replaced; seed 1's 0.2 worse: kept
+    scores = iter([torch.tensor([0.56, 0.5]), torch.tensor([0.6, 0.7])])
+    selector.scores = lambda actor, seed: next(scores)
+    result = selector.assess(trainer.algorithm.actor)
+    assert result["replaced"].tolist() == [1.0, 0.0]
+    kept = TensorDict.from_module(selector.actor)
+    for key, value in kept.items(True, True):
+        if value.dim() and value.shape[0] == 2:
+            torch.testing.assert_close(value[0], second.get(key)[0])
+            torch.testing.assert_close(value[1], first.get(key)[1])
+    trainer._save_member(1, "kept.pt")  # seed 1's checkpoint holds its kept policy, not its candidate
+    saved = load_checkpoint(tmp_path / "seed_1" / "checkpoints" / "kept.pt")["actor"]
+    old, new = (trainer.algorithm.member_actor(1, _with(selector.actor, td)).state_dict() for td in (first, second))
+    assert all(torch.equal(v, old[k]) for k, v in saved.items())
+    assert not all(torch.equal(v, new[k]) for k, v in saved.items())
+
+    from formation.evaluation import run_episodes
+    from formation.metrics import task_metrics
+
+    def returns(actor):  # (K,) each seed's mean return on the evaluation scenarios
+        rollout = run_episodes(trainer.eval_env, actor, seed=config.run.eval_seed)
+        return task_metrics(rollout, trainer.eval_env.task)["episode_return"].reshape(2, -1).mean(-1)
+
+    evaluated = torch.tensor([m["episode_return"] for m in trainer.evaluate_seeds()])
+    torch.testing.assert_close(evaluated, returns(selector.actor).float())
+    assert not torch.allclose(evaluated, returns(trainer.algorithm.actor).float())
+
+    resumed = Trainer(config, tmp_path / "resumed", resume_state=trainer.state())
+    assert torch.equal(_parameters(resumed.selector.actor), _parameters(selector.actor))
+    assert resumed.selector.assessments == selector.assessments == 1
+    assert torch.equal(_parameters(resumed.algorithm.actor), _parameters(trainer.algorithm.actor))  # the learner's own
+
+
+def test_selection_changes_what_is_deployed_but_never_the_learning(tmp_path):
+    """The same run with and without run.select_episodes: the online actor and the critics end equal (the test's
+    rollouts and every checkpoint fork the RNG); last.pt's actor is the kept policy, its candidate beside it; the
+    paired test's scores are logged."""
+    from formation.trainer import Trainer
+
+    base = TINY + ["run.seeds=2", "run.total_frames=600", "logger=csv"]
+    torch.manual_seed(0)
+    plain = Trainer(compose_config(base), tmp_path / "plain")
+    plain.train()
+    torch.manual_seed(0)
+    selecting = Trainer(compose_config(base + ["run.select_episodes=6"]), tmp_path / "selecting")
+    selecting.train()
+    assert torch.equal(_parameters(plain.algorithm._actor), _parameters(selecting.algorithm._actor))
+    assert all(torch.equal(a, b) for a, b in zip(plain.algorithm.critic_params, selecting.algorithm.critic_params))
+    assert selecting.selector.assessments == 3  # every 200 frames
+    state = load_checkpoint(tmp_path / "selecting" / "checkpoints" / "last.pt")
+    assert all(torch.equal(v, selecting.selector.actor.state_dict()[k]) for k, v in state["actor"].items())
+    assert all(torch.equal(v, selecting.algorithm.actor.state_dict()[k]) for k, v in state["candidate_actor"].items())
+    logged = tmp_path / "selecting" / "seed_0" / "logs" / "train" / "scalars" / "eval"
+    assert {"select_candidate.csv", "select_kept.csv", "select_replaced.csv"} <= {p.name for p in logged.iterdir()}
+
+
+def test_each_assessment_has_new_scenarios_and_never_the_evaluations():
+    seeds = {selection_seed(3, i, 12345) for i in range(100)}
+    assert len(seeds) == 100 and 12345 not in seeds
+    assert selection_seed(0, 12345 - 1_000_003, 12345) != 12345
