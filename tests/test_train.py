@@ -186,7 +186,8 @@ def test_short_mappo_training_really_learns(tmp_path):
     """algo=mappo on the same task and bar: the final policies of seeds 0 and 1, stacked in one run,
     after 100k frames. Measured one seed at a time on seeds 0-4 (Intel Xeon): 0.38-0.69 at 20k
     frames, 0.90-1.0 at 40k, 1.0 from 60k on; stacked, seeds 0-4 (AMD EPYC): 0.83-0.99 at 40k,
-    all 1.0 at 100k; with today's default reward=hold_slot: 1.0 / 1.0 / 0.97 / 1.0 / 1.0 at 100k. Hence 100k."""
+    all 1.0 at 100k; with today's default reward=hold_slot: 1.0 / 1.0 / 0.97 / 1.0 / 1.0 at 100k, and 0.99 / 1.0 / 0.99 / 1.0 / 1.0
+    once the member checkpoints stopped drawing from the run's RNG. Hence 100k."""
     from formation.trainer import Trainer
 
     task = [o for o in EASY_TASK if not o.startswith(("algo.", "run.total_frames"))]
