@@ -1,11 +1,13 @@
 """How often a learned policy dips: dip events per million frames, over seeds' training evaluations.
 
-    python docs/dip_rate.py "label=outputs/<run>/seed_*" [...] [--ratio 0.8] [--learned 0.9]
+    python docs/dip_rate.py "label=outputs/<run>/seed_*" [...] [--ratio 0.8] [--learned 0.9] [--metric eval/success]
 
 For each seed, from its first training evaluation at ``--learned`` or more on, a dip event is a run of
 consecutive evaluations below ``--ratio`` of the seed's best. The rate is the events over the frames
 after learning, summed over the seeds of a label. If dips come at a constant rate r, a last quarter of
 L frames holds with probability about exp(-r L): the number printed for each label's mean last quarter.
+``--metric eval/select_candidate``: the same count for the learner's own policy in a run with
+``run.select_episodes`` (its success on the paired test's fresh scenarios), where ``eval/success`` is the kept one's.
 """
 
 import argparse
@@ -37,15 +39,16 @@ def main(argv=None) -> None:
     parser.add_argument("groups", nargs="+", help="LABEL=GLOB of seed run directories")
     parser.add_argument("--ratio", type=float, default=0.8)
     parser.add_argument("--learned", type=float, default=0.9)
+    parser.add_argument("--metric", default="eval/success", help="the scalar to count dips of (eval/select_candidate: the learner's)")
     args = parser.parse_args(argv)
     print("| runs | seeds | dip events (frames, M) | frames after learning (M) | dips per M frames | P(last quarter holds), per seed |")
     print("|---|---:|---|---:|---:|---:|")
     for label, runs in seed_groups(args.groups).items():
         starts, exposure, quarters = [], 0.0, []
         for run in runs:
-            frames, success = read_scalar(run, "eval/success")
+            frames, success = read_scalar(run, args.metric)
             if not frames:
-                raise SystemExit(f"error: {run} has no training evaluations (logs/train/scalars/eval/success.csv)")
+                raise SystemExit(f"error: {run} has no training evaluations (logs/train/scalars/{args.metric}.csv)")
             events, observed = dip_events(frames, success, args.ratio, args.learned)
             starts += events
             exposure += observed
