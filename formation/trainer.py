@@ -215,9 +215,10 @@ class Trainer:
         diffs = config_mismatches(state["config"], to_dict(self.cfg), architecture_keys(self.cfg.algo.name))
         if diffs:
             raise CheckpointError("checkpoint was trained with another configuration:\n  " + "\n  ".join(diffs))
-        if self.selector is not None:
-            self.selector.load_state_dict({"actor": state["actor"], **state["selection"]})
-            state = {**state, "actor": state["candidate_actor"]}  # the algorithm's own deployed actor
+        if self.selector is not None:  # a run that did not select before starts from the policy it deployed
+            self.selector.load_state_dict({"actor": state["actor"], **state.get("selection", {"assessments": 0})})
+        if "candidate_actor" in state:  # a selecting run's checkpoint: "actor" is the kept one, not the algorithm's
+            state = {**state, "actor": state["candidate_actor"]}
         self.algorithm.load_state_dict(state)
         c = state["counters"]
         self.frames, self.iteration = int(c["frames"]), int(c["iteration"])

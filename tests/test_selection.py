@@ -95,3 +95,24 @@ def test_each_assessment_has_new_scenarios_and_never_the_evaluations():
     seeds = {selection_seed(3, i, 12345) for i in range(100)}
     assert len(seeds) == 100 and 12345 not in seeds
     assert selection_seed(0, 12345 - 1_000_003, 12345) != 12345
+
+
+def test_a_resume_may_start_or_stop_selecting(tmp_path):
+    """Resumed with run.select_episodes from a run that did not select, the kept policy starts as the policy the run
+    deployed; resumed without it from one that did, the learner gets its own deployed actor back, not the kept one."""
+    from formation.trainer import Trainer
+
+    plain, selecting = (compose_config(TINY + ["logger=none", "algo.deploy=average"] + extra) for extra in ([], ["run.select_episodes=4"]))
+    before = Trainer(plain, tmp_path / "a")
+    with torch.no_grad():
+        for p in before.algorithm.actor.parameters():
+            p.add_(0.1)
+    after = Trainer(selecting, tmp_path / "b", resume_state=before.state())
+    assert torch.equal(_parameters(after.selector.actor), _parameters(before.algorithm.actor))
+    assert after.selector.assessments == 0
+
+    with torch.no_grad():
+        for p in after.selector.actor.parameters():  # the kept policy moves away from the learner's
+            p.sub_(0.3)
+    back = Trainer(plain, tmp_path / "c", resume_state=after.state())
+    assert torch.equal(_parameters(back.algorithm.actor), _parameters(after.algorithm.actor))
