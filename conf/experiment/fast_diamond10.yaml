@@ -3,7 +3,8 @@
 # nearest first in a fixed orientation, nearest-neighbour observations and the CPU-tuned TD3 (README,
 # "X-5 and diamond-10": with the index-ordered observation 1 seed of 5 ended above 0 %; "The deployed
 # actor": with this preset before its slot bonus, 5 stacked seeds ended at 92.1-95.0 % after 60 minutes;
-# with the bonus and the stronger ramp, 10 seeds on an AMD EPYC end at 96.9-99.0 %).
+# with the bonus and the stronger ramp, 10 seeds on an AMD EPYC end at 96.9-99.0 %; with policy checkpoints, every
+# last quarter of 10 seeds held, 9 end at 94.8-98.2 %, one never learned: 66.3 %).
 defaults:
   - override /formation: diamond
   - override /reward: hold
@@ -22,3 +23,4 @@ reward:
 run:
   total_frames: 100000000   # the time limit ends the run
   time_limit_minutes: 60
+  select_episodes: 100      # deploy the policy a paired test keeps (formation.selection): the learner dips about once per M frames, the kept policy did not in 10 seeds (README, "Policy checkpoints")
