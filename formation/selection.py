@@ -88,10 +88,10 @@ class PolicySelector:
             return
         for key, value in kept.items(True, True):
             fresh = new.get(key)
-            if value.dim() and value.shape[0] == self.n_seeds:  # seed-major parameters
+            # seed-major parameters; the action bounds (N, 2), equal in both, may pass here when N = K: no harm
+            if value.dim() and value.shape[0] == self.n_seeds:
                 mask = replaced.to(value.device).reshape(-1, *([1] * (value.dim() - 1)))
                 value.data.copy_(torch.where(mask, fresh.data, value.data))
-            # the rest (the action bounds, the same for every seed) stays
 
     def state_dict(self) -> dict[str, Any]:
         return {"actor": self.kept.state_dict(), "assessments": self.assessments}
