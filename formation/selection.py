@@ -16,6 +16,7 @@ library: TorchRL has no policy-checkpoint component.
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import torch
@@ -23,6 +24,7 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModuleBase
 
 from formation.config import Config
+from formation.env import make_env
 from formation.evaluation import run_episodes
 from formation.metrics import task_metrics
 
@@ -46,16 +48,16 @@ def per_seed_score(rollout, task, n_seeds: int) -> torch.Tensor:
 class PolicySelector:
     """The kept policy of each of K seeds, and the paired test that replaces it.
 
-    ``kept``: a module like the candidate (a seed-stacked ``models.make_actor`` actor for K > 1, its
-    parameters seed-major along dim 0), initialised to the candidate's current parameters.
+    The kept policy starts as a copy of ``candidate`` (a seed-stacked ``models.make_actor`` actor for K > 1,
+    its parameters seed-major along dim 0); a copy, so that building it draws nothing from the RNG.
     """
 
-    def __init__(self, cfg: Config, kept: TensorDictModuleBase, candidate: TensorDictModuleBase, make_env) -> None:
+    def __init__(self, cfg: Config, candidate: TensorDictModuleBase, device: torch.device) -> None:
         self.cfg, self.n_seeds = cfg, cfg.run.seeds
-        self.episodes, self.tolerance = cfg.run.select_episodes, cfg.run.select_tolerance
-        self.env = make_env(cfg, num_envs=self.n_seeds * self.episodes, seed=cfg.run.eval_seed, replicas=self.n_seeds)
-        self.kept = kept.requires_grad_(False)
-        self.kept.load_state_dict(candidate.state_dict())
+        self.tolerance = cfg.run.select_tolerance
+        self.env = make_env(cfg, num_envs=self.n_seeds * cfg.run.select_episodes, seed=cfg.run.eval_seed, device=device,
+                            replicas=self.n_seeds)
+        self.kept = copy.deepcopy(candidate).requires_grad_(False)
         self.assessments = 0
 
     @property

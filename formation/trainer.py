@@ -17,7 +17,6 @@ its own logs, so every per-run tool works on a member as on a run.
 
 from __future__ import annotations
 
-import copy
 import math
 import signal
 import time
@@ -68,8 +67,7 @@ class Trainer:
         frames_per_batch = cfg.env.num_envs * algorithm.steps_per_batch(cfg)  # per seed
         self.algorithm: Algorithm = algorithm(cfg, base_env, frames_per_batch, self.device, self.run_dir)
         # run.select_episodes: the policy the run deploys is the one kept by the paired test (formation.selection)
-        self.selector = PolicySelector(cfg, copy.deepcopy(self.algorithm.actor), self.algorithm.actor,
-                                       lambda *a, **kw: make_env(*a, device=self.device, **kw)) if cfg.run.select_episodes else None
+        self.selector = PolicySelector(cfg, self.algorithm.actor, self.device) if cfg.run.select_episodes else None
 
         self.frames = self.iteration = 0  # frames per seed
         self.best = [(-math.inf, -math.inf)] * k  # per seed: (success rate, return) of the best evaluation
@@ -154,9 +152,8 @@ class Trainer:
     def _evaluate_and_keep_best(self) -> list[dict[str, float]]:
         selected = self.selector.assess(self.algorithm.actor) if self.selector is not None else {}
         per_seed = self.evaluate_seeds()
-        for k, metrics in enumerate(per_seed):  # logged as eval/select_*: what the paired test saw
-            metrics.update({f"select_{name}": values[k].item() for name, values in selected.items()})
         for k, metrics in enumerate(per_seed):
+            metrics.update({f"select_{name}": values[k].item() for name, values in selected.items()})  # eval/select_*
             score = (metrics.get("success", 0.0), metrics["episode_return"])  # a VMAS scenario of its own: the return
             if score > self.best[k]:
                 self.best[k] = score
@@ -195,8 +192,8 @@ class Trainer:
         """Everything a resume needs (the replay buffer only ``with_buffer``)."""
         state = self.algorithm.state_dict(with_buffer=with_buffer)
         if self.selector is not None:  # "actor" is what evaluation and export load: the kept policy
-            state["candidate_actor"], state["actor"] = state["actor"], self.selector.actor.state_dict()
-            state["selection"] = {"assessments": self.selector.assessments}
+            selection = self.selector.state_dict()
+            state["candidate_actor"], state["actor"], state["selection"] = state["actor"], selection.pop("actor"), selection
         best_success, best_return = ([b[i] for b in self.best] for i in (0, 1))
         if self.n_seeds == 1:
             best_success, best_return = best_success[0], best_return[0]
