@@ -339,7 +339,8 @@ def test_experiment_presets_win_over_the_root_config():
     assert (fast.reward.name, fast.reward.c_slot, fast.reward.c_near, fast.reward.termination.value) == ("hold", -1.0, -25.0, "never")
     assert fast.reward.slot_bonus == 1.0
     assert (fast.env.observed_neighbours, fast.env.num_envs, fast.env.observation.value) == (4, 24, "slot")
-    assert (fast.env.slot_assignment.value, fast.reward.slot_frame.value) == ("greedy", "world")
+    assert (fast.env.slot_assignment.value, fast.reward.slot_frame.value, fast.env.agent_frame.value) == ("greedy", "world", "slot")
+    assert fast.run.select_episodes == 100
 
 
 @pytest.mark.parametrize("preset", sorted(p.stem for p in (ROOT / "conf" / "experiment").glob("*.yaml")))
