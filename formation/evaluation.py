@@ -88,7 +88,8 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
     elif policy_kind == "classical":
         if task is None:
             raise ConfigError(f"eval.policy = classical flies the formation task; env.scenario = {config.env.scenario!r} has none")
-        policy = make_classical_policy(task.formation, env.config.v_max, ClassicalGains(ev.k_f, ev.k_g, ev.k_r, ev.r_rep))
+        policy = make_classical_policy(task.formation, env.config.v_max, ClassicalGains(ev.k_f, ev.k_g, ev.k_r, ev.r_rep),
+                                       assigned_slots=("agents", "slot") in env.observation_spec.keys(True))
     elif policy_kind == "random":
         policy = None
     else:

@@ -270,3 +270,17 @@ def test_the_classical_controller_commands_world_velocities_whatever_the_agent_f
     _, _, world = evaluate_policy(compose_config(base), "classical", out_dir=tmp_path / "world")
     _, _, own = evaluate_policy(compose_config([*base, "env.agent_frame=slot"]), "classical", out_dir=tmp_path / "slot")
     assert own == world and world["success"]["mean"] > 0.5
+
+
+def test_the_classical_controller_flies_the_slots_the_env_assigned(tmp_path):
+    """env.slot_assignment = greedy gives agent i slot slot_i each episode and scores it there; the classical
+    baseline takes slot_i's rows of A_FM and A_GFM, so it reaches those rings as with fixed slots (it used the
+    paper's indices: 0 % of the rings on the diamond preset)."""
+    from formation.evaluation import evaluate_policy
+    from tests.test_train import compose_config
+
+    base = ["formation=x", "formation.n_agents=5", "env.observation=slot", "reward.slot_frame=world", "eval.episodes=32", "eval.gif=false"]
+    _, _, fixed = evaluate_policy(compose_config(base), "classical", out_dir=tmp_path / "fixed")
+    _, _, greedy = evaluate_policy(compose_config([*base, "env.slot_assignment=greedy"]), "classical", out_dir=tmp_path / "greedy")
+    assert fixed["goal_reached"]["mean"] > 0.5
+    assert greedy["goal_reached"]["mean"] >= fixed["goal_reached"]["mean"] - 0.1
