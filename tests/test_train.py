@@ -341,6 +341,9 @@ def test_experiment_presets_win_over_the_root_config():
     assert (fast.env.observed_neighbours, fast.env.num_envs, fast.env.observation.value) == (4, 24, "slot")
     assert (fast.env.slot_assignment.value, fast.reward.slot_frame.value, fast.env.agent_frame.value) == ("greedy", "world", "slot")
     assert fast.run.select_episodes == 100
+    x5 = compose_config(["experiment=fast_x5"])
+    assert (x5.formation.name, x5.formation.n_agents, x5.env.observed_neighbours, x5.reward.c_near) == ("x", 5, 2, -10.0)
+    assert (x5.run.total_frames, x5.run.time_limit_minutes, x5.run.select_episodes) == (100_000_000, 30, 100)
 
 
 @pytest.mark.parametrize("preset", sorted(p.stem for p in (ROOT / "conf" / "experiment").glob("*.yaml")))
