@@ -24,8 +24,9 @@ import hydra  # noqa: E402
 from omegaconf import DictConfig  # noqa: E402
 
 from formation.cli import prepare_run  # noqa: E402
-from formation.rundir import discard_if_unused, release_run_dir  # noqa: E402
-from formation.config import ConfigError, register_configs  # noqa: E402
+from formation.rundir import discard_if_unused, refuse_a_file_as_output_dir, release_run_dir  # noqa: E402
+from formation.config import ConfigError  # noqa: E402
+from formation.config_store import register_configs  # noqa: E402
 
 register_configs()
 
@@ -56,4 +57,5 @@ def main(cfg: DictConfig) -> float:
 
 
 if __name__ == "__main__":
+    refuse_a_file_as_output_dir(sys.argv[1:])
     main()

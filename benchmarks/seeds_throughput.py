@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def train_minutes(overrides: list[str]) -> float:
     """Wall minutes of one training run of ``conf/config.yaml`` + ``overrides``."""
     from formation.cli import load_config
-    from formation.config import register_configs
+    from formation.config_store import register_configs
     from formation.trainer import Trainer
 
     register_configs()

@@ -1,7 +1,7 @@
 """Collection FPS and TD3 gradient updates/s at the default sizes, against the CPU's matmul rate.
 
     .venv/bin/python benchmarks/train_throughput.py [overrides ...]      # e.g. formation=diamond
-    .venv/bin/python benchmarks/train_throughput.py --grid               # batch x width x bf16 table
+    .venv/bin/python benchmarks/train_throughput.py --grid               # batch x width table
 
 Builds the default training setup (conf/config.yaml plus the given Hydra overrides), then measures
 in one run, interleaved: a 1024^3 fp32 matmul (the machine's ceiling), collection with the actor
@@ -42,7 +42,7 @@ def matmul_gflops(n: int = 1024, reps: int = 10) -> float:
 
 def measure(overrides: list[str], repeats: int = 5, updates_per_repeat: int = 50) -> dict:
     """Collection frames/s, updates/s, FLOPs per update and the same-run matmul rate (medians)."""
-    from formation.config import as_config, register_configs
+    from formation.config_store import as_config, register_configs
     from formation.trainer import Trainer
 
     register_configs()
@@ -78,25 +78,7 @@ def measure(overrides: list[str], repeats: int = 5, updates_per_repeat: int = 50
     return dict(
         cfg=cfg, n=n, envs=env.batch_size[0], rows=rows, collect=statistics.median(collect), updates=ups,
         flops=flops_per_update, achieved=ups * flops_per_update / 1e9, ceiling=statistics.median(ceiling),
-        bf16_error=bf16_critic_error(td3) if algo.bf16 else None,
     )
-
-
-def bf16_critic_error(td3) -> tuple[float, float]:
-    """Numerics of bf16 autocast on one batch, against fp32: the relative error of the twin
-    critics' Q-values, and the cosine similarity of the critic-loss gradient (the same seed for
-    the target-smoothing noise in both, so only the precision differs)."""
-    batch = td3.buffer.sample()
-    params = [p for p in td3.loss.parameters() if p.requires_grad]
-    q_values, grads = [], []
-    for bf16 in (False, True):
-        torch.manual_seed(0)
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-            loss, _ = td3.loss.value_loss(batch.clone())
-            q_values.append(td3.loss.qvalue_network(batch.clone())["agents", "state_action_value"].float())
-        grads.append(torch.cat([g.flatten() for g in torch.autograd.grad(loss, params, allow_unused=True, materialize_grads=True)]))
-    error = (torch.linalg.vector_norm(q_values[1] - q_values[0]) / torch.linalg.vector_norm(q_values[0])).item()
-    return error, torch.nn.functional.cosine_similarity(grads[0], grads[1], dim=0).item()
 
 
 def main(overrides: list[str]) -> None:
@@ -114,22 +96,18 @@ def main(overrides: list[str]) -> None:
 
 
 def grid(overrides: list[str]) -> None:
-    """Updates/s and the fraction of the matmul rate against batch rows, network width and bf16."""
+    """Updates/s and the fraction of the matmul rate against batch rows and network width (bf16 autocast was
+    measured here too and removed: docs/notes/removed-switches.md)."""
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
-    print("| batch (agent rows) | cells | bf16 | updates/s | agent rows/s | GFLOP/s | of matmul rate | bf16: Q rel. error, grad cosine |")
-    print("|---:|---:|---|---:|---:|---:|---:|---|")
+    print("| batch (agent rows) | cells | updates/s | agent rows/s | GFLOP/s | of matmul rate |")
+    print("|---:|---:|---:|---:|---:|---:|")
     for cells in (128, 256):
         for batch in (256, 1024, 4096, 16384):
-            for bf16 in (False, True):
-                net = f"[{cells},{cells}]"
-                m = measure(
-                    [*overrides, f"algo.batch_size={batch}", f"model.actor_cells={net}", f"model.critic_cells={net}",
-                     f"algo.bf16={bf16}"],
-                    repeats=3, updates_per_repeat=max(5, 20_000 // batch),
-                )
-                numerics = "" if m["bf16_error"] is None else f"{100 * m['bf16_error'][0]:.2f} %, {m['bf16_error'][1]:.4f}"
-                print(f"| {m['rows']} | {cells} | {'yes' if bf16 else 'no'} | {m['updates']:,.1f} | {m['updates'] * m['rows']:,.0f} "
-                      f"| {m['achieved']:,.1f} | {100 * m['achieved'] / m['ceiling']:.0f} % | {numerics} |", flush=True)
+            net = f"[{cells},{cells}]"
+            m = measure([*overrides, f"algo.batch_size={batch}", f"model.actor_cells={net}", f"model.critic_cells={net}"],
+                        repeats=3, updates_per_repeat=max(5, 20_000 // batch))
+            print(f"| {m['rows']} | {cells} | {m['updates']:,.1f} | {m['updates'] * m['rows']:,.0f} "
+                  f"| {m['achieved']:,.1f} | {100 * m['achieved'] / m['ceiling']:.0f} % |", flush=True)
 
 
 if __name__ == "__main__":

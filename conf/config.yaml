@@ -17,7 +17,7 @@ resume: null              # a run directory or checkpoint to continue (its confi
 
 run:
   seeds: 1                # K > 1: K independent runs in one process (5 seeds: 1.64x the wall time of one; README, "Seeds")
-  total_frames: 2000000   # sub-env steps (E parallel envs x env steps), per seed
+  total_frames: 2000000   # sub-env steps (E parallel envs x env steps), per seed; 0: no frame budget (needs time_limit_minutes)
   steps_per_batch: 10     # batched env steps collected between update phases
   time_limit_minutes: 10  # stop after this much training wall time (summed over resumes; 0 = no limit)
   eval_every_frames: 32000
@@ -25,7 +25,6 @@ run:
   eval_seed: 12345        # the same scenarios at every evaluation
   keep_checkpoints: 3     # periodic checkpoints kept besides last.pt and best.pt
   checkpoint_every_frames: 320000
-  dip_checkpoint_ratio: 0.0  # > 0 (e.g. 0.8): dip_<F>.pt at the first evaluation of each dip below this share of a learned seed's best
   select_episodes: 0       # > 0 (e.g. 100): deploy the policy kept by a paired test on this many fresh scenarios at each evaluation (TD7's policy checkpoints)
   select_tolerance: 0.02   # ... the learner's actor replaces the kept one unless its success rate there is lower by more than this
   save_buffer: true       # dump the replay buffer with last.pt, for exact resumes

@@ -13,7 +13,8 @@ from typing import Any
 
 import torch
 
-from formation.config import default_config, to_dict
+from formation.config import to_dict
+from formation.config_store import default_config
 
 __all__ = ["CheckpointError", "save_checkpoint", "load_checkpoint", "find_checkpoint", "run_dir_of", "config_mismatches"]
 

@@ -21,7 +21,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from formation.algorithms import algorithm_class, architecture_keys
 from formation.checkpoint import CheckpointError, config_mismatches, find_checkpoint, load_checkpoint, run_dir_of
-from formation.config import FORMATION_SCENARIO, Config, ConfigError, EnvBackend, ObservationMode, as_config, to_dict
+from formation.config import FORMATION_SCENARIO, Config, ConfigError, EnvBackend, to_dict
+from formation.config_store import as_config
 from formation.env import resolve_device
 from formation.models import validate_model_config
 from formation.rundir import RunDirError, claim_run_dir, discard_if_unused, record_hydra
@@ -51,14 +52,13 @@ def validate(config: Config) -> None:
 
         validate_vmas_config(config.env)
     validate_model_config(config.model)
-    if config.model.slot_gain and not (ObservationMode(config.env.observation) is ObservationMode.slot and config.env.observe_goal):
-        raise ConfigError(f"model.slot_gain = {config.model.slot_gain} pulls to the observed slot: it needs env.observation=slot "
-                          f"with env.observe_goal=true (got env.observation={config.env.observation}, env.observe_goal={config.env.observe_goal})")
     algorithm_class(config.algo.name).validate(config)
     checks = [
         (config.eval.policy in ("rl", "classical", "random"), f"eval.policy = {config.eval.policy!r}; known: rl, classical, random"),
         (config.run.seeds >= 1, f"run.seeds = {config.run.seeds} must be >= 1"),
-        (config.run.total_frames >= 1, f"run.total_frames = {config.run.total_frames} must be >= 1"),
+        (config.run.total_frames >= 0, f"run.total_frames = {config.run.total_frames} must be >= 0 (0: no frame budget)"),
+        (config.run.total_frames or config.run.time_limit_minutes,
+         "run.total_frames = 0 (no frame budget) needs a time limit: set run.time_limit_minutes > 0"),
         (config.run.steps_per_batch >= 1, f"run.steps_per_batch = {config.run.steps_per_batch} must be >= 1"),
         (config.run.eval_episodes >= 1, f"run.eval_episodes = {config.run.eval_episodes} must be >= 1"),
         (config.run.eval_every_frames >= 1, f"run.eval_every_frames = {config.run.eval_every_frames} must be >= 1"),
@@ -70,10 +70,9 @@ def validate(config: Config) -> None:
          "the classical gains eval.k_f, eval.k_g, eval.k_r must be >= 0 and eval.r_rep > 0"),
         (config.run.time_limit_minutes >= 0, f"run.time_limit_minutes = {config.run.time_limit_minutes} must be >= 0 (0 = no limit)"),
         (config.run.keep_checkpoints >= 0, f"run.keep_checkpoints = {config.run.keep_checkpoints} must be >= 0"),
-        (0 <= config.run.dip_checkpoint_ratio < 1,
-         f"run.dip_checkpoint_ratio = {config.run.dip_checkpoint_ratio} must lie in [0, 1) (0: no dip checkpoints)"),
         (config.run.select_episodes >= 0, f"run.select_episodes = {config.run.select_episodes} must be >= 0 (0: no policy checkpoints)"),
-        (config.run.select_tolerance >= 0, f"run.select_tolerance = {config.run.select_tolerance} must be >= 0"),
+        (0 <= config.run.select_tolerance < 1,
+         f"run.select_tolerance = {config.run.select_tolerance} must lie in [0, 1) (a difference of success rates)"),
         (config.run.threads >= 0, f"run.threads = {config.run.threads} must be >= 0 (0 = torch's default)"),
         (config.logger.wandb_mode in ("offline", "online", "disabled"),
          f"logger.wandb_mode = {config.logger.wandb_mode!r}; known: offline, online, disabled"),

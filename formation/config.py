@@ -1,9 +1,10 @@
 """Typed configuration schema, registered with Hydra's ConfigStore.
 
-Each group of ``conf/`` has a dataclass here; the YAML files in ``conf/<group>/`` mirror them key
-for key with a comment each. Because ``conf/config.yaml`` starts from the registered root schema,
-Hydra rejects unknown keys and wrongly typed values before any work starts; :func:`validate`
-checks the values that a type cannot (ranges, indices, combinations).
+Each group of ``conf/`` has a dataclass here (an algorithm's, beside its class in ``formation/algorithms/``);
+the YAML files in ``conf/<group>/`` mirror them key for key with a comment each, and each group's base file
+holds the schema's defaults (``tests/test_config.py``). Because ``conf/config.yaml`` starts from the root
+schema that ``formation.config_store`` registers, Hydra rejects unknown keys and wrongly typed values before
+any work starts; ``formation.cli.validate`` checks the values that a type cannot (ranges, indices, combinations).
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any, Dict, List, Optional
 
-from hydra.core.config_store import ConfigStore
 
 __all__ = [
     "ObservationMode",
@@ -32,9 +32,6 @@ __all__ = [
     "CriticKind",
     "LoggerBackend",
     "AlgoConfig",
-    "TD3Config",
-    "PPOConfig",
-    "ALGORITHM_SCHEMAS",
     "ModelConfig",
     "RunConfig",
     "LoggerConfig",
@@ -42,9 +39,6 @@ __all__ = [
     "Config",
     "ConfigError",
     "FORMATION_SCENARIO",
-    "register_configs",
-    "as_config",
-    "default_config",
     "to_dict",
 ]
 
@@ -124,7 +118,6 @@ class FormationConfig:
     # min_agents .. n_agents (the env's agent slots; smaller teams are padded)
     shapes: List[str] = field(default_factory=list)
     min_agents: int = 3
-    size_power: float = 0.0  # within a shape, size n drawn with probability proportional to n ** size_power (0: uniform)
 
 
 @dataclass
@@ -151,11 +144,9 @@ class EnvConfig:
     goal_distance_min: float = 4.0
     goal_distance_max: float = 8.0
     start_grid: int = 0  # start cells per side (cell = 2 d_safe); 0 = ceil(sqrt(2 N))
-    observation: ObservationMode = ObservationMode.paper
+    observation: ObservationMode = ObservationMode.relative  # relative: learns ~4x faster than the paper's absolute positions
     observed_neighbours: int = 0  # beyond the paper: the k nearest other agents again, nearest first (x, y)
     slot_assignment: SlotAssignment = SlotAssignment.fixed  # beyond the paper: which agent flies which slot
-    swap_prob: float = 0.0  # slot_assignment greedy only: the share of episodes whose slots are then swap-refined (0: none)
-    observe_goal: bool = True  # slot observation only: also the goal relative to the agent (its norm grows with the formation)
     goal_clip: float = 0.0  # slot observation only: the observed goal shortened to at most this norm, direction kept (0: no limit)
     neighbour_radius: float = 0.0  # slot observation only: others farther than this are observed as absent (0: no limit)
     agent_frame: AgentFrame = AgentFrame.world  # slot observation only: the axes an agent observes and acts in (AgentFrame)
@@ -177,18 +168,13 @@ class RewardConfig:
     r_goal: float = 10.0
     r_collision: float = -50.0
     d_wp: float = 0.5
-    margin: float = 0.0  # beyond the paper: the bonus and the end of episode ask for d_wp - margin; success is judged at d_wp
     d_safe: float = 1.0
     c_f: float = -0.1
     c_g: float = -0.1
     goal_bonus: GoalBonus = GoalBonus.ring
     termination: Termination = Termination.ring
     c_slot: float = 0.0  # beyond the paper: weight of each agent's distance to its slot (0 = off)
-    slot_bonus: float = 0.0  # beyond the paper: paid to an agent every step it is within (d_wp - margin) / 2 of its own slot (0 = off)
-    slot_bonus_depth: float = 0.0  # the share of slot_bonus that grows from 0 at that radius to all of it on the slot (0 = a step)
-    slot_bonus_radius: float = 0.0  # the bonus's radius about the slot, at most (d_wp - margin) / 2 (0 = that)
-    slot_bonus_narrow_to: float = 0.0  # once a seed's training evaluation first reaches slot_bonus_narrow_at, its radius becomes this (0: never)
-    slot_bonus_narrow_at: float = 0.9  # ... that success rate
+    slot_bonus: float = 0.0  # beyond the paper: paid to an agent every step it is within d_wp / 2 of its own slot (0 = off)
     slot_frame: SlotFrame = SlotFrame.fit
     c_near: float = 0.0  # beyond the paper: per pair, times the near-miss ramp (0 at d_near, 1 at d_safe); 0 = off
     d_near: float = 1.5  # where the near-miss ramp starts (> d_safe)
@@ -202,7 +188,6 @@ class CriticKind(str, Enum):
 class DeployedActor(str, Enum):
     online = "online"  # the actor the gradient steps move (TD3's Algorithm 1)
     target = "target"  # its Polyak average, the target actor of the loss (rate algo.polyak)
-    average = "average"  # a slower Polyak average of its own (rate algo.deploy_polyak)
 
 
 class LoggerBackend(str, Enum):
@@ -214,62 +199,10 @@ class LoggerBackend(str, Enum):
 
 @dataclass
 class AlgoConfig:
-    """What every algorithm's schema has: ``name`` picks the schema and the algorithm class
-    (``ALGORITHM_SCHEMAS`` here, ``formation.algorithms.ALGORITHMS``)."""
+    """What every algorithm's schema has: ``name`` picks the algorithm class in ``formation.algorithms.ALGORITHMS``,
+    and its schema, ``config_class``, which lives beside it (``TD3Config`` in ``formation/algorithms/td3.py``)."""
 
     name: str = "td3"
-
-
-@dataclass
-class TD3Config(AlgoConfig):
-    """Multi-agent TD3 (``formation/algorithms/td3.py``); ``conf/algo/td3.yaml`` comments every key."""
-
-    name: str = "td3"
-    gamma: float = 0.99
-    lr_actor: float = 1.0e-4
-    lr_critic: float = 1.0e-3
-    lr_anneal_frames: int = 0  # both learning rates fall linearly to lr_end_fraction of their value over this many frames (0 = constant)
-    lr_end_fraction: float = 0.1
-    polyak: float = 0.995
-    buffer_size: int = 1_000_000  # agent transitions
-    batch_size: int = 1000  # agent transitions per gradient step
-    exploration_noise: float = 0.1  # std of the Gaussian exploration noise, times v_max
-    exploration_noise_end: float = 0.1  # annealed linearly to this over exploration_anneal_frames
-    exploration_anneal_frames: int = 0
-    policy_noise: float = 0.2  # target-policy smoothing std, times v_max (TD3's default; not in the paper)
-    noise_clip: float = 0.5  # clip of the smoothing noise, times v_max
-    policy_delay: int = 2  # critic steps per actor step
-    critic: CriticKind = CriticKind.local
-    deploy: DeployedActor = DeployedActor.online  # which actor is evaluated, kept as best/last and exported
-    deploy_polyak: float = 0.9995  # deploy=average: average <- rho average + (1 - rho) online, per actor step
-    updates_per_step: float = 1.0  # gradient steps per batched env step
-    warmup_frames: int = 5_000  # sub-env steps with uniform random actions before learning
-    reward_scale: float = 1.0  # rewards are multiplied by this in the critic's targets
-    loss_function: str = "l2"
-    max_grad_norm: Optional[float] = None
-    memmap: bool = False  # replay storage on disk (LazyMemmapStorage) instead of memory
-    bf16: bool = False  # bf16 autocast of the networks in the update (CPU AMX / GPU)
-
-
-@dataclass
-class PPOConfig(AlgoConfig):
-    """MAPPO / IPPO (``formation/algorithms/ppo.py``); ``conf/algo/mappo.yaml`` comments every key."""
-
-    name: str = "mappo"
-    critic: CriticKind = CriticKind.centralized  # centralized: MAPPO | local: IPPO
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    lr: float = 3.0e-4
-    rollout_steps: int = 50  # batched env steps per collected batch (replaces run.steps_per_batch)
-    epochs: int = 10  # passes over each batch
-    minibatch_size: int = 4096  # agent transitions per gradient step
-    clip_epsilon: float = 0.2
-    entropy_coeff: float = 0.0
-    critic_coeff: float = 1.0
-    normalize_advantage: bool = True
-    max_grad_norm: Optional[float] = 1.0
-    reward_scale: float = 0.1
-    init_log_std: float = -0.5  # log std of the policy's pre-tanh Gaussian at the start
 
 
 @dataclass
@@ -278,21 +211,19 @@ class ModelConfig:
     critic_cells: List[int] = field(default_factory=lambda: [128, 128])
     activation: str = "relu"
     critic_norm: bool = False  # LayerNorm after each hidden layer of the critic (before its activation)
-    slot_gain: float = 0.0  # actor: pre-tanh output + slot_gain (s_i - p_i), norm clipped at 1 (env.observation=slot); 0 = off
 
 
 @dataclass
 class RunConfig:
     seeds: int = 1  # independent runs trained together in one process (seed-stacked networks); > 1: seed_<k>/ per member
-    total_frames: int = 1_000_000  # sub-env steps (per seed)
+    total_frames: int = 2_000_000  # sub-env steps (per seed); 0: no frame budget (the time limit ends the run)
     steps_per_batch: int = 10  # batched env steps per collection
-    time_limit_minutes: float = 0.0  # stop after this much training wall time, summed over resumes (0 = no limit)
-    eval_every_frames: int = 50_000
+    time_limit_minutes: float = 10.0  # stop after this much training wall time, summed over resumes (0 = no limit)
+    eval_every_frames: int = 32_000
     eval_episodes: int = 200
     eval_seed: int = 12345
     keep_checkpoints: int = 3  # periodic checkpoints kept besides last and best
-    checkpoint_every_frames: int = 200_000
-    dip_checkpoint_ratio: float = 0.0  # > 0: dip_<F>.pt at the first evaluation of each dip below this share of a learned seed's best
+    checkpoint_every_frames: int = 320_000
     select_episodes: int = 0  # > 0: policy checkpoints (formation.selection): deploy the kept policy, tested on this many fresh scenarios per evaluation
     select_tolerance: float = 0.02  # the candidate replaces the kept policy unless its success rate there is lower by more than this
     save_buffer: bool = True  # keep the replay buffer with last.pt for exact resumes
@@ -330,7 +261,7 @@ class Config:
     formation: FormationConfig = field(default_factory=FormationConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
-    algo: AlgoConfig = field(default_factory=AlgoConfig)  # typed by ALGORITHM_SCHEMAS[algo.name] (see as_config)
+    algo: AlgoConfig = field(default_factory=AlgoConfig)  # typed by the schema of algo.name (formation.config_store.as_config)
     model: ModelConfig = field(default_factory=ModelConfig)
     run: RunConfig = field(default_factory=RunConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
@@ -338,51 +269,6 @@ class Config:
     device: str = "cpu"  # cpu | cuda | cuda:K | auto
     resume: Optional[str] = None  # run directory or checkpoint file to continue
     eval: EvalConfig = field(default_factory=EvalConfig)
-
-
-# algo.name -> its schema; a new algorithm adds one line here and one in formation.algorithms.ALGORITHMS
-ALGORITHM_SCHEMAS: dict[str, type[AlgoConfig]] = {"td3": TD3Config, "mappo": PPOConfig, "ippo": PPOConfig}
-
-
-def register_configs() -> None:
-    """Register the schemas with Hydra's ConfigStore (idempotent)."""
-    cs = ConfigStore.instance()
-    cs.store(name="base_config", node=Config)  # the root schema types every group below it
-    # each algorithm's schema, for its conf/algo/<name>.yaml to start from (`/schema/algo_<name>@_here_`);
-    # outside the `algo` group, so that Hydra's list of algo options shows only the YAML files
-    for name, schema in ALGORITHM_SCHEMAS.items():
-        cs.store(group="schema", name=f"algo_{name}", node=schema)
-
-
-def as_config(cfg) -> Config:
-    """A ``Config`` dataclass from a Hydra ``DictConfig`` or a plain dict (a checkpoint's saved
-    config), or a ``Config``, returned as is. The ``algo`` node is typed by the schema its ``name``
-    picks. Unknown keys and wrongly typed values raise here, naming the key.
-    """
-    from omegaconf import DictConfig, OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
-
-    if isinstance(cfg, Config):
-        return cfg
-    if not isinstance(cfg, (DictConfig, dict)):
-        raise TypeError(f"expected a Config, DictConfig or dict, got {type(cfg).__name__}")
-    # as plain containers: a key Hydra's `+key=value` added to a typed node is then checked like any other
-    plain = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else cfg
-    algo = plain.get("algo") or {}
-    name = algo.get("name", AlgoConfig.name)
-    if name not in ALGORITHM_SCHEMAS:
-        raise ConfigError(f"algo.name = {name!r}; known: {', '.join(ALGORITHM_SCHEMAS)}")
-    try:
-        root = OmegaConf.merge(OmegaConf.structured(Config), {"algo": OmegaConf.structured(ALGORITHM_SCHEMAS[name])})
-        return OmegaConf.to_object(OmegaConf.merge(root, plain))
-    except OmegaConfBaseException as err:
-        key = getattr(err, "full_key", None)
-        raise ConfigError(f"{key}: {str(err).splitlines()[0]}" if key else str(err).splitlines()[0]) from None
-
-
-def default_config(algo: str = AlgoConfig.name) -> Config:
-    """Every key at its schema default, with the schema of algorithm ``algo``."""
-    return as_config({"algo": {"name": algo}})
 
 
 def to_dict(config: Config) -> dict[str, Any]:

@@ -48,6 +48,7 @@ def run_episodes(env, policy=None, seed: int | None = None) -> TensorDictBase:
 
 _SCENARIO_PREFIXES = ("env.", "formation.", "reward.")
 _SCENARIO_GROUPS = ("formation=", "env=", "reward=")
+_APPLIES_TO_EVALUATION = (*_SCENARIO_PREFIXES, *_SCENARIO_GROUPS, "eval.", "device=")
 
 
 def _markdown(rows: list[tuple[str, dict[str, dict[str, float]]]]) -> str:
@@ -120,14 +121,28 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
     return out, table, summary
 
 
+def _command_line() -> list[str]:
+    """This command line's overrides (none outside a Hydra app)."""
+    try:
+        return list(HydraConfig.get().overrides.task)
+    except ValueError:  # called outside a Hydra app
+        return []
+
+
 def _command_line_scenario() -> tuple[list[str], list[str]]:
     """This command line's scenario overrides (``env.*``, ``formation.*``, ``reward.*``) and the
     scenario groups it chose (``formation=x``): what an evaluation changes of a run's config."""
-    try:
-        task = list(HydraConfig.get().overrides.task)
-    except ValueError:  # called outside a Hydra app
-        task = []
+    task = _command_line()
     return [o for o in task if o.startswith(_SCENARIO_PREFIXES)], [o.split("=", 1)[0] for o in task if o.startswith(_SCENARIO_GROUPS)]
+
+
+def refuse_training_overrides(task: list[str]) -> None:
+    """``ConfigError`` naming the overrides of ``task`` that an evaluation cannot apply: the algorithm, the
+    networks, the loop, the logger and the seed are the checkpoint's own (``algo=mappo`` would be ignored)."""
+    ignored = [o for o in task if not o.lstrip("+~").startswith(_APPLIES_TO_EVALUATION)]
+    if ignored:
+        raise ConfigError(f"{' '.join(ignored)}: training settings do not apply to an evaluation, which runs the checkpoint's "
+                          "own algorithm, networks and seeds; an evaluation takes env.*, formation.*, reward.*, eval.* and device")
 
 
 _WRITTEN_ROLE_KEYS = ("env.noncooperative=", "env.failed_agents=", "env.fail_step=")
@@ -174,6 +189,7 @@ def evaluate_from_config(cfg):
     """Everything ``evaluate.py`` does: yields ``(out_dir, markdown table)`` per evaluation."""
     scenario, groups = _command_line_scenario()
     ev = cfg.eval
+    device = any(o.startswith("device=") for o in _command_line())
 
     def with_eval(config_dict) -> Config:
         """A run's config with this command line's scenario and evaluation settings on top."""
@@ -182,6 +198,8 @@ def evaluate_from_config(cfg):
             merged[group] = cfg[group]
         merged = OmegaConf.merge(merged, OmegaConf.from_dotlist(scenario))
         merged.eval = ev
+        if device:  # where to evaluate is this command line's choice
+            merged.device = cfg.device
         if ev.noncooperative is not None:
             merged.env.noncooperative = list(ev.noncooperative)
         if _writes_roles(scenario, ev):  # a written scenario replaces the training's random roles
@@ -191,6 +209,7 @@ def evaluate_from_config(cfg):
         return load_config(merged)
 
     try:
+        refuse_training_overrides(_command_line())
         if ev.policy != "rl" and not (ev.run or ev.checkpoint):
             config = with_eval(OmegaConf.to_container(cfg, resolve=True))
             out, table, _ = evaluate_policy(config, ev.policy, out_dir=Path(HydraConfig.get().runtime.output_dir) / (ev.name or ev.policy))

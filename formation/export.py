@@ -30,7 +30,7 @@ from torch import nn
 from formation.checkpoint import CheckpointError, find_checkpoint, load_checkpoint
 from formation.cli import load_config
 from formation.env import make_env
-from formation.models import ACTIVATIONS, SlotPrior, _linear_names, load_policy, make_actor
+from formation.models import ACTIVATIONS, _linear_names, load_policy, make_actor
 
 __all__ = ["onboard_actor", "export_actor", "decision_latency"]
 
@@ -44,17 +44,6 @@ class _ScaledTanh(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.v_max * torch.tanh(x)
-
-
-class _PulledActor(nn.Module):
-    """``v_max * tanh(SlotPrior(o, mlp(o)))`` (``model.slot_gain``): the network's output pulled to the slot."""
-
-    def __init__(self, mlp: nn.Sequential, prior: SlotPrior, v_max: float) -> None:
-        super().__init__()
-        self.mlp, self.prior, self.head = mlp, prior, _ScaledTanh(v_max)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.head(self.prior(x, self.mlp(x)))
 
 
 def onboard_actor(state: dict) -> tuple[nn.Module, int]:
@@ -73,9 +62,6 @@ def onboard_actor(state: dict) -> tuple[nn.Module, int]:
         linear.weight.data.copy_(mlp.params[name]["weight"].data)
         linear.bias.data.copy_(mlp.params[name]["bias"].data)
         layers += [linear, ACTIVATIONS[config.model.activation]()]
-    if config.model.slot_gain:
-        body = nn.Sequential(*layers[:-1])  # no activation after the last layer
-        return _PulledActor(body, SlotPrior(config.model.slot_gain), env.config.v_max).eval(), env.obs_dim
     layers[-1] = _ScaledTanh(env.config.v_max)  # the head: no activation after the last layer, tanh scaling instead
     return nn.Sequential(*layers).eval(), env.obs_dim
 

@@ -27,9 +27,8 @@ from torchrl.data import Bounded
 from torchrl.modules import MultiAgentMLP, TanhModule
 
 from formation.config import ConfigError, ModelConfig
-from formation.task import OBSERVED_SLOT
 
-__all__ = ["make_actor", "make_critic", "make_mlp", "member_actor", "load_policy", "SeedStackedMLP", "SlotPrior", "validate_model_config",
+__all__ = ["make_actor", "make_critic", "make_mlp", "member_actor", "load_policy", "SeedStackedMLP", "validate_model_config",
            "ACTIVATIONS"]
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
@@ -40,26 +39,6 @@ class _ConcatObsAction(nn.Module):
 
     def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return torch.cat([observation, action], dim=-1)
-
-
-class SlotPrior(nn.Module):
-    """The actor's pre-tanh output ``(..., N, 2)`` plus a proportional pull to the agent's own slot.
-
-    ``param + gain * (s_i - p_i)``, the added term's norm clipped at 1 (``tanh(1) v_max = 0.76 v_max``),
-    with ``s_i - p_i`` the slot entries of the ``slot`` observation ``(..., N, D)`` (after g - p_i). The
-    network learns around it (residual policy learning: Silver et al. 2018, Johannink et al. 2019). The
-    clip keeps tanh out of saturation far from the slot, where the network must steer round the others.
-    No parameters: the gain comes from the config. Tried on diamond-10 (README, *A pull to the slot in
-    the actor*): learned sooner, but each network learned to cancel most of the pull at rest.
-    """
-
-    def __init__(self, gain: float) -> None:
-        super().__init__()
-        self.gain = gain
-
-    def forward(self, observation: torch.Tensor, param: torch.Tensor) -> torch.Tensor:
-        pull = self.gain * observation[..., OBSERVED_SLOT]
-        return param + pull / torch.linalg.vector_norm(pull, dim=-1, keepdim=True).clamp_min(1.0)
 
 
 class SeedStackedMLP(nn.Module):
@@ -156,8 +135,6 @@ def validate_model_config(config: ModelConfig) -> None:
         cells = list(getattr(config, key))
         if any(c < 1 for c in cells):
             raise ConfigError(f"model.{key} = {cells}: every hidden layer needs >= 1 cell ([] = no hidden layer)")
-    if config.slot_gain < 0:
-        raise ConfigError(f"model.slot_gain = {config.slot_gain} must be >= 0 (0 = no pull to the slot)")
 
 
 def make_mlp(n_in: int, n_out: int, n_agents: int, cells: list[int], activation: str, *, centralized: bool, share: bool, device,
@@ -187,15 +164,12 @@ def make_actor(n_agents: int, obs_dim: int, action_spec: Bounded, config: ModelC
     """Shared deterministic policy: ``("agents", "observation")`` -> ``("agents", "action")`` in the spec's bounds.
 
     ``action_spec``: the leaf action spec of one env, shape ``(N, 2)``; ``n_seeds > 1``: one policy
-    per seed over a seed-major batch. ``config.slot_gain > 0``: a ``SlotPrior`` between the network and tanh.
+    per seed over a seed-major batch.
     """
     net = make_mlp(obs_dim, 2, n_agents, config.actor_cells, config.activation, centralized=False, share=True, device=device,
                    n_seeds=n_seeds)
-    prior = [TensorDictModule(SlotPrior(config.slot_gain), in_keys=[("agents", "observation"), ("agents", "param")],
-                              out_keys=[("agents", "param")])] if config.slot_gain else []
     return TensorDictSequential(
         TensorDictModule(net, in_keys=[("agents", "observation")], out_keys=[("agents", "param")]),
-        *prior,
         TanhModule(in_keys=[("agents", "param")], out_keys=[("agents", "action")], spec=action_spec),
     )
 

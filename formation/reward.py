@@ -271,18 +271,10 @@ def slot_errors(positions: Tensor, goal: Tensor, offsets: Tensor, active: Tensor
     return torch.linalg.vector_norm(positions - slot_targets(positions, goal, offsets, active, fit_rotation), dim=-1)
 
 
-def slot_bonus_shares(slot_error: Tensor, radius: float | Tensor, depth: float = 0.0) -> Tensor:
-    """``(..., N)`` slot errors -> ``(..., N)`` share of the slot bonus each agent is paid, in [0, 1]
-    (``radius`` a number, or a tensor that broadcasts, e.g. ``(E, 1)`` per episode).
-
-    Within ``radius`` of its slot an agent gets ``1 - depth`` for being there plus ``depth`` times its
-    depth ``1 - error / radius``; outside, 0. ``depth = 0`` is a step (the same pay anywhere inside,
-    so nothing but c_slot pulls to the centre, and a team can rest with two agents on the rim of one
-    edge: the knife edge of issue 13); ``depth = 1`` is a cone with no step at the rim.
-    """
-    inside = slot_error < radius
-    shares = (1.0 - depth) + depth * (1.0 - slot_error / radius)
-    return torch.where(inside, shares, torch.zeros_like(shares))
+def slot_bonus_shares(slot_error: Tensor, radius: float) -> Tensor:
+    """``(..., N)`` slot errors -> ``(..., N)`` 1.0 for each agent within ``radius`` of its own slot, else 0.0:
+    the share of the slot bonus it is paid (a step: the same pay anywhere inside)."""
+    return (slot_error < radius).to(slot_error.dtype)
 
 
 def proximity_sums(pair_dist: Tensor, d_safe: float = 1.0, d_near: float = 1.5) -> Tensor:

@@ -22,7 +22,7 @@ from pathlib import Path
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-__all__ = ["RunDirError", "ensure_writable", "claim_run_dir", "release_run_dir", "discard_if_unused", "record_hydra"]
+__all__ = ["RunDirError", "ensure_writable", "claim_run_dir", "release_run_dir", "discard_if_unused", "record_hydra", "refuse_a_file_as_output_dir"]
 
 
 class RunDirError(RuntimeError):
@@ -102,3 +102,12 @@ def record_hydra(run_dir: Path, cfg: DictConfig) -> None:
     (record / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
     (record / "overrides.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(list(hydra_cfg.overrides.task))))
     (record / "hydra.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create({"hydra": hydra_cfg})))
+
+
+def refuse_a_file_as_output_dir(argv: list[str]) -> None:
+    """Stop with one line when ``hydra.run.dir`` or ``hydra.sweep.dir`` on the command line ``argv`` names an
+    existing file: Hydra would fail inside its own start-up with a traceback, before any of ours runs."""
+    for arg in argv:
+        key, _, value = arg.partition("=")
+        if key.lstrip("+") in ("hydra.run.dir", "hydra.sweep.dir") and Path(value).exists() and not Path(value).is_dir():
+            raise SystemExit(f"error: {key.lstrip('+')} = {value} is a file, not a directory: give the run a folder")

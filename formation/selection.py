@@ -1,6 +1,6 @@
 """Policy checkpoints after TD7 (Fujimoto et al. 2023, "For SALE"): the run deploys the policy it kept.
 
-With ``run.select_episodes = M > 0`` the loop keeps a policy beside the learner's deployed actor
+With ``run.select_episodes = M > 0`` this callback of the loop (``formation.callbacks``) keeps a policy beside the learner's deployed actor
 (``algo.deploy``, the candidate). At every training evaluation both play the same M fresh scenarios,
 new ones each time and never the evaluation's; the candidate replaces the kept policy of its seed
 unless its success rate there is lower by more than ``run.select_tolerance``. Evaluation,
@@ -23,12 +23,12 @@ import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModuleBase
 
-from formation.config import Config
+from formation.callbacks import Callback
 from formation.env import make_env
 from formation.evaluation import run_episodes
 from formation.metrics import task_metrics
 
-__all__ = ["PolicySelector", "selection_seed"]
+__all__ = ["PolicySelection", "selection_seed"]
 
 
 def selection_seed(seed: int, index: int, eval_seed: int) -> int:
@@ -45,23 +45,37 @@ def per_seed_score(rollout, task, n_seeds: int) -> torch.Tensor:
     return values.reshape(n_seeds, -1).float().nanmean(-1)
 
 
-class PolicySelector:
-    """The kept policy of each of K seeds, and the paired test that replaces it.
+class PolicySelection(Callback):
+    """The kept policy of each of K seeds, and the paired test that replaces it: a ``Callback`` of the loop.
 
-    The kept policy starts as a copy of ``candidate`` (a seed-stacked ``models.make_actor`` actor for K > 1,
-    its parameters seed-major along dim 0); a copy, so that building it draws nothing from the RNG.
+    The kept policy starts as a copy of the learner's deployed actor (a seed-stacked ``models.make_actor``
+    actor for K > 1, its parameters seed-major along dim 0); a copy, so that building it draws nothing from
+    the RNG. A run that resumes a checkpoint that did not select starts from the policy that run deployed.
     """
 
-    def __init__(self, cfg: Config, candidate: TensorDictModuleBase, device: torch.device) -> None:
-        self.cfg, self.n_seeds = cfg, cfg.run.seeds
-        self.tolerance = cfg.run.select_tolerance
-        self.env = make_env(cfg, num_envs=self.n_seeds * cfg.run.select_episodes, seed=cfg.run.eval_seed, device=device,
-                            replicas=self.n_seeds)
-        self.kept = copy.deepcopy(candidate).requires_grad_(False)
+    name = "policy_selection"
+
+    def __init__(self, episodes: int, tolerance: float) -> None:
+        self.episodes, self.tolerance = episodes, tolerance
+        self.kept: TensorDictModuleBase | None = None
         self.assessments = 0
 
-    @property
-    def actor(self) -> TensorDictModuleBase:
+    def on_setup(self, trainer) -> None:
+        cfg = trainer.cfg
+        self.n_seeds, self.seed, self.eval_seed = cfg.run.seeds, cfg.seed, cfg.run.eval_seed
+        self.env = make_env(cfg, num_envs=self.n_seeds * self.episodes, seed=cfg.run.eval_seed, device=trainer.device,
+                            replicas=self.n_seeds)
+        self.kept = copy.deepcopy(trainer.algorithm.actor).requires_grad_(False)
+
+    def on_resume(self, trainer, checkpoint: dict[str, Any]) -> None:
+        saved = checkpoint.get("callbacks", {}).get(self.name)
+        self.load_state_dict(saved if saved is not None else {"actor": checkpoint["actor"], "assessments": 0})
+
+    def on_evaluation(self, trainer) -> dict[str, torch.Tensor]:
+        """The paired test of the learner's deployed actor against the kept one: ``select_*`` per seed."""
+        return {f"select_{name}": value for name, value in self.assess(trainer.algorithm.actor).items()}
+
+    def deployed(self, actor: TensorDictModuleBase) -> TensorDictModuleBase:
         return self.kept
 
     def scores(self, actor: TensorDictModuleBase, seed: int) -> torch.Tensor:
@@ -72,7 +86,7 @@ class PolicySelector:
         """Both policies on this assessment's scenarios; each seed's kept policy becomes the candidate's
         unless the candidate scores lower by more than the tolerance. Returns ``(K,)`` tensors: ``candidate``
         and ``kept`` (the scores, the kept one's before any replacement) and ``replaced`` (1.0 / 0.0)."""
-        seed = selection_seed(self.cfg.seed, self.assessments, self.cfg.run.eval_seed)
+        seed = selection_seed(self.seed, self.assessments, self.eval_seed)
         self.assessments += 1
         with torch.random.fork_rng(devices=[self.env.device] if self.env.device.type == "cuda" else []):
             new, old = self.scores(candidate, seed), self.scores(self.kept, seed)

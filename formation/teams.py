@@ -8,8 +8,7 @@ slots ``0 .. n - 1`` and the others are *absent* (``present`` False): parked far
 never moving, never observed, never rewarded (their reward is 0, their observation zeros).
 
 ``TeamPool`` is the mixture: every (shape, size) pair the config allows, padded once at start-up;
-``sample`` draws a shape uniformly, then one of its sizes (uniformly, or weighted by n ** size_power),
-for each sub-env.
+``sample`` draws a shape uniformly, then one of its sizes uniformly, for each sub-env.
 
 Slot assignment (``env.slot_assignment``): ``greedy_assignment`` hands out slots nearest pair first,
 ``swap_refined_assignment`` then swaps pairs until no swap shortens the summed squared flight, and
@@ -18,7 +17,6 @@ Slot assignment (``env.slot_assignment``): ``greedy_assignment`` hands out slots
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import torch
@@ -111,8 +109,6 @@ class TeamPool:
             raise ConfigError(f"formation.shapes = {list(config.shapes)}: unknown {unknown}; known: {', '.join(BUILTIN_SHAPES)}")
         if not 2 <= config.min_agents <= n_max:
             raise ConfigError(f"need 2 <= formation.min_agents <= formation.n_agents, got {config.min_agents} and {n_max}")
-        if not math.isfinite(config.size_power):
-            raise ConfigError(f"formation.size_power = {config.size_power}: need a finite number (0: sizes uniform)")
         formations, shape_of = [], []
         for s, shape in enumerate(config.shapes):
             sizes = [n for n in range(config.min_agents, n_max + 1) if BUILTIN_SHAPES[shape].accepts(n)]
@@ -125,16 +121,15 @@ class TeamPool:
                 except FormationError as err:
                     raise ConfigError(f"formation.shapes: {err}") from None
                 shape_of.append(s)
-        self.n_agents, self.shapes, self.size_power = n_max, list(config.shapes), float(config.size_power)
+        self.n_agents, self.shapes = n_max, list(config.shapes)
         self.names = [f"{f.name}-{f.n_agents}" for f in formations]
         self.shape_of = torch.tensor(shape_of, device=device)
-        self.sizes = torch.tensor([f.n_agents for f in formations], dtype=torch.float32, device=device)
         self.teams = Team(*(torch.stack(parts) for parts in zip(*(self._padded(f, n_max, device) for f in formations))))
 
     def to(self, device) -> "TeamPool":
         pool = object.__new__(TeamPool)
-        pool.n_agents, pool.shapes, pool.names, pool.size_power = self.n_agents, self.shapes, self.names, self.size_power
-        pool.shape_of, pool.sizes = self.shape_of.to(device), self.sizes.to(device)
+        pool.n_agents, pool.shapes, pool.names = self.n_agents, self.shapes, self.names
+        pool.shape_of = self.shape_of.to(device)
         pool.teams = Team(*(t.to(device) for t in self.teams))
         return pool
 
@@ -160,16 +155,12 @@ class TeamPool:
         return len(self.names)
 
     def sample(self, rng: torch.Generator, e: int) -> Tensor:
-        """``(E,)`` team indices: a shape uniformly, then one of its sizes n with probability
-        proportional to ``n ** size_power`` (0: uniformly)."""
+        """``(E,)`` team indices: a shape uniformly, then one of its sizes uniformly."""
         device = self.shape_of.device
         shape = torch.randint(len(self.shapes), (e,), generator=rng, device=device)
         of_shape = self.shape_of.unsqueeze(0) == shape.unsqueeze(1)  # (E, P)
-        # the largest of P random keys u ** (1 / w), restricted to the shape's teams, is team p with
-        # probability w_p / sum w (Efraimidis & Spirakis); w = 1 leaves the keys as drawn
+        # the largest of P uniform keys, restricted to the shape's teams: one of them, uniformly
         keys = torch.rand(e, len(self), generator=rng, device=device)
-        if self.size_power != 0.0:
-            keys = keys.pow(self.sizes.pow(-self.size_power))
         return keys.masked_fill(~of_shape, -1.0).argmax(-1)
 
 

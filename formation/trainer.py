@@ -13,6 +13,9 @@ update for all K; see ``formation.algorithms.td3``). Frames count per seed. The 
 keeps the stacked state (``checkpoints/last.pt``, for resumes); each member k gets ``seed_<k>/``
 with its own ``best.pt`` / ``last.pt`` (plain single-seed actors, what ``evaluate.py`` reads) and
 its own logs, so every per-run tool works on a member as on a run.
+
+Training-time behaviour beyond that (policy selection, diagnostics) plugs in as a ``formation.callbacks.Callback``:
+``callbacks_from_config`` builds the ones the config asks for, and ``Trainer(..., callbacks=[...])`` takes more.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import math
 import signal
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import torch
 from torchrl.collectors import Collector
@@ -30,23 +33,28 @@ from torchrl.record.loggers import get_logger
 from tqdm.auto import tqdm
 
 from formation.algorithms import Algorithm, algorithm_class, architecture_keys
+from formation.callbacks import Callback
 from formation.checkpoint import CheckpointError, config_mismatches, save_checkpoint
 from formation.config import Config, LoggerBackend, to_dict
 from formation.env import make_env, resolve_device
 from formation.evaluation import run_episodes
 from formation.metrics import iqm, task_metrics
-from formation.selection import PolicySelector
-from formation.task import slot_bonus_radius
+from formation.selection import PolicySelection
 
-__all__ = ["Trainer"]
+__all__ = ["Trainer", "callbacks_from_config"]
 
-LEARNED_SUCCESS = 0.9  # a seed whose best evaluation reached this has learned: below a share of it, a dip
+
+def callbacks_from_config(cfg: Config) -> list[Callback]:
+    """The callbacks the config asks for: ``run.select_episodes > 0``, policy selection (``formation.selection``)."""
+    return [PolicySelection(cfg.run.select_episodes, cfg.run.select_tolerance)] if cfg.run.select_episodes else []
 
 
 class Trainer:
-    """Builds everything from a ``Config`` and trains; ``resume_state`` continues a checkpoint."""
+    """Builds everything from a ``Config`` and trains; ``resume_state`` continues a checkpoint; ``callbacks``
+    come after those of :func:`callbacks_from_config`."""
 
-    def __init__(self, cfg: Config, run_dir: str | Path, resume_state: dict[str, Any] | None = None) -> None:
+    def __init__(self, cfg: Config, run_dir: str | Path, resume_state: dict[str, Any] | None = None,
+                 callbacks: Sequence[Callback] = ()) -> None:
         self.cfg, self.run_dir = cfg, Path(run_dir)
         self.ckpt_dir = self.run_dir / "checkpoints"
         if cfg.run.threads:
@@ -66,29 +74,31 @@ class Trainer:
         algorithm = algorithm_class(cfg.algo.name)
         frames_per_batch = cfg.env.num_envs * algorithm.steps_per_batch(cfg)  # per seed
         self.algorithm: Algorithm = algorithm(cfg, base_env, frames_per_batch, self.device, self.run_dir)
-        # run.select_episodes: the policy the run deploys is the one kept by the paired test (formation.selection)
-        self.selector = PolicySelector(cfg, self.algorithm.actor, self.device) if cfg.run.select_episodes else None
+        self.callbacks = [*callbacks_from_config(cfg), *callbacks]
+        for callback in self.callbacks:
+            callback.on_setup(self)
 
         self.frames = self.iteration = 0  # frames per seed
         self.best = [(-math.inf, -math.inf)] * k  # per seed: (success rate, return) of the best evaluation
-        self.in_dip = [False] * k  # per seed: its last evaluation was a dip (run.dip_checkpoint_ratio)
         self.periodic: list[str] = []
         self.loss_history: list[tuple[int, float]] = []  # (frames, mean of the first loss) per update phase
         self.minutes = 0.0  # training wall time, summed over resumes
         self._stop_signal: str | None = None
         if resume_state is not None:
             self._load(resume_state)
-        self._narrow_slot_bonus()
 
+        kwargs = self.algorithm.collector_kwargs(self.frames)
+        if kwargs.get("init_random_frames"):  # the collector acts at random for whole batches: say so, in whole batches
+            kwargs["init_random_frames"] = -(-kwargs["init_random_frames"] // (k * frames_per_batch)) * k * frames_per_batch
         self.collector = Collector(
             self.env,
             self.algorithm.policy,
             frames_per_batch=k * frames_per_batch,
-            total_frames=k * max(frames_per_batch, cfg.run.total_frames - self.frames),
+            total_frames=-1,  # endless: the loop stops the run (its frame budget, time limit or a signal)
             auto_register_policy_transforms=False,  # the policy is stateless: no InitTracker needed
             return_same_td=True,  # each batch is consumed (copied into storage) before the next: no clone
             device=self.device,
-            **self.algorithm.collector_kwargs(self.frames),
+            **kwargs,
         )
         if resume_state is not None:
             # building the collector drew random numbers; put the RNG back where the run stopped
@@ -138,9 +148,12 @@ class Trainer:
 
     @property
     def deployed(self):
-        """The deterministic policy the run evaluates, saves and exports: the kept one (``run.select_episodes``)
-        or the algorithm's."""
-        return self.selector.actor if self.selector is not None else self.algorithm.actor
+        """The deterministic policy the run evaluates, saves and exports: the algorithm's, as the callbacks
+        pass it on (policy selection deploys the policy it kept)."""
+        actor = self.algorithm.actor
+        for callback in self.callbacks:
+            actor = callback.deployed(actor)
+        return actor
 
     def evaluate_seeds(self) -> list[dict[str, float]]:
         """Each seed's deployed policy on the fixed, seeded evaluation scenarios (the same for all)."""
@@ -150,10 +163,10 @@ class Trainer:
         return [{name: values[k] for name, values in per_seed.items()} for k in range(self.n_seeds)]
 
     def _evaluate_and_keep_best(self) -> list[dict[str, float]]:
-        selected = self.selector.assess(self.algorithm.actor) if self.selector is not None else {}
+        extra = {name: values for callback in self.callbacks for name, values in callback.on_evaluation(self).items()}
         per_seed = self.evaluate_seeds()
         for k, metrics in enumerate(per_seed):
-            metrics.update({f"select_{name}": values[k].item() for name, values in selected.items()})  # eval/select_*
+            metrics.update({name: values[k].item() for name, values in extra.items()})  # e.g. eval/select_*
             score = (metrics.get("success", 0.0), metrics["episode_return"])  # a VMAS scenario of its own: the return
             if score > self.best[k]:
                 self.best[k] = score
@@ -161,62 +174,38 @@ class Trainer:
                     self.save("best.pt")
                 else:
                     self._save_member(k, "best.pt")
-            self._keep_dip(k, metrics.get("success", 0.0))
-        self._narrow_slot_bonus()
         return per_seed
-
-    def _keep_dip(self, k: int, success: float) -> None:
-        """``run.dip_checkpoint_ratio``: seed ``k``'s policy as ``dip_<F>.pt`` at the first evaluation of each
-        dip, an evaluation below that share of its best once it has learned (best >= LEARNED_SUCCESS, the
-        dip events of ``docs/dip_rate.py``): the policy inside a dip, to look into (``docs/holding_diagnosis.py``)."""
-        ratio = self.cfg.run.dip_checkpoint_ratio
-        in_dip = ratio > 0 and self.best[k][0] >= LEARNED_SUCCESS and success < ratio * self.best[k][0]
-        if in_dip and not self.in_dip[k]:
-            self._save_member(k, f"dip_{self.frames:010d}.pt")
-        self.in_dip[k] = in_dip
-
-    def _narrow_slot_bonus(self) -> None:
-        """``reward.slot_bonus_narrow_to``: each seed whose best evaluation has reached ``slot_bonus_narrow_at``
-        trains from now on with the narrower slot bonus (a margin once learned: a wide bonus is found early,
-        a narrow one holds the team off the rim of d_wp, README). A function of ``best``: resumes agree."""
-        rc = self.cfg.reward
-        if not rc.slot_bonus_narrow_to:
-            return
-        wide = slot_bonus_radius(rc)
-        radius = torch.tensor([rc.slot_bonus_narrow_to if best >= rc.slot_bonus_narrow_at else wide for best, _ in self.best])
-        if (radius != wide).any():  # best never falls: a seed once narrowed stays so
-            self.env.base_env.task.set_slot_bonus_radius(radius.repeat_interleave(self.cfg.env.num_envs))  # seed-major blocks of E
 
     # ---------------------------------------------------------------------------------- checkpoints
     def state(self, with_buffer: bool = False) -> dict[str, Any]:
-        """Everything a resume needs (the replay buffer only ``with_buffer``)."""
-        state = self.algorithm.state_dict(with_buffer=with_buffer)
-        if self.selector is not None:  # "actor" is what evaluation and export load: the kept policy
-            selection = self.selector.state_dict()
-            state["candidate_actor"], state["actor"], state["selection"] = state["actor"], selection.pop("actor"), selection
+        """Everything a resume needs (the replay buffer only ``with_buffer``): ``actor``, the deployed policy (what
+        evaluation and export load), ``algorithm``, the algorithm's own state, ``callbacks``, each callback's."""
         best_success, best_return = ([b[i] for b in self.best] for i in (0, 1))
         if self.n_seeds == 1:
             best_success, best_return = best_success[0], best_return[0]
-        state["counters"].update({"frames": self.frames, "iteration": self.iteration, "best_success": best_success,
-                                  "best_return": best_return, "minutes": self.minutes})
-        state.update({
+        return {
+            "actor": self.deployed.state_dict(),
+            "algorithm": self.algorithm.state_dict(with_buffer=with_buffer),
+            "callbacks": {c.name: state for c in self.callbacks if (state := c.state_dict())},
+            "counters": {"frames": self.frames, "iteration": self.iteration, "best_success": best_success,
+                         "best_return": best_return, "minutes": self.minutes},
             "periodic": list(self.periodic),
             "rng": {"torch": torch.get_rng_state(),
                     **({"cuda": torch.cuda.get_rng_state(self.device)} if self.device.type == "cuda" else {})},
             "config": to_dict(self.cfg),
             "env": self.env.base_env.get_state(),
-        })
-        return state
+        }
 
     def _load(self, state: dict[str, Any]) -> None:
         diffs = config_mismatches(state["config"], to_dict(self.cfg), architecture_keys(self.cfg.algo.name))
         if diffs:
             raise CheckpointError("checkpoint was trained with another configuration:\n  " + "\n  ".join(diffs))
-        if self.selector is not None:  # a run that did not select before starts from the policy it deployed
-            self.selector.load_state_dict({"actor": state["actor"], **state.get("selection", {"assessments": 0})})
-        if "candidate_actor" in state:  # a selecting run's checkpoint: "actor" is the kept one, not the algorithm's
-            state = {**state, "actor": state["candidate_actor"]}
-        self.algorithm.load_state_dict(state)
+        if "algorithm" not in state:
+            raise CheckpointError("checkpoint was written before the algorithm's state had its own key (formation < 0.2): "
+                                  "it can be evaluated and exported, not resumed")
+        for callback in self.callbacks:
+            callback.on_resume(self, state)
+        self.algorithm.load_state_dict(state["algorithm"])
         c = state["counters"]
         self.frames, self.iteration = int(c["frames"]), int(c["iteration"])
         success, ret = c["best_success"], c["best_return"]
@@ -279,7 +268,7 @@ class Trainer:
         next_eval = (self.frames // run.eval_every_frames + 1) * run.eval_every_frames
         next_ckpt = (self.frames // run.checkpoint_every_frames + 1) * run.checkpoint_every_frames
         next_log = self.frames + cfg.logger.log_every_frames
-        bar = tqdm(total=run.total_frames, initial=self.frames, unit="frame", unit_scale=True,
+        bar = tqdm(total=run.total_frames or None, initial=self.frames, unit="frame", unit_scale=True,
                    disable=not run.progress, dynamic_ncols=True, desc="train")
         try:
             for batch in self.collector:
@@ -295,10 +284,12 @@ class Trainer:
                 logs.update(episode_stats(batch))
                 member_logs = [episode_stats(block) for block in batch.chunk(self.n_seeds)] if self.n_seeds > 1 else []
                 logs.update(self.algorithm.log_values())
+                for callback in self.callbacks:
+                    callback.on_batch(self, batch, logs)
 
                 out_of_time = bool(run.time_limit_minutes) and (
                     start_minutes + (time.perf_counter() - start) / 60 > run.time_limit_minutes)
-                stopping = bool(self._stop_signal) or out_of_time or self.frames >= run.total_frames
+                stopping = bool(self._stop_signal) or out_of_time or 0 < run.total_frames <= self.frames
                 # a stopping run evaluates the policy it is about to save: its last words describe last.pt
                 evaluated = self.frames >= next_eval or stopping
                 if evaluated:

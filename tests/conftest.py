@@ -1,12 +1,9 @@
 import os
-import warnings
 
 import pytest
 import torch
 
 os.environ.setdefault("WANDB_MODE", "offline")
-warnings.filterwarnings("ignore", category=DeprecationWarning)
-warnings.filterwarnings("ignore", category=UserWarning)
 torch.set_num_threads(1)  # tests run in parallel workers; one thread each
 
 

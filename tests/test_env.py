@@ -1,7 +1,5 @@
 """FormationEnv: specs, dynamics, episodes, resets, seeding, scripted agents, config errors."""
 
-import math
-
 import pytest
 import torch
 from hypothesis import given, settings
@@ -9,7 +7,7 @@ from hypothesis import strategies as st
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
-from formation.config import ConfigError, EnvConfig, ObstacleConfig, RewardConfig
+from formation.config import ConfigError, ObstacleConfig, RewardConfig
 from formation.env import FormationEnv, observation_dim
 from formation.reward import formation_reward, slot_errors
 from formation.shapes import BUILTIN_SHAPES, make_formation
@@ -48,7 +46,7 @@ def test_check_env_specs(name, mode, num_envs):
 
 
 def test_check_env_specs_with_observed_obstacles_and_noise():
-    env = v3_env(num_envs=8, obs_noise=0.1, obstacles=ObstacleConfig(count=4, observed=2, penalty=-50.0))
+    env = v3_env(num_envs=8, observation="paper", obs_noise=0.1, obstacles=ObstacleConfig(count=4, observed=2, penalty=-50.0))
     check_env_specs(env, seed=0)
     assert env.obs_dim == observation_dim(3, "paper") + 6
 
@@ -201,7 +199,7 @@ def test_slot_observation_needs_slot_offsets():
 
 
 def test_paper_observation_layout():
-    env = v3_env(num_envs=2)
+    env = v3_env(num_envs=2, observation="paper")
     td = env.reset()
     p, g = td["agents", "position"], td["goal"]
     obs = td["agents", "observation"]
@@ -262,54 +260,22 @@ def test_slot_shaping_needs_slot_offsets():
         FormationEnv(no_offsets, reward=RewardConfig(c_slot=-1.0))
 
 
-@pytest.mark.parametrize("margin, depth, radius, paid", [
-    (0.0, 0.0, 0.0, [0.7, 0.7, 0.0]),
-    (0.2, 0.0, 0.0, [0.7, 0.0, 0.0]),
-    (0.0, 0.5, 0.0, [0.7, 0.35 + 0.35 * 0.2, 0.0]),  # half the bonus for being inside, half times the depth 1 - 0.2 / 0.25
-    (0.0, 1.0, 0.0, [0.7, 0.7 * 0.2, 0.0]),
-    (0.0, 0.0, 0.15, [0.7, 0.0, 0.0]),  # a narrower radius than d_wp / 2: agent 1, 0.2 off, is outside it
-    (0.0, 0.0, 0.21, [0.7, 0.7, 0.0]),  # just wider than agent 1's 0.2: inside
-])
-def test_slot_bonus_pays_each_agent_within_half_the_tolerance_of_its_own_slot(margin, depth, radius, paid):
-    world = dict(TEAM.__dict__, slot_frame="world", margin=margin, slot_bonus_depth=depth, slot_bonus_radius=radius)
+def test_slot_bonus_pays_each_agent_within_half_the_tolerance_of_its_own_slot():
+    world = dict(TEAM.__dict__, slot_frame="world")
     plain, bonus = (v3_env(reward=RewardConfig(**{**world, "slot_bonus": b})) for b in (0.0, 0.7))
     goal = torch.tensor([9.0, 9.0])
-    # agent 0 on its slot, agent 1 0.2 off (inside d_wp / 2 = 0.25, outside (d_wp - 0.2) / 2), agent 2 0.3 off
+    # agent 0 on its slot, agent 1 0.2 off (inside d_wp / 2 = 0.25), agent 2 0.3 off (outside)
     positions = goal + plain.formation.offsets + torch.tensor([[0.0, 0.0], [0.2, 0.0], [0.0, 0.3]])
     for env in (plain, bonus):
         place(env, positions, goal=goal)
     delta = (bonus.step(zero_action(bonus))["next", "agents", "info", "r_goal"]
              - plain.step(zero_action(plain))["next", "agents", "info", "r_goal"])
-    torch.testing.assert_close(delta[0].squeeze(-1), torch.tensor(paid))
-
-
-def test_slot_bonus_radius_set_per_episode_pays_by_each_episodes_radius():
-    world = dict(TEAM.__dict__, slot_frame="world", slot_bonus=0.7)
-    env = v3_env(reward=RewardConfig(**world), num_envs=2)
-    plain = v3_env(reward=RewardConfig(**{**world, "slot_bonus": 0.0}), num_envs=2)
-    env.task.set_slot_bonus_radius(torch.tensor([0.25, 0.15]))  # episode 1 narrowed
-    goal = torch.tensor([9.0, 9.0])
-    positions = goal + env.formation.offsets + torch.tensor([[0.0, 0.0], [0.2, 0.0], [0.0, 0.3]])
-    for e in (env, plain):
-        place(e, positions, goal=goal)
-    delta = (env.step(zero_action(env))["next", "agents", "info", "r_goal"]
-             - plain.step(zero_action(plain))["next", "agents", "info", "r_goal"]).squeeze(-1)
-    torch.testing.assert_close(delta, torch.tensor([[0.7, 0.7, 0.0], [0.7, 0.0, 0.0]]))  # agent 1, 0.2 off: outside 0.15
+    torch.testing.assert_close(delta[0].squeeze(-1), torch.tensor([0.7, 0.7, 0.0]))
 
 
 def test_slot_bonus_must_be_a_bonus_and_needs_slot_offsets():
     with pytest.raises(ConfigError, match=r"reward.slot_bonus = -1.0: need a bonus >= 0"):
         v3_env(reward=RewardConfig(slot_bonus=-1.0))
-    with pytest.raises(ConfigError, match=r"reward.slot_bonus_depth = 1.5 must lie in \[0, 1\]"):
-        v3_env(reward=RewardConfig(slot_bonus_depth=1.5))
-    with pytest.raises(ConfigError, match=r"reward.slot_bonus_radius = 0.3 must lie in \[0, \(d_wp - margin\) / 2 = 0.25\]"):
-        v3_env(reward=RewardConfig(slot_bonus_radius=0.3))
-    with pytest.raises(ConfigError, match=r"reward.slot_bonus_narrow_to = 0.3 must lie in \[0, the bonus radius 0.2\]"):
-        v3_env(reward=RewardConfig(slot_bonus=1.0, slot_bonus_radius=0.2, slot_bonus_narrow_to=0.3))
-    with pytest.raises(ConfigError, match=r"reward.slot_bonus_narrow_to = 0.1 narrows the slot bonus, and reward.slot_bonus is 0"):
-        v3_env(reward=RewardConfig(slot_bonus_narrow_to=0.1))
-    with pytest.raises(ConfigError, match=r"reward.slot_bonus_narrow_at = 0.0 is a success rate in \(0, 1\]"):
-        v3_env(reward=RewardConfig(slot_bonus=1.0, slot_bonus_narrow_to=0.1, slot_bonus_narrow_at=0.0))
     formation = make_formation("v")
     no_offsets = type(formation)("custom", formation.a_fm, formation.a_gfm, formation.edge_mask, None)
     with pytest.raises(ConfigError, match="reward.slot_bonus = 1.0 needs slot offsets"):
@@ -377,21 +343,6 @@ def test_team_reward_terminates_on_formation_and_pays_once():
     out = env.step(zero_action(env))["next"]
     assert out["terminated"].all()
     torch.testing.assert_close(out["agents", "reward"], torch.full((2, 3, 1), 10.0))
-
-
-def test_margin_pays_and_ends_deeper_inside_but_success_is_judged_at_d_wp():
-    import dataclasses
-
-    env = FormationEnv(make_formation("v"), reward=dataclasses.replace(TEAM, margin=0.25), num_envs=1, seed=0)
-    env.reset()
-    offsets = env.formation.offsets
-    place(env, offsets * (1 + 0.3 / offsets.norm(dim=-1).max()), goal=[0.0, 0.0])  # worst ring error 0.3
-    out = env.step(zero_action(env))["next"]
-    assert out["formation_reached"].all() and out["rings_reached"].all()  # within d_wp = 0.5
-    assert not out["terminated"].any() and (out["agents", "info", "r_goal"] <= 0).all()  # not within 0.25: no bonus
-    place(env, offsets, goal=[0.0, 0.0])
-    out = env.step(zero_action(env))["next"]
-    assert out["terminated"].all() and (out["agents", "reward"] == 10.0).all()
 
 
 def test_partial_reset_touches_only_masked_envs():

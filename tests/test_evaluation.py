@@ -1,6 +1,7 @@
 """Metrics on hand-built trajectories, the classical baseline, and evaluate.py end to end."""
 
 import json
+import re
 import math
 import subprocess
 import sys
@@ -160,6 +161,23 @@ def tiny_run(tmp_path_factory):
     run = tmp_path_factory.mktemp("run")
     run_train(*TINY, "run.total_frames=200", f"hydra.run.dir={run}")
     return run
+
+
+@pytest.mark.parametrize("override", ["algo=mappo", "run.eval_episodes=3", "model.actor_cells=[8]", "seed=3"])
+def test_training_settings_are_refused_by_an_evaluation(override):
+    from formation.config import ConfigError
+    from formation.evaluation import refuse_training_overrides
+
+    refuse_training_overrides(["formation=x", "env.obs_noise=0.1", "eval.episodes=4", "device=cpu", "+reward.d_near=2"])  # they apply
+    with pytest.raises(ConfigError, match=rf"^{re.escape(override)}: training settings do not apply to an evaluation"):
+        refuse_training_overrides(["formation=x", override])
+
+
+def test_an_evaluation_with_a_training_setting_stops_before_it_writes(tiny_run, tmp_path):
+    proc = run_evaluate(f"run={tiny_run}", "algo=mappo", "eval.name=refused", f"hydra.run.dir={tmp_path}/out", check=False)
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    assert "error: algo=mappo: training settings do not apply to an evaluation" in proc.stderr
+    assert not (tiny_run / "eval" / "refused").exists()
 
 
 def test_evaluate_end_to_end(tiny_run, tmp_path):

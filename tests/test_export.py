@@ -13,7 +13,7 @@ from tests.test_train import compose_config
 
 
 @pytest.mark.parametrize("overrides", [[], ["formation=x", "formation.n_agents=5", "env.observed_neighbours=2", "model.activation=tanh"],
-                                       ["experiment=fast_diamond10", "model.slot_gain=2"]])
+                                       ["experiment=fast_diamond10"]])
 def test_exported_actors_give_the_eager_actions(tmp_path, overrides):
     config = compose_config(overrides)
     env = make_env(config, num_envs=1)

@@ -52,6 +52,7 @@ def test_a_dead_owners_lock_is_taken_over(tmp_path):
         claim_run_dir(tmp_path)
     holder.kill()
     holder.wait()
+    holder.stdout.close()
     assert f"process {holder.pid}" in claim_run_dir(tmp_path)  # the stale owner's line is returned
     release_run_dir(tmp_path)
     assert claim_run_dir(tmp_path) is None  # released cleanly: no stale owner
@@ -101,3 +102,13 @@ def test_an_interrupt_during_start_up_is_one_line_and_exit_130(tmp_path):
     assert proc.returncode == 130, output[-2000:]
     assert "Traceback" not in output and "SIGINT during start-up: stopped before training, no checkpoint written" in output
     assert not (tmp_path / "checkpoints").exists()
+
+
+@pytest.mark.parametrize("script, key", [("train.py", "hydra.run.dir"), ("evaluate.py", "hydra.sweep.dir")])
+def test_an_output_dir_that_is_a_file_is_one_line(tmp_path, script, key):
+    file = tmp_path / "a_file"
+    file.write_text("mine")
+    proc = subprocess.run([sys.executable, script, f"{key}={file}"], cwd=ROOT, capture_output=True, text=True, env=ENV, timeout=120)
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    assert f"error: {key} = {file} is a file, not a directory" in proc.stderr
+    assert file.read_text() == "mine" and list(tmp_path.iterdir()) == [file]

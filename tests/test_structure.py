@@ -82,12 +82,30 @@ def test_losses_are_those_of_before_the_split(tmp_path, name):
     assert losses == pytest.approx(golden_losses, rel=1e-3)  # another CPU rounds otherwise; a change of behaviour moves them far more
 
 
-def test_algorithms_are_chosen_by_name():
-    from formation.algorithms import ALGORITHMS, TD3
-    from formation.config import ALGORITHM_SCHEMAS, ConfigError, TD3Config, as_config
+def test_algorithms_are_chosen_by_name_from_one_registry():
+    from formation.algorithms import ALGORITHMS, PPO, TD3
+    from formation.algorithms.td3 import TD3Config
+    from formation.config import ConfigError
+    from formation.config_store import as_config
 
-    assert ALGORITHMS.keys() == ALGORITHM_SCHEMAS.keys()
     config = compose_config(["algo=td3"])
-    assert isinstance(config.algo, TD3Config) and ALGORITHMS[config.algo.name] is TD3
+    assert isinstance(config.algo, TD3Config) and ALGORITHMS[config.algo.name] is TD3 and TD3.config_class is TD3Config
+    assert ALGORITHMS["ippo"] is ALGORITHMS["mappo"] is PPO
     with pytest.raises(ConfigError, match="algo.name = 'sac'; known: td3"):
         as_config({"algo": {"name": "sac"}})
+
+
+def test_every_module_is_one_job_under_400_lines():
+    long = {str(p.relative_to(PACKAGE)): n for p in PACKAGE.rglob("*.py") if (n := len(p.read_text().splitlines())) >= 400}
+    assert not long, f"split these by concern: {long}"
+
+
+def test_no_layer_reaches_into_another():
+    """The loop and its callbacks use other objects' public parts only: no private attribute (``x._y``) of an object
+    they do not own."""
+    import re
+
+    for name in ("trainer.py", "callbacks.py", "selection.py"):
+        source = (PACKAGE / name).read_text()
+        reaching = [m for m in re.findall(r"\b(?!self\b)\w+\.(_[a-z]\w*)", source) if not m.startswith("__")]
+        assert not reaching, f"{name} reaches into {reaching}"

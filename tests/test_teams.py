@@ -20,8 +20,8 @@ SLOT_OBS = EnvConfig(observation="slot", observed_neighbours=4)
 SHAPES = ["v", "x", "diamond", "line", "circle", "grid"]
 
 
-def pool(n_agents=12, shapes=SHAPES, min_agents=3, size_power=0.0):
-    config = FormationConfig(name="mixed", n_agents=n_agents, shapes=list(shapes), min_agents=min_agents, size_power=size_power)
+def pool(n_agents=12, shapes=SHAPES, min_agents=3):
+    config = FormationConfig(name="mixed", n_agents=n_agents, shapes=list(shapes), min_agents=min_agents)
     return TeamPool(config, d_safe=1.0)
 
 
@@ -51,25 +51,11 @@ def test_pool_draws_shapes_uniformly_then_sizes():
     assert abs(share[0] / share.sum() - 0.5) < 0.03
 
 
-def test_size_power_weights_sizes_within_a_shape():
-    p = pool(size_power=2.0)
-    index = p.sample(torch.Generator().manual_seed(0), 60000)
-    per_shape = torch.bincount(p.shape_of[index], minlength=len(SHAPES)).float() / 60000
-    torch.testing.assert_close(per_shape, torch.full((6,), 1 / 6), atol=0.01, rtol=0)  # shapes stay uniform
-    count = torch.bincount(index, minlength=len(p)).float()
-    x5, x9 = p.names.index("x-5"), p.names.index("x-9")
-    assert abs(count[x9] / (count[x5] + count[x9]) - 81 / (25 + 81)) < 0.02
-    v = [k for k, name in enumerate(p.names) if name.startswith("v-")]  # v-3, 5, 7, 9, 11
-    want = torch.tensor([3.0, 5, 7, 9, 11]) ** 2
-    torch.testing.assert_close(count[v] / count[v].sum(), want / want.sum(), atol=0.015, rtol=0)
-
-
 @pytest.mark.parametrize("config, message", [
     (dict(shapes=["v", "hexagon"]), "unknown \\['hexagon'\\]"),
     (dict(shapes=["x"], n_agents=4), "'x' takes N = 4k \\+ 1"),
     (dict(shapes=[], n_agents=12), "needs formation.n_agents"),
     (dict(min_agents=1), "min_agents"),
-    (dict(size_power=float("nan")), "size_power = nan"),
 ])
 def test_bad_mixtures_are_named(config, message):
     base = dict(shapes=SHAPES, n_agents=12, min_agents=3)
@@ -108,7 +94,7 @@ def test_a_team_in_a_mixture_is_that_team_alone():
     alone.reset()
     v5 = mixed.task.pool.names.index("v-5")
     mixed._team_index = torch.full((4,), v5)
-    mixed._positions = mixed.task._parking.expand(4, 12, 2).clone()  # where absent agents stand
+    mixed._positions = mixed.task.parking.expand(4, 12, 2).clone()  # where absent agents stand
     mixed._positions[:, :5] = alone._positions
     mixed._goal = alone._goal.clone()
     action = torch.randn(4, 12, 2)
@@ -233,28 +219,6 @@ def test_assigned_slots_shorten_the_flight_and_metrics_follow_them():
     torch.testing.assert_close(c["agents", "position"], b["agents", "position"])
     assert (squared_cost(c["agents", "position"], slots, c["agents", "slot"])
             <= squared_cost(b["agents", "position"], slots, b["agents", "slot"]) + 1e-4).all()
-
-
-def test_swap_prob_swap_refines_that_share_of_the_greedy_episodes():
-    def slots(assignment, swap_prob=0.0):
-        config = dataclasses.replace(SLOT_OBS, slot_assignment=assignment, swap_prob=swap_prob)
-        env = FormationEnv(make_formation("circle", 9), config, TEAM_SLOT, num_envs=512, seed=0)
-        env.set_seed(0)
-        return env.reset()["agents", "slot"]
-
-    greedy, swap = slots("greedy"), slots("swap")
-    torch.testing.assert_close(slots("greedy", 1.0), swap)
-    differ = (greedy != swap).any(-1)  # the episodes where swaps change greedy's slots
-    assert differ.float().mean() > 0.2
-    half = slots("greedy", 0.5)
-    as_swap, as_greedy = (half == swap).all(-1), (half == greedy).all(-1)
-    assert (as_swap | as_greedy).all()  # each episode is one or the other
-    share = as_swap[differ].float().mean()  # among those that tell them apart
-    assert 0.4 < share < 0.6
-    with pytest.raises(ConfigError, match=r"env.swap_prob = 0.5 swap-refines .* needs env.slot_assignment = greedy, got swap"):
-        FormationEnv(make_formation("v", 5), dataclasses.replace(SLOT_OBS, slot_assignment="swap", swap_prob=0.5), TEAM_SLOT)
-    with pytest.raises(ConfigError, match=r"env.swap_prob is a probability in \[0, 1\], got 1.5"):
-        FormationEnv(make_formation("v", 5), dataclasses.replace(SLOT_OBS, slot_assignment="greedy", swap_prob=1.5), TEAM_SLOT)
 
 
 def test_random_roles_one_scripted_and_one_failing_agent_per_episode():

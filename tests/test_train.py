@@ -8,7 +8,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from formation.checkpoint import load_checkpoint
-from formation.config import as_config, register_configs
+from formation.config_store import as_config, register_configs
 from formation.shapes import FormationError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -65,7 +65,7 @@ def test_smoke_run_writes_checkpoints_and_logs(tmp_path, algo, critic, loss):
     assert (scalars / "eval" / "success.csv").is_file() and (scalars / "train" / f"{loss}.csv").is_file()
     state = load_checkpoint(tmp_path / "checkpoints" / "last.pt")
     assert state["counters"]["frames"] == 400 and state["config"]["algo"]["critic"] == critic
-    assert state["counters"]["updates"] > 0
+    assert state["algorithm"]["counters"]["updates"] > 0
 
 
 @pytest.mark.parametrize("logger, marker", [("wandb", "wandb"), ("tensorboard", "events.out.tfevents")])
@@ -74,7 +74,7 @@ def test_other_loggers_write_inside_the_run_directory(tmp_path, logger, marker):
     assert any(marker in str(p) for p in (tmp_path / "logs").rglob("*")), list((tmp_path / "logs").rglob("*"))
 
 
-@pytest.mark.parametrize("seeds, team", [(1, ["env.obs_noise=0.05"]), (2, ["algo.deploy=average"]), (1, ["experiment=generalist", "formation.n_agents=5", "algo.batch_size=32",
+@pytest.mark.parametrize("seeds, team", [(1, ["env.obs_noise=0.05"]), (2, []), (1, ["experiment=generalist", "formation.n_agents=5", "algo.batch_size=32",
                                                                  "run.time_limit_minutes=0", "env.noncooperative_prob=0.5"]),
                                         (1, ["env=vmas", "env.vmas.dynamics=pid", "env.obs_noise=0.05"]), (1, ["algo=mappo"]),
                                         (2, ["algo=mappo"])],
@@ -82,13 +82,12 @@ def test_other_loggers_write_inside_the_run_directory(tmp_path, logger, marker):
 def test_resumed_run_continues_exactly_where_it_stopped(tmp_path, seeds, team):
     from formation.trainer import Trainer
 
-    # with the learning rates annealing over 600 frames (15 batches of 40), so the schedule must resume too;
-    # run.seeds = 2: the stacked state (networks, per-seed buffer columns, bests) resumes as exactly;
-    # a mixture: each sub-env's team, slot assignment and roles resume with the episode; deploy=average:
-    # the deployed average resumes too (the evaluations, hence the bests, would differ otherwise)
+    # with the exploration noise annealing (td3_fast), so its schedule must resume too; run.seeds = 2: the
+    # stacked state (networks, per-seed buffer columns, bests) resumes as exactly; a mixture: each sub-env's
+    # team, slot assignment and roles resume with the episode; deploy=target (td3_fast): the deployed target
+    # actor resumes too (the evaluations, hence the bests, would differ otherwise)
     ppo = tiny_for(team) is PPO_TINY
-    anneal = [] if ppo else ["algo.lr_anneal_frames=600"]
-    common = team + tiny_for(team) + ["logger=none", "run.eval_every_frames=400", *anneal, f"run.seeds={seeds}"]
+    common = team + tiny_for(team) + ["logger=none", "run.eval_every_frames=400", f"run.seeds={seeds}"]
     straight = Trainer(compose_config(common + ["run.total_frames=800"]), tmp_path / "straight")
     straight.train()
     first = Trainer(compose_config(common + ["run.total_frames=400"]), tmp_path / "resumed")
@@ -101,12 +100,9 @@ def test_resumed_run_continues_exactly_where_it_stopped(tmp_path, seeds, team):
     assert second.loss_history == straight.loss_history[len(first.loss_history):]
     assert len(second.loss_history) > 0
     assert second.best == straight.best and len(second.best) == seeds
-    if ppo:
-        return
-    lr = lambda trainer: trainer.optim_actor.param_groups[0]["lr"]  # noqa: E731
-    base = first.cfg.algo.lr_actor
-    assert lr(first) == pytest.approx(base * (1 - 0.9 * 8 / 15))  # 8 batches of learning after the warm-up
-    assert lr(second) == lr(straight) == pytest.approx(base * 0.1)
+    if not ppo:
+        sigma = lambda trainer: trainer.algorithm.exploration.sigma.item()  # noqa: E731
+        assert sigma(second) == sigma(straight) < sigma(first)
 
 
 def test_resume_through_the_command_line(tmp_path):
@@ -118,7 +114,7 @@ def test_resume_through_the_command_line(tmp_path):
     assert proc.returncode != 0 and "Traceback" not in proc.stderr
     assert "the checkpoint was trained with another configuration" in proc.stderr and "formation.n_agents: 3 in the checkpoint, 5 requested" in proc.stderr
     # last.pt holds the filled part of the replay buffer, not the whole preallocated storage
-    buffer = load_checkpoint(tmp_path / "checkpoints" / "last.pt")["buffer"]["data"]
+    buffer = load_checkpoint(tmp_path / "checkpoints" / "last.pt")["algorithm"]["buffer"]["data"]
     assert buffer["agents"]["observation"].untyped_storage().nbytes() == buffer["agents"]["observation"].nbytes
 
 
@@ -218,19 +214,17 @@ def test_the_last_words_describe_the_saved_policy(tmp_path):
     assert int(float(logged[-1].split(",")[0])) == 440
 
 
-@pytest.mark.parametrize("seeds, deploy", [(1, []), (2, []), (2, ["algo.deploy=average", "algo.deploy_polyak=0.995"])],
-                         ids=["target", "target-two-seeds", "average-at-the-target-rate"])
-def test_the_deployed_actor_is_the_polyak_average(tmp_path, seeds, deploy):
+@pytest.mark.parametrize("seeds", [1, 2], ids=["target", "target-two-seeds"])
+def test_the_deployed_actor_is_the_polyak_average(tmp_path, seeds):
     """algo.deploy=target (td3_fast's): what is evaluated and saved as last.pt (each seed's too) acts
-    as the loss's target actor, not as the online one; the online actor is saved beside it for resumes.
-    deploy=average keeps an average of its own: at the target's rate (polyak 0.995) it is the target."""
+    as the loss's target actor, not as the online one; the online actor is saved beside it for resumes."""
     import torch
     from tensordict import TensorDict
     from formation.models import make_actor
     from formation.trainer import Trainer
 
-    config = compose_config(TINY + ["run.total_frames=400", f"run.seeds={seeds}"] + deploy)
-    assert config.algo.deploy == ("average" if deploy else "target") and config.algo.polyak == 0.995
+    config = compose_config(TINY + ["run.total_frames=400", f"run.seeds={seeds}"])
+    assert config.algo.deploy == "target" and config.algo.polyak == 0.995
     trainer = Trainer(config, tmp_path)
     trainer.train()
     algo, env = trainer.algorithm, trainer.eval_env
@@ -244,45 +238,14 @@ def test_the_deployed_actor_is_the_polyak_average(tmp_path, seeds, deploy):
 
     saved = load_checkpoint(tmp_path / "checkpoints" / "last.pt")
     spec = env.full_action_spec_unbatched["agents", "action"]
-    for key, expected in (("actor", target), ("online_actor", online)):
+    for state, expected in ((saved["actor"], target), (saved["algorithm"]["actor"], online)):
         actor = make_actor(env.n_agents, env.obs_dim, spec, config.model, n_seeds=seeds)
-        actor.load_state_dict(saved[key])
+        actor.load_state_dict(state)
         torch.testing.assert_close(act(actor, obs), expected)
     if seeds > 1:  # seed 1's own checkpoint: the target actor's block of seed 1 (seed-major rows 6-11)
         member = make_actor(env.n_agents, env.obs_dim, spec, config.model)
         member.load_state_dict(load_checkpoint(tmp_path / "seed_1" / "checkpoints" / "last.pt")["actor"])
         torch.testing.assert_close(act(member, obs[6:]), target[6:])
-
-
-def test_the_slot_gain_adds_a_clipped_pull_to_the_slot_and_alone_flies_each_agent_there():
-    """model.slot_gain = 2: the action is v_max tanh(network + 2 (s_i - p_i)), the added term's norm
-    clipped at 1, and an actor whose network outputs zero is a controller that parks every agent on its slot."""
-    import torch
-    from tensordict import TensorDict
-    from formation.env import make_env
-    from formation.models import make_actor
-
-    config = compose_config(["experiment=fast_diamond10", "model.slot_gain=2"])
-    env = make_env(config, num_envs=4, seed=0)
-    spec = env.full_action_spec_unbatched["agents", "action"]
-    torch.manual_seed(0)
-    plain = make_actor(env.n_agents, env.obs_dim, spec, compose_config(["experiment=fast_diamond10"]).model)
-    pulled = make_actor(env.n_agents, env.obs_dim, spec, config.model)
-    pulled[0].module.load_state_dict(plain[0].module.state_dict())  # the same network; the bounds move to module 2
-    obs = torch.randn(2, env.n_agents, env.obs_dim)
-    obs[0, 0, 2:4] = torch.tensor([0.1, 0.0])  # pull 2 * 0.1 = 0.2, under the clip
-    obs[1, 0, 2:4] = torch.tensor([3.0, 4.0])  # 2 * (3, 4) has norm 10: clipped to (0.6, 0.8)
-    with torch.no_grad():
-        param = plain(TensorDict({("agents", "observation"): obs}, [2]))["agents", "param"][:, 0]
-        action = pulled(TensorDict({("agents", "observation"): obs}, [2]))["agents", "action"][:, 0]
-    expected = config.env.v_max * torch.tanh(param + torch.tensor([[0.2, 0.0], [0.6, 0.8]]))
-    torch.testing.assert_close(action, expected)
-
-    with torch.no_grad():
-        pulled[0].module.params.zero_()  # the network says nothing: only the pull acts
-        rollout = env.rollout(config.env.max_steps, pulled)
-    final_slot_error = torch.linalg.vector_norm(rollout["next", "agents", "observation"][:, -1, :, 2:4], dim=-1)  # (E, N)
-    assert final_slot_error.max() < 0.01
 
 
 def test_each_seed_keeps_its_periodic_checkpoints_without_changing_the_run(tmp_path):
@@ -343,7 +306,7 @@ def test_experiment_presets_win_over_the_root_config():
     assert fast.run.select_episodes == 100
     x5 = compose_config(["experiment=fast_x5"])
     assert (x5.formation.name, x5.formation.n_agents, x5.env.observed_neighbours, x5.reward.c_near) == ("x", 5, 2, -10.0)
-    assert (x5.run.total_frames, x5.run.time_limit_minutes, x5.run.select_episodes) == (100_000_000, 30, 100)
+    assert (x5.run.total_frames, x5.run.time_limit_minutes, x5.run.select_episodes) == (0, 30, 100)
 
 
 @pytest.mark.parametrize("preset", sorted(p.stem for p in (ROOT / "conf" / "experiment").glob("*.yaml")))
@@ -368,7 +331,6 @@ def test_every_experiment_preset_builds_its_env(preset):
         ("algo.exploration_noise=-0.1", "algo.exploration_noise = -0.1 and algo.exploration_noise_end = 0.05 must be >= 0"),
         ("algo.policy_noise=-1", "algo.policy_noise = -1.0 and algo.noise_clip = 0.5 must be >= 0"),
         ("algo.warmup_frames=-1", "algo.warmup_frames = -1 must be >= 0"),
-        ("run.dip_checkpoint_ratio=1.5", "run.dip_checkpoint_ratio = 1.5 must lie in [0, 1)"),
         ("algo.reward_scale=0", "algo.reward_scale = 0.0 must be > 0"),
         ("algo.max_grad_norm=0", "algo.max_grad_norm = 0.0 must be > 0 (or null: no clipping)"),
         ("model.critic_cells=[128,0]", "model.critic_cells = [128, 0]: every hidden layer needs >= 1 cell"),
@@ -382,6 +344,10 @@ def test_every_experiment_preset_builds_its_env(preset):
         ("seed=-1", "seed = -1 must lie in 0 .. 2^63 - 1"),
         ("eval.use=worst", "eval.use = 'worst'; known: last, best"),
         ("formation=custom formation.n_agents=null formation.points=[[0,a],[2,0]]", "formation.points = [[0, 'a'], [2, 0]] must be a list of lists of numbers"),
+        ("formation=custom formation.n_agents=null formation.points=[[0,0],[2]]", "formation.points = [[0, 0], [2]]: row 1 has 1 numbers, every row needs 2"),
+        ("formation=custom formation.n_agents=null formation.points=null formation.a_fm=[[0,2],[2]] formation.a_gfm=[0,2]",
+         "formation.a_fm = [[0, 2], [2]]: row 1 has 1 numbers, every row needs 2"),
+        ("run.select_tolerance=2", "run.select_tolerance = 2.0 must lie in [0, 1)"),
         ("env.noncooperative_prob=1.5", "env.noncooperative_prob and env.failure_prob are probabilities in [0, 1], got 1.5"),
         ("env.failure_prob=0.5 env.failed_agents=[1]", "env.failure_prob = 0.5 draws its own failures"),
         ("experiment=generalist formation.shapes=[v,star]", "formation.shapes = ['v', 'star']: unknown ['star']"),
@@ -392,19 +358,12 @@ def test_every_experiment_preset_builds_its_env(preset):
         ("formation.n_agents=4", "formation 'v' cannot take n_agents = 4; it takes odd N >= 3"),
         ("env.noncooperative=[7]", "env.noncooperative = [7] names agents [7] outside 0..2"),
         ("model.activation=swish", "model.activation = 'swish'; known: relu, tanh, elu"),
-        ("algo.lr_end_fraction=0", "algo.lr_end_fraction = 0.0 must lie in (0, 1]"),
         ("reward.d_near=0.5 reward.c_near=-1", "reward.d_near = 0.5 must exceed reward.d_safe = 1.0"),
         ("+algo.bach_size=10", "algo.bach_size: Key 'bach_size' not in 'TD3Config'"),
         ("+seed2=3", "seed2: Key 'seed2' not in 'Config'"),
         ("env.num_envs=0", "env.num_envs must be >= 1, got 0"),
         ("run.eval_every_frames=0", "run.eval_every_frames = 0 must be >= 1"),
-        ("reward.margin=0.5", "reward.margin = 0.5 must lie in [0, reward.d_wp = 0.5)"),
         ("env.scenario=navigation", "env.scenario = 'navigation' is a VMAS scenario: it needs env=vmas"),
-        ("env.swap_prob=0.5", "env.swap_prob = 0.5 swap-refines a share of the greedy assignments"),
-        ("model.slot_gain=-1", "model.slot_gain = -1.0 must be >= 0"),
-        ("model.slot_gain=2", "model.slot_gain = 2.0 pulls to the observed slot: it needs env.observation=slot"),
-        ("experiment=fast_diamond10 env.observe_goal=false model.slot_gain=2", "env.observe_goal=False"),
-        ("experiment=fast_diamond10 algo=mappo model.slot_gain=2", "model.slot_gain = 2.0: the pull to the slot is TD3's actor only"),
     ],
 )
 def test_bad_values_are_named(override, message):

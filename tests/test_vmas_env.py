@@ -213,5 +213,6 @@ def test_a_vmas_scenario_draws_on_its_own_random_state():
 def test_a_vmas_scenario_with_agent_groups_is_refused_by_name():
     from formation.vmas_env import VmasScenarioEnv
 
-    with pytest.raises(ConfigError, match="env.scenario = 'simple_tag': its agents form the groups"):
+    with pytest.raises(ConfigError, match="env.scenario = 'simple_tag': its agents form the groups"), \
+            pytest.warns(UserWarning, match="passed but not used by the scenario"):  # VMAS: simple_tag has no n_agents
         VmasScenarioEnv(EnvConfig(backend="vmas", scenario="simple_tag", num_envs=2), n_agents=3)

@@ -56,7 +56,7 @@ def formation_config(overrides: list[str]):
     """Our typed ``Config`` composed from ``conf/`` (``make train``'s config plus ``overrides``)."""
     from hydra import compose, initialize_config_dir
 
-    from formation.config import as_config, register_configs
+    from formation.config_store import as_config, register_configs
 
     register_configs()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):

@@ -7,8 +7,6 @@ name: td3
 gamma: 0.99                    # gamma (Table 1)
 lr_actor: 1.0e-4               # lr_theta (Table 1)
 lr_critic: 1.0e-3              # lr_phi (Table 1)
-lr_anneal_frames: 0            # both rates fall linearly to lr_end_fraction over this many frames (0: constant, the paper)
-lr_end_fraction: 0.1
 polyak: 0.995                  # rho (Table 1): target <- rho target + (1 - rho) online
 buffer_size: 1000000           # D (Table 1), counted in agent transitions
 batch_size: 1000               # B (Table 1), counted in agent transitions (ceil(B / N) env steps)
@@ -19,12 +17,9 @@ policy_noise: 0.2              # target smoothing std x v_max (TD3's default; th
 noise_clip: 0.5                # c (Table 1): smoothing noise clip, as a fraction of v_max
 policy_delay: 2                # TD3's delayed actor update (Algorithm 1, "if time to update policy")
 critic: local                  # local: the paper's shared Q(o_i, a_i) | centralized: MATD3
-deploy: online                 # the actor evaluated, saved and exported: online (Algorithm 1) | target (the loss's Polyak average) | average
-deploy_polyak: 0.9995          # deploy=average: a slower average of its own, per actor step (not in the paper)
+deploy: online                 # the actor evaluated, saved and exported: online (Algorithm 1) | target (the loss's Polyak average)
 updates_per_step: 1.0          # gradient steps per batched env step (Algorithm 1: one)
 warmup_frames: 5000            # uniform random actions first ("if memory can provide minibatch")
 reward_scale: 1.0              # rewards as they are
 loss_function: l2              # Algorithm 1, line 15: squared error
 max_grad_norm: null
-memmap: false                  # replay buffer on disk instead of memory
-bf16: false                    # bf16 autocast of the update

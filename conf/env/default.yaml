@@ -1,5 +1,12 @@
 # The formation task (formation/env.py). Schema: formation.config.EnvConfig.
 backend: native           # native: p <- p + clip(a) dt (this file) | vmas: the same task under VMAS physics (env=vmas)
+vmas:                     # backend = vmas only
+  dynamics: kinematic     # kinematic: the force that makes the velocity the command | pid: VMAS's VelocityController
+  collisions: true        # contact forces: agents are discs of diameter reward.d_safe; obstacles colliding landmarks
+  substeps: 1             # physics substeps per step (kinematic needs 1)
+  pid_gains: [2.0, 6.0, 0.002]   # pid: gain, integral time, derivative time (VMAS's standard form)
+  drag: 0.25              # pid: velocity damping per step
+  max_force: 20.0         # pid: force bound
 scenario: formation       # with env=vmas, a scenario of VMAS's own instead (e.g. navigation), with formation.n_agents agents
 scenario_kwargs: {}       # ... and these arguments to it (command line: +env.scenario_kwargs.shared_rew=false); the formation keys below do not apply to it
 num_envs: 64              # batched sub-environments E stepped together
@@ -11,6 +18,8 @@ goal_distance_max: 8.0    # ... in a uniform random direction, anew every episod
 start_grid: 0             # random starts on a G x G jittered grid of pitch 2 d_safe; 0 = ceil(sqrt(2 N))
 observation: relative     # relative: [p_g, p_j...] - p_i + one-hot (learns ~4x faster) | paper: absolute positions
 observed_neighbours: 0    # beyond the paper: also the k nearest other agents, nearest first (relative like the rest)
+slot_assignment: fixed    # beyond the paper: fixed (agent i flies slot i) | greedy (slots from the starts, nearest pairs first) | swap (greedy, then pair swaps)
+goal_clip: 0.0            # slot observation only: the observed goal shortened to at most this norm, direction kept (0: no limit)
 neighbour_radius: 0.0     # slot observation only: others farther than this are observed as absent (0: no limit)
 agent_frame: world        # world | slot: each agent observes and acts in its own axes, x from the goal to its slot (slot observation, world slots)
 obs_noise: 0.0            # std of Gaussian noise added to every observed position
@@ -18,6 +27,9 @@ noncooperative: []        # agent indices flown by the paper's script (straight 
 noncoop_speed: 1.0        # speed of non-cooperative agents
 failed_agents: []         # agent indices that stop for good at `fail_step`
 fail_step: -1             # step of the failure; -1 = never
+reassign_on_failure: false  # beyond the paper: when an agent stops, slots are assigned again (needs slot_assignment greedy or swap)
+noncooperative_prob: 0.0  # training with random roles: per episode, one random agent is non-cooperative with this probability
+failure_prob: 0.0         # ... and one other stops for good at a random step in [0, max_steps / 2)
 obstacles:
   count: 0                # circular obstacles per episode (the paper draws them but gives no sensor)
   radius_min: 0.3

@@ -21,9 +21,9 @@ env:
   agent_frame: slot         # each agent observes and commands in axes from the goal to its slot: in world axes 1 seed in 10 never learned
 reward:
   c_near: -25.0             # per pair, ramping from 0 at d_near = 1.5 to -25 at d_safe: the bonus makes paths bolder, this keeps them apart
-  slot_bonus: 1.0           # per agent, per step within (d_wp - margin) / 2 of its own slot: no agent rests beside its slot (README, "On an AMD EPYC")
+  slot_bonus: 1.0           # per agent, per step within d_wp / 2 of its own slot: no agent rests beside its slot (README, "On an AMD EPYC")
   slot_frame: world         # slots at goal + offset: with fitted slots the observed slot turns with the team, and it learned to rotate
 run:
-  total_frames: 100000000   # the time limit ends the run
+  total_frames: 0           # no frame budget: the time limit ends the run
   time_limit_minutes: 60
   select_episodes: 100      # deploy the policy a paired test keeps (formation.selection): the learner dips about once per M frames, the kept policy did not in 20 seeds (README, "Policy checkpoints")

@@ -15,6 +15,6 @@ env:
 reward:
   c_near: -10.0             # per pair, ramping from 0 at d_near = 1.5 to -10 at d_safe: contacts 0.2 -> 0.02 per episode
 run:
-  total_frames: 100000000   # the time limit ends the run: 2 M frames took 22.6 minutes here, and a late seed learned at 1.8 M
+  total_frames: 0           # no frame budget: the time limit ends the run: 2 M frames took 22.6 minutes here, and a late seed learned at 1.8 M
   time_limit_minutes: 30
   select_episodes: 100      # deploy the policy a paired test keeps (formation.selection): the learner dipped 6 times in 10 seeds, the kept policy never

@@ -30,7 +30,7 @@ algo:
   batch_size: 512           # agent rows per update, absent ones included (about 40 % of them)
   buffer_size: 4000000      # agent rows: 333k env transitions of 12 agent slots, the same history as V-3's 1M / 3
 run:
-  total_frames: 100000000   # the time limit ends the run
+  total_frames: 0           # no frame budget: the time limit ends the run
   time_limit_minutes: 60
-  checkpoint_every_frames: 192000  # each seed's frames_*.pt: what docs/generalist_scaling.py plays on fixed teams
+  checkpoint_every_frames: 192000  # each seed's frames_*.pt: what experiments/generalist_scaling.py plays on fixed teams
   keep_checkpoints: 40

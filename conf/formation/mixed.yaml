@@ -1,11 +1,10 @@
 # A mixture of teams (formation/teams.py): every episode draws a shape of `shapes` uniformly, then a
-# size in min_agents..n_agents that the shape accepts (uniformly, or weighted by size_power). Needs
+# size in min_agents..n_agents that the shape accepts uniformly. Needs
 # env.observation=slot (an observation that does not depend on N). Schema: formation.config.FormationConfig.
 name: mixed
 n_agents: 12       # the largest team = the env's agent slots; a smaller team leaves the rest absent (padding)
 spacing: 2.0       # distance between the two closest slots of every shape
 min_agents: 3      # the smallest team
-size_power: 0.0    # within a shape, size n drawn with probability proportional to n ** size_power (0: uniform)
 shapes: [v, x, diamond, line, circle, grid]
 points: null       # custom shapes only
 a_fm: null         # custom shapes only

@@ -7,3 +7,5 @@ points: null       # custom shapes only
 a_fm: null         # custom shapes only
 a_gfm: null        # custom shapes only
 edges: null        # formation-graph edges [[i, j], ...]; null = complete graph (the paper's sum over j != i)
+shapes: []         # formation=mixed only: the shapes of its teams
+min_agents: 3      # formation=mixed only: the smallest team

@@ -3,4 +3,3 @@ actor_cells: [128, 128]        # hidden layers of the shared actor (2x128: ~2x t
 critic_cells: [128, 128]       # hidden layers of each of the twin critics
 activation: relu               # relu (paper) | tanh | elu
 critic_norm: false             # a LayerNorm after each hidden layer of the critic (README, "On an AMD EPYC")
-slot_gain: 0.0                 # actor: pre-tanh output + slot_gain (s_i - p_i), norm clipped at 1 (slot observation); 0 = off

@@ -8,7 +8,7 @@ from formation.task import ANY_TEAM_KEYS, TASK_KEYS
 
 __all__ = ["Algorithm", "ALGORITHMS", "algorithm_class", "architecture_keys"]
 
-# algo.name -> class; its schema is formation.config.ALGORITHM_SCHEMAS[algo.name]
+# algo.name -> class, the one registry: its schema is the class's config_class (formation.config_store)
 ALGORITHMS: dict[str, type[Algorithm]] = {"td3": TD3, "mappo": PPO, "ippo": PPO}
 
 

@@ -2,9 +2,10 @@
 
 The loop (``formation.trainer.Trainer``) owns collection, evaluation, checkpoints, logging,
 signals and the time limit; an ``Algorithm`` owns its networks, loss, optimizers, replay or
-rollout storage, update schedule and their state. Adding one means a schema in
-``formation.config.ALGORITHM_SCHEMAS``, a subclass here in its own file, one line in
-``formation.algorithms.ALGORITHMS`` and a ``conf/algo/<name>.yaml``.
+rollout storage, update schedule and their state. Adding one means a file of its own in this folder with
+its schema (a dataclass of ``formation.config.AlgoConfig``) beside its subclass of ``Algorithm`` (which names
+the schema as ``config_class``), one line in ``formation.algorithms.ALGORITHMS`` and a ``conf/algo/<name>.yaml``
+that starts from ``/schema/algo_<name>`` and sets every key of the schema to its default.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
-from formation.config import Config, ConfigError
+from formation.config import AlgoConfig, Config, ConfigError
 from formation.env import FormationEnv
 from formation.models import member_actor
 
@@ -66,6 +67,8 @@ class Algorithm(ABC):
     collector runs, exploration included), ``actor`` (the deterministic policy that is evaluated,
     saved and deployed), ``log_values``, ``state_dict`` / ``load_state_dict``."""
 
+    #: the schema of ``config.algo`` (a dataclass of ``formation.config.AlgoConfig``), beside the class in its file
+    config_class: type = AlgoConfig
     #: config keys (dotted prefixes) besides ``formation.task.TASK_KEYS`` that the saved networks
     #: depend on: a resume or an evaluation must agree on them
     checkpoint_keys: tuple[str, ...] = ("model",)
@@ -118,7 +121,8 @@ class Algorithm(ABC):
 
     @abstractmethod
     def state_dict(self, with_buffer: bool = False) -> dict[str, Any]:
-        """Tensors and plain values only: a checkpoint is loaded with ``weights_only=True``."""
+        """Tensors and plain values only: a checkpoint is loaded with ``weights_only=True``. ``actor``: the learner's
+        own actor (the trainer saves the deployed policy beside it, as the checkpoint's ``actor``)."""
 
     @abstractmethod
     def load_state_dict(self, state: dict[str, Any]) -> None: ...

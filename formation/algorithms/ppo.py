@@ -21,9 +21,10 @@ Adam over the stacked parameters.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import Any, Optional
 
 import torch
 from tensordict import TensorDictBase
@@ -36,15 +37,15 @@ from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
 from formation.algorithms.base import Algorithm, clip_grad_norm_per_seed_, require
-from formation.config import Config, CriticKind, PPOConfig
+from formation.config import AlgoConfig, Config, CriticKind
 from formation.env import FormationEnv
 from formation.models import make_actor, make_mlp
 
-__all__ = ["PPO"]
+__all__ = ["PPO", "PPOConfig"]
 
 # ClipPPOLoss warns when the advantage has dimensions beyond the batch's (here the agents): normalising over
-# the agents too is what is meant (one policy shared by all of them)
-warnings.filterwarnings("ignore", message="You requested advantage normalization")
+# the agents too is what is meant (one policy shared by all of them); silenced where the loss runs
+_ADVANTAGE_OVER_AGENTS = "You requested advantage normalization"
 
 LOG_PROB_KEY = ("agents", "action_log_prob")
 # what ClipPPOLoss reads from a minibatch once the advantage and value target are in it
@@ -67,9 +68,31 @@ class SeedStackedNormalScale(torch.nn.Module):
         return loc, scale.unsqueeze(1).expand_as(blocks).reshape(loc.shape)
 
 
+@dataclass
+class PPOConfig(AlgoConfig):
+    """The schema of :class:`PPO` (MAPPO / IPPO); ``conf/algo/mappo.yaml`` holds its defaults and comments every key."""
+
+    name: str = "mappo"
+    critic: CriticKind = CriticKind.centralized  # centralized: MAPPO | local: IPPO
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    lr: float = 3.0e-4
+    rollout_steps: int = 50  # batched env steps per collected batch (replaces run.steps_per_batch)
+    epochs: int = 10  # passes over each batch
+    minibatch_size: int = 4096  # agent transitions per gradient step
+    clip_epsilon: float = 0.2
+    entropy_coeff: float = 0.0
+    critic_coeff: float = 1.0
+    normalize_advantage: bool = True
+    max_grad_norm: Optional[float] = 1.0
+    reward_scale: float = 0.1
+    init_log_std: float = -0.5  # log std of the policy's pre-tanh Gaussian at the start
+
+
 class PPO(Algorithm):
     """Shared stochastic policy, centralized (MAPPO) or local (IPPO) value, on-policy updates."""
 
+    config_class = PPOConfig
     checkpoint_keys = ("model", "algo.critic")
 
     def __init__(self, config: Config, env: FormationEnv, frames_per_batch: int, device: torch.device, run_dir: Path) -> None:
@@ -142,8 +165,6 @@ class PPO(Algorithm):
              f"need algo.entropy_coeff >= 0 and algo.critic_coeff > 0, got {algo.entropy_coeff} and {algo.critic_coeff}"),
             (algo.max_grad_norm is None or algo.max_grad_norm > 0, f"algo.max_grad_norm = {algo.max_grad_norm} must be > 0 (or null)"),
             (algo.reward_scale > 0, f"algo.reward_scale = {algo.reward_scale} must be > 0"),
-            (not config.model.slot_gain, f"model.slot_gain = {config.model.slot_gain}: the pull to the slot is TD3's actor only "
-                                         f"(PPO trains the network through its own Gaussian policy)"),
             (algo.name != "ippo" or CriticKind(algo.critic) is CriticKind.local,
              f"algo.name = ippo has a local critic (independent learners); algo.critic = {CriticKind(algo.critic).value} is algo=mappo"),
         ]
@@ -176,7 +197,9 @@ class PPO(Algorithm):
         losses: dict[str, list[float]] = {}
         for _ in range(algo.epochs):
             for minibatch in self._minibatches():
-                values = self.loss(minibatch)
+                with warnings.catch_warnings():
+                    warnings.filterwarnings("ignore", message=_ADVANTAGE_OVER_AGENTS, category=UserWarning)
+                    values = self.loss(minibatch)
                 total = values["loss_objective"] + values["loss_critic"] + values.get("loss_entropy", 0.0)
                 if self.n_seeds > 1:
                     total = total * self.n_seeds  # the mean over K seeds' rows, times K: each seed's own mean loss

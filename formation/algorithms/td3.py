@@ -16,8 +16,7 @@ clipping per seed, and one Adam over the stacked parameters (elementwise, so equ
 ones). Local and centralized critics stack alike.
 
 ``algo.deploy = target`` evaluates, saves and exports the loss's target actor, the Polyak average
-of the online one, instead of the online actor itself; ``average``, a slower average of its own
-(``algo.deploy_polyak``, updated with the target). The collector explores around the online actor
+of the online one, instead of the online actor itself. The collector explores around the online actor
 either way, and the updates are TD3's (the copy's initialisation draws from the seed's stream, so a
 seed's trajectory differs from its ``deploy=online`` one). README, "The deployed actor": the online
 actor's evaluations dip when single updates move it; the average does not follow them.
@@ -26,24 +25,24 @@ actor's evaluations dip when single updates move it; the average does not follow
 from __future__ import annotations
 
 import math
-from contextlib import nullcontext
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Optional
 
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictSequential
-from torchrl.data import LazyMemmapStorage, LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs.transforms import DoneTransform
 from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
 from formation.algorithms.base import Algorithm, clip_grad_norm_per_seed_, require
-from formation.config import Config, CriticKind, DeployedActor, TD3Config
+from formation.config import AlgoConfig, Config, CriticKind, DeployedActor
 from formation.env import FormationEnv
 from formation.models import make_actor, make_critic
 
-__all__ = ["TD3", "BUFFER_KEYS", "make_exploration", "make_td3_loss", "make_replay_buffer"]
+__all__ = ["TD3", "TD3Config", "BUFFER_KEYS", "make_exploration", "make_td3_loss", "make_replay_buffer"]
 
 # Keys the loss reads; the buffer stores nothing else.
 BUFFER_KEYS = [
@@ -56,9 +55,36 @@ BUFFER_KEYS = [
 ]
 
 
+@dataclass
+class TD3Config(AlgoConfig):
+    """The schema of :class:`TD3`; ``conf/algo/td3.yaml`` holds its defaults (the paper's Table 1) and comments every key."""
+
+    name: str = "td3"
+    gamma: float = 0.99
+    lr_actor: float = 1.0e-4
+    lr_critic: float = 1.0e-3
+    polyak: float = 0.995
+    buffer_size: int = 1_000_000  # agent transitions
+    batch_size: int = 1000  # agent transitions per gradient step
+    exploration_noise: float = 0.1  # std of the Gaussian exploration noise, times v_max
+    exploration_noise_end: float = 0.1  # annealed linearly to this over exploration_anneal_frames
+    exploration_anneal_frames: int = 0
+    policy_noise: float = 0.2  # target-policy smoothing std, times v_max (TD3's default; not in the paper)
+    noise_clip: float = 0.5  # clip of the smoothing noise, times v_max
+    policy_delay: int = 2  # critic steps per actor step
+    critic: CriticKind = CriticKind.local
+    deploy: DeployedActor = DeployedActor.online  # which actor is evaluated, kept as best/last and exported
+    updates_per_step: float = 1.0  # gradient steps per batched env step
+    warmup_frames: int = 5_000  # sub-env steps with uniform random actions before learning
+    reward_scale: float = 1.0  # rewards are multiplied by this in the critic's targets
+    loss_function: str = "l2"
+    max_grad_norm: Optional[float] = None
+
+
 class TD3(Algorithm):
     """Shared actor, twin critics (local or centralized), one replay buffer for all agents."""
 
+    config_class = TD3Config
     checkpoint_keys = ("model", "algo.critic")
 
     def __init__(self, config: Config, env: FormationEnv, frames_per_batch: int, device: torch.device, run_dir: Path) -> None:
@@ -75,8 +101,8 @@ class TD3(Algorithm):
 
         self.loss = make_td3_loss(self._actor, critic, action_spec, algo, v_max)
         self.target_updater = SoftUpdate(self.loss, eps=algo.polyak)
-        # the deployed average as a module of its own: for `target` refreshed from the loss's target
-        # parameters when asked for (`actor`), for `average` moved after each actor step (`update`)
+        # the deployed target actor as a module of its own, refreshed from the loss's target parameters
+        # when asked for (`actor`)
         self.deploy = DeployedActor(algo.deploy)
         self._deployed = self._actor
         if self.deploy is not DeployedActor.online:
@@ -88,15 +114,8 @@ class TD3(Algorithm):
         self.actor_params = list(self._actor.parameters())
         self.optim_actor = torch.optim.Adam(self.actor_params, lr=algo.lr_actor)
         self.optim_critic = torch.optim.Adam(self.critic_params, lr=algo.lr_critic)
-        # stepped once per collected batch: the learning rates follow frames, as the exploration noise does
-        anneal_batches = max(1, math.ceil(algo.lr_anneal_frames / frames_per_batch))
-        end = algo.lr_end_fraction if algo.lr_anneal_frames else 1.0
-        self.schedulers = [
-            torch.optim.lr_scheduler.LinearLR(optim, start_factor=1.0, end_factor=end, total_iters=anneal_batches)
-            for optim in (self.optim_actor, self.optim_critic)
-        ]
 
-        self.buffer = make_replay_buffer(algo, n, device, run_dir)
+        self.buffer = make_replay_buffer(algo, n, device)
         self.batch_env_steps = self.buffer.batch_size
         self.updates = 0
         self._update_credit = 0.0
@@ -108,14 +127,11 @@ class TD3(Algorithm):
             (algo.loss_function in ("l1", "l2", "smooth_l1"), f"algo.loss_function = {algo.loss_function!r}; known: l1, l2, smooth_l1"),
             (0 < algo.gamma <= 1, f"algo.gamma = {algo.gamma} must lie in (0, 1]"),
             (0 <= algo.polyak < 1, f"algo.polyak = {algo.polyak} must lie in [0, 1)"),
-            (0 <= algo.deploy_polyak < 1, f"algo.deploy_polyak = {algo.deploy_polyak} must lie in [0, 1)"),
             (algo.batch_size >= 1, f"algo.batch_size = {algo.batch_size} must be >= 1"),
             (algo.buffer_size >= algo.batch_size, f"algo.buffer_size = {algo.buffer_size} is smaller than algo.batch_size = {algo.batch_size}"),
             (algo.policy_delay >= 1, f"algo.policy_delay = {algo.policy_delay} must be >= 1"),
             (algo.updates_per_step >= 0, f"algo.updates_per_step = {algo.updates_per_step} must be >= 0"),
             (algo.lr_actor > 0 and algo.lr_critic > 0, "algo.lr_actor and algo.lr_critic must be > 0"),
-            (0 < algo.lr_end_fraction <= 1, f"algo.lr_end_fraction = {algo.lr_end_fraction} must lie in (0, 1]"),
-            (algo.lr_anneal_frames >= 0, f"algo.lr_anneal_frames = {algo.lr_anneal_frames} must be >= 0"),
             (algo.exploration_noise >= 0 and algo.exploration_noise_end >= 0,
              f"algo.exploration_noise = {algo.exploration_noise} and algo.exploration_noise_end = {algo.exploration_noise_end} must be >= 0"),
             (algo.exploration_anneal_frames >= 0, f"algo.exploration_anneal_frames = {algo.exploration_anneal_frames} must be >= 0"),
@@ -133,8 +149,8 @@ class TD3(Algorithm):
 
     @property
     def actor(self) -> TensorDictSequential:
-        """The deployed actor (``algo.deploy``): the online actor, a copy of the target actor's current
-        parameters, or the slower average."""
+        """The deployed actor (``algo.deploy``): the online actor, or a copy of the target actor's current
+        parameters."""
         if self.deploy is DeployedActor.target:
             TensorDict.from_module(self._deployed).data.update_(self.loss.target_actor_network_params.data)
         return self._deployed
@@ -168,7 +184,7 @@ class TD3(Algorithm):
 
     def learn(self, batch: TensorDictBase, frames: int) -> dict[str, list[float]]:
         """Store the batch; after the warm-up, ``steps_per_batch * updates_per_step`` updates (the
-        fraction carried over), then one step of the exploration and learning-rate schedules."""
+        fraction carried over), then one step of the exploration schedule."""
         algo = self.config.algo
         self.store(batch)
         losses: dict[str, list[float]] = {}
@@ -179,8 +195,6 @@ class TD3(Algorithm):
                 for k, v in self.update(self.sample()).items():
                     losses.setdefault(k, []).append(v)
             self.exploration.step(1)
-            for scheduler in self.schedulers:
-                scheduler.step()
         return losses
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
@@ -194,16 +208,12 @@ class TD3(Algorithm):
         if self.updates % algo.policy_delay == 0:
             out["loss_actor"] = self._descend(self.loss.actor_loss, batch, self.optim_actor, self.actor_params)
             self.target_updater.step()
-            if self.deploy is DeployedActor.average:  # SoftUpdate's lerp, on a module outside the loss
-                with torch.no_grad():
-                    torch._foreach_lerp_(list(self._deployed.parameters()), self.actor_params, 1 - algo.deploy_polyak)
         return out
 
     def _descend(self, loss_fn, batch, optimizer, params, seed_dim: int = 0) -> float:
-        """One optimizer step on ``loss_fn(batch)`` (bf16 autocast and gradient clipping as configured)."""
+        """One optimizer step on ``loss_fn(batch)`` (gradient clipping as configured)."""
         algo = self.config.algo
-        with torch.autocast(self.device.type, dtype=torch.bfloat16) if algo.bf16 else nullcontext():
-            loss, _ = loss_fn(batch)
+        loss, _ = loss_fn(batch)
         if self.n_seeds > 1:
             loss = loss * self.n_seeds  # the mean over K seeds' rows, times K: each seed's own mean loss
         optimizer.zero_grad(set_to_none=True)
@@ -223,13 +233,11 @@ class TD3(Algorithm):
     # ---------------------------------------------------------------------------------- state
     def state_dict(self, with_buffer: bool = False) -> dict[str, Any]:
         state = {
-            "actor": self.actor.state_dict(),  # the deployed one: what evaluation and export load
-            "online_actor": self._actor.state_dict(),
+            "actor": self._actor.state_dict(),  # the online actor (the deployed target actor is the loss's)
             "exploration": self.exploration.state_dict(),
             "loss": self.loss.state_dict(),
             "optim_actor": self.optim_actor.state_dict(),
             "optim_critic": self.optim_critic.state_dict(),
-            "schedulers": [scheduler.state_dict() for scheduler in self.schedulers],
             "counters": {"updates": self.updates, "update_credit": self._update_credit},
         }
         if with_buffer:
@@ -237,15 +245,11 @@ class TD3(Algorithm):
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self._actor.load_state_dict(state.get("online_actor", state["actor"]))  # before it: "actor" was the online one
-        if self.deploy is DeployedActor.average:
-            self._deployed.load_state_dict(state["actor"])
+        self._actor.load_state_dict(state["actor"])
         self.exploration.load_state_dict(state["exploration"])
         self.loss.load_state_dict(state["loss"])
         self.optim_actor.load_state_dict(state["optim_actor"])
         self.optim_critic.load_state_dict(state["optim_critic"])
-        for scheduler, saved in zip(self.schedulers, state.get("schedulers", [])):
-            scheduler.load_state_dict(saved)
         self.updates = int(state["counters"]["updates"])
         self._update_credit = float(state["counters"]["update_credit"])
         if "buffer" in state:
@@ -305,13 +309,9 @@ def make_td3_loss(actor, critic, action_spec, algo: TD3Config, v_max: float) -> 
     return loss
 
 
-def make_replay_buffer(algo: TD3Config, n_agents: int, device, run_dir: Path) -> TensorDictReplayBuffer:
+def make_replay_buffer(algo: TD3Config, n_agents: int, device) -> TensorDictReplayBuffer:
     """The paper's B and D count agent transitions; one stored item (an env step) holds N of them,
     so the buffer holds D / N items and a batch is ceil(B / N) items."""
     batch = max(1, math.ceil(algo.batch_size / n_agents))
     capacity = max(batch, algo.buffer_size // n_agents)
-    if algo.memmap:
-        storage = LazyMemmapStorage(capacity, scratch_dir=Path(run_dir) / "replay_buffer_memmap")
-    else:
-        storage = LazyTensorStorage(capacity, device=device)
-    return TensorDictReplayBuffer(storage=storage, batch_size=batch)
+    return TensorDictReplayBuffer(storage=LazyTensorStorage(capacity, device=device), batch_size=batch)

@@ -1,6 +1,6 @@
 """How far knowing the slots gets you: every agent flies straight to its slot at full speed.
 
-    .venv/bin/python docs/slot_oracle.py [--formation diamond] [--agents 10] [--episodes 1000]
+    .venv/bin/python experiments/slot_oracle.py [--formation diamond] [--agents 10] [--episodes 1000]
 
 Slots are the formation's offsets about the goal, rotated by the best-fit rotation (``fit``) or
 not (``world``), exactly as ``reward=slots`` defines them. Same scenarios and metrics as

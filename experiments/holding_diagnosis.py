@@ -1,9 +1,9 @@
 """How a policy holds its formation at the end of an episode: still, jittering, or stalled off its slot.
 
-    .venv/bin/python docs/holding_diagnosis.py outputs/<run>/seed_*/checkpoints/last.pt [--episodes 200]
-    .venv/bin/python docs/holding_diagnosis.py outputs/generalist_v3_seeds3/seed_*/checkpoints/last.pt \
+    .venv/bin/python experiments/holding_diagnosis.py outputs/<run>/seed_*/checkpoints/last.pt [--episodes 200]
+    .venv/bin/python experiments/holding_diagnosis.py outputs/generalist_v3_seeds3/seed_*/checkpoints/last.pt \
         --team "formation=v formation.n_agents=7"        # a slot policy on a fixed team of its choice
-    .venv/bin/python docs/holding_diagnosis.py outputs/amd_d10_seeds5/seed_1/checkpoints/last.pt --per-slot
+    .venv/bin/python experiments/holding_diagnosis.py outputs/amd_d10_seeds5/seed_1/checkpoints/last.pt --per-slot
 
 For each checkpoint, on ``evaluate.py``'s seeded scenarios (``eval.seed``, the run's own config),
 at the last step of every episode:
@@ -38,7 +38,8 @@ from omegaconf import OmegaConf
 from generalist_scaling import team_config  # noqa: E402  (this folder)
 from formation.checkpoint import load_checkpoint
 from formation.cli import load_config
-from formation.config import SlotFrame, register_configs
+from formation.config import SlotFrame
+from formation.config_store import register_configs
 from formation.env import make_env
 from formation.evaluation import run_episodes
 from formation.models import load_policy, make_actor

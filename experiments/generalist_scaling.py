@@ -1,7 +1,7 @@
 """Training time to 90 % success against N: one specialist run per team beside one generalist run for
 every team (the paper's future work 1, its Fig. 2 turned around). Prints a Markdown table, draws a figure.
 
-    .venv/bin/python docs/generalist_scaling.py outputs/generalist_v3_seeds3 \
+    .venv/bin/python experiments/generalist_scaling.py outputs/generalist_v3_seeds3 \
         --specialist v3=outputs/v3_target_seeds5 --specialist x5=outputs/x5_target_seeds5 \
         --specialist v7=outputs/v7_seeds5 --specialist diamond10=outputs/d10_target_seeds5 \
         --out docs/scaling_generalist.png --table docs/scaling_generalist.md
@@ -33,7 +33,8 @@ from omegaconf import OmegaConf  # noqa: E402
 from generalist_table import SCENARIOS  # noqa: E402  (this folder)
 from formation.checkpoint import load_checkpoint  # noqa: E402
 from formation.cli import load_config  # noqa: E402
-from formation.config import ObservationMode, register_configs  # noqa: E402
+from formation.config import ObservationMode  # noqa: E402
+from formation.config_store import register_configs  # noqa: E402
 from formation.env import make_env  # noqa: E402
 from formation.evaluation import run_episodes  # noqa: E402
 from formation.metrics import iqm, summarize, task_metrics  # noqa: E402

@@ -1,6 +1,6 @@
 """How often a learned policy dips: dip events per million frames, over seeds' training evaluations.
 
-    python docs/dip_rate.py "label=outputs/<run>/seed_*" [...] [--ratio 0.8] [--learned 0.9] [--metric eval/success]
+    python experiments/dip_rate.py "label=outputs/<run>/seed_*" [...] [--ratio 0.8] [--learned 0.9] [--metric eval/success]
 
 For each seed, from its first training evaluation at ``--learned`` or more on, a dip event is a run of
 consecutive evaluations below ``--ratio`` of the seed's best. The rate is the events over the frames

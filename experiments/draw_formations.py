@@ -1,8 +1,9 @@
 """Draw every built-in formation (slots, A_FM edges, the goal as a red cross) to docs/formations.png.
 
-    .venv/bin/python docs/draw_formations.py
+    .venv/bin/python experiments/draw_formations.py [OUT.png]
 """
 
+import sys
 from pathlib import Path
 
 import matplotlib
@@ -21,7 +22,7 @@ def main() -> None:
     for ax, (name, n) in zip(axes.flat, SHAPES):
         plot_formation(make_formation(name, n), ax)
     fig.tight_layout()
-    out = Path(__file__).parent / "formations.png"
+    out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[1] / "docs" / "formations.png"
     fig.savefig(out, dpi=100)
     print(out)
 

@@ -1,6 +1,6 @@
 """Grid search of the classical controller's gains per formation, on tuning seeds (not the evaluation seed).
 
-    .venv/bin/python docs/tune_classical.py v x diamond [--episodes 200]
+    .venv/bin/python experiments/tune_classical.py v x diamond [--episodes 200]
 
 Uses the same env config as training (conf/config.yaml plus formation=<shape>, and the diamond's
 150-step limit) and prints the best gains by strict success, then fewest contacts.
@@ -14,7 +14,7 @@ from pathlib import Path
 from hydra import compose, initialize_config_dir
 
 from formation.baselines import ClassicalGains, make_classical_policy
-from formation.config import as_config, register_configs
+from formation.config_store import as_config, register_configs
 from formation.env import make_env
 from formation.evaluation import run_episodes
 from formation.metrics import task_metrics

@@ -1,8 +1,8 @@
 """Where a slot policy's contacts happen: at the start, on the way, or where one agent already holds its slot.
 
-    .venv/bin/python docs/contact_diagnosis.py outputs/<run>/seed_0/checkpoints/last.pt \
+    .venv/bin/python experiments/contact_diagnosis.py outputs/<run>/seed_0/checkpoints/last.pt \
         --team "formation=circle formation.n_agents=15" [--episodes 200]
-    .venv/bin/python docs/contact_diagnosis.py <ckpt> --team "formation=diamond formation.n_agents=10 eval.noncooperative=[8,9]"
+    .venv/bin/python experiments/contact_diagnosis.py <ckpt> --team "formation=diamond formation.n_agents=10 eval.noncooperative=[8,9]"
 
 On ``evaluate.py``'s seeded scenarios (``eval.seed``), every pair that counts for success (at least one
 cooperative agent, both present) is followed through the episode; each time it comes closer than
@@ -24,7 +24,8 @@ import torch
 from generalist_scaling import team_config  # noqa: E402  (this folder)
 from holding_diagnosis import play  # noqa: E402
 from formation.checkpoint import load_checkpoint
-from formation.config import SlotFrame, register_configs
+from formation.config import SlotFrame
+from formation.config_store import register_configs
 from formation.reward import pairwise_distances, slot_errors
 
 CLASSES = ("start", "scripted", "settled", "en route")

@@ -1,8 +1,8 @@
 """Evaluate one generalist run (any `run.seeds`) on the scenarios of the README's table, with the
 classical controller beside it, and print the Markdown table.
 
-    .venv/bin/python docs/generalist_table.py outputs/generalist_seeds3 [--episodes 1000] [--only v3 x5]
-    .venv/bin/python docs/generalist_table.py <run> --override env.slot_assignment=swap env.reassign_on_failure=true --tag _swap
+    .venv/bin/python experiments/generalist_table.py outputs/generalist_seeds3 [--episodes 1000] [--only v3 x5]
+    .venv/bin/python experiments/generalist_table.py <run> --override env.slot_assignment=swap env.reassign_on_failure=true --tag _swap
 
 Each scenario is one `evaluate.py` command (printed as it runs; rerun any of them alone): the run's
 last checkpoints (every `seed_<k>/`) on `--episodes` seeded episodes, results in

@@ -1,0 +1,205 @@
+"""What each agent observes (section 4.1.1 and beyond), ``(E, N, obs_dim)``.
+
+* ``paper``: absolute positions ``[p_i, p_g, p_j (j != i)]`` plus a one-hot of the agent. The policy is
+  shared: without the one-hot every agent of a formation whose slots differ would see a permutation of
+  the same positions and could not tell which slot is its own;
+* ``relative``: the same relative to ``p_i`` (``p_i`` itself dropped), plus the one-hot;
+* ``slot``: the goal, its own slot and its k nearest others, relative to it: no index, so any N.
+
+Composed after each: the k nearest agents again (``env.observed_neighbours``), the k nearest obstacles
+(``env.obstacles.observed``), each agent's own axes (``env.agent_frame=slot``) and Gaussian noise on the
+observed positions (``env.obs_noise``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import Tensor
+
+from formation import reward as R
+from formation.config import AgentFrame, EnvConfig, ObservationMode, RewardConfig, SlotFrame
+from formation.shapes import Formation
+from formation.task.checks import require
+from formation.task.frames import agent_axes, to_agent_frame
+from formation.task.measuring import obstacle_distances
+from formation.teams import MIXED, Team, TeamPool
+
+__all__ = ["Observer", "observation_dim", "OBSERVED_SLOT"]
+
+#: where s_i - p_i lies in a ``slot`` observation (``[g - p_i, s_i - p_i, ...]``)
+OBSERVED_SLOT = slice(2, 4)
+
+
+def observation_dim(n_agents: int, mode: ObservationMode, observed_obstacles: int = 0, observed_neighbours: int = 0) -> int:
+    """Length of one agent's observation vector (in ``slot`` mode independent of ``n_agents``)."""
+    mode = ObservationMode(mode)
+    if mode is ObservationMode.slot:  # goal, slot, k x (dx, dy), k x present
+        return 4 + 3 * observed_neighbours + 3 * observed_obstacles
+    positions = 2 * (n_agents + 1) if mode is ObservationMode.paper else 2 * n_agents
+    return positions + 2 * observed_neighbours + n_agents + 3 * observed_obstacles
+
+
+def _drop_diagonal(pairs: Tensor) -> Tensor:
+    """``(E, N, N, D)`` -> ``(E, N, N - 1, D)``: row i keeps entries j != i in index order (the paper's
+    observation layout). Reshape trick, no gather: the N*N - 1 entries after [0, 0] fall into N - 1
+    rows of N + 1 whose last entry is the next diagonal one; 1.7-2x faster than advanced indexing here."""
+    e, n, _, d = pairs.shape
+    return pairs.reshape(e, n * n, d)[:, 1:].reshape(e, n - 1, n + 1, d)[:, :, :n].reshape(e, n, n - 1, d)
+
+
+class Observer:
+    """``observe``: every agent's observation; see the module docstring."""
+
+    @staticmethod
+    def check(config: EnvConfig, reward: RewardConfig, formation: Formation | TeamPool) -> None:
+        """Reject observation settings that the types cannot: ranges, and what each mode needs."""
+        n_agents, mixed = formation.n_agents, isinstance(formation, TeamPool)
+        offsets = formation.teams.offsets if mixed else formation.offsets
+        name = MIXED if mixed else formation.name
+        mode = ObservationMode(config.observation)
+        require(
+            (config.obs_noise >= 0, f"env.obs_noise must be >= 0, got {config.obs_noise}"),
+            (config.neighbour_radius >= 0, f"env.neighbour_radius must be >= 0 (0: no limit), got {config.neighbour_radius}"),
+            (config.goal_clip >= 0, f"env.goal_clip must be >= 0 (0: no limit), got {config.goal_clip}"),
+        )
+        if mode is ObservationMode.slot:  # fewer others than k: entries marked absent
+            require(
+                (config.observed_neighbours >= 0, f"env.observed_neighbours must be >= 0, got {config.observed_neighbours}"),
+                (not config.neighbour_radius or config.observed_neighbours,
+                 f"env.neighbour_radius = {config.neighbour_radius} limits the observed neighbours, and env.observed_neighbours is 0"),
+                (offsets is not None,
+                 f"env.observation = slot needs slot offsets, and formation {name!r} was given only by its "
+                 "matrices: give formation.points, or use env.observation=relative"),
+            )
+        else:
+            require(
+                (not mixed, f"formation.name = mixed (teams of several sizes) needs env.observation = slot, got {mode.value}"),
+                (not config.neighbour_radius,
+                 f"env.neighbour_radius = {config.neighbour_radius} needs env.observation = slot (whose neighbours carry present flags), "
+                 f"got {mode.value}"),
+                (not config.goal_clip, f"env.goal_clip = {config.goal_clip} needs env.observation = slot, got {mode.value}"),
+                (0 <= config.observed_neighbours <= n_agents - 1,
+                 f"env.observed_neighbours = {config.observed_neighbours} must lie in 0..{n_agents - 1} (the other agents)"),
+            )
+        require(
+            (AgentFrame(config.agent_frame) is AgentFrame.world
+             or (mode is ObservationMode.slot and SlotFrame(reward.slot_frame) is SlotFrame.world),
+             f"env.agent_frame = {AgentFrame(config.agent_frame).value} turns each agent's axes towards its slot: it needs "
+             f"env.observation = slot (got {mode.value}) and reward.slot_frame = world "
+             f"(got {SlotFrame(reward.slot_frame).value})"),
+            (0 <= config.obstacles.observed <= config.obstacles.count,
+             f"env.obstacles.observed = {config.obstacles.observed} must lie in 0..obstacles.count = {config.obstacles.count}"),
+        )
+
+    def __init__(self, config: EnvConfig, reward: RewardConfig, n_agents: int, mixed: bool, device: torch.device) -> None:
+        self.config, self.n_agents, self.mixed, self.device = config, n_agents, mixed, device
+        self.mode = ObservationMode(config.observation)
+        self.fit_slots = SlotFrame(reward.slot_frame) is SlotFrame.fit
+        self.own_axes = AgentFrame(config.agent_frame) is AgentFrame.slot
+        self._one_hot = torch.eye(n_agents, device=device)
+        # position entries of an observation, before the one-hot (slot mode: before the present flags): obs_noise applies to these
+        k = config.observed_neighbours
+        self._observed_positions = 4 + 2 * k if self.mode is ObservationMode.slot else observation_dim(n_agents, self.mode, 0, k) - n_agents
+
+    @property
+    def obs_dim(self) -> int:
+        return observation_dim(self.n_agents, self.mode, self.config.obstacles.observed, self.config.observed_neighbours)
+
+    def observe(self, positions: Tensor, goal: Tensor, obstacles: Tensor, rng: torch.Generator, pair_dist: Tensor | None,
+                team: Team) -> Tensor:
+        """``(E, N, obs_dim)`` observation of every agent at ``positions`` ``(E, N, 2)``, ``goal`` ``(E, 2)``,
+        ``obstacles`` ``(E, M, 3)``; ``pair_dist`` ``(E, N, N)``: the state's pairwise distances, if already computed."""
+        e, n = positions.shape[:2]
+        goal_b = goal.unsqueeze(1).expand(e, n, 2)
+        if self.mode is ObservationMode.slot:
+            return self._observe_slots(positions, goal_b, obstacles, rng, pair_dist, team)
+        if self.mode is ObservationMode.paper:
+            parts = [positions, goal_b, _drop_diagonal(positions.unsqueeze(1).expand(e, n, n, 2)).flatten(-2)]
+        else:
+            parts = [goal_b - positions, _drop_diagonal(positions.unsqueeze(1) - positions.unsqueeze(2)).flatten(-2)]
+        if self.config.observed_neighbours:
+            pair_dist = R.pairwise_distances(positions) if pair_dist is None else pair_dist
+            parts.append(self.nearest_neighbours(positions, pair_dist).flatten(-2))
+        parts.append(self._one_hot.expand(e, n, n))
+        return self._with_obstacles_and_noise(parts, positions, obstacles, rng)
+
+    def _observe_slots(self, positions: Tensor, goal_b: Tensor, obstacles: Tensor, rng: torch.Generator,
+                       pair_dist: Tensor | None, team: Team) -> Tensor:
+        """``slot`` mode, ``(E, N, 4 + 3k + 3m)``: [g - p_i, s_i - p_i, the k nearest others - p_i (nearest
+        first), k present flags, obstacles]. No agent index and no index-ordered block, so one policy runs
+        on any team: the slot s_i (``reward.slot_frame``, as in the slot term) carries agent i's role.
+        Absent agents are nobody's neighbour, and observe zeros. ``env.goal_clip`` c > 0 keeps the direction
+        of g - p_i and shortens it to at most c, so that a slot farther from the goal than any trained one (a
+        50-agent circle) looks like one trained on. ``env.neighbour_radius`` r > 0: others farther than r are
+        absent too, so an agent on its slot, whose neighbours stand >= formation.spacing away, sees no one,
+        whatever the team."""
+        slots = R.slot_targets(positions, goal_b[:, 0], team.offsets, team.active, self.fit_slots)
+        to_goal = goal_b - positions
+        if self.config.goal_clip:
+            norm = torch.linalg.vector_norm(to_goal, dim=-1, keepdim=True)
+            to_goal = to_goal * (self.config.goal_clip / norm.clamp_min(1e-12)).clamp(max=1.0)
+        to_slot = slots - positions
+        axes = agent_axes(team.offsets).expand_as(positions) if self.own_axes else None
+        if axes is not None:
+            to_goal, to_slot = to_agent_frame(to_goal, axes), to_agent_frame(to_slot, axes)
+        parts = [to_goal, to_slot]
+        k = self.config.observed_neighbours
+        if k:
+            pair_dist = R.pairwise_distances(positions) if pair_dist is None else pair_dist
+            if self.mixed:
+                pair_dist = pair_dist.masked_fill(~team.present.unsqueeze(-2), math.inf)
+            if self.config.neighbour_radius:
+                pair_dist = pair_dist.masked_fill(pair_dist > self.config.neighbour_radius, math.inf)
+            neighbours, present = self.nearest_neighbours(positions, pair_dist, with_presence=True)
+            if axes is not None:
+                neighbours = to_agent_frame(neighbours, axes.unsqueeze(2))
+            parts += [neighbours.flatten(-2), present]
+        observed = self._with_obstacles_and_noise(parts, positions, obstacles, rng, axes)
+        return observed * team.present.unsqueeze(-1) if self.mixed else observed
+
+    def _with_obstacles_and_noise(self, parts: list[Tensor], positions: Tensor, obstacles: Tensor, rng: torch.Generator,
+                                  axes: Tensor | None = None) -> Tensor:
+        """``parts`` (each ``(E, N, D_j)``) + the k nearest obstacles, concatenated; obs_noise on the positions.
+        ``axes`` ``(E, N, 2)``: the obstacles in each agent's own axes (:func:`agent_axes`)."""
+        e, n = positions.shape[:2]
+        k = self.config.obstacles.observed
+        if k:
+            dist = obstacle_distances(positions, obstacles)  # (E, N, M)
+            nearest = dist.topk(k, dim=-1, largest=False).indices  # (E, N, k)
+            expanded = obstacles.unsqueeze(1).expand(e, n, -1, 3)
+            chosen = expanded.gather(2, nearest.unsqueeze(-1).expand(e, n, k, 3))
+            offset = chosen[..., :2] - positions.unsqueeze(2)
+            if axes is not None:
+                offset = to_agent_frame(offset, axes.unsqueeze(2))
+            relative = torch.cat([offset, chosen[..., 2:]], dim=-1)
+            parts.append(relative.flatten(-2))
+        observed = torch.cat(parts, dim=-1)
+        if self.config.obs_noise > 0:  # on the observed positions only (not the one-hot, flags or obstacles)
+            p = observed[..., : self._observed_positions]
+            noise = torch.randn(*p.shape, generator=rng, device=self.device)
+            observed[..., : self._observed_positions] = p + self.config.obs_noise * noise
+        return observed
+
+    def nearest_neighbours(self, positions: Tensor, pair_dist: Tensor, with_presence: bool = False):
+        """``(E, N, 2)`` -> ``(E, N, k, 2)`` the k nearest other agents of each agent, nearest first: absolute
+        (``paper`` mode) or relative to it (the others). A collision is a matter of one's nearest
+        neighbours, which the index-ordered block hides behind a min over N - 1 entries.
+
+        With ``with_presence`` also ``(E, N, k)`` 1.0 / 0.0 flags: with fewer than k others (``slot`` mode
+        lets k exceed N - 1) the missing entries are (0, 0) with flag 0."""
+        e, n = positions.shape[:2]
+        k = self.config.observed_neighbours
+        found = min(k, n - 1)
+        dist = pair_dist.masked_fill(torch.eye(n, dtype=torch.bool, device=positions.device), math.inf)
+        nearest_dist, nearest = dist.topk(found, dim=-1, largest=False)  # (E, N, found)
+        chosen = positions.unsqueeze(1).expand(e, n, n, 2).gather(2, nearest.unsqueeze(-1).expand(e, n, found, 2))
+        if self.mode is not ObservationMode.paper:
+            chosen = chosen - positions.unsqueeze(2)
+        present = nearest_dist.isfinite().to(positions.dtype)  # inf: an absent agent (teams of a mixture)
+        chosen = chosen * present.unsqueeze(-1)
+        if found < k:
+            chosen = torch.cat([chosen, chosen.new_zeros(e, n, k - found, 2)], dim=2)
+            present = torch.cat([present, present.new_zeros(e, n, k - found)], dim=2)
+        return (chosen, present) if with_presence else chosen

@@ -1,0 +1,103 @@
+"""The YAML files mirror the typed schema key for key, and each group's base file holds the schema's defaults."""
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+import yaml
+
+from formation.algorithms import ALGORITHMS
+from formation.config import Config, EnvConfig, EvalConfig, FormationConfig, LoggerConfig, ModelConfig, RewardConfig, RunConfig, to_dict
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+
+# group -> (schema of every file in it, the file that holds the schema's defaults)
+GROUPS = {
+    "formation": (FormationConfig, "v"),
+    "env": (EnvConfig, "default"),
+    "reward": (RewardConfig, "paper"),
+    "model": (ModelConfig, "mlp"),
+    "logger": (LoggerConfig, "csv"),
+}
+
+
+def _keys(node, prefix=""):
+    """Dotted keys of a nested dict, down to the leaves (a dict-valued field such as env.scenario_kwargs is a leaf)."""
+    out = {}
+    for key, value in node.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict) and value and key != "scenario_kwargs":
+            out.update(_keys(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def _schema_keys(schema) -> dict:
+    return _keys(to_dict(_instance(schema)) if schema is Config else dataclasses.asdict(_instance(schema)))
+
+
+def _instance(schema):
+    return schema()
+
+
+def resolved(group: str, name: str) -> dict:
+    """The keys and values a file of ``group`` sets, with those of the files of its group it starts from."""
+    raw = yaml.safe_load((CONF / group / f"{name}.yaml").read_text())
+    values = {}
+    for parent in raw.pop("defaults", []):
+        if isinstance(parent, str) and parent not in ("_self_",) and not parent.startswith("/"):
+            values.update(resolved(group, parent))
+    values.update(_keys(raw))
+    return values
+
+
+def _plain(value):
+    return value.value if hasattr(value, "value") else value
+
+
+def _files(group: str) -> list[str]:
+    return sorted(p.stem for p in (CONF / group).glob("*.yaml"))
+
+
+@pytest.mark.parametrize("group, name", [(g, n) for g in [*GROUPS, "algo"] for n in _files(g)])
+def test_every_yaml_of_a_group_mirrors_its_schema_key_for_key(group, name):
+    values = resolved(group, name)
+    schema = ALGORITHMS[values["name"]].config_class if group == "algo" else GROUPS[group][0]
+    expected = set(_keys({f.name: _default(f) for f in dataclasses.fields(schema)}))
+    assert set(values) == expected, f"conf/{group}/{name}.yaml: missing {sorted(expected - set(values))}, unknown {sorted(set(values) - expected)}"
+
+
+def _default(field):
+    value = field.default_factory() if field.default_factory is not dataclasses.MISSING else field.default
+    return dataclasses.asdict(value) if dataclasses.is_dataclass(value) else _plain(value)
+
+
+@pytest.mark.parametrize("group, schema, name", [*((g, s, n) for g, (s, n) in GROUPS.items()),
+                                                *(("algo", s, s.name) for s in sorted({c.config_class for c in ALGORITHMS.values()}, key=lambda s: s.name))])
+def test_the_base_file_of_each_group_holds_the_schema_defaults(group, schema, name):
+    defaults = _keys({f.name: _default(f) for f in dataclasses.fields(schema)})
+    assert resolved(group, name) == {k: _plain(v) for k, v in defaults.items()}
+
+
+@pytest.mark.parametrize("file, section, schema", [("config", "run", RunConfig), ("evaluate", "eval", EvalConfig)])
+def test_the_root_files_hold_the_loop_and_evaluation_defaults(file, section, schema):
+    raw = yaml.safe_load((CONF / f"{file}.yaml").read_text())
+    defaults = {f.name: _default(f) for f in dataclasses.fields(schema)}
+    assert raw[section] == defaults
+    if file == "config":
+        assert {k: raw[k] for k in ("seed", "device", "resume")} == {k: _default(f) for f in dataclasses.fields(Config)
+                                                                    for k in [f.name] if k in ("seed", "device", "resume")}
+
+
+def test_a_checkpoint_of_before_the_clean_up_loads_unless_it_used_a_removed_switch():
+    from formation.config import ConfigError
+    from formation.config_store import REMOVED_IN, as_config, default_config
+
+    saved = to_dict(default_config())
+    saved["reward"].update(margin=0.0, slot_bonus_narrow_at=0.8)  # as every checkpoint of 7ff5df1 holds them
+    saved["algo"].update(bf16=False, deploy_polyak=0.9995)
+    assert as_config(saved) == default_config()
+    saved["reward"]["margin"] = 0.25
+    with pytest.raises(ConfigError, match=rf"reward.margin = 0.25: this switch was removed after commit {REMOVED_IN}"):
+        as_config(saved)

@@ -1,0 +1,82 @@
+"""Every script of experiments/ runs on a tiny trained generalist: the reproduction and analysis tools keep
+working as the code changes (smoke tests: they check that a script ends and prints its table, not its numbers)."""
+
+import runpy
+import sys
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+from tests.test_train import ROOT, TINY, compose_config
+
+EXPERIMENTS = ROOT / "experiments"
+
+
+@pytest.fixture(scope="module")
+def generalist(tmp_path_factory):
+    """A two-seed generalist (teams of 3-5) trained for 400 frames, with periodic checkpoints, csv logs and a
+    classical evaluation of seed 0 (what comparison_table.py reads)."""
+    from formation.evaluation import evaluate_from_config
+    from formation.trainer import Trainer
+
+    run = tmp_path_factory.mktemp("generalist")
+    config = compose_config(TINY + ["experiment=generalist", "formation.n_agents=5", "algo.batch_size=32", "run.time_limit_minutes=0",
+                                    "run.total_frames=400", "run.seeds=2", "logger=csv", "run.checkpoint_every_frames=200"])
+    Trainer(config, run).train()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("evaluate", overrides=[f"eval.run={run / 'seed_0'}", "eval.policy=classical", "eval.episodes=4", "eval.gif=false"])
+    list(evaluate_from_config(cfg))
+    return run
+
+
+def run_script(name: str, *argv: str, monkeypatch, capsys) -> str:
+    """``experiments/<name>.py argv...`` in this process (its folder importable, as when run as a script); its output."""
+    monkeypatch.setattr(sys, "argv", [name, *argv])
+    monkeypatch.syspath_prepend(str(EXPERIMENTS))
+    monkeypatch.chdir(ROOT)
+    runpy.run_path(str(EXPERIMENTS / f"{name}.py"), run_name="__main__")
+    return capsys.readouterr().out
+
+
+def test_every_script_has_a_smoke_test():
+    tested = {"comparison_table", "contact_diagnosis", "dip_rate", "draw_formations", "generalist_map", "generalist_scaling",
+              "generalist_table", "holding_diagnosis", "slot_oracle", "tune_classical"}
+    assert {p.stem for p in EXPERIMENTS.glob("*.py")} == tested
+
+
+def test_tables_of_a_run(generalist, monkeypatch, capsys):
+    out = run_script("comparison_table", str(generalist / "seed_0"), monkeypatch=monkeypatch, capsys=capsys)
+    assert "| mixed-5 | classical |" in out  # the run's own team: in-process, the command line's formation=v is not read
+    out = run_script("dip_rate", f"tiny={generalist}/seed_*", monkeypatch=monkeypatch, capsys=capsys)
+    assert "| tiny | 2 |" in out
+
+
+def test_diagnostics_of_a_checkpoint(generalist, monkeypatch, capsys):
+    checkpoint = str(generalist / "seed_0" / "checkpoints" / "last.pt")
+    team = "formation=v formation.n_agents=3"
+    out = run_script("holding_diagnosis", checkpoint, "--episodes", "4", "--team", team, "--per-slot", "--per-agent",
+                     monkeypatch=monkeypatch, capsys=capsys)
+    assert "oscillating" in out
+    out = run_script("contact_diagnosis", checkpoint, "--episodes", "4", "--team", team, monkeypatch=monkeypatch, capsys=capsys)
+    assert out.strip()
+
+
+def test_the_generalist_scripts(generalist, monkeypatch, capsys, tmp_path):
+    out = run_script("generalist_map", str(generalist), "--episodes", "2", "--shapes", "v", "circle", "--sizes", "3", "5", "15",
+                     "--out", str(tmp_path / "map.png"), monkeypatch=monkeypatch, capsys=capsys)
+    assert "| circle |" in out and (tmp_path / "map.png").is_file()
+    out = run_script("generalist_scaling", str(generalist), "--specialist", f"v3={generalist}", "--episodes", "2",
+                     "--out", str(tmp_path / "scaling.png"), "--table", str(tmp_path / "scaling.md"), monkeypatch=monkeypatch, capsys=capsys)
+    assert (tmp_path / "scaling.png").is_file() and "| V-3 | 5 |" in (tmp_path / "scaling.md").read_text()
+    out = run_script("generalist_table", str(generalist), "--episodes", "2", "--only", "v3", monkeypatch=monkeypatch, capsys=capsys)
+    assert "| V-3 |" in out
+
+
+def test_scripts_without_a_run(monkeypatch, capsys, tmp_path):
+    run_script("draw_formations", str(tmp_path / "formations.png"), monkeypatch=monkeypatch, capsys=capsys)
+    assert (tmp_path / "formations.png").is_file()
+    out = run_script("slot_oracle", "--formation", "v", "--agents", "3", "--episodes", "4", "--max-steps", "20",
+                     monkeypatch=monkeypatch, capsys=capsys)
+    assert out.strip()
+    out = run_script("tune_classical", "v", "--episodes", "4", monkeypatch=monkeypatch, capsys=capsys)
+    assert out.count("v: success") == 3
