@@ -1,7 +1,7 @@
 """Where one generalist succeeds: strict success of each seed's final policy on every shape x N,
 the sizes it trained on (3-12) and beyond (15, 20), drawn as a map. Prints the Markdown table.
 
-    .venv/bin/python experiments/generalist_map.py outputs/generalist_v3_seeds3 --out docs/generalist_map.png
+    .venv/bin/python experiments/generalist_map.py outputs/generalist_v3_seeds3 --out docs/img/generalist_map.png
 
 Each cell: the mean over seeds of `seed_<k>/checkpoints/last.pt` on the team's own `--episodes`
 seeded episodes (eval seed 12345, the generalist's `env.max_steps`, no random roles).
@@ -32,7 +32,7 @@ def main() -> None:
     parser.add_argument("run", type=Path)
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--eval-seed", type=int, default=12345)
-    parser.add_argument("--out", type=Path, default=Path("docs/generalist_map.png"))
+    parser.add_argument("--out", type=Path, default=Path("docs/img/generalist_map.png"))
     parser.add_argument("--shapes", nargs="+", default=list(SHAPES), help="rows of the map (default: every built-in shape)")
     parser.add_argument("--sizes", nargs="+", type=int, default=list(SIZES), help="columns of the map")
     args = parser.parse_args()

@@ -4,7 +4,7 @@ every team (the paper's future work 1, its Fig. 2 turned around). Prints a Markd
     .venv/bin/python experiments/generalist_scaling.py outputs/generalist_v3_seeds3 \
         --specialist v3=outputs/v3_target_seeds5 --specialist x5=outputs/x5_target_seeds5 \
         --specialist v7=outputs/v7_seeds5 --specialist diamond10=outputs/d10_target_seeds5 \
-        --out docs/scaling_generalist.png --table docs/scaling_generalist.md
+        --out docs/img/scaling_generalist.png --table docs/data/scaling_generalist.md
 
 Specialists: per seed (`seed_<k>/`), the first 200-episode training evaluation at or above the
 threshold, read from the run's logs. The generalist trains on the mixture, so it has no such log per
@@ -131,7 +131,7 @@ def main() -> None:
     parser.add_argument("--threshold", type=float, default=0.9)
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--eval-seed", type=int, default=12345)
-    parser.add_argument("--out", type=Path, default=Path("docs/scaling_generalist.png"))
+    parser.add_argument("--out", type=Path, default=Path("docs/img/scaling_generalist.png"))
     parser.add_argument("--table", type=Path)
     args = parser.parse_args()
     register_configs()

@@ -12,6 +12,7 @@ any work, and a run that fails there leaves no directory behind.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,7 @@ from formation.config import FORMATION_SCENARIO, Config, ConfigError, EnvBackend
 from formation.config_store import as_config
 from formation.env import resolve_device
 from formation.models import validate_model_config
+from formation.provenance import provenance
 from formation.rundir import RunDirError, claim_run_dir, discard_if_unused, record_hydra
 from formation.task import make_formation_from_config, validate_task_config
 
@@ -140,6 +142,7 @@ def prepare_run(cfg: DictConfig) -> tuple[Config, Path, dict[str, Any] | None]:
                 raise CheckpointError(f"resume={resume}: the checkpoint was trained with another configuration:\n  " + "\n  ".join(diffs))
         if not resume:
             record_hydra(run_dir, cfg)
+            (run_dir / "provenance.json").write_text(json.dumps(provenance(config.device), indent=1) + "\n")  # experiments/results.py
     except (ConfigError, CheckpointError, RunDirError, ValueError) as err:
         if owned and not resume:
             discard_if_unused(run_dir)

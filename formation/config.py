@@ -123,8 +123,8 @@ class FormationConfig:
 @dataclass
 class ObstacleConfig:
     count: int = 0
-    radius_min: float = 0.3
-    radius_max: float = 0.8
+    radius_min: float = 0.3  # obstacle radii drawn uniformly in [radius_min, radius_max]
+    radius_max: float = 0.8  # ... the largest radius
     observed: int = 0  # k nearest obstacles in each agent's observation (relative x, y, radius)
     penalty: float = 0.0  # reward per step per obstacle an agent touches (0 = not penalised)
 
@@ -164,7 +164,7 @@ class EnvConfig:
 
 @dataclass
 class RewardConfig:
-    name: str = "paper"
+    name: str = "paper"  # a label for logs and tables (the keys below define the reward)
     r_goal: float = 10.0
     r_collision: float = -50.0
     d_wp: float = 0.5
@@ -202,7 +202,7 @@ class AlgoConfig:
     """What every algorithm's schema has: ``name`` picks the algorithm class in ``formation.algorithms.ALGORITHMS``,
     and its schema, ``config_class``, which lives beside it (``TD3Config`` in ``formation/algorithms/td3.py``)."""
 
-    name: str = "td3"
+    name: str = "td3"  # which algorithm: td3 | mappo | ippo (formation.algorithms.ALGORITHMS)
 
 
 @dataclass
@@ -219,11 +219,11 @@ class RunConfig:
     total_frames: int = 2_000_000  # sub-env steps (per seed); 0: no frame budget (the time limit ends the run)
     steps_per_batch: int = 10  # batched env steps per collection
     time_limit_minutes: float = 10.0  # stop after this much training wall time, summed over resumes (0 = no limit)
-    eval_every_frames: int = 32_000
+    eval_every_frames: int = 32_000  # a seeded training evaluation every this many frames (per seed)
     eval_episodes: int = 200
     eval_seed: int = 12345
     keep_checkpoints: int = 3  # periodic checkpoints kept besides last and best
-    checkpoint_every_frames: int = 320_000
+    checkpoint_every_frames: int = 320_000  # checkpoints/frames_<F>.pt every this many frames
     select_episodes: int = 0  # > 0: policy checkpoints (formation.selection): deploy the kept policy, tested on this many fresh scenarios per evaluation
     select_tolerance: float = 0.02  # the candidate replaces the kept policy unless its success rate there is lower by more than this
     save_buffer: bool = True  # keep the replay buffer with last.pt for exact resumes

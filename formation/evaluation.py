@@ -28,6 +28,8 @@ from formation.env import make_env
 from formation.metrics import METRICS, episode_metrics, first_episode_mask, iqm_ci, summarize, task_metrics
 from formation.models import load_policy, make_actor
 from formation.plots import animate_episode, plot_error_histogram, plot_trajectories
+from formation.provenance import provenance
+from formation.report import episodes_for_player, write_report
 
 __all__ = ["run_episodes", "evaluate_policy", "evaluate_from_config", "episode_metrics", "first_episode_mask", "summarize", "METRICS"]
 
@@ -98,26 +100,31 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
     rollout = run_episodes(env, policy, seed=ev.seed)
     metrics = task_metrics(rollout, task)
     summary = summarize(metrics)
-    (out / "metrics.json").write_text(json.dumps({"policy": policy_kind, "summary": summary, "config": to_dict(config)}, indent=2))
+    origin = provenance(str(env.device))
+    (out / "metrics.json").write_text(json.dumps({"policy": policy_kind, "summary": summary, "config": to_dict(config),
+                                                  "provenance": origin}, indent=2))
     table = _markdown([(label or policy_kind, summary)])
     (out / "summary.md").write_text(table)
+    title = f"{label or policy_kind}: {task.formation.name}-{task.n_agents}" if task is not None else f"{label or policy_kind}: {config.env.scenario}"
+    facts = {**origin, "episodes": ev.episodes, "scenario seed": ev.seed}
     if task is None:  # a VMAS scenario of its own: no formation to draw; VMAS's renderer draws the episode
         if ev.gif:
             from formation.vmas_env import render_episode
 
             render_episode(make_env(config, num_envs=1, seed=ev.seed), policy, out / "episode_vmas.gif")
+        write_report(out, title, summary, None, facts)
         return out, table, summary
-    title = f"{label or policy_kind}: {task.formation.name}-{task.n_agents}"
     plot_error_histogram(metrics["final_worst_error"], config.reward.d_wp, out / "errors.png", title=title)
-    if env.mixed:  # the pictures draw one formation; evaluate the policy on a fixed team for them
-        return out, table, summary
-    plot_trajectories(rollout, task.formation, out / "trajectories.png", noncooperative=task.noncooperative, d_safe=task.d_safe, title=title)
-    if ev.gif:
-        animate_episode(rollout, task.formation, out / "episode.gif", noncooperative=task.noncooperative, d_safe=task.d_safe)
-        if EnvBackend(config.env.backend) is EnvBackend.vmas:  # and one drawn by VMAS's renderer
-            from formation.vmas_env import render_episode
+    if not env.mixed:  # the pictures draw one formation; evaluate the policy on a fixed team for them
+        plot_trajectories(rollout, task.formation, out / "trajectories.png", noncooperative=task.noncooperative, d_safe=task.d_safe,
+                          title=title)
+        if ev.gif:
+            animate_episode(rollout, task.formation, out / "episode.gif", noncooperative=task.noncooperative, d_safe=task.d_safe)
+            if EnvBackend(config.env.backend) is EnvBackend.vmas:  # and one drawn by VMAS's renderer
+                from formation.vmas_env import render_episode
 
-            render_episode(make_env(config, num_envs=1, seed=ev.seed), policy, out / "episode_vmas.gif")
+                render_episode(make_env(config, num_envs=1, seed=ev.seed), policy, out / "episode_vmas.gif")
+    write_report(out, title, summary, episodes_for_player(rollout, task), facts)
     return out, table, summary
 
 

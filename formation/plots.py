@@ -32,6 +32,7 @@ def _episode(rollout, index: int):
 
 def _draw_scene(ax, path, goal, obstacles, formation: Formation, noncooperative: Sequence[int], d_safe: float, upto: int | None = None):
     t = path.shape[0] - 1 if upto is None else upto
+    path = path.numpy() if isinstance(path, torch.Tensor) else path  # matplotlib takes arrays (a tensor warns on NumPy 2)
     final = path[t]
     ax.add_patch(Circle(goal.tolist(), 0.25, color="red", zorder=3))
     for x, y, r in obstacles.tolist():
@@ -75,8 +76,8 @@ def animate_episode(rollout, formation: Formation, path: str | Path, episode: in
     """An animated GIF of one episode."""
     positions, goal, obstacles = _episode(rollout, episode)
     fig, ax = plt.subplots(figsize=(5, 5))
-    lo = torch.minimum(positions.flatten(0, 1).min(0).values, goal) - 1.5
-    hi = torch.maximum(positions.flatten(0, 1).max(0).values, goal) + 1.5
+    lo = (torch.minimum(positions.flatten(0, 1).min(0).values, goal) - 1.5).tolist()  # floats for matplotlib
+    hi = (torch.maximum(positions.flatten(0, 1).max(0).values, goal) + 1.5).tolist()
 
     def draw(t):
         ax.clear()

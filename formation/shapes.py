@@ -221,10 +221,10 @@ def make_formation(
     n_agents: int | None = None,
     spacing: float = 2.0,
     *,
-    points=None,
-    a_fm=None,
-    a_gfm=None,
-    edges=None,
+    points: Sequence[Sequence[float]] | None = None,
+    a_fm: Sequence[Sequence[float]] | None = None,
+    a_gfm: Sequence[float] | None = None,
+    edges: Sequence[Sequence[int]] | None = None,
     d_safe: float = 1.0,
 ) -> Formation:
     """Build a formation by name.
@@ -234,7 +234,8 @@ def make_formation(
         n_agents: number of agents (built-ins); ``None`` takes the shape's paper/default count.
         spacing: distance between the two closest slots of a built-in shape.
         points: ``custom`` only, slot offsets ``[[x, y], ...]`` relative to the goal.
-        a_fm, a_gfm: ``custom`` only, explicit matrices instead of ``points``.
+        a_fm: ``custom`` only, an explicit ``(N, N)`` matrix of slot distances instead of ``points``.
+        a_gfm: ``custom`` only, with ``a_fm``: the ``(N,)`` distances of the slots to the goal.
         edges: optional list of ``[i, j]`` formation-graph edges (default: complete graph).
         d_safe: slots (or A_FM entries) closer than this are rejected: they would force a collision.
     """

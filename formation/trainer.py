@@ -88,7 +88,7 @@ class Trainer:
             self._load(resume_state)
 
         kwargs = self.algorithm.collector_kwargs(self.frames)
-        if kwargs.get("init_random_frames"):  # the collector acts at random for whole batches: say so, in whole batches
+        if kwargs.get("init_random_frames"):  # TorchRL acts at random for whole batches anyway (and warns): round up to them
             kwargs["init_random_frames"] = -(-kwargs["init_random_frames"] // (k * frames_per_batch)) * k * frames_per_batch
         self.collector = Collector(
             self.env,

@@ -101,3 +101,14 @@ def test_a_checkpoint_of_before_the_clean_up_loads_unless_it_used_a_removed_swit
     saved["reward"]["margin"] = 0.25
     with pytest.raises(ConfigError, match=rf"reward.margin = 0.25: this switch was removed after commit {REMOVED_IN}"):
         as_config(saved)
+
+
+def test_the_generated_reference_names_every_key_with_its_comment():
+    from formation.config_reference import markdown
+
+    page = markdown()
+    rows = [line for line in page.splitlines() if line.startswith("| `")]
+    documented = {line.split("`")[1] for line in rows}
+    assert set(_keys(to_dict(Config()))) - {k for k in _keys(to_dict(Config())) if k.startswith("algo.")} <= documented
+    assert {f"algo.{f.name}" for f in dataclasses.fields(ALGORITHMS["td3"].config_class)} <= documented
+    assert not [line for line in rows if line.rstrip().endswith("|  |")], "a key without a comment"

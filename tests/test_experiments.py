@@ -40,7 +40,7 @@ def run_script(name: str, *argv: str, monkeypatch, capsys) -> str:
 
 def test_every_script_has_a_smoke_test():
     tested = {"comparison_table", "contact_diagnosis", "dip_rate", "draw_formations", "generalist_map", "generalist_scaling",
-              "generalist_table", "holding_diagnosis", "slot_oracle", "tune_classical"}
+              "generalist_table", "holding_diagnosis", "results", "slot_oracle", "tune_classical"}
     assert {p.stem for p in EXPERIMENTS.glob("*.py")} == tested
 
 
@@ -49,6 +49,18 @@ def test_tables_of_a_run(generalist, monkeypatch, capsys):
     assert "| mixed-5 | classical |" in out  # the run's own team: in-process, the command line's formation=v is not read
     out = run_script("dip_rate", f"tiny={generalist}/seed_*", monkeypatch=monkeypatch, capsys=capsys)
     assert "| tiny | 2 |" in out
+
+
+def test_results_are_collected_from_run_folders_and_rendered(generalist, monkeypatch, capsys, tmp_path):
+    results, readme = tmp_path / "results", tmp_path / "README.md"
+    readme.write_text("# x\n<!-- results:begin -->\nstale\n<!-- results:end -->\nafter\n")
+    run_script("results", "collect", f"tiny run={generalist / 'seed_0'}", "--rl", "classical", "--page", "training.md",
+               "--results", str(results), monkeypatch=monkeypatch, capsys=capsys)
+    record = next(results.glob("tiny_run/*.json"))
+    run_script("results", "render", "--results", str(results), "--readme", str(readme), monkeypatch=monkeypatch, capsys=capsys)
+    text = readme.read_text()
+    assert "stale" not in text and "| [tiny run](docs/training.md) | mixed-5 | 1 |" in text and text.endswith("after\n")
+    assert record.stat().st_size < 20_000  # small enough to commit
 
 
 def test_diagnostics_of_a_checkpoint(generalist, monkeypatch, capsys):

@@ -72,7 +72,7 @@ class SeedStackedNormalScale(torch.nn.Module):
 class PPOConfig(AlgoConfig):
     """The schema of :class:`PPO` (MAPPO / IPPO); ``conf/algo/mappo.yaml`` holds its defaults and comments every key."""
 
-    name: str = "mappo"
+    name: str = "mappo"  # algo=mappo (centralized value) or algo=ippo (local value)
     critic: CriticKind = CriticKind.centralized  # centralized: MAPPO | local: IPPO
     gamma: float = 0.99
     gae_lambda: float = 0.95

@@ -59,7 +59,7 @@ BUFFER_KEYS = [
 class TD3Config(AlgoConfig):
     """The schema of :class:`TD3`; ``conf/algo/td3.yaml`` holds its defaults (the paper's Table 1) and comments every key."""
 
-    name: str = "td3"
+    name: str = "td3"  # algo=td3 (the paper's Table 1) or algo=td3_fast (tuned for a CPU)
     gamma: float = 0.99
     lr_actor: float = 1.0e-4
     lr_critic: float = 1.0e-3
@@ -68,7 +68,7 @@ class TD3Config(AlgoConfig):
     batch_size: int = 1000  # agent transitions per gradient step
     exploration_noise: float = 0.1  # std of the Gaussian exploration noise, times v_max
     exploration_noise_end: float = 0.1  # annealed linearly to this over exploration_anneal_frames
-    exploration_anneal_frames: int = 0
+    exploration_anneal_frames: int = 0  # frames over which the noise falls to exploration_noise_end (0: constant)
     policy_noise: float = 0.2  # target-policy smoothing std, times v_max (TD3's default; not in the paper)
     noise_clip: float = 0.5  # clip of the smoothing noise, times v_max
     policy_delay: int = 2  # critic steps per actor step
@@ -78,7 +78,7 @@ class TD3Config(AlgoConfig):
     warmup_frames: int = 5_000  # sub-env steps with uniform random actions before learning
     reward_scale: float = 1.0  # rewards are multiplied by this in the critic's targets
     loss_function: str = "l2"
-    max_grad_norm: Optional[float] = None
+    max_grad_norm: Optional[float] = None  # gradient norm clip per seed (null: none)
 
 
 class TD3(Algorithm):

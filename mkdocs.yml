@@ -1,0 +1,67 @@
+site_name: formation
+site_description: Decentralized multi-agent formation control with deep reinforcement learning, built from TorchRL parts.
+repo_name: formation
+docs_dir: docs
+exclude_docs: |
+  _hooks/
+hooks:
+  - docs/_hooks/generated_pages.py
+theme:
+  name: material
+  features: [navigation.sections, navigation.top, content.code.copy]
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          options:
+            show_source: false
+            docstring_style: google
+            show_root_heading: true
+            members_order: source
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+validation:
+  nav:
+    omitted_files: info
+  links:
+    not_found: warn
+    anchors: info
+    unrecognized_links: info
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - The task:
+      - The task and the environment: task.md
+      - Under VMAS physics: vmas.md
+      - Formations: formations.md
+      - Rewards: rewards.md
+  - Training:
+      - Algorithms: algorithms.md
+      - Seeds, sweeps, resumes, checkpoints: training.md
+      - One policy for any team: generalist.md
+  - Evaluation:
+      - Evaluation, metrics, baseline: evaluation.md
+      - Onboard export: export.md
+  - Results: results.md
+  - Benchmarks: benchmarks.md
+  - Reproducibility: reproducibility.md
+  - Notes:
+      - notes/index.md
+      - The reward: notes/reward.md
+      - The knife edge: notes/knife-edge.md
+      - X-5 and diamond-10: notes/x5-and-diamond10.md
+      - Dips and policy checkpoints: notes/dips-and-policy-checkpoints.md
+      - Own axes (AMD EPYC): notes/amd-epyc-and-own-axes.md
+      - MAPPO vs TD3: notes/mappo-vs-td3.md
+      - BenchMARL side by side: notes/benchmarl.md
+      - Removed switches: notes/removed-switches.md
+  - Reference:
+      - Configuration: reference/config.md
+      - API: reference/api.md
+  - Changelog: changelog.md

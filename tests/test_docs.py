@@ -1,0 +1,39 @@
+"""The face: a README a newcomer reads, whose results table is the one generated from results/, and whose links hold."""
+
+import importlib.util
+import re
+
+from tests.test_train import ROOT
+
+README = ROOT / "README.md"
+
+
+def _results_module():
+    spec = importlib.util.spec_from_file_location("results", ROOT / "experiments" / "results.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_readme_table_is_the_one_generated_from_results():
+    results = _results_module()
+    text = README.read_text()
+    block = text.split(results.BEGIN, 1)[1].split(results.END, 1)[0].strip()
+    assert block == results.table(results.load_results(ROOT / "results"), "README"), \
+        "README's results table differs from results/: run `python experiments/results.py render`"
+
+
+def test_the_readme_is_short_and_its_links_hold():
+    text = README.read_text()
+    assert len(text.splitlines()) < 300
+    targets = [t.split("#")[0] for t in re.findall(r"\]\(([^)\s]+)\)", text) if not t.startswith(("http", "#"))]
+    missing = [t for t in targets if not (ROOT / t).exists()]
+    assert targets and not missing, missing
+
+
+def test_every_note_opens_with_its_summary():
+    for note in (ROOT / "docs" / "notes").glob("*.md"):
+        if note.name == "index.md":
+            continue
+        lines = note.read_text().splitlines()
+        assert lines[0].startswith("# ") and lines[1] == "" and lines[2] and not lines[2].startswith("#"), note.name
