@@ -48,7 +48,8 @@ def _summary(path: Path) -> dict | None:
     return {"summary": data["summary"], "provenance": data.get("provenance", {}), "episodes": data["config"]["eval"]["episodes"]}
 
 
-def collect(label: str, folder: Path, out: Path, rl: str, classical: str, page: str, commit: str | None) -> list[Path]:
+def collect(label: str, folder: Path, out: Path, rl: str, classical: str, page: str, commit: str | None = None,
+            cpu: str | None = None) -> list[Path]:
     """``results/<label>/<run>.json`` for every run of ``folder``; see the module docstring. A label collected
     before keeps its place in the table; a new one comes last."""
     written = []
@@ -60,8 +61,7 @@ def collect(label: str, folder: Path, out: Path, rl: str, classical: str, page: 
             raise SystemExit(f"error: {run / 'eval' / rl / 'metrics.json'} is missing: run `python evaluate.py run={run} eval.name={rl}` first")
         state = load_checkpoint(run / "checkpoints" / "last.pt")
         origin = json.loads((run / "provenance.json").read_text()) if (run / "provenance.json").is_file() else {}
-        if commit:
-            origin["commit"] = commit
+        origin.update({k: v for k, v in (("commit", commit), ("cpu", cpu)) if v})  # runs older than provenance.json
         if "command" not in origin and (run / ".hydra" / "overrides.yaml").is_file():
             overrides = [line[2:].strip() for line in (run / ".hydra" / "overrides.yaml").read_text().splitlines() if line.startswith("- ")]
             origin["command"] = "python train.py " + " ".join(overrides)
@@ -149,6 +149,7 @@ def main(argv=None) -> None:
     take.add_argument("--classical", default="classical", help="the evaluation name of the classical controller")
     take.add_argument("--page", default="", help="the docs page the row links to, e.g. training.md")
     take.add_argument("--commit", help="the commit the runs trained at, where they predate provenance.json")
+    take.add_argument("--cpu", help="the CPU they trained on, likewise")
     show = sub.add_parser("render", help="the README's table from results/")
     show.add_argument("--readme", type=Path, default=ROOT / "README.md")
     for p in (take, show):
@@ -157,7 +158,7 @@ def main(argv=None) -> None:
     if args.command == "collect":
         for group in args.groups:
             label, _, folder = group.partition("=")
-            for path in collect(label, Path(folder), args.results, args.rl, args.classical, args.page, args.commit):
+            for path in collect(label, Path(folder), args.results, args.rl, args.classical, args.page, args.commit, args.cpu):
                 print(f"-> {path}")
     else:
         groups = load_results(args.results)
