@@ -38,6 +38,7 @@ __all__ = [
     "EvalConfig",
     "Config",
     "ConfigError",
+    "require",
     "FORMATION_SCENARIO",
     "to_dict",
 ]
@@ -45,6 +46,14 @@ __all__ = [
 
 class ConfigError(ValueError):
     """A configuration value that is well typed but not usable."""
+
+
+def require(*checks: tuple[bool, str]) -> None:
+    """Raise ``ConfigError`` with the message of the first ``(ok, message)`` that is not ok: how every component
+    checks the values of its parameters that the types cannot."""
+    for ok, message in checks:
+        if not ok:
+            raise ConfigError(message)
 
 
 FORMATION_SCENARIO = "formation"  # env.scenario of the formation task itself (the other names are VMAS's scenarios)

@@ -18,18 +18,11 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
-from formation.config import AlgoConfig, Config, ConfigError
+from formation.config import AlgoConfig, Config
 from formation.env import FormationEnv
 from formation.models import member_actor
 
-__all__ = ["Algorithm", "require", "clip_grad_norm_per_seed_"]
-
-
-def require(checks: list[tuple[bool, str]]) -> None:
-    """Raise ``ConfigError`` with the message of the first ``(ok, message)`` that is not ok."""
-    for ok, message in checks:
-        if not ok:
-            raise ConfigError(message)
+__all__ = ["Algorithm", "clip_grad_norm_per_seed_"]
 
 
 def clip_grad_norm_per_seed_(params: list[torch.Tensor], max_norm: float, n_seeds: int, seed_dim: int = 0) -> None:

@@ -36,8 +36,8 @@ from torchrl.envs.transforms import DoneTransform
 from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
-from formation.algorithms.base import Algorithm, clip_grad_norm_per_seed_, require
-from formation.config import AlgoConfig, Config, CriticKind
+from formation.algorithms.base import Algorithm, clip_grad_norm_per_seed_
+from formation.config import AlgoConfig, Config, CriticKind, require
 from formation.env import FormationEnv
 from formation.models import make_actor, make_mlp
 
@@ -168,7 +168,7 @@ class PPO(Algorithm):
             (algo.name != "ippo" or CriticKind(algo.critic) is CriticKind.local,
              f"algo.name = ippo has a local critic (independent learners); algo.critic = {CriticKind(algo.critic).value} is algo=mappo"),
         ]
-        require(checks)
+        require(*checks)
 
     @property
     def policy(self) -> ProbabilisticActor:

@@ -37,8 +37,8 @@ from torchrl.envs.transforms import DoneTransform
 from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
-from formation.algorithms.base import Algorithm, clip_grad_norm_per_seed_, require
-from formation.config import AlgoConfig, Config, CriticKind, DeployedActor
+from formation.algorithms.base import Algorithm, clip_grad_norm_per_seed_
+from formation.config import AlgoConfig, Config, CriticKind, DeployedActor, require
 from formation.env import FormationEnv
 from formation.models import make_actor, make_critic
 
@@ -141,7 +141,7 @@ class TD3(Algorithm):
             (algo.reward_scale > 0, f"algo.reward_scale = {algo.reward_scale} must be > 0"),
             (algo.max_grad_norm is None or algo.max_grad_norm > 0, f"algo.max_grad_norm = {algo.max_grad_norm} must be > 0 (or null: no clipping)"),
         ]
-        require(checks)
+        require(*checks)
 
     @property
     def policy(self) -> TensorDictSequential:

@@ -24,9 +24,8 @@ import torch
 from torch import Tensor
 
 from formation import reward as R
-from formation.config import EnvConfig, RewardConfig, SlotFrame
+from formation.config import EnvConfig, RewardConfig, SlotFrame, require
 from formation.shapes import Formation
-from formation.task.checks import require
 from formation.task.dynamics import Dynamics
 from formation.task.episodes import Episodes, EpisodeSampler
 from formation.task.measuring import measure_errors

@@ -11,9 +11,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from formation.config import AgentFrame, EnvConfig
+from formation.config import AgentFrame, EnvConfig, require
 from formation.shapes import Formation
-from formation.task.checks import require
 from formation.task.frames import agent_axes, from_agent_frame
 from formation.teams import Team, TeamPool
 

@@ -12,9 +12,8 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
-from formation.config import EnvConfig, RewardConfig, SlotAssignment, SlotFrame
+from formation.config import EnvConfig, RewardConfig, SlotAssignment, SlotFrame, require
 from formation.shapes import Formation
-from formation.task.checks import require
 from formation.teams import MIXED, Team, TeamPool, failure_reassignment, greedy_assignment, random_roles, swap_refined_assignment
 
 __all__ = ["Episodes", "EpisodeSampler"]

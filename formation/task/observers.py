@@ -19,9 +19,8 @@ import torch
 from torch import Tensor
 
 from formation import reward as R
-from formation.config import AgentFrame, EnvConfig, ObservationMode, RewardConfig, SlotFrame
+from formation.config import AgentFrame, EnvConfig, ObservationMode, RewardConfig, SlotFrame, require
 from formation.shapes import Formation
-from formation.task.checks import require
 from formation.task.frames import agent_axes, to_agent_frame
 from formation.task.measuring import obstacle_distances
 from formation.teams import MIXED, Team, TeamPool

@@ -15,8 +15,7 @@ import torch
 from torch import Tensor
 
 from formation import reward as R
-from formation.config import EnvConfig, GoalBonus, RewardConfig, SlotFrame, Termination
-from formation.task.checks import require
+from formation.config import EnvConfig, GoalBonus, RewardConfig, SlotFrame, Termination, require
 from formation.task.measuring import Errors, obstacle_distances
 from formation.teams import Team
 
