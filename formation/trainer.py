@@ -114,10 +114,6 @@ class Trainer:
     def updates(self) -> int:
         return self.algorithm.updates
 
-    @property
-    def optim_actor(self) -> torch.optim.Optimizer:
-        return self.algorithm.optim_actor
-
     def member_dir(self, k: int) -> Path:
         """Where seed ``k``'s checkpoints and logs go: the run directory itself for one seed."""
         return self.run_dir if self.n_seeds == 1 else self.run_dir / f"seed_{k}"

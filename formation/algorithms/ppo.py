@@ -137,7 +137,6 @@ class PPO(Algorithm):
                            advantage=("agents", "advantage"), value_target=("agents", "value_target"))
         self.loss.make_value_estimator(ValueEstimators.GAE, gamma=algo.gamma, lmbda=algo.gae_lambda)
         self.optim = torch.optim.Adam(self.loss.parameters(), lr=algo.lr)
-        self.optim_actor = self.optim  # what the loop reports as the learning rate
 
         items = frames_per_batch  # one item per sub-env step, N agent transitions each (per seed: K seeds' columns)
         self.minibatch_items = max(1, min(items, math.ceil(algo.minibatch_size / n)))

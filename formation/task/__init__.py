@@ -13,9 +13,9 @@ from formation.task.core import INFO_KEYS, FormationTask, Measurement, TaskView,
 from formation.task.episodes import Episodes
 from formation.task.frames import agent_axes, from_agent_frame, to_agent_frame
 from formation.task.from_config import ANY_TEAM_KEYS, TASK_KEYS, make_formation_from_config
-from formation.task.observers import OBSERVED_SLOT, observation_dim
+from formation.task.observers import observation_dim
 
 __all__ = [
     "FormationTask", "TaskView", "Episodes", "Measurement", "INFO_KEYS", "TASK_KEYS", "ANY_TEAM_KEYS", "observation_dim",
-    "validate_task_config", "make_formation_from_config", "OBSERVED_SLOT", "agent_axes", "to_agent_frame", "from_agent_frame",
+    "validate_task_config", "make_formation_from_config", "agent_axes", "to_agent_frame", "from_agent_frame",
 ]

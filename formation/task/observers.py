@@ -25,10 +25,7 @@ from formation.task.frames import agent_axes, to_agent_frame
 from formation.task.measuring import obstacle_distances
 from formation.teams import MIXED, Team, TeamPool
 
-__all__ = ["Observer", "observation_dim", "OBSERVED_SLOT"]
-
-#: where s_i - p_i lies in a ``slot`` observation (``[g - p_i, s_i - p_i, ...]``)
-OBSERVED_SLOT = slice(2, 4)
+__all__ = ["Observer", "observation_dim"]
 
 
 def observation_dim(n_agents: int, mode: ObservationMode, observed_obstacles: int = 0, observed_neighbours: int = 0) -> int:
