@@ -4,12 +4,12 @@ defaults:
   - base_config
   - formation: v
   - env: default          # env=vmas: the same task under VMAS physics
-  - reward: hold_slot     # hold + a per-agent slot bonus, one orientation, the near-miss ramp: ten seeds of V-3 end at 98.5-99.5 % (README, "Where the team comes to rest"); hold, team_slot, paper: the steps before
+  - reward: hold_slot     # hold + a per-agent slot bonus, one orientation, the near-miss ramp (docs/rewards.md); hold, team_slot, paper: the steps before
   - algo: td3_fast        # Table 1 values in algo/td3.yaml; td3_fast = tuned for minutes on a CPU, deploys the Polyak-averaged actor; mappo, ippo: PPO
   - model: mlp
   - logger: csv
   - _self_
-  - experiment: null      # presets: paper_v3, paper_x5, paper_diamond10, fast_x5, fast_diamond10 (after _self_: they win)
+  - experiment: null      # presets: paper_v3, paper_x5, paper_diamond10 (the paper's settings), generalist (after _self_: they win)
 
 seed: 0                   # fixes everything: networks, noise, buffer sampling, episodes
 device: cpu               # cpu | cuda | cuda:K | auto
@@ -17,16 +17,17 @@ resume: null              # a run directory or checkpoint to continue (its confi
 
 run:
   seeds: 1                # K > 1: K independent runs in one process (5 seeds: 1.64x the wall time of one; README, "Seeds")
-  total_frames: 2000000   # sub-env steps (E parallel envs x env steps), per seed; 0: no frame budget (needs time_limit_minutes)
+  total_frames: 0         # sub-env steps (E parallel envs x env steps), per seed; 0: no frame budget (the time limit ends the run)
   steps_per_batch: 10     # batched env steps collected between update phases
-  time_limit_minutes: 10  # stop after this much training wall time (summed over resumes; 0 = no limit)
+  time_limit_minutes: null  # stop after this much training wall time (summed over resumes; 0 = no limit); null: minutes_per_agent x formation.n_agents
+  minutes_per_agent: 1.5  # the default time limit grows with the team: V-3 4.5 min, X-5 7.5, diamond-10 15, circle-12 18
   eval_every_frames: 32000
   eval_episodes: 200      # seeded evaluation episodes, batched in one env
   eval_seed: 12345        # the same scenarios at every evaluation
   keep_checkpoints: 3     # periodic checkpoints kept besides last.pt and best.pt
   checkpoint_every_frames: 320000
-  select_episodes: 0       # > 0 (e.g. 100): deploy the policy kept by a paired test on this many fresh scenarios at each evaluation (TD7's policy checkpoints)
-  select_tolerance: 0.02   # ... the learner's actor replaces the kept one unless its success rate there is lower by more than this
+  select_episodes: 100    # > 0: deploy the policy kept by a paired test on this many fresh scenarios at each evaluation (TD7's policy checkpoints; 0: the learner's)
+  select_tolerance: 0.02  # ... the learner's actor replaces the kept one unless its success rate there is lower by more than this
   save_buffer: true       # dump the replay buffer with last.pt, for exact resumes
   progress: true          # tqdm bar: frames, rate, ETA, latest success
   threads: 0              # torch threads; 0 = torch's default

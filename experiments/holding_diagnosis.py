@@ -52,7 +52,7 @@ def play(state: dict, config, episodes: int):
     env = make_env(config, num_envs=episodes, seed=config.eval.seed)
     actor = make_actor(env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"], config.model, env.device)
     load_policy(actor, state["actor"])
-    rollout = run_episodes(env, actor, seed=config.eval.seed)
+    rollout = run_episodes(env, actor, seed=config.eval.seed, keys=None)  # with the actions
     slot_of = rollout["agents", "slot"][:, 0] if ("agents", "slot") in rollout.keys(True) else None  # greedy assignment
     return env, rollout, env.task.episode_team(None, slot_of)
 

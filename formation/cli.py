@@ -71,6 +71,7 @@ def validate(config: Config) -> None:
         (config.eval.r_rep > 0 and min(config.eval.k_f, config.eval.k_g, config.eval.k_r) >= 0,
          "the classical gains eval.k_f, eval.k_g, eval.k_r must be >= 0 and eval.r_rep > 0"),
         (config.run.time_limit_minutes >= 0, f"run.time_limit_minutes = {config.run.time_limit_minutes} must be >= 0 (0 = no limit)"),
+        (config.run.minutes_per_agent > 0, f"run.minutes_per_agent = {config.run.minutes_per_agent} must be > 0"),
         (config.run.keep_checkpoints >= 0, f"run.keep_checkpoints = {config.run.keep_checkpoints} must be >= 0"),
         (config.run.select_episodes >= 0, f"run.select_episodes = {config.run.select_episodes} must be >= 0 (0: no policy checkpoints)"),
         (0 <= config.run.select_tolerance < 1,
@@ -90,8 +91,12 @@ def validate(config: Config) -> None:
 
 
 def load_config(cfg) -> Config:
-    """A typed, validated ``Config`` from a Hydra ``DictConfig``, a checkpoint's dict or a ``Config``."""
+    """A typed, validated ``Config`` from a Hydra ``DictConfig``, a checkpoint's dict or a ``Config``; a
+    ``run.time_limit_minutes`` of null becomes ``run.minutes_per_agent`` x ``formation.n_agents`` (what the run saves)."""
     config = as_config(cfg)
+    if config.run.time_limit_minutes is None:
+        limit = config.run.minutes_per_agent * config.formation.n_agents
+        config = dataclasses.replace(config, run=dataclasses.replace(config.run, time_limit_minutes=limit))
     validate(config)
     return config
 

@@ -146,25 +146,25 @@ class EnvConfig:
     # formation.n_agents agents, scenario_kwargs passed to it, and none of the formation task's keys
     scenario: str = FORMATION_SCENARIO
     scenario_kwargs: Dict[str, Any] = field(default_factory=dict)
-    num_envs: int = 64
-    max_steps: int = 100
+    num_envs: int = 24  # 24 x 10 agents = 240 agent transitions per step: the updates per transition that diamond-10 needed
+    max_steps: int = 150  # a 12-agent circle is 8 units across: time to fly into place
     dt: float = 0.1
     v_max: float = 2.0
     goal_distance_min: float = 4.0
     goal_distance_max: float = 8.0
     start_grid: int = 0  # start cells per side (cell = 2 d_safe); 0 = ceil(sqrt(2 N))
-    observation: ObservationMode = ObservationMode.relative  # relative: learns ~4x faster than the paper's absolute positions
-    observed_neighbours: int = 0  # beyond the paper: the k nearest other agents again, nearest first (x, y)
-    slot_assignment: SlotAssignment = SlotAssignment.fixed  # beyond the paper: which agent flies which slot
-    goal_clip: float = 0.0  # slot observation only: the observed goal shortened to at most this norm, direction kept (0: no limit)
-    neighbour_radius: float = 0.0  # slot observation only: others farther than this are observed as absent (0: no limit)
-    agent_frame: AgentFrame = AgentFrame.world  # slot observation only: the axes an agent observes and acts in (AgentFrame)
+    observation: ObservationMode = ObservationMode.slot  # slot: goal, own slot, k nearest (any N); relative: [goal, all agents] + one-hot; paper: absolute
+    observed_neighbours: int = 4  # beyond the paper: the k nearest other agents, nearest first (x, y)
+    slot_assignment: SlotAssignment = SlotAssignment.swap  # beyond the paper: which agent flies which slot
+    goal_clip: float = 4.0  # slot observation only: the observed goal shortened to at most this norm, direction kept (0: no limit)
+    neighbour_radius: float = 1.8  # slot observation only: others farther than this are observed as absent (0: no limit)
+    agent_frame: AgentFrame = AgentFrame.slot  # slot observation only: the axes an agent observes and acts in (AgentFrame)
     obs_noise: float = 0.0
     noncooperative: List[int] = field(default_factory=list)
     noncoop_speed: float = 1.0
     failed_agents: List[int] = field(default_factory=list)
     fail_step: int = -1  # step at which failed_agents stop for good (-1 = never)
-    reassign_on_failure: bool = False  # beyond the paper: when an agent stops, slots are assigned again (teams.failure_reassignment)
+    reassign_on_failure: bool = True  # beyond the paper: when an agent stops, slots are assigned again (teams.failure_reassignment)
     noncooperative_prob: float = 0.0  # beyond the paper: per episode, one random agent is non-cooperative with this probability
     failure_prob: float = 0.0  # ... and one other stops for good at a random step in [0, max_steps / 2)
     obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
@@ -225,15 +225,16 @@ class ModelConfig:
 @dataclass
 class RunConfig:
     seeds: int = 1  # independent runs trained together in one process (seed-stacked networks); > 1: seed_<k>/ per member
-    total_frames: int = 2_000_000  # sub-env steps (per seed); 0: no frame budget (the time limit ends the run)
+    total_frames: int = 0  # sub-env steps (per seed); 0: no frame budget (the time limit ends the run)
     steps_per_batch: int = 10  # batched env steps per collection
-    time_limit_minutes: float = 10.0  # stop after this much training wall time, summed over resumes (0 = no limit)
+    time_limit_minutes: Optional[float] = None  # stop after this much training wall time, summed over resumes (0 = no limit; null: minutes_per_agent x formation.n_agents)
+    minutes_per_agent: float = 1.5  # the time limit that grows with the team, where time_limit_minutes is null
     eval_every_frames: int = 32_000  # a seeded training evaluation every this many frames (per seed)
     eval_episodes: int = 200
     eval_seed: int = 12345
     keep_checkpoints: int = 3  # periodic checkpoints kept besides last and best
     checkpoint_every_frames: int = 320_000  # checkpoints/frames_<F>.pt every this many frames
-    select_episodes: int = 0  # > 0: policy checkpoints (formation.selection): deploy the kept policy, tested on this many fresh scenarios per evaluation
+    select_episodes: int = 100  # > 0: policy checkpoints (formation.selection): deploy the kept policy, tested on this many fresh scenarios per evaluation
     select_tolerance: float = 0.02  # the candidate replaces the kept policy unless its success rate there is lower by more than this
     save_buffer: bool = True  # keep the replay buffer with last.pt for exact resumes
     progress: bool = True

@@ -25,25 +25,78 @@ from formation.cli import load_config
 from formation.rundir import RunDirError, ensure_writable
 from formation.config import AgentFrame, Config, ConfigError, EnvBackend, ObservationMode, to_dict
 from formation.env import make_env
-from formation.metrics import METRICS, episode_metrics, first_episode_mask, iqm_ci, summarize, task_metrics
+from formation.metrics import METRIC_CHUNK_ELEMENTS, METRICS, episode_metrics, first_episode_mask, iqm_ci, summarize, task_metrics
 from formation.models import load_policy, make_actor
 from formation.plots import animate_episode, plot_error_histogram, plot_trajectories
 from formation.provenance import provenance
 from formation.report import episodes_for_player, write_report
 
-__all__ = ["run_episodes", "evaluate_policy", "evaluate_from_config", "episode_metrics", "first_episode_mask", "summarize", "METRICS"]
+__all__ = ["run_episodes", "ROLLOUT_KEYS", "rollout_bytes", "check_fits", "evaluate_policy", "evaluate_from_config", "episode_metrics", "first_episode_mask", "summarize", "METRICS"]
+
+
+#: what the metrics, the pictures and the player read of a rollout: the observations and actions, most of
+#: its memory (a 100-agent team's observations are 20x its positions), are dropped step by step
+ROLLOUT_KEYS = (
+    ("agents", "position"), ("next", "agents", "position"), ("next", "agents", "reward"), ("next", "done"),
+    ("next", "terminated"), ("next", "rings_reached"), ("next", "formation_reached"), "goal", "team", "obstacles",
+    ("agents", "slot"), ("next", "agents", "slot"), ("agents", "role"),
+)
 
 
 @torch.no_grad()
-def run_episodes(env, policy=None, seed: int | None = None) -> TensorDictBase:
+def run_episodes(env, policy=None, seed: int | None = None, keys: tuple | None = ROLLOUT_KEYS) -> TensorDictBase:
     """One full episode per sub-env of ``env`` with the deterministic ``policy`` (None: uniform random).
 
-    Returns the ``(E, max_steps)`` rollout; reseeding with ``seed`` replays the same scenarios.
+    Returns the ``(E, max_steps)`` rollout of ``keys`` (None: every key, as ``env.rollout`` returns it);
+    reseeding with ``seed`` replays the same scenarios. The steps are those of ``env.rollout(max_steps,
+    policy, break_when_any_done=False)``; only the kept keys are stored as the episodes run, so the memory
+    is that of the positions, not of the observations.
     """
     if seed is not None:
         env.set_seed(seed)
+    act = policy if policy is not None else env.rand_action
+    steps = []
     with set_exploration_type(ExplorationType.DETERMINISTIC):
-        return env.rollout(env.config.max_steps, policy, break_when_any_done=False, auto_reset=True)
+        state = env.reset()
+        for t in range(env.config.max_steps):
+            state.update(act(state))
+            if t == env.config.max_steps - 1:
+                step = env.step(state)
+            else:
+                step, state = env.step_and_maybe_reset(state)
+            steps.append(step if keys is None else step.select(*keys, strict=False))
+    return torch.stack(steps, dim=len(env.batch_size))
+
+
+def rollout_bytes(n_envs: int, n_agents: int, max_steps: int, obs_dim: int) -> int:
+    """About how many bytes an evaluation of ``n_envs`` episodes needs at its peak: the kept rollout (positions,
+    rewards, slots: 28 bytes per agent and step), one step's observations and pairwise distances, the policy's
+    hidden activations and one chunk of the metrics' pairwise tensors. Measured against peak RSS in
+    ``benchmarks/evaluation_memory.py``."""
+    kept = n_envs * max_steps * n_agents * 28
+    step = n_envs * n_agents * (8 * n_agents + 4 * obs_dim + 4 * 3 * 256)
+    pairs = min(METRIC_CHUNK_ELEMENTS, n_envs * max_steps * n_agents**2) * 4 * 10  # ten float tensors of one chunk
+    return kept + step + pairs + 400 * 2**20  # + the interpreter, torch and matplotlib
+
+
+def available_bytes(device: torch.device) -> int:
+    """Free memory on ``device``: the GPU's free memory, or the kernel's MemAvailable."""
+    if device.type == "cuda":
+        return torch.cuda.mem_get_info(device)[0]
+    for line in Path("/proc/meminfo").read_text().splitlines():
+        if line.startswith("MemAvailable:"):
+            return int(line.split()[1]) * 1024
+    return 2**62  # no /proc (not Linux): no refusal
+
+
+def check_fits(config: Config, n_agents: int, obs_dim: int, device: torch.device) -> None:
+    """``ConfigError`` in one line when the evaluation asked for cannot fit in this machine's free memory."""
+    need = rollout_bytes(config.eval.episodes, n_agents, config.env.max_steps, obs_dim)
+    free = available_bytes(device)
+    if need > free:
+        fits = max(1, int(config.eval.episodes * free / need))
+        raise ConfigError(f"eval.episodes = {config.eval.episodes} of {n_agents} agents for {config.env.max_steps} steps need about "
+                          f"{need / 2**30:.1f} GiB and {device} has {free / 2**30:.1f} GiB free: evaluate at most about {fits} episodes")
 
 
 # ------------------------------------------------------------------------------------ the CLI's work
@@ -79,10 +132,12 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
     """Run ``config.eval.episodes`` seeded episodes of one policy; write metrics.json, summary.md, PNG, GIF."""
     ev = config.eval
     out = Path(out_dir)
-    ensure_writable(out)  # before the episodes, not after
     if policy_kind != "rl" and AgentFrame(config.env.agent_frame) is not AgentFrame.world:
         # the classical controller and random actions command world velocities: only the policy acts in its own axes
         config = dataclasses.replace(config, env=dataclasses.replace(config.env, agent_frame=AgentFrame.world))
+    probe = make_env(config, num_envs=1)  # its sizes, before E sub-envs are allocated
+    check_fits(config, probe.n_agents, probe.obs_dim, probe.device)
+    ensure_writable(out)  # before the episodes, not after
     env = make_env(config, num_envs=ev.episodes, seed=ev.seed)
     task = env.task
     if policy_kind == "rl":

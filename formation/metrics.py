@@ -36,7 +36,7 @@ from torch import Tensor
 
 from formation.reward import pairwise_distances
 
-__all__ = ["first_episode_mask", "episode_metrics", "scenario_metrics", "task_metrics", "summarize", "iqm", "iqm_ci", "METRICS"]
+__all__ = ["first_episode_mask", "episode_metrics", "scenario_metrics", "task_metrics", "METRIC_CHUNK_ELEMENTS", "summarize", "iqm", "iqm_ci", "METRICS"]
 
 METRICS = (
     "success",
@@ -169,12 +169,30 @@ def scenario_metrics(rollout: TensorDictBase) -> dict[str, Tensor]:
     }
 
 
-def task_metrics(rollout: TensorDictBase, task) -> dict[str, Tensor]:
+#: the metrics' pairwise tensors ``(e, T, N, N)`` hold at most this many elements: episodes are measured in chunks
+METRIC_CHUNK_ELEMENTS = 2**24
+
+
+def task_metrics(rollout: TensorDictBase, task, chunk_elements: int = METRIC_CHUNK_ELEMENTS) -> dict[str, Tensor]:
     """:func:`episode_metrics` of a rollout of ``task`` (a ``formation.task.FormationTask``, or any
     description with ``a_fm``, ``active``, ``d_safe`` and ``edges``); of a mixture, with each episode's team;
-    with assigned slots, each episode's slots at its end; ``task`` None (a VMAS scenario of VMAS's own): :func:`scenario_metrics`."""
+    with assigned slots, each episode's slots at its end; ``task`` None (a VMAS scenario of VMAS's own): :func:`scenario_metrics`.
+
+    Episodes are measured in chunks whose ``(e, T, N, N)`` pairwise tensors hold at most ``chunk_elements``
+    elements each (every metric is per episode: the chunks change no value), so the memory stays that of the rollout.
+    """
     if task is None:
         return scenario_metrics(rollout)
+    e, t = rollout.batch_size[:2]
+    n = rollout["next", "agents", "position"].shape[-2]
+    per_chunk = max(1, chunk_elements // (t * n * n))
+    if e <= per_chunk:
+        return _task_metrics(rollout, task)
+    parts = [_task_metrics(rollout[i: i + per_chunk], task) for i in range(0, e, per_chunk)]
+    return {name: torch.cat([part[name] for part in parts]) for name in parts[0]}
+
+
+def _task_metrics(rollout: TensorDictBase, task) -> dict[str, Tensor]:
     team_index = rollout["team"][:, 0, 0] if "team" in rollout.keys() else None
     slot_of = None
     if ("agents", "slot") in rollout.keys(True):  # the slots at the episode's end (env.reassign_on_failure changes them)

@@ -203,6 +203,18 @@ def test_baselines_without_a_checkpoint(tmp_path):
         assert json.loads((tmp_path / policy / "metrics.json").read_text())["policy"] == policy
 
 
+
+def test_an_evaluation_that_cannot_fit_in_memory_says_so_before_it_starts(tmp_path):
+    out = tmp_path / "out"
+    proc = run_evaluate("eval.policy=classical", "formation=circle", "formation.n_agents=100", "eval.episodes=100000000",
+                        "env.max_steps=400", f"hydra.run.dir={out}", check=False)
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr
+    line = proc.stderr.strip().splitlines()[-1]
+    assert re.fullmatch(r"error: eval\.episodes = 100000000 of 100 agents for 400 steps need about [\d.]+ GiB and cpu has "
+                        r"[\d.]+ GiB free: evaluate at most about \d+ episodes", line), line
+    assert not (out / "classical").exists()
+
+
 def test_mismatched_and_corrupt_checkpoints_give_clear_errors(tiny_run, tmp_path):
     proc = run_evaluate(f"eval.run={tiny_run}", "formation=x", "formation.n_agents=5", f"hydra.run.dir={tmp_path}", check=False)
     assert proc.returncode != 0 and "formation.n_agents: 3 in the checkpoint, 5 requested" in proc.stderr
@@ -302,3 +314,50 @@ def test_the_classical_controller_flies_the_slots_the_env_assigned(tmp_path):
     _, _, greedy = evaluate_policy(compose_config([*base, "env.slot_assignment=greedy"]), "classical", out_dir=tmp_path / "greedy")
     assert fixed["goal_reached"]["mean"] > 0.5
     assert greedy["goal_reached"]["mean"] >= fixed["goal_reached"]["mean"] - 0.1
+
+
+
+def _mixture_env(num_envs):
+    """A mixture of teams with greedy slots and random roles: every key a metric reads."""
+    from formation.config import EnvConfig, FormationConfig
+    from formation.teams import TeamPool
+
+    pool = TeamPool(FormationConfig(name="mixed", n_agents=7, shapes=["v", "x", "circle"], min_agents=3), d_safe=1.0)
+    env_config = EnvConfig(observation="slot", observed_neighbours=2, slot_assignment="greedy", max_steps=30,
+                           noncooperative_prob=0.5, failure_prob=0.5, reassign_on_failure=True)
+    return FormationEnv(pool, env_config, TEAM, num_envs=num_envs, seed=0)
+
+
+def test_the_kept_rollout_is_env_rollout_without_the_observations():
+    """run_episodes keeps only ROLLOUT_KEYS, step by step, and its steps are those of env.rollout."""
+    from formation.evaluation import ROLLOUT_KEYS
+    from formation.metrics import task_metrics
+
+    env = _mixture_env(num_envs=8)
+    torch.manual_seed(0)  # random actions draw from torch's generator
+    kept = run_episodes(env, None, seed=3)
+    torch.manual_seed(0)
+    env.set_seed(3)
+    full = env.rollout(env.config.max_steps, None, break_when_any_done=False)
+    assert ("next", "agents", "observation") in full.keys(True) and ("next", "agents", "observation") not in kept.keys(True)
+    assert set(kept.keys(True, True)) <= set(ROLLOUT_KEYS) and kept.batch_size == full.batch_size
+    for key in kept.keys(True, True):
+        assert torch.equal(kept[key], full[key]), key
+    torch.manual_seed(0)
+    assert torch.equal(run_episodes(env, None, seed=3, keys=None)["next", "agents", "observation"], full["next", "agents", "observation"])
+    ours, theirs = task_metrics(kept, env.task), task_metrics(full, env.task)
+    for name in ours:
+        torch.testing.assert_close(ours[name], theirs[name], equal_nan=True, rtol=0, atol=0)
+
+
+def test_metrics_in_chunks_equal_metrics_at_once():
+    """Chunks of episodes change no metric of a mixture with slots and random roles."""
+    from formation.metrics import task_metrics
+
+    env = _mixture_env(num_envs=12)
+    rollout = run_episodes(env, None, seed=4)
+    whole = task_metrics(rollout, env.task, chunk_elements=2**40)
+    n, t = env.n_agents, env.config.max_steps
+    chunked = task_metrics(rollout, env.task, chunk_elements=5 * t * n * n)  # chunks of 5, 5 and 2 episodes
+    for name in whole:
+        torch.testing.assert_close(chunked[name], whole[name], equal_nan=True, rtol=0, atol=0)

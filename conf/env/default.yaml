@@ -9,25 +9,25 @@ vmas:                     # backend = vmas only
   max_force: 20.0         # pid: force bound
 scenario: formation       # with env=vmas, a scenario of VMAS's own instead (e.g. navigation), with formation.n_agents agents
 scenario_kwargs: {}       # ... and these arguments to it (command line: +env.scenario_kwargs.shared_rew=false); the formation keys below do not apply to it
-num_envs: 64              # batched sub-environments E stepped together
-max_steps: 100            # time limit; reaching it sets `truncated` (never `terminated`)
+num_envs: 24              # batched sub-environments E stepped together: 24 x 10 agents = 240 agent transitions per step
+max_steps: 150            # time limit; reaching it sets `truncated` (never `terminated`): a 12-agent circle is 8 units across
 dt: 0.1                   # integration step: p <- p + clip(a, -v_max, v_max) * dt
 v_max: 2.0                # action bound: a_High = -a_Low = v_max (paper Table 1: 2)
 goal_distance_min: 4.0    # goal drawn at a uniform distance in [min, max] from the start centroid ...
 goal_distance_max: 8.0    # ... in a uniform random direction, anew every episode
 start_grid: 0             # random starts on a G x G jittered grid of pitch 2 d_safe; 0 = ceil(sqrt(2 N))
-observation: relative     # relative: [p_g, p_j...] - p_i + one-hot (learns ~4x faster) | paper: absolute positions
-observed_neighbours: 0    # beyond the paper: also the k nearest other agents, nearest first (relative like the rest)
-slot_assignment: fixed    # beyond the paper: fixed (agent i flies slot i) | greedy (slots from the starts, nearest pairs first) | swap (greedy, then pair swaps)
-goal_clip: 0.0            # slot observation only: the observed goal shortened to at most this norm, direction kept (0: no limit)
-neighbour_radius: 0.0     # slot observation only: others farther than this are observed as absent (0: no limit)
-agent_frame: world        # world | slot: each agent observes and acts in its own axes, x from the goal to its slot (slot observation, world slots)
+observation: slot         # slot: [goal, own slot, k nearest others] - p_i, nothing depends on N (any team) | relative: [p_g, p_j...] - p_i + one-hot | paper: absolute positions
+observed_neighbours: 4    # beyond the paper: the k nearest other agents, nearest first (fewer: marked absent)
+slot_assignment: swap     # beyond the paper: fixed (agent i flies slot i) | greedy (slots from the starts, nearest pairs first) | swap (greedy, then pair swaps: no crossing paths)
+goal_clip: 4.0            # slot observation only: the observed goal shortened to at most this norm, direction kept (0: no limit): a slot 16 from the goal looks like a trained one
+neighbour_radius: 1.8     # slot observation only: others farther than this are observed as absent (0: no limit): on its slot (slots >= 2 apart) an agent sees no one
+agent_frame: slot         # world | slot: each agent observes and acts in its own axes, x from the goal to its slot (slot observation, world slots)
 obs_noise: 0.0            # std of Gaussian noise added to every observed position
 noncooperative: []        # agent indices flown by the paper's script (straight to the goal, constant speed)
 noncoop_speed: 1.0        # speed of non-cooperative agents
 failed_agents: []         # agent indices that stop for good at `fail_step`
 fail_step: -1             # step of the failure; -1 = never
-reassign_on_failure: false  # beyond the paper: when an agent stops, slots are assigned again (needs slot_assignment greedy or swap)
+reassign_on_failure: true  # beyond the paper: when an agent stops, slots are assigned again (needs slot_assignment greedy or swap)
 noncooperative_prob: 0.0  # training with random roles: per episode, one random agent is non-cooperative with this probability
 failure_prob: 0.0         # ... and one other stops for good at a random step in [0, max_steps / 2)
 obstacles:

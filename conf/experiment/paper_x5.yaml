@@ -4,7 +4,10 @@ defaults:
   - override /formation: x
   - override /reward: paper
   - override /algo: td3
+  - override /env: paper
 formation:
   n_agents: 5
-env:
-  observation: paper        # the paper's absolute positions (section 4.1.1)
+run:
+  total_frames: 2000000     # the budget these presets ran with before the defaults learned any team
+  time_limit_minutes: 10
+  select_episodes: 0        # the learner's actor, as the paper deploys it
