@@ -31,7 +31,7 @@ def _expand_short_keys(argv: list[str]) -> list[str]:
 import hydra
 from omegaconf import DictConfig
 
-from formation.config_store import register_configs
+from formation.config_store import refuse_unknown_choices, register_configs
 from formation.rundir import refuse_a_file_as_output_dir
 
 register_configs()
@@ -49,4 +49,5 @@ def main(cfg: DictConfig) -> None:
 if __name__ == "__main__":
     sys.argv = [sys.argv[0], *_expand_short_keys(sys.argv[1:])]
     refuse_a_file_as_output_dir(sys.argv[1:])
+    refuse_unknown_choices(sys.argv[1:])
     main()

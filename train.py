@@ -26,7 +26,7 @@ from omegaconf import DictConfig  # noqa: E402
 from formation.cli import prepare_run  # noqa: E402
 from formation.rundir import discard_if_unused, refuse_a_file_as_output_dir, release_run_dir  # noqa: E402
 from formation.config import ConfigError  # noqa: E402
-from formation.config_store import register_configs  # noqa: E402
+from formation.config_store import refuse_unknown_choices, register_configs  # noqa: E402
 
 register_configs()
 
@@ -58,4 +58,5 @@ def main(cfg: DictConfig) -> float:
 
 if __name__ == "__main__":
     refuse_a_file_as_output_dir(sys.argv[1:])
+    refuse_unknown_choices(sys.argv[1:])
     main()

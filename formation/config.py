@@ -146,25 +146,25 @@ class EnvConfig:
     # formation.n_agents agents, scenario_kwargs passed to it, and none of the formation task's keys
     scenario: str = FORMATION_SCENARIO
     scenario_kwargs: Dict[str, Any] = field(default_factory=dict)
-    num_envs: int = 24  # 24 x 10 agents = 240 agent transitions per step: the updates per transition that diamond-10 needed
-    max_steps: int = 150  # a 12-agent circle is 8 units across: time to fly into place
+    num_envs: int = 64
+    max_steps: int = 100
     dt: float = 0.1
     v_max: float = 2.0
     goal_distance_min: float = 4.0
     goal_distance_max: float = 8.0
     start_grid: int = 0  # start cells per side (cell = 2 d_safe); 0 = ceil(sqrt(2 N))
-    observation: ObservationMode = ObservationMode.slot  # slot: goal, own slot, k nearest (any N); relative: [goal, all agents] + one-hot; paper: absolute
-    observed_neighbours: int = 4  # beyond the paper: the k nearest other agents, nearest first (x, y)
-    slot_assignment: SlotAssignment = SlotAssignment.swap  # beyond the paper: which agent flies which slot
-    goal_clip: float = 4.0  # slot observation only: the observed goal shortened to at most this norm, direction kept (0: no limit)
-    neighbour_radius: float = 1.8  # slot observation only: others farther than this are observed as absent (0: no limit)
-    agent_frame: AgentFrame = AgentFrame.slot  # slot observation only: the axes an agent observes and acts in (AgentFrame)
+    observation: ObservationMode = ObservationMode.paper  # what each agent observes (ObservationMode)
+    observed_neighbours: int = 0  # beyond the paper: the k nearest other agents, nearest first (x, y)
+    slot_assignment: SlotAssignment = SlotAssignment.fixed  # beyond the paper: which agent flies which slot
+    goal_clip: float = 0.0  # slot observation only: the observed goal shortened to at most this norm, direction kept (0: no limit)
+    neighbour_radius: float = 0.0  # slot observation only: others farther than this are observed as absent (0: no limit)
+    agent_frame: AgentFrame = AgentFrame.world  # slot observation only: the axes an agent observes and acts in (AgentFrame)
     obs_noise: float = 0.0
     noncooperative: List[int] = field(default_factory=list)
     noncoop_speed: float = 1.0
     failed_agents: List[int] = field(default_factory=list)
     fail_step: int = -1  # step at which failed_agents stop for good (-1 = never)
-    reassign_on_failure: bool = True  # beyond the paper: when an agent stops, slots are assigned again (teams.failure_reassignment)
+    reassign_on_failure: bool = False  # beyond the paper: when an agent stops, slots are assigned again (teams.failure_reassignment)
     noncooperative_prob: float = 0.0  # beyond the paper: per episode, one random agent is non-cooperative with this probability
     failure_prob: float = 0.0  # ... and one other stops for good at a random step in [0, max_steps / 2)
     obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
@@ -279,6 +279,16 @@ class Config:
     device: str = "cpu"  # cpu | cuda | cuda:K | auto
     resume: Optional[str] = None  # run directory or checkpoint file to continue
     eval: EvalConfig = field(default_factory=EvalConfig)
+
+
+def time_limit_minutes(config: Config) -> float:
+    """The run's time limit: ``run.time_limit_minutes``, or where that is null ``run.minutes_per_agent`` x
+    ``formation.n_agents`` (the largest team of a mixture), so that the default budget grows with the team."""
+    if config.run.time_limit_minutes is not None:
+        return config.run.time_limit_minutes
+    shape = config.formation
+    n_agents = shape.n_agents or len(shape.points or shape.a_fm or [])  # a custom shape: its rows
+    return config.run.minutes_per_agent * n_agents
 
 
 def to_dict(config: Config) -> dict[str, Any]:

@@ -9,6 +9,7 @@ types a Hydra config or a checkpoint's saved one.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
@@ -16,7 +17,9 @@ from hydra.core.config_store import ConfigStore
 from formation.algorithms import ALGORITHMS
 from formation.config import AlgoConfig, Config, ConfigError
 
-__all__ = ["register_configs", "as_config", "default_config", "algorithm_schema", "REMOVED_KEYS", "REMOVED_IN"]
+__all__ = ["register_configs", "as_config", "default_config", "algorithm_schema", "refuse_unknown_choices", "REMOVED_KEYS", "REMOVED_IN"]
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
 
 #: the commit whose tree last had the switches of :data:`REMOVED_KEYS` (docs/notes/removed-switches.md)
 REMOVED_IN = "7ff5df1"
@@ -92,3 +95,18 @@ def as_config(cfg) -> Config:
 def default_config(algo: str = AlgoConfig.name) -> Config:
     """Every key at its schema default, with the schema of algorithm ``algo``."""
     return as_config({"algo": {"name": algo}})
+
+
+def refuse_unknown_choices(argv: list[str], conf: Path = CONF) -> None:
+    """Stop with one line when the command line ``argv`` chooses an option that a config group lacks
+    (``formation=hexagon``): Hydra would print its search path over a dozen lines. Sweeps (``formation=v,x``) are
+    checked option by option; ``experiment=null`` is no option but allowed."""
+    for arg in argv:
+        key, sep, value = arg.partition("=")
+        group = conf / key.lstrip("+")
+        if not sep or key.startswith("~") or "/" in key or key.startswith("hydra") or not group.is_dir():
+            continue
+        known = sorted(p.stem for p in group.glob("*.yaml"))
+        bad = [v for v in value.split(",") if v not in known and v != "null"]
+        if bad:
+            raise SystemExit(f"error: {key.lstrip('+')}={bad[0]}: conf/{group.name}/ has no such option; known: {', '.join(known)}")

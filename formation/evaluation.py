@@ -28,6 +28,7 @@ from formation.env import make_env
 from formation.metrics import METRIC_CHUNK_ELEMENTS, METRICS, episode_metrics, first_episode_mask, iqm_ci, summarize, task_metrics
 from formation.models import load_policy, make_actor
 from formation.plots import animate_episode, plot_error_histogram, plot_trajectories
+from formation.policies import BUILT_IN_POLICIES, load_shipped
 from formation.provenance import provenance
 from formation.report import episodes_for_player, write_report
 
@@ -247,6 +248,14 @@ def _checkpoints_of(ev) -> list[Path]:
         return checkpoints
 
 
+def _check_fits_architecture(saved: dict, config: Config, what: str) -> None:
+    """``CheckpointError`` listing the keys of the requested scenario that the saved policy's networks cannot take."""
+    any_team = ObservationMode(config.env.observation) is ObservationMode.slot
+    diffs = config_mismatches(saved, to_dict(config), architecture_keys(config.algo.name, any_team))
+    if diffs:
+        raise CheckpointError(f"{what} does not fit the requested scenario:\n  " + "\n  ".join(diffs))
+
+
 def evaluate_from_config(cfg):
     """Everything ``evaluate.py`` does: yields ``(out_dir, markdown table)`` per evaluation."""
     scenario, groups = _command_line_scenario()
@@ -272,6 +281,14 @@ def evaluate_from_config(cfg):
 
     try:
         refuse_training_overrides(_command_line())
+        if ev.policy not in BUILT_IN_POLICIES:  # a policy of policies/, its own config with this command line's scenario
+            state = load_shipped(ev.policy)  # or one line naming the known ones
+            config = with_eval(state["config"])
+            _check_fits_architecture(state["config"], config, f"policies/{ev.policy}")
+            out, table, _ = evaluate_policy(config, "rl", state["actor"], Path(HydraConfig.get().runtime.output_dir) / (ev.name or ev.policy),
+                                            label=ev.policy)
+            yield out, table
+            return
         if ev.policy != "rl" and not (ev.run or ev.checkpoint):
             config = with_eval(OmegaConf.to_container(cfg, resolve=True))
             out, table, _ = evaluate_policy(config, ev.policy, out_dir=Path(HydraConfig.get().runtime.output_dir) / (ev.name or ev.policy))
@@ -288,10 +305,7 @@ def evaluate_from_config(cfg):
                 raise CheckpointError(f"checkpoint {path} holds {seeds} stacked seeds (for resumes); evaluate its run "
                                       f"directory, eval.run={run_dir_of(path)}, to evaluate each seed_<k>/")
             config = with_eval(state["config"])
-            any_team = ObservationMode(config.env.observation) is ObservationMode.slot
-            diffs = config_mismatches(state["config"], to_dict(config), architecture_keys(config.algo.name, any_team))
-            if diffs:
-                raise CheckpointError(f"checkpoint {path} does not fit the requested scenario:\n  " + "\n  ".join(diffs))
+            _check_fits_architecture(state["config"], config, f"checkpoint {path}")
             run_dir = run_dir_of(path)
             label = f"{ev.policy} {run_dir.name}"
             out, table, summary = evaluate_policy(config, ev.policy, state["actor"], run_dir / "eval" / name, label=label)

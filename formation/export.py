@@ -12,9 +12,11 @@ it from a checkpoint as a plain ``nn.Sequential`` (the ``MultiAgentMLP`` layers 
 ``onnxscript`` are installed, to ONNX for onnxruntime; ``--latency`` times one decision of one
 agent on one CPU thread (median and p99) for the eager, exported and ONNX actors.
 
-With ``env.agent_frame=slot`` the observation and the command are in the agent's own axes (x from the goal
-towards its slot, ``formation.task.agent_axes``): the robot turns its sensed vectors with
-``formation.task.to_agent_frame`` and its command back with ``from_agent_frame``, as the env does.
+With ``env.agent_frame=slot`` (the default) the policy observes and commands in the agent's own axes (x from the
+goal towards its slot, ``formation.task.agent_axes``); the exported graph holds the rotation, so that a robot
+feeds it what it senses in its world frame: inputs ``observation`` ``(B, obs_dim)`` in world axes and
+``slot_offset`` ``(B, 2)`` (its slot minus the goal, in the world's axes), output ``velocity`` ``(B, 2)`` in world
+axes. The observation's layout is in ``docs/export.md``; ``tests/test_export.py`` checks the graph against the env.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+import warnings
 from pathlib import Path
 
 import torch
@@ -29,10 +32,11 @@ from torch import nn
 
 from formation.checkpoint import CheckpointError, find_checkpoint, load_checkpoint
 from formation.cli import load_config
+from formation.config import AgentFrame
 from formation.env import make_env
 from formation.models import ACTIVATIONS, _linear_names, load_policy, make_actor
 
-__all__ = ["onboard_actor", "export_actor", "decision_latency"]
+__all__ = ["onboard_actor", "export_actor", "decision_latency", "InWorldAxes", "example_inputs"]
 
 
 class _ScaledTanh(nn.Module):
@@ -46,8 +50,41 @@ class _ScaledTanh(nn.Module):
         return self.v_max * torch.tanh(x)
 
 
+class InWorldAxes(nn.Module):
+    """An own-axes actor (``env.agent_frame=slot``) that takes and gives world-frame vectors: ``(observation (B, D),
+    slot_offset (B, 2))`` -> ``(B, 2)``. Each 2-vector of the observation (to the goal, to its slot, to each observed
+    neighbour and obstacle) is turned into the agent's axes, the actor decides there, and its command is turned
+    back, as the env does (``formation.task.frames``). The turn is a fixed placement matrix and two products, so
+    ``torch.export`` and ONNX take it without a scatter."""
+
+    def __init__(self, actor: nn.Module, obs_dim: int, neighbours: int, obstacles: int) -> None:
+        super().__init__()
+        self.actor = actor
+        starts = [0, 2, *(4 + 2 * j for j in range(neighbours)), *(4 + 3 * neighbours + 3 * j for j in range(obstacles))]
+        xs = torch.tensor(starts)
+        place_x, place_y = torch.zeros(len(starts), obs_dim), torch.zeros(len(starts), obs_dim)
+        place_x[torch.arange(len(starts)), xs] = 1.0
+        place_y[torch.arange(len(starts)), xs + 1] = 1.0
+        keep = torch.ones(obs_dim)
+        keep[xs], keep[xs + 1] = 0.0, 0.0
+        self.register_buffer("place_x", place_x)  # (P, D): where the x of each vector sits
+        self.register_buffer("place_y", place_y)
+        self.register_buffer("keep", keep)  # (D,): the entries that are no vectors (flags, radii)
+
+    def forward(self, observation: torch.Tensor, slot_offset: torch.Tensor) -> torch.Tensor:
+        norm = torch.linalg.vector_norm(slot_offset, dim=-1, keepdim=True)
+        world_x = torch.zeros_like(slot_offset) + torch.tensor([1.0, 0.0])
+        u = torch.where(norm > 1e-6, slot_offset / norm.clamp_min(1e-12), world_x)  # agent_axes
+        ux, uy = u[:, :1], u[:, 1:]
+        x, y = observation @ self.place_x.T, observation @ self.place_y.T  # (B, P)
+        turned = (ux * x + uy * y) @ self.place_x + (ux * y - uy * x) @ self.place_y  # to_agent_frame
+        a = self.actor(observation * self.keep + turned)
+        return torch.cat([ux * a[:, :1] - uy * a[:, 1:], uy * a[:, :1] + ux * a[:, 1:]], dim=-1)  # from_agent_frame
+
+
 def onboard_actor(state: dict) -> tuple[nn.Module, int]:
-    """The actor of a checkpoint ``state`` as a plain module ``(B, obs_dim)`` -> ``(B, 2)``, and obs_dim."""
+    """The actor of a checkpoint ``state`` as a plain module ``(B, obs_dim)`` -> ``(B, 2)``, and obs_dim; an own-axes
+    policy as :class:`InWorldAxes`, ``(B, obs_dim), (B, 2)`` -> ``(B, 2)``, all in world axes."""
     config = load_config(state["config"])
     if config.run.seeds > 1:
         raise CheckpointError("this checkpoint holds stacked seeds; export one member's (seed_<k>/checkpoints/last.pt)")
@@ -63,7 +100,16 @@ def onboard_actor(state: dict) -> tuple[nn.Module, int]:
         linear.bias.data.copy_(mlp.params[name]["bias"].data)
         layers += [linear, ACTIVATIONS[config.model.activation]()]
     layers[-1] = _ScaledTanh(env.config.v_max)  # the head: no activation after the last layer, tanh scaling instead
-    return nn.Sequential(*layers).eval(), env.obs_dim
+    module = nn.Sequential(*layers)
+    if AgentFrame(config.env.agent_frame) is AgentFrame.slot:
+        module = InWorldAxes(module, env.obs_dim, config.env.observed_neighbours, config.env.obstacles.observed)
+    return module.eval(), env.obs_dim
+
+
+def example_inputs(module: nn.Module, obs_dim: int, batch: int = 2) -> tuple[torch.Tensor, ...]:
+    """Zeros of the shapes ``module`` takes: ``(observation,)`` or, in own axes, ``(observation, slot_offset)``."""
+    observation = torch.zeros(batch, obs_dim)
+    return (observation, torch.zeros(batch, 2)) if isinstance(module, InWorldAxes) else (observation,)
 
 
 def export_actor(checkpoint: str | Path, out_dir: str | Path) -> dict[str, Path]:
@@ -72,9 +118,10 @@ def export_actor(checkpoint: str | Path, out_dir: str | Path) -> dict[str, Path]
     module, obs_dim = onboard_actor(state)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    example = torch.zeros(2, obs_dim)  # not 1: torch.export specializes a size-1 dimension
+    example = example_inputs(module, obs_dim)  # a batch of 2, not 1: torch.export specializes a size-1 dimension
     batch = torch.export.Dim("batch", min=1, max=4096)
-    program = torch.export.export(module, (example,), dynamic_shapes=({0: batch},))
+    shapes = tuple({0: batch} for _ in example)
+    program = torch.export.export(module, example, dynamic_shapes=shapes)
     written = {"pt2": out / "actor.pt2"}
     torch.export.save(program, written["pt2"])
     try:
@@ -83,8 +130,11 @@ def export_actor(checkpoint: str | Path, out_dir: str | Path) -> dict[str, Path]
     except ImportError:
         return written
     written["onnx"] = out / "actor.onnx"
-    torch.onnx.export(module, (example,), str(written["onnx"]), input_names=["observation"], output_names=["action"],
-                      dynamic_shapes=({0: batch},), dynamo=True, external_data=False, verbose=False)
+    names = ["observation", "slot_offset"][: len(example)]
+    with warnings.catch_warnings():  # both inputs share the batch dimension, which the exporter names once: as meant
+        warnings.filterwarnings("ignore", message="# The axis name: batch will not be used")
+        torch.onnx.export(module, example, str(written["onnx"]), input_names=names, output_names=["action"],
+                          dynamic_shapes=shapes, dynamo=True, external_data=False, verbose=False)
     return written
 
 

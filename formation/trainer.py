@@ -35,7 +35,7 @@ from tqdm.auto import tqdm
 from formation.algorithms import Algorithm, algorithm_class, architecture_keys
 from formation.callbacks import Callback
 from formation.checkpoint import CheckpointError, config_mismatches, save_checkpoint
-from formation.config import Config, LoggerBackend, to_dict
+from formation.config import Config, LoggerBackend, time_limit_minutes, to_dict
 from formation.env import make_env, resolve_device
 from formation.evaluation import run_episodes
 from formation.metrics import iqm, task_metrics
@@ -262,6 +262,7 @@ class Trainer:
         previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         start, start_frames, start_minutes, last_eval, seed_evals = time.perf_counter(), self.frames, self.minutes, {}, []
         next_eval = (self.frames // run.eval_every_frames + 1) * run.eval_every_frames
+        limit_minutes = time_limit_minutes(cfg)
         next_ckpt = (self.frames // run.checkpoint_every_frames + 1) * run.checkpoint_every_frames
         next_log = self.frames + cfg.logger.log_every_frames
         bar = tqdm(total=run.total_frames or None, initial=self.frames, unit="frame", unit_scale=True,
@@ -283,8 +284,7 @@ class Trainer:
                 for callback in self.callbacks:
                     callback.on_batch(self, batch, logs)
 
-                out_of_time = bool(run.time_limit_minutes) and (
-                    start_minutes + (time.perf_counter() - start) / 60 > run.time_limit_minutes)
+                out_of_time = bool(limit_minutes) and start_minutes + (time.perf_counter() - start) / 60 > limit_minutes
                 stopping = bool(self._stop_signal) or out_of_time or 0 < run.total_frames <= self.frames
                 # a stopping run evaluates the policy it is about to save: its last words describe last.pt
                 evaluated = self.frames >= next_eval or stopping

@@ -14,7 +14,7 @@ CONF = Path(__file__).resolve().parents[1] / "conf"
 # group -> (schema of every file in it, the file that holds the schema's defaults)
 GROUPS = {
     "formation": (FormationConfig, "v"),
-    "env": (EnvConfig, "default"),
+    "env": (EnvConfig, "paper"),  # the schema is the paper's task; env/default.yaml adds the recipe
     "reward": (RewardConfig, "paper"),
     "model": (ModelConfig, "mlp"),
     "logger": (LoggerConfig, "csv"),

@@ -216,9 +216,8 @@ def test_an_evaluation_that_cannot_fit_in_memory_says_so_before_it_starts(tmp_pa
 
 
 def test_mismatched_and_corrupt_checkpoints_give_clear_errors(tiny_run, tmp_path):
-    proc = run_evaluate(f"eval.run={tiny_run}", "formation=x", "formation.n_agents=5", f"hydra.run.dir={tmp_path}", check=False)
-    assert proc.returncode != 0 and "formation.n_agents: 3 in the checkpoint, 5 requested" in proc.stderr
-    assert "formation.name: 'v' in the checkpoint, 'x' requested" in proc.stderr
+    proc = run_evaluate(f"eval.run={tiny_run}", "env.observed_neighbours=2", f"hydra.run.dir={tmp_path}", check=False)
+    assert proc.returncode != 0 and "env.observed_neighbours: 4 in the checkpoint, 2 requested" in proc.stderr
     proc = run_evaluate(f"eval.run={tiny_run}", "env.observation=paper", f"hydra.run.dir={tmp_path}", check=False)
     assert proc.returncode != 0 and "env.observation" in proc.stderr
     bad = tmp_path / "bad.pt"

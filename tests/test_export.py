@@ -12,8 +12,11 @@ from formation.models import make_actor
 from tests.test_train import compose_config
 
 
-@pytest.mark.parametrize("overrides", [[], ["formation=x", "formation.n_agents=5", "env.observed_neighbours=2", "model.activation=tanh"],
-                                       ["experiment=fast_diamond10"]])
+WORLD_AXES = ["env=paper", "env.observation=relative"]
+
+
+@pytest.mark.parametrize("overrides", [WORLD_AXES, [*WORLD_AXES, "formation=x", "formation.n_agents=5", "env.observed_neighbours=2",
+                                                    "model.activation=tanh"], ["env.agent_frame=world"]])
 def test_exported_actors_give_the_eager_actions(tmp_path, overrides):
     config = compose_config(overrides)
     env = make_env(config, num_envs=1)
@@ -40,3 +43,37 @@ def test_exported_actors_give_the_eager_actions(tmp_path, overrides):
     onnx_actions = torch.from_numpy(session.run(None, {"observation": flat.numpy()})[0])
     torch.testing.assert_close(onnx_actions, eager, rtol=1e-4, atol=1e-5)
     assert eager.abs().max() <= config.env.v_max
+
+
+@pytest.mark.parametrize("overrides", [[], ["formation=diamond", "formation.n_agents=10", "env.obstacles.count=2", "env.obstacles.observed=1"]])
+def test_an_own_axes_export_takes_world_vectors_and_gives_the_world_velocity_the_env_flies(tmp_path, overrides):
+    """The onboard contract: the env's observation in world axes (the same config with env.agent_frame=world) and
+    the agent's slot offset in, the world velocity that the env flies for the policy out."""
+    from formation.task import agent_axes
+
+    config = compose_config(overrides)  # the defaults: the slot observation in each agent's own axes
+    world = compose_config([*overrides, "env.agent_frame=world"])
+    env, world_env = make_env(config, num_envs=8, seed=3), make_env(world, num_envs=8, seed=3)
+    torch.manual_seed(0)
+    actor = make_actor(env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"], config.model)
+    save_checkpoint({"actor": actor.state_dict(), "config": to_dict(config)}, tmp_path / "checkpoints" / "last.pt")
+    state, world_state = env.reset(), world_env.reset()
+    torch.testing.assert_close(state["agents", "position"], world_state["agents", "position"])
+    offsets = env.task.formation.offsets[state["agents", "slot"]]  # (E, N, 2): each agent's assigned slot - the goal
+    with torch.no_grad():
+        state = actor(state)
+        before = state["agents", "position"].clone()
+        flown = (env.step(state)["next", "agents", "position"] - before) / config.env.dt  # (E, N, 2) world velocity
+        observation, offset = world_state["agents", "observation"].reshape(-1, env.obs_dim), offsets.reshape(-1, 2)
+        module, _ = onboard_actor({"actor": actor.state_dict(), "config": to_dict(config)})
+        torch.testing.assert_close(module(observation, offset), flown.reshape(-1, 2), rtol=1e-4, atol=1e-5)
+        assert not torch.allclose(agent_axes(offsets), torch.tensor([1.0, 0.0]).expand_as(offsets))  # some agents turned
+        written = export_actor(tmp_path / "checkpoints" / "last.pt", tmp_path / "export")
+        exported = torch.export.load(written["pt2"]).module()
+        torch.testing.assert_close(exported(observation, offset), flown.reshape(-1, 2), rtol=1e-4, atol=1e-5)
+
+    import onnxruntime as ort
+
+    session = ort.InferenceSession(str(written["onnx"]), providers=["CPUExecutionProvider"])
+    onnx_actions = session.run(None, {"observation": observation.numpy(), "slot_offset": offset.numpy()})[0]
+    torch.testing.assert_close(torch.from_numpy(onnx_actions), flown.reshape(-1, 2), rtol=1e-4, atol=1e-5)

@@ -18,9 +18,10 @@ GOLDEN_LOSSES = json.loads(
     ' "centralized": [[120, 0.14146654903888703], [160, 0.02858181521296501], [200, 0.3277409582398832], [240, 0.31952996449545024]],'
     ' "slots_x5": [[120, 9.010965645313263], [160, 8.302436065673827], [200, 6.95963346362114], [240, 4.66149417757988]]}'
 )
-# The default reward was `team` when they were recorded, and the online actor was the one deployed
-# (algo.deploy=target builds a copy of the actor at the start, whose initialisation draws from the seed's stream).
-_THEN = ["algo.deploy=online"]
+# The default reward was `team` when they were recorded, the online actor was the one deployed (algo.deploy=target
+# builds a copy of the actor at the start, whose initialisation draws from the seed's stream), and the default env the
+# paper's task with relative observations, without policy selection.
+_THEN = ["algo.deploy=online", "env=paper", "env.observation=relative", "run.select_episodes=0"]
 GOLDEN_OVERRIDES = {
     "local": ["reward=team", *_THEN],
     "centralized": ["reward=team", "algo.critic=centralized", *_THEN],

@@ -126,7 +126,7 @@ def test_resume_through_the_command_line(tmp_path):
         ("algo.gamma=2", "algo.gamma = 2.0 must lie in (0, 1]"),
         ("algo.bogus=1", "bogus"),
         ("algo.batch_size=many", "batch_size"),
-        ("formation=star", "formation/star"),
+        ("formation=star", "formation=star: conf/formation/ has no such option"),
         ("env.observation=radar", "radar"),
         ("env=vmas env.scenario=navigaton", "env.scenario = 'navigaton' is neither 'formation' nor a VMAS scenario"),
     ],
@@ -297,16 +297,36 @@ def test_experiment_presets_win_over_the_root_config():
     assert (algo.batch_size, algo.gamma, algo.lr_actor, algo.lr_critic, algo.polyak, algo.buffer_size, algo.exploration_noise, algo.noise_clip) == (
         1000, 0.99, 1e-4, 1e-3, 0.995, 1_000_000, 0.1, 0.5)
     assert paper.env.observation.value == "paper"
-    fast = compose_config(["experiment=fast_diamond10"])
-    assert (fast.formation.name, fast.formation.n_agents, fast.env.max_steps, fast.run.time_limit_minutes) == ("diamond", 10, 150, 60)
-    assert (fast.reward.name, fast.reward.c_slot, fast.reward.c_near, fast.reward.termination.value) == ("hold", -1.0, -25.0, "never")
-    assert fast.reward.slot_bonus == 1.0
-    assert (fast.env.observed_neighbours, fast.env.num_envs, fast.env.observation.value) == (4, 24, "slot")
-    assert (fast.env.slot_assignment.value, fast.reward.slot_frame.value, fast.env.agent_frame.value) == ("greedy", "world", "slot")
-    assert fast.run.select_episodes == 100
-    x5 = compose_config(["experiment=fast_x5"])
-    assert (x5.formation.name, x5.formation.n_agents, x5.env.observed_neighbours, x5.reward.c_near) == ("x", 5, 2, -10.0)
-    assert (x5.run.total_frames, x5.run.time_limit_minutes, x5.run.select_episodes) == (0, 30, 100)
+    assert (paper.env.slot_assignment.value, paper.env.agent_frame.value, paper.env.max_steps, paper.run.select_episodes) == ("fixed", "world", 100, 0)
+    generalist = compose_config(["experiment=generalist"])
+    assert (generalist.formation.name, generalist.algo.batch_size, generalist.run.time_limit_minutes) == ("mixed", 512, 60)
+    assert generalist.env == compose_config([]).env and generalist.reward == compose_config([]).reward  # the defaults' recipe
+
+
+@pytest.mark.parametrize("team, minutes", [("formation=v formation.n_agents=3", 4.5), ("formation=x formation.n_agents=5", 7.5),
+                                           ("formation=circle formation.n_agents=12", 18.0)])
+def test_the_defaults_fly_any_team_with_a_budget_that_grows_with_it(team, minutes):
+    """Nothing but the team on the line: the slot recipe (any N, own axes, swap slots, the paired test), and a time
+    limit of run.minutes_per_agent x N, saved as that number."""
+    from formation.cli import load_config
+
+    config = load_config(compose_config(team.split()))
+    assert (config.env.observation.value, config.env.agent_frame.value, config.env.slot_assignment.value) == ("slot", "slot", "swap")
+    assert (config.reward.name, config.run.select_episodes, config.run.total_frames) == ("hold_slot", 100, 0)
+    assert config.run.time_limit_minutes == pytest.approx(minutes)
+    assert load_config(compose_config([*team.split(), "run.time_limit_minutes=2"])).run.time_limit_minutes == 2
+
+
+@pytest.mark.parametrize("argv, line", [
+    (["formation=hexagon"], "error: formation=hexagon: conf/formation/ has no such option; known: circle, custom, diamond, grid, line, mixed, v, x"),
+    (["-m", "formation=v,hex"], "error: formation=hex: conf/formation/ has no such option"),
+    (["formation=x", "formation.n_agents=6"], "error: formation 'x' cannot take n_agents = 6; it takes N = 4k + 1 >= 5 (paper: 5)"),
+    (["env.observation=relative"], "error: env.neighbour_radius = 1.8 needs env.observation = slot"),
+])
+def test_a_team_or_option_that_cannot_be_flown_stops_in_one_line_and_writes_nothing(tmp_path, argv, line):
+    proc = run_train(*argv, f"hydra.run.dir={tmp_path / 'run'}", f"hydra.sweep.dir={tmp_path / 'sweep'}", check=False)
+    assert proc.returncode == 1 and proc.stderr.strip().splitlines()[-1].startswith(line), proc.stderr[-2000:]
+    assert len(proc.stderr.strip().splitlines()) == 1 and not list(tmp_path.iterdir())
 
 
 @pytest.mark.parametrize("preset", sorted(p.stem for p in (ROOT / "conf" / "experiment").glob("*.yaml")))
@@ -385,5 +405,5 @@ def test_integer_points_and_the_list_of_formations(tmp_path):
     config = load_config(compose_config(["formation=custom", "formation.n_agents=null", "formation.points=[[0,0],[2,0],[1,2]]"]))
     assert make_formation_from_config(config).n_agents == 3
     proc = run_train("formation=star", f"hydra.run.dir={tmp_path}", check=False)
-    assert proc.returncode != 0 and "Available options in 'formation'" in proc.stderr
+    assert proc.returncode != 0 and "known: circle, custom, diamond, grid, line, mixed, v, x" in proc.stderr
     assert "base_" not in proc.stderr  # the schemas are not offered as formations

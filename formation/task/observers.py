@@ -45,6 +45,9 @@ def _drop_diagonal(pairs: Tensor) -> Tensor:
     return pairs.reshape(e, n * n, d)[:, 1:].reshape(e, n - 1, n + 1, d)[:, :, :n].reshape(e, n, n - 1, d)
 
 
+#: what a check of a slot-only key adds: the defaults are the slot recipe; env=paper turns every slot key off
+HINT = " (env=paper: the paper's task, every slot key off)"
+
 class Observer:
     """``observe``: every agent's observation; see the module docstring."""
 
@@ -67,24 +70,24 @@ class Observer:
                  f"env.neighbour_radius = {config.neighbour_radius} limits the observed neighbours, and env.observed_neighbours is 0"),
                 (offsets is not None,
                  f"env.observation = slot needs slot offsets, and formation {name!r} was given only by its "
-                 "matrices: give formation.points, or use env.observation=relative"),
+                 "matrices: give formation.points, or use env=paper (the paper's task, which needs none)"),
             )
         else:
             require(
                 (not mixed, f"formation.name = mixed (teams of several sizes) needs env.observation = slot, got {mode.value}"),
                 (not config.neighbour_radius,
                  f"env.neighbour_radius = {config.neighbour_radius} needs env.observation = slot (whose neighbours carry present flags), "
-                 f"got {mode.value}"),
-                (not config.goal_clip, f"env.goal_clip = {config.goal_clip} needs env.observation = slot, got {mode.value}"),
+                 f"got {mode.value}{HINT}"),
+                (not config.goal_clip, f"env.goal_clip = {config.goal_clip} needs env.observation = slot, got {mode.value}{HINT}"),
                 (0 <= config.observed_neighbours <= n_agents - 1,
-                 f"env.observed_neighbours = {config.observed_neighbours} must lie in 0..{n_agents - 1} (the other agents)"),
+                 f"env.observed_neighbours = {config.observed_neighbours} must lie in 0..{n_agents - 1} (the other agents){HINT}"),
             )
         require(
             (AgentFrame(config.agent_frame) is AgentFrame.world
              or (mode is ObservationMode.slot and SlotFrame(reward.slot_frame) is SlotFrame.world),
              f"env.agent_frame = {AgentFrame(config.agent_frame).value} turns each agent's axes towards its slot: it needs "
              f"env.observation = slot (got {mode.value}) and reward.slot_frame = world "
-             f"(got {SlotFrame(reward.slot_frame).value})"),
+             f"(got {SlotFrame(reward.slot_frame).value}){HINT if mode is not ObservationMode.slot else ''}"),
             (0 <= config.obstacles.observed <= config.obstacles.count,
              f"env.obstacles.observed = {config.obstacles.observed} must lie in 0..obstacles.count = {config.obstacles.count}"),
         )

@@ -1,0 +1,142 @@
+"""The model card of a shipped policy: its scenarios evaluated, ``policies/<name>/card.json`` and ``card.md`` written.
+
+    .venv/bin/python -m formation.policies outputs/generalist/seed_0/checkpoints/last.pt --name generalist
+    .venv/bin/python experiments/model_card.py generalist --run outputs/generalist [--episodes 1000]
+
+Each scenario is one ``python evaluate.py policy=<name> <overrides> episodes=E`` (the command in the card), on the
+same seeded episodes as anyone who reruns it; the peak memory of each evaluation is read from the kernel. The
+scenarios that ``tests/test_policies.py`` replays on 100 episodes are evaluated on 100 as well, so that the test
+holds the policy to numbers of its own card.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from formation.metrics import iqm  # noqa: E402
+from formation.provenance import cpu_name, git_commit  # noqa: E402
+
+HEXAGON = "formation=custom formation.n_agents=null formation.points=[[0,0],[2,0],[1,1.732],[-1,1.732],[-2,0],[-1,-1.732],[1,-1.732]]"
+SQUARE_RING = "formation=custom formation.n_agents=null formation.points=[[-2,-2],[0,-2],[2,-2],[2,0],[2,2],[0,2],[-2,2],[-2,0]]"
+#: (group, label, overrides): the trained teams, unseen sizes and shapes, scripted and failing agents, 100 agents
+SCENARIOS = [
+    *(("trained", f"{s}-{n}", f"formation={s} formation.n_agents={n}") for s, n in
+      (("v", 3), ("x", 5), ("line", 6), ("v", 7), ("circle", 8), ("grid", 9), ("diamond", 10), ("circle", 12))),
+    ("unseen size", "v-15", "formation=v formation.n_agents=15 env.max_steps=250"),
+    ("unseen size", "grid-16", "formation=grid formation.n_agents=16 env.max_steps=250"),
+    ("unseen size", "circle-20", "formation=circle formation.n_agents=20 env.max_steps=250"),
+    ("unseen size", "grid-25", "formation=grid formation.n_agents=25 env.max_steps=300"),
+    ("unseen size", "circle-30", "formation=circle formation.n_agents=30 env.max_steps=300"),
+    ("unseen size", "circle-50", "formation=circle formation.n_agents=50 env.max_steps=400"),
+    ("unseen shape", "hexagon-7", HEXAGON),
+    ("unseen shape", "square-ring-8", SQUARE_RING),
+    ("scripted agents", "Fig. 7: diamond-10, agents 8, 9 non-cooperative", "formation=diamond formation.n_agents=10 eval.noncooperative=[8,9]"),
+    ("failing agents", "diamond-10, agent 0 stops at step 20", "formation=diamond formation.n_agents=10 env.failed_agents=[0] env.fail_step=20"),
+    ("failing agents", "diamond-10, agents 0 and 5 stop at step 20", "formation=diamond formation.n_agents=10 env.failed_agents=[0,5] env.fail_step=20"),
+    ("noise", "diamond-10, observation noise 0.1", "formation=diamond formation.n_agents=10 env.obs_noise=0.1"),
+    ("100 agents", "circle-100", "formation=circle formation.n_agents=100 env.max_steps=400"),
+]
+#: the scenarios tests/test_policies.py replays on 100 episodes
+TESTED = ("diamond-10", "circle-30", "Fig. 7: diamond-10, agents 8, 9 non-cooperative")
+
+
+def evaluate(name: str, overrides: str, episodes: int) -> dict:
+    """One evaluation in its own process: its summary, wall time and peak RSS."""
+    with tempfile.TemporaryDirectory() as out:
+        command = [sys.executable, "evaluate.py", f"policy={name}", *overrides.split(), f"episodes={episodes}", "eval.gif=false",
+                   f"hydra.run.dir={out}"]
+        start = time.perf_counter()
+        process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        _, status, usage = os.wait4(process.pid, 0)
+        if os.waitstatus_to_exitcode(status):
+            raise SystemExit(f"error: {' '.join(command)} failed:\n{process.stderr.read().decode()[-2000:]}")
+        summary = json.loads((Path(out) / name / "metrics.json").read_text())["summary"]
+    return {"success": summary["success"]["mean"], "ci": [summary["success"]["ci_low"], summary["success"]["ci_high"]],
+            "collisions": summary["collisions"]["mean"], "seconds": time.perf_counter() - start, "peak_gib": usage.ru_maxrss / 2**20,
+            "command": f"python evaluate.py policy={name} {overrides} episodes={episodes}"}
+
+
+def run_summary(run: Path) -> dict:
+    """What the training run measured: each seed's last-quarter hold (min over its last quarter / best) and its best."""
+    import csv
+
+    seeds = {}
+    for member in sorted(run.glob("seed_*")):
+        rows = list(csv.reader((member / "logs" / "train" / "scalars" / "eval" / "success.csv").open()))
+        values = [float(r[1]) for r in rows]
+        last = values[len(values) * 3 // 4:]
+        seeds[member.name] = {"best": max(values), "last_quarter_min": min(last), "final": values[-1]}
+    return seeds
+
+
+def card_markdown(name: str, card: dict) -> str:
+    source, training = card["source"], card["training"]
+    lines = [f"# Model card: `{name}`", "",
+             "One TD3 actor shared by every agent (decentralized execution), trained on a mixture of teams of 3-12 agents in "
+             "six shapes (v, x, diamond, line, circle, grid), each agent observing its goal, its own slot and its 4 nearest "
+             "neighbours within 1.8, in its own axes. `policy.pt` holds the deployed actor's weights and the config it was "
+             "trained with; `actor.onnx` takes the observation and the slot offset in world axes and gives the world "
+             "velocity (`docs/export.md`).", "",
+             "## Training", "",
+             f"- command: `{training['command']}` at commit `{training['commit']}`, on {training['cpu']}",
+             f"- shipped: seed `{source['member']}`'s final policy (`last.pt`: {source['frames'] / 1e6:.2f} M frames, "
+             f"{source['minutes']:.0f} minutes), not a best checkpoint",
+             "- each seed's training evaluation (200 episodes of the mixture): best, lowest of its last quarter, final:", ""]
+    lines += [f"  - {seed}: {v['best']:.3f}, {v['last_quarter_min']:.3f} ({v['last_quarter_min'] / v['best']:.2f} of its best), {v['final']:.3f}"
+              for seed, v in training["seeds"].items()]
+    lines += ["", "## Measured", "",
+              f"Each row: `python evaluate.py policy={name} <overrides> episodes={card['episodes']}` (seeded episodes, strict "
+              f"success: every ring and edge within d_wp at the end, no collision), at commit `{card['commit']}` on {card['cpu']}.", "",
+              "| scenario | group | strict success, % [95 % CI] | collisions / episode | peak memory (GiB) | seconds |",
+              "|---|---|---|---:|---:|---:|"]
+    for row in card["scenarios"]:
+        lo, hi = row["ci"]
+        lines.append(f"| {row['label']} | {row['group']} | {100 * row['success']:.1f} [{100 * lo:.1f}, {100 * hi:.1f}] | "
+                     f"{row['collisions']:.3f} | {row['peak_gib']:.2f} | {row['seconds']:.0f} |")
+    lines += ["", "Overrides of each row:", ""] + [f"- {r['label']}: `{r['overrides']}`" for r in card["scenarios"]]
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("name")
+    parser.add_argument("--run", type=Path, required=True, help="the training run the policy came from (its seeds' logs)")
+    parser.add_argument("--episodes", type=int, default=1000)
+    parser.add_argument("--only", nargs="*", help="labels of the scenarios to (re)evaluate; the others are kept from card.json")
+    args = parser.parse_args()
+    folder = ROOT / "policies" / args.name
+    previous = json.loads((folder / "card.json").read_text()) if (folder / "card.json").is_file() else {}
+    kept = {r["label"]: r for r in previous.get("scenarios", [])}
+    from formation.checkpoint import load_checkpoint
+
+    state = load_checkpoint(folder / "policy.pt")
+    rows = []
+    for group, label, overrides in SCENARIOS:
+        if label in kept and args.only is not None and label not in args.only:
+            rows.append(kept[label])
+            continue
+        row = {"group": group, "label": label, "overrides": overrides, **evaluate(args.name, overrides, args.episodes)}
+        print(f"{label}: {100 * row['success']:.1f} % ({row['seconds']:.0f} s, {row['peak_gib']:.2f} GiB)", flush=True)
+        rows.append(row)
+    tested = {label: evaluate(args.name, overrides, 100)["success"] for _, label, overrides in SCENARIOS if label in TESTED}
+    origin = json.loads((args.run / "provenance.json").read_text())
+    member = Path(state["source"]["checkpoint"]).parent.parent.name
+    card = {"episodes": args.episodes, "commit": git_commit(), "cpu": cpu_name(), "scenarios": rows, "tested_on_100": tested,
+            "source": {**state["source"], "member": member}, "training": {**origin, "seeds": run_summary(args.run)}}
+    card["training"]["hold"] = float(iqm(__import__("torch").tensor([v["last_quarter_min"] / v["best"] for v in card["training"]["seeds"].values()])))
+    (folder / "card.json").write_text(json.dumps(card, indent=1) + "\n")
+    (folder / "card.md").write_text(card_markdown(args.name, card))
+    print(f"-> {folder / 'card.md'}")
+
+
+if __name__ == "__main__":
+    main()
