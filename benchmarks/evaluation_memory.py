@@ -29,8 +29,10 @@ def peak_rss(command: list[str]) -> tuple[float, float, int]:
     process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     _, status, usage = os.wait4(process.pid, 0)
     process.returncode = os.waitstatus_to_exitcode(status)
+    errors = process.stderr.read().decode()
+    process.stderr.close()
     if process.returncode:
-        sys.stderr.write(process.stderr.read().decode()[-2000:])
+        sys.stderr.write(errors[-2000:])
     return usage.ru_maxrss / 2**20, time.perf_counter() - start, process.returncode
 
 

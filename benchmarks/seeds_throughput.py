@@ -1,7 +1,7 @@
 """Wall time of K seeds trained together (``run.seeds=K``) against one seed, side by side.
 
     .venv/bin/python benchmarks/seeds_throughput.py                    # V-3, K = 5, 160k frames per seed
-    .venv/bin/python benchmarks/seeds_throughput.py --seeds 3 --frames 96000 experiment=fast_x5
+    .venv/bin/python benchmarks/seeds_throughput.py --seeds 3 --frames 96000 formation=x formation.n_agents=5
 
 Trains the default configuration (plus the given Hydra overrides) for the same frames per seed,
 once with ``run.seeds=1`` and once with ``run.seeds=K``, alternating, ``--repeats`` times each, and

@@ -1,6 +1,6 @@
 """Markdown table of RL vs classical vs random from evaluate.py's metrics.json files.
 
-    .venv/bin/python experiments/comparison_table.py outputs/make_train_v3 outputs/fast_x5 outputs/fast_diamond10
+    .venv/bin/python experiments/comparison_table.py outputs/team_grid/v-3/seed_0 outputs/team_grid/x-5/seed_0
 
 For each run directory, reads <run>/eval/{rl,classical,random}/metrics.json (written by
 `python evaluate.py eval.run=<run> eval.policy=<policy>`).

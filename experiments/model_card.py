@@ -22,7 +22,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+import torch  # noqa: E402
+
 from formation.metrics import iqm  # noqa: E402
+from formation.policies import policies_root  # noqa: E402
 from formation.provenance import cpu_name, git_commit  # noqa: E402
 
 HEXAGON = "formation=custom formation.n_agents=null formation.points=[[0,0],[2,0],[1,1.732],[-1,1.732],[-2,0],[-1,-1.732],[1,-1.732]]"
@@ -57,8 +60,11 @@ def evaluate(name: str, overrides: str, episodes: int) -> dict:
         start = time.perf_counter()
         process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         _, status, usage = os.wait4(process.pid, 0)
-        if os.waitstatus_to_exitcode(status):
-            raise SystemExit(f"error: {' '.join(command)} failed:\n{process.stderr.read().decode()[-2000:]}")
+        process.returncode = os.waitstatus_to_exitcode(status)
+        errors = process.stderr.read().decode()
+        process.stderr.close()
+        if process.returncode:
+            raise SystemExit(f"error: {' '.join(command)} failed:\n{errors[-2000:]}")
         summary = json.loads((Path(out) / name / "metrics.json").read_text())["summary"]
     return {"success": summary["success"]["mean"], "ci": [summary["success"]["ci_low"], summary["success"]["ci_high"]],
             "collisions": summary["collisions"]["mean"], "seconds": time.perf_counter() - start, "peak_gib": usage.ru_maxrss / 2**20,
@@ -71,10 +77,12 @@ def run_summary(run: Path) -> dict:
 
     seeds = {}
     for member in sorted(run.glob("seed_*")):
-        rows = list(csv.reader((member / "logs" / "train" / "scalars" / "eval" / "success.csv").open()))
+        with (member / "logs" / "train" / "scalars" / "eval" / "success.csv").open() as file:
+            rows = list(csv.reader(file))
         values = [float(r[1]) for r in rows]
         last = values[len(values) * 3 // 4:]
-        seeds[member.name] = {"best": max(values), "last_quarter_min": min(last), "final": values[-1]}
+        hold = min(last) / max(values) if max(values) > 0 else float("nan")
+        seeds[member.name] = {"best": max(values), "last_quarter_min": min(last), "hold": hold, "final": values[-1]}
     return seeds
 
 
@@ -87,11 +95,11 @@ def card_markdown(name: str, card: dict) -> str:
              "trained with; `actor.onnx` takes the observation and the slot offset in world axes and gives the world "
              "velocity (`docs/export.md`).", "",
              "## Training", "",
-             f"- command: `{training['command']}` at commit `{training['commit']}`, on {training['cpu']}",
+             f"- command: `{training.get('command', '?')}` at commit `{training.get('commit', '?')}`, on {training.get('cpu', '?')}",
              f"- shipped: seed `{source['member']}`'s final policy (`last.pt`: {source['frames'] / 1e6:.2f} M frames, "
              f"{source['minutes']:.0f} minutes), not a best checkpoint",
              "- each seed's training evaluation (200 episodes of the mixture): best, lowest of its last quarter, final:", ""]
-    lines += [f"  - {seed}: {v['best']:.3f}, {v['last_quarter_min']:.3f} ({v['last_quarter_min'] / v['best']:.2f} of its best), {v['final']:.3f}"
+    lines += [f"  - {seed}: {v['best']:.3f}, {v['last_quarter_min']:.3f} ({v['hold']:.2f} of its best), {v['final']:.3f}"
               for seed, v in training["seeds"].items()]
     lines += ["", "## Measured", "",
               f"Each row: `python evaluate.py policy={name} <overrides> episodes={card['episodes']}` (seeded episodes, strict "
@@ -111,9 +119,10 @@ def main() -> None:
     parser.add_argument("name")
     parser.add_argument("--run", type=Path, required=True, help="the training run the policy came from (its seeds' logs)")
     parser.add_argument("--episodes", type=int, default=1000)
-    parser.add_argument("--only", nargs="*", help="labels of the scenarios to (re)evaluate; the others are kept from card.json")
+    parser.add_argument("--only", nargs="*", help="labels of the scenarios to (re)evaluate; the others are kept from card.json, if there")
+    parser.add_argument("--tested-episodes", type=int, default=100, help="episodes of the scenarios tests/test_policies.py replays")
     args = parser.parse_args()
-    folder = ROOT / "policies" / args.name
+    folder = policies_root() / args.name
     previous = json.loads((folder / "card.json").read_text()) if (folder / "card.json").is_file() else {}
     kept = {r["label"]: r for r in previous.get("scenarios", [])}
     from formation.checkpoint import load_checkpoint
@@ -121,18 +130,20 @@ def main() -> None:
     state = load_checkpoint(folder / "policy.pt")
     rows = []
     for group, label, overrides in SCENARIOS:
-        if label in kept and args.only is not None and label not in args.only:
-            rows.append(kept[label])
+        if args.only is not None and label not in args.only:
+            if label in kept:
+                rows.append(kept[label])
             continue
         row = {"group": group, "label": label, "overrides": overrides, **evaluate(args.name, overrides, args.episodes)}
         print(f"{label}: {100 * row['success']:.1f} % ({row['seconds']:.0f} s, {row['peak_gib']:.2f} GiB)", flush=True)
         rows.append(row)
-    tested = {label: evaluate(args.name, overrides, 100)["success"] for _, label, overrides in SCENARIOS if label in TESTED}
-    origin = json.loads((args.run / "provenance.json").read_text())
+    tested = {label: evaluate(args.name, overrides, args.tested_episodes)["success"] for _, label, overrides in SCENARIOS if label in TESTED}
+    origin = json.loads((args.run / "provenance.json").read_text()) if (args.run / "provenance.json").is_file() else {}
     member = Path(state["source"]["checkpoint"]).parent.parent.name
-    card = {"episodes": args.episodes, "commit": git_commit(), "cpu": cpu_name(), "scenarios": rows, "tested_on_100": tested,
+    card = {"episodes": args.episodes, "tested_episodes": args.tested_episodes, "commit": git_commit(), "cpu": cpu_name(), "scenarios": rows, "tested_on_100": tested,
             "source": {**state["source"], "member": member}, "training": {**origin, "seeds": run_summary(args.run)}}
-    card["training"]["hold"] = float(iqm(__import__("torch").tensor([v["last_quarter_min"] / v["best"] for v in card["training"]["seeds"].values()])))
+    holds = torch.tensor([v["hold"] for v in card["training"]["seeds"].values()])
+    card["training"]["hold_iqm"], card["training"]["hold_worst"] = float(iqm(holds)), float(holds.min())
     (folder / "card.json").write_text(json.dumps(card, indent=1) + "\n")
     (folder / "card.md").write_text(card_markdown(args.name, card))
     print(f"-> {folder / 'card.md'}")

@@ -157,7 +157,7 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     if args.command == "collect":
         for group in args.groups:
-            label, _, folder = group.rpartition("=")  # the last "=": a label may hold one (experiment=fast_x5)
+            label, _, folder = group.rpartition("=")  # the last "=": a label may hold one (experiment=generalist)
             if not label or not Path(folder).is_dir():
                 raise SystemExit(f"error: {group!r}: need LABEL=DIR with an existing DIR")
             for path in collect(label, Path(folder), args.results, args.rl, args.classical, args.page, args.commit, args.cpu):

@@ -83,7 +83,7 @@ def success_of(metrics: Path) -> float:
     return json.loads(metrics.read_text())["summary"]["success"]["mean"]
 
 
-def report(root: Path, teams) -> str:
+def report(root: Path, teams, docs: Path = ROOT / "docs") -> str:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -121,10 +121,11 @@ def report(root: Path, teams) -> str:
     ax.set_xlabel("agents N")
     ax.set_title("defaults: final strict success, % (IQM of seeds)", fontsize=10)
     fig.tight_layout()
-    (ROOT / "docs" / "img").mkdir(parents=True, exist_ok=True)
-    fig.savefig(ROOT / "docs" / "img" / "team_grid.png", dpi=120)
+    for folder in ("img", "data"):
+        (docs / folder).mkdir(parents=True, exist_ok=True)
+    fig.savefig(docs / "img" / "team_grid.png", dpi=120)
     table = "\n".join(rows) + "\n"
-    (ROOT / "docs" / "data" / "team_grid.md").write_text(table)
+    (docs / "data" / "team_grid.md").write_text(table)
     return table
 
 
@@ -135,6 +136,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--root", type=Path, default=ROOT / "outputs" / "team_grid")
+    parser.add_argument("--docs", type=Path, default=ROOT / "docs", help="report: where img/team_grid.png and data/team_grid.md go")
     args = parser.parse_args()
     bad = [t for t in args.teams if not t.rpartition("-")[2].isdigit()]
     if bad:
@@ -144,7 +146,7 @@ def main() -> None:
     elif args.command == "evaluate":
         evaluate(args.root, args.teams, args.episodes)
     else:
-        print(report(args.root, args.teams))
+        print(report(args.root, args.teams, args.docs))
 
 
 if __name__ == "__main__":

@@ -156,6 +156,7 @@ class EnvConfig:
     observation: ObservationMode = ObservationMode.paper  # what each agent observes (ObservationMode)
     observed_neighbours: int = 0  # beyond the paper: the k nearest other agents, nearest first (x, y)
     slot_assignment: SlotAssignment = SlotAssignment.fixed  # beyond the paper: which agent flies which slot
+    train_slot_assignment: Optional[SlotAssignment] = None  # the training episodes' assignment where it is another (null: slot_assignment's)
     goal_clip: float = 0.0  # slot observation only: the observed goal shortened to at most this norm, direction kept (0: no limit)
     neighbour_radius: float = 0.0  # slot observation only: others farther than this are observed as absent (0: no limit)
     agent_frame: AgentFrame = AgentFrame.world  # slot observation only: the axes an agent observes and acts in (AgentFrame)

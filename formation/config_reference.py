@@ -18,6 +18,7 @@ import tokenize
 import typing
 from enum import Enum
 from pathlib import Path
+from typing import Any
 
 from formation.algorithms import ALGORITHMS
 from formation.config import Config
@@ -25,8 +26,7 @@ from formation.config import Config
 __all__ = ["field_comments", "yaml_comments", "schema_rows", "markdown"]
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
-# the file of each group that holds its schema's defaults (tests/test_config.py), whose comments stand in for a
-# field that has none in its dataclass
+# the file of each group whose comments stand in for a field that has none in its dataclass (each sets every key)
 _BASE_FILES = {"formation": "formation/v.yaml", "env": "env/default.yaml", "reward": "reward/paper.yaml", "model": "model/mlp.yaml",
                "logger": "logger/csv.yaml", "algo": "algo/td3.yaml", "": "config.yaml", "eval": "evaluate.yaml"}
 
@@ -128,9 +128,36 @@ def schema_rows(cls: type, prefix: str = "", fallback: dict[str, str] | None = N
     return rows
 
 
-def _table(rows) -> str:
+def train_defaults() -> dict[str, Any]:
+    """``dotted key -> value`` of the config ``python train.py`` composes with nothing on the line (conf/config.yaml):
+    where a group's default file sets another value than the schema (env/default.yaml: the recipe; the schema: the paper)."""
+    from hydra import compose, initialize_config_dir
+
+    from formation.config import to_dict
+    from formation.config_store import as_config, register_configs
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        composed = to_dict(as_config(compose("config")))
+
+    def flat(node, prefix=""):
+        out = {}
+        for key, value in node.items():
+            if isinstance(value, dict) and value and key != "scenario_kwargs":
+                out.update(flat(value, f"{prefix}{key}."))
+            else:
+                out[f"{prefix}{key}"] = value
+        return out
+
+    return flat(composed)
+
+
+def _table(rows, composed: dict[str, Any] | None = None) -> str:
     lines = ["| key | type | default | what it is |", "|---|---|---|---|"]
-    lines += [f"| `{k}` | {t} | {d} | {c.replace('|', '&#124;') if '<br>' not in c else c} |" for k, t, d, c in rows]
+    for k, t, d, c in rows:
+        if composed is not None and k in composed and _shown(composed[k]) != d:
+            d = f"{d} (`train.py`: {_shown(composed[k])})"
+        lines.append(f"| `{k}` | {t} | {d} | {c.replace('|', '&#124;') if '<br>' not in c else c} |")
     return "\n".join(lines)
 
 
@@ -139,7 +166,10 @@ def markdown() -> str:
     parts = ["# Configuration reference", "",
              "Generated from the typed schema (`formation/config.py`, each algorithm's beside its class) when the site "
              "is built: every key, its type, its default and the comment written beside it. A group's YAML in `conf/` "
-             "sets the same keys (`python train.py --cfg job` prints the composed config of a command line).", ""]
+             "sets the same keys (`python train.py --cfg job` prints the composed config of a command line). The schema's "
+             "defaults are the paper's task and reward; where `python train.py` with nothing on the line runs another value "
+             "(the recipe of `env/default.yaml`, `reward/hold_slot.yaml`, `algo/td3_fast.yaml`), the default column says so.", ""]
+    composed = train_defaults()
     hints = typing.get_type_hints(Config)
     comments, fallback = field_comments(Config), _yaml_fallback()
     top = []
@@ -148,17 +178,17 @@ def markdown() -> str:
         if field.name == "algo":
             continue
         if dataclasses.is_dataclass(default):
-            parts += [f"## `{field.name}`", "", _table(schema_rows(type(default), field.name + ".", fallback)), ""]
+            parts += [f"## `{field.name}`", "", _table(schema_rows(type(default), field.name + ".", fallback), composed), ""]
         else:
             top.append((field.name, _type_name(hints[field.name]), _shown(default), comments.get(field.name) or fallback.get(field.name, "")))
-    parts += ["## Top level", "", _table(top), ""]
+    parts += ["## Top level", "", _table(top, composed), ""]
     schemas: dict[type, list[str]] = {}
     for name, cls in ALGORITHMS.items():
         schemas.setdefault(cls.config_class, []).append(name)
     for schema, names in schemas.items():
         own = {f"algo.{k.split('.', 1)[1]}": v for k, v in fallback.items() if k.startswith(f"algo[{names[0]}].")}
         parts += [f"## `algo` ({', '.join(f'`algo={n}`' for n in names)}: `{schema.__name__}`)", "",
-                  _table(schema_rows(schema, "algo.", {**fallback, **own})), ""]
+                  _table(schema_rows(schema, "algo.", {**fallback, **own}), composed if "td3" in names else None), ""]
     return "\n".join(parts)
 
 

@@ -11,25 +11,33 @@ the model card ``card.md`` and the card's numbers ``card.json`` (what ``tests/te
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 from typing import Any
 
 from formation.checkpoint import CheckpointError, find_checkpoint, load_checkpoint, save_checkpoint
 
-__all__ = ["POLICIES", "shipped_names", "load_shipped", "ship", "BUILT_IN_POLICIES"]
+__all__ = ["POLICIES", "policies_root", "shipped_names", "load_shipped", "ship", "BUILT_IN_POLICIES"]
 
 POLICIES = Path(__file__).resolve().parents[1] / "policies"
+
+
+def policies_root() -> Path:
+    """``policies/`` of the repository, or the folder ``FORMATION_POLICIES`` names (a test's own)."""
+    return Path(os.environ.get("FORMATION_POLICIES", POLICIES))
 #: what ``eval.policy`` names besides a shipped policy
 BUILT_IN_POLICIES = ("rl", "classical", "random")
 
 
-def shipped_names(root: Path = POLICIES) -> list[str]:
+def shipped_names(root: Path | None = None) -> list[str]:
     """The names of the shipped policies: the folders of ``policies/`` with a ``policy.pt``."""
+    root = root or policies_root()
     return sorted(p.parent.name for p in root.glob("*/policy.pt")) if root.is_dir() else []
 
 
-def load_shipped(name: str, root: Path = POLICIES) -> dict[str, Any]:
+def load_shipped(name: str, root: Path | None = None) -> dict[str, Any]:
     """``{"actor", "config", "source"}`` of the shipped policy ``name``; ``CheckpointError`` naming the known ones."""
+    root = root or policies_root()
     path = root / name / "policy.pt"
     if not path.is_file():
         known = ", ".join(shipped_names(root)) or "none"
@@ -38,7 +46,7 @@ def load_shipped(name: str, root: Path = POLICIES) -> dict[str, Any]:
     return load_checkpoint(path)
 
 
-def ship(checkpoint: str | Path, name: str, root: Path = POLICIES) -> dict[str, Path]:
+def ship(checkpoint: str | Path, name: str, root: Path | None = None) -> dict[str, Path]:
     """Write ``policies/<name>/policy.pt`` (the checkpoint's deployed actor and config, nothing to resume with)
     and its ONNX export beside it; returns the files written."""
     from formation.export import export_actor
@@ -47,7 +55,7 @@ def ship(checkpoint: str | Path, name: str, root: Path = POLICIES) -> dict[str, 
     state = load_checkpoint(path)
     if "member" not in state and state["config"].get("run", {}).get("seeds", 1) > 1:
         raise CheckpointError(f"{path} holds stacked seeds: ship one member's (seed_<k>/checkpoints/last.pt)")
-    folder = root / name
+    folder = (root or policies_root()) / name
     small = {"actor": state["actor"], "config": state["config"], "source": {"checkpoint": str(path), "frames": state["counters"]["frames"],
                                                                             "minutes": state["counters"]["minutes"]}}
     written = {"policy": save_checkpoint(small, folder / "policy.pt")}

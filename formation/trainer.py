@@ -63,7 +63,8 @@ class Trainer:
         self.device = resolve_device(cfg.device)
 
         self.n_seeds = k = cfg.run.seeds
-        base_env = make_env(cfg, num_envs=k * cfg.env.num_envs, device=self.device)  # seed-major blocks of E
+        training = {"slot_assignment": cfg.env.train_slot_assignment} if cfg.env.train_slot_assignment is not None else {}
+        base_env = make_env(cfg, num_envs=k * cfg.env.num_envs, device=self.device, **training)  # seed-major blocks of E
         self.n_agents = base_env.n_agents
         self.env = TransformedEnv(
             base_env,

@@ -40,7 +40,7 @@ def run_script(name: str, *argv: str, monkeypatch, capsys) -> str:
 
 def test_every_script_has_a_smoke_test():
     tested = {"comparison_table", "contact_diagnosis", "dip_rate", "draw_formations", "generalist_map", "generalist_scaling",
-              "generalist_table", "holding_diagnosis", "results", "slot_oracle", "tune_classical"}
+              "generalist_table", "holding_diagnosis", "model_card", "results", "slot_oracle", "team_grid", "tune_classical"}
     assert {p.stem for p in EXPERIMENTS.glob("*.py")} == tested
 
 
@@ -92,3 +92,36 @@ def test_scripts_without_a_run(monkeypatch, capsys, tmp_path):
     assert out.strip()
     out = run_script("tune_classical", "v", "--episodes", "4", monkeypatch=monkeypatch, capsys=capsys)
     assert out.count("v: success") == 3
+
+
+def test_the_team_grid_reports_what_its_runs_measured(generalist, monkeypatch, capsys, tmp_path):
+    """A grid of one team whose run (the tiny generalist's two seeds) is trained and evaluated: train and evaluate
+    skip it (no subprocess), report tables and draws it."""
+    root = tmp_path / "grid"
+    (root / "v-3").mkdir(parents=True)
+    for member in ("seed_0", "seed_1"):
+        (root / "v-3" / member).symlink_to(generalist / member)
+    (root / "v-3" / "checkpoints").symlink_to(generalist / "checkpoints")
+    (root / "v-3" / "eval" / "classical").mkdir(parents=True)
+    (root / "v-3" / "eval" / "classical" / "metrics.json").write_bytes((generalist / "seed_0" / "eval" / "classical" / "metrics.json").read_bytes())
+    for member in ("seed_0", "seed_1"):  # what `evaluate` would have written
+        rl = generalist / member / "eval" / "rl"
+        rl.mkdir(parents=True, exist_ok=True)
+        (rl / "metrics.json").write_bytes((generalist / "seed_0" / "eval" / "classical" / "metrics.json").read_bytes())
+    for command in ("train", "evaluate", "report"):
+        out = run_script("team_grid", command, "--teams", "v-3", "--root", str(root), "--docs", str(tmp_path / "docs"),
+                         monkeypatch=monkeypatch, capsys=capsys)
+    assert "| v-3 | 2 |" in out and (tmp_path / "docs" / "img" / "team_grid.png").is_file()
+
+
+def test_a_model_card_of_a_shipped_policy(generalist, monkeypatch, capsys, tmp_path):
+    """Ship the tiny generalist's seed 0 into a policies folder of its own and write its card on two scenarios of 4 episodes."""
+    from formation.policies import ship
+
+    monkeypatch.setenv("FORMATION_POLICIES", str(tmp_path))  # evaluate.py policy=tiny, in the script's subprocesses, too
+    ship(generalist / "seed_0" / "checkpoints" / "last.pt", "tiny")
+    out = run_script("model_card", "tiny", "--run", str(generalist), "--episodes", "4", "--tested-episodes", "4", "--only", "v-3",
+                     "circle-30", monkeypatch=monkeypatch, capsys=capsys)
+    card = (tmp_path / "tiny" / "card.md").read_text()
+    assert "v-3: " in out and "| v-3 | trained |" in card and "| circle-30 | unseen size |" in card
+    assert (tmp_path / "tiny" / "actor.onnx").is_file() and not (tmp_path / "tiny" / "actor.pt2").exists()

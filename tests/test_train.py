@@ -1,5 +1,6 @@
 """train.py end to end: smoke runs, resume equality, config errors, multirun."""
 
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -300,7 +301,9 @@ def test_experiment_presets_win_over_the_root_config():
     assert (paper.env.slot_assignment.value, paper.env.agent_frame.value, paper.env.max_steps, paper.run.select_episodes) == ("fixed", "world", 100, 0)
     generalist = compose_config(["experiment=generalist"])
     assert (generalist.formation.name, generalist.algo.batch_size, generalist.run.time_limit_minutes) == ("mixed", 512, 60)
-    assert generalist.env == compose_config([]).env and generalist.reward == compose_config([]).reward  # the defaults' recipe
+    defaults = compose_config([])
+    assert generalist.reward == defaults.reward and generalist.env.train_slot_assignment.value == "greedy"  # the defaults' recipe,
+    assert dataclasses.replace(generalist.env, train_slot_assignment=None) == defaults.env  # trained on greedy slots
 
 
 @pytest.mark.parametrize("team, minutes", [("formation=v formation.n_agents=3", 4.5), ("formation=x formation.n_agents=5", 7.5),
@@ -407,3 +410,14 @@ def test_integer_points_and_the_list_of_formations(tmp_path):
     proc = run_train("formation=star", f"hydra.run.dir={tmp_path}", check=False)
     assert proc.returncode != 0 and "known: circle, custom, diamond, grid, line, mixed, v, x" in proc.stderr
     assert "base_" not in proc.stderr  # the schemas are not offered as formations
+
+
+def test_the_generalist_trains_on_greedy_slots_and_is_evaluated_on_swap_slots(tmp_path):
+    from formation.config import SlotAssignment
+    from formation.trainer import Trainer
+
+    trainer = Trainer(compose_config(TINY + ["experiment=generalist", "formation.n_agents=5", "logger=none", "run.time_limit_minutes=0"]),
+                      tmp_path)
+    assert trainer.env.base_env.task.episodes.slot_assignment is SlotAssignment.greedy
+    assert trainer.eval_env.task.episodes.slot_assignment is SlotAssignment.swap
+    assert trainer.eval_env.config.slot_assignment is SlotAssignment.swap

@@ -19,7 +19,8 @@ goal_distance_max: 8.0    # ... in a uniform random direction, anew every episod
 start_grid: 0             # random starts on a G x G jittered grid of pitch 2 d_safe; 0 = ceil(sqrt(2 N))
 observation: slot         # slot: [goal, own slot, k nearest others] - p_i, nothing depends on N (any team) | relative: [p_g, p_j...] - p_i + one-hot | paper: absolute positions
 observed_neighbours: 4    # beyond the paper: the k nearest other agents, nearest first (fewer: marked absent)
-slot_assignment: swap     # beyond the paper: fixed (agent i flies slot i) | greedy (slots from the starts, nearest pairs first) | swap (greedy, then pair swaps: no crossing paths)
+slot_assignment: swap     # beyond the paper: fixed (agent i flies slot i) | greedy (slots from the starts, nearest pairs first) | swap (greedy, then pair swaps that uncross paths)
+train_slot_assignment: null  # the training episodes' slot assignment where it is another (null: slot_assignment's): greedy crosses more paths, which teaches avoidance
 goal_clip: 4.0            # slot observation only: the observed goal shortened to at most this norm, direction kept (0: no limit): a slot 16 from the goal looks like a trained one
 neighbour_radius: 1.8     # slot observation only: others farther than this are observed as absent (0: no limit): on its slot (slots >= 2 apart) an agent sees no one
 agent_frame: slot         # world | slot: each agent observes and acts in its own axes, x from the goal to its slot (slot observation, world slots)

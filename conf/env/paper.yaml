@@ -20,6 +20,7 @@ start_grid: 0             # random starts on a G x G jittered grid of pitch 2 d_
 observation: paper        # paper: absolute positions [p_i, p_g, p_j...] + one-hot (section 4.1.1) | relative: the same - p_i | slot: [goal, own slot, k nearest] - p_i
 observed_neighbours: 0    # beyond the paper: the k nearest other agents (0: none)
 slot_assignment: fixed    # fixed: agent i flies slot i (the paper's A_FM / A_GFM rows) | greedy | swap
+train_slot_assignment: null  # the training episodes' slot assignment where it is another (null: slot_assignment's)
 goal_clip: 0.0            # slot observation only
 neighbour_radius: 0.0     # slot observation only
 agent_frame: world        # world | slot: each agent observes and acts in its own axes, x from the goal to its slot (slot observation, world slots)

@@ -2,10 +2,13 @@
 # One policy for any team (docs/generalist.md): teams of 3-12 agents in six shapes, drawn per episode
 # inside one batched env, with the default recipe (the slot observation, each agent in its own axes,
 # hold + slot bonus + near-miss ramp, swap slots, the paired test), which depends on no N.
-# What it changes: the mixture, a larger batch and buffer for 12 agent slots, an hour, and checkpoints
+# What it changes: the mixture, greedy slots in training, a larger batch and buffer for 12 agent slots, an hour, and checkpoints
 # often enough for experiments/generalist_scaling.py. The policy under policies/generalist/ is such a run's.
 defaults:
   - override /formation: mixed
+env:
+  train_slot_assignment: greedy   # trained on greedy slots, evaluated and deployed with swap slots: greedy's crossing paths teach the
+                                  # avoidance that Fig. 7 and failing agents need (swap in training: Fig. 7 58.6 %, v8; greedy: 94.4 %, v10)
 algo:
   batch_size: 512           # agent rows per update, absent ones included (about 40 % of them)
   buffer_size: 4000000      # agent rows: 333k env transitions of 12 agent slots, the same history as V-3's 1M / 3

@@ -73,6 +73,9 @@ class EpisodeSampler:
              f"env.failure_prob = {config.failure_prob} draws its own failures: use it without env.failed_agents = {list(config.failed_agents)}"),
             (not config.reassign_on_failure or assigned,
              "env.reassign_on_failure assigns the slots again when an agent stops: it needs env.slot_assignment = greedy or swap"),
+            (config.train_slot_assignment is None or assigned == (SlotAssignment(config.train_slot_assignment) is not SlotAssignment.fixed),
+             f"env.train_slot_assignment = {config.train_slot_assignment} and env.slot_assignment = {config.slot_assignment}: both "
+             "assign slots (greedy, swap) or neither does (fixed), so that training and evaluation envs have the same specs"),
             (grid * grid >= n_agents, f"env.start_grid = {grid} has {grid * grid} start cells for {n_agents} agents"),
             (obstacles.count >= 0, f"env.obstacles.count must be >= 0, got {obstacles.count}"),
             (0 < obstacles.radius_min <= obstacles.radius_max,
