@@ -60,6 +60,7 @@ nav:
       - Own axes (AMD EPYC): notes/amd-epyc-and-own-axes.md
       - MAPPO vs TD3: notes/mappo-vs-td3.md
       - BenchMARL side by side: notes/benchmarl.md
+      - Defaults for any team: notes/any-team-defaults.md
       - Removed switches: notes/removed-switches.md
   - Reference:
       - Configuration: reference/config.md

@@ -91,7 +91,8 @@ def card_markdown(name: str, card: dict) -> str:
     lines = [f"# Model card: `{name}`", "",
              "One TD3 actor shared by every agent (decentralized execution), trained on a mixture of teams of 3-12 agents in "
              "six shapes (v, x, diamond, line, circle, grid), each agent observing its goal, its own slot and its 4 nearest "
-             "neighbours within 1.8, in its own axes. `policy.pt` holds the deployed actor's weights and the config it was "
+             "neighbours within 1.8, in its own axes; trained on greedy slot assignments, evaluated and deployed on swap "
+             "assignments (its config says so: no override). `policy.pt` holds the deployed actor's weights and the config it was "
              "trained with; `actor.onnx` takes the observation and the slot offset in world axes and gives the world "
              "velocity (`docs/export.md`).", "",
              "## Training", "",
@@ -137,7 +138,9 @@ def main() -> None:
         row = {"group": group, "label": label, "overrides": overrides, **evaluate(args.name, overrides, args.episodes)}
         print(f"{label}: {100 * row['success']:.1f} % ({row['seconds']:.0f} s, {row['peak_gib']:.2f} GiB)", flush=True)
         rows.append(row)
-    tested = {label: evaluate(args.name, overrides, args.tested_episodes)["success"] for _, label, overrides in SCENARIOS if label in TESTED}
+    tested = {label: evaluate(args.name, overrides, args.tested_episodes)["success"] for _, label, overrides in SCENARIOS
+              if label in TESTED and (args.only is None or label in args.only)}
+    tested = {**{k: v for k, v in previous.get("tested_on_100", {}).items() if k not in tested}, **tested}
     origin = json.loads((args.run / "provenance.json").read_text()) if (args.run / "provenance.json").is_file() else {}
     member = Path(state["source"]["checkpoint"]).parent.parent.name
     card = {"episodes": args.episodes, "tested_episodes": args.tested_episodes, "commit": git_commit(), "cpu": cpu_name(), "scenarios": rows, "tested_on_100": tested,

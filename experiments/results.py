@@ -60,7 +60,8 @@ def collect(label: str, folder: Path, out: Path, rl: str, classical: str, page: 
         if evaluation is None:
             raise SystemExit(f"error: {run / 'eval' / rl / 'metrics.json'} is missing: run `python evaluate.py run={run} eval.name={rl}` first")
         state = load_checkpoint(run / "checkpoints" / "last.pt")
-        origin = json.loads((run / "provenance.json").read_text()) if (run / "provenance.json").is_file() else {}
+        written = [f for f in (run / "provenance.json", run.parent / "provenance.json") if f.is_file()]  # a run.seeds member: its run's
+        origin = json.loads(written[0].read_text()) if written else {}
         origin.update({k: v for k, v in (("commit", commit), ("cpu", cpu)) if v})  # runs older than provenance.json
         if "command" not in origin and (run / ".hydra" / "overrides.yaml").is_file():
             overrides = [line[2:].strip() for line in (run / ".hydra" / "overrides.yaml").read_text().splitlines() if line.startswith("- ")]

@@ -99,7 +99,8 @@ def report(root: Path, teams, docs: Path = ROOT / "docs") -> str:
             continue
         frames = [load_checkpoint(s / "checkpoints" / "last.pt")["counters"]["frames"] for s in seeds]
         cells[name] = mid = float(iqm(torch.tensor(values)))
-        classical = success_of(folder / "eval" / "classical" / "metrics.json")
+        classical_file = folder / "eval" / "classical" / "metrics.json"
+        classical = success_of(classical_file) if classical_file.is_file() else float("nan")
         shown = ", ".join(f"{100 * v:.1f}" for v in values)
         rows.append(f"| {name} | {len(values)} | {shown} | {100 * mid:.1f} | {100 * min(values):.1f} | {100 * classical:.1f} | "
                     f"{sum(frames) / len(frames) / 1e6:.2f} |")

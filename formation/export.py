@@ -15,8 +15,8 @@ agent on one CPU thread (median and p99) for the eager, exported and ONNX actors
 With ``env.agent_frame=slot`` (the default) the policy observes and commands in the agent's own axes (x from the
 goal towards its slot, ``formation.task.agent_axes``); the exported graph holds the rotation, so that a robot
 feeds it what it senses in its world frame: inputs ``observation`` ``(B, obs_dim)`` in world axes and
-``slot_offset`` ``(B, 2)`` (its slot minus the goal, in the world's axes), output ``velocity`` ``(B, 2)`` in world
-axes. The observation's layout is in ``docs/export.md``; ``tests/test_export.py`` checks the graph against the env.
+``slot_offset`` ``(B, 2)`` (its slot minus the goal, in the world's axes), output ``action`` ``(B, 2)``: its velocity in
+world axes. The observation's layout is in ``docs/export.md``; ``tests/test_export.py`` checks the graph against the env.
 """
 
 from __future__ import annotations
@@ -138,15 +138,15 @@ def export_actor(checkpoint: str | Path, out_dir: str | Path) -> dict[str, Path]
     return written
 
 
-def decision_latency(fn, obs_dim: int, repeats: int = 2000) -> tuple[float, float]:
-    """Median and p99 in microseconds of ``fn(observation)`` for one agent, ``(1, obs_dim)``."""
-    x = torch.randn(1, obs_dim)
+def decision_latency(fn, inputs: tuple[torch.Tensor, ...], repeats: int = 2000) -> tuple[float, float]:
+    """Median and p99 in microseconds of ``fn(*inputs)``, one agent's inputs (``example_inputs(..., batch=1)``)."""
+    inputs = tuple(torch.randn_like(x) for x in inputs)
     for _ in range(50):
-        fn(x)
+        fn(*inputs)
     times = []
     for _ in range(repeats):
         start = time.perf_counter_ns()
-        fn(x)
+        fn(*inputs)
         times.append((time.perf_counter_ns() - start) / 1000)
     times.sort()
     return statistics.median(times), times[int(0.99 * len(times)) - 1]
@@ -169,19 +169,21 @@ def main(argv=None) -> None:
     if args.latency:
         torch.set_num_threads(1)
         module, obs_dim = onboard_actor(load_checkpoint(path))
-        rows = {"eager (torch)": lambda x: module(x), "torch.export": torch.export.load(written["pt2"]).module()}
+        inputs = example_inputs(module, obs_dim, batch=1)
+        names = ["observation", "slot_offset"][: len(inputs)]
+        rows = {"eager (torch)": lambda *x: module(*x), "torch.export": torch.export.load(written["pt2"]).module()}
         if "onnx" in written:
             import onnxruntime as ort
 
             options = ort.SessionOptions()
             options.intra_op_num_threads = options.inter_op_num_threads = 1
             session = ort.InferenceSession(str(written["onnx"]), options, providers=["CPUExecutionProvider"])
-            rows["onnxruntime"] = lambda x: session.run(None, {"observation": x.numpy()})
+            rows["onnxruntime"] = lambda *x: session.run(None, {name: t.numpy() for name, t in zip(names, x)})
         print(f"one agent's decision, 1 thread, obs_dim {obs_dim}:")
         print("| runtime | median (µs) | p99 (µs) |\n|---|---:|---:|")
         with torch.no_grad():
             for name, fn in rows.items():
-                median, p99 = decision_latency(fn, obs_dim)
+                median, p99 = decision_latency(fn, inputs)
                 print(f"| {name} | {median:.1f} | {p99:.1f} |")
 
 

@@ -121,7 +121,7 @@ def test_a_model_card_of_a_shipped_policy(generalist, monkeypatch, capsys, tmp_p
     monkeypatch.setenv("FORMATION_POLICIES", str(tmp_path))  # evaluate.py policy=tiny, in the script's subprocesses, too
     ship(generalist / "seed_0" / "checkpoints" / "last.pt", "tiny")
     out = run_script("model_card", "tiny", "--run", str(generalist), "--episodes", "4", "--tested-episodes", "4", "--only", "v-3",
-                     "circle-30", monkeypatch=monkeypatch, capsys=capsys)
+                     "diamond-10", monkeypatch=monkeypatch, capsys=capsys)
     card = (tmp_path / "tiny" / "card.md").read_text()
-    assert "v-3: " in out and "| v-3 | trained |" in card and "| circle-30 | unseen size |" in card
+    assert "v-3: " in out and "| v-3 | trained |" in card and "| diamond-10 | trained |" in card
     assert (tmp_path / "tiny" / "actor.onnx").is_file() and not (tmp_path / "tiny" / "actor.pt2").exists()
