@@ -23,17 +23,15 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def peak_rss(command: list[str]) -> tuple[float, float, int]:
-    """Run ``command``; return (peak RSS in GiB, wall seconds, exit code)."""
+def peak_rss(command: list[str]) -> tuple[float, float, int, str]:
+    """Run ``command`` in the repository; return (its peak RSS in GiB, wall seconds, exit code, the tail of its stderr)."""
     start = time.perf_counter()
     process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(process.pid, 0)
+    _, status, usage = os.wait4(process.pid, 0)  # the child's own rusage: its peak RSS, not this process's
     process.returncode = os.waitstatus_to_exitcode(status)
-    errors = process.stderr.read().decode()
+    errors = process.stderr.read().decode()[-2000:]
     process.stderr.close()
-    if process.returncode:
-        sys.stderr.write(errors[-2000:])
-    return usage.ru_maxrss / 2**20, time.perf_counter() - start, process.returncode
+    return usage.ru_maxrss / 2**20, time.perf_counter() - start, process.returncode, errors
 
 
 def main() -> None:
@@ -54,7 +52,9 @@ def main() -> None:
                 who = [f"eval.run={args.run}", f"eval.name=memory_{n}_{e}"] if args.run else [f"eval.policy={args.policy}"]
                 command = [sys.executable, "evaluate.py", *who, "formation=circle", f"formation.n_agents={n}",
                            f"eval.episodes={e}", f"env.max_steps={args.steps}", "eval.gif=false", f"hydra.run.dir={out}"]
-                rss, wall, code = peak_rss(command)
+                rss, wall, code, errors = peak_rss(command)
+                if code:
+                    sys.stderr.write(errors)
             obs_dim = 3 + 3 + 4 * 3  # the slot observation with 4 neighbours, about: the estimate's observation term is small
             estimate = rollout_bytes(e, n, args.steps, obs_dim) / 2**30
             cell = f"{rss:.2f}" if code == 0 else f"exit {code}"

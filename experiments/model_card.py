@@ -13,16 +13,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 import torch  # noqa: E402
+from evaluation_memory import peak_rss  # noqa: E402  (benchmarks/: the peak memory of a child process)
 
 from formation.metrics import iqm  # noqa: E402
 from formation.policies import policies_root  # noqa: E402
@@ -57,17 +56,12 @@ def evaluate(name: str, overrides: str, episodes: int) -> dict:
     with tempfile.TemporaryDirectory() as out:
         command = [sys.executable, "evaluate.py", f"policy={name}", *overrides.split(), f"episodes={episodes}", "eval.gif=false",
                    f"hydra.run.dir={out}"]
-        start = time.perf_counter()
-        process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        _, status, usage = os.wait4(process.pid, 0)
-        process.returncode = os.waitstatus_to_exitcode(status)
-        errors = process.stderr.read().decode()
-        process.stderr.close()
-        if process.returncode:
-            raise SystemExit(f"error: {' '.join(command)} failed:\n{errors[-2000:]}")
+        peak_gib, seconds, code, errors = peak_rss(command)
+        if code:
+            raise SystemExit(f"error: {' '.join(command)} failed:\n{errors}")
         summary = json.loads((Path(out) / name / "metrics.json").read_text())["summary"]
     return {"success": summary["success"]["mean"], "ci": [summary["success"]["ci_low"], summary["success"]["ci_high"]],
-            "collisions": summary["collisions"]["mean"], "seconds": time.perf_counter() - start, "peak_gib": usage.ru_maxrss / 2**20,
+            "collisions": summary["collisions"]["mean"], "seconds": seconds, "peak_gib": peak_gib,
             "command": f"python evaluate.py policy={name} {overrides} episodes={episodes}"}
 
 
