@@ -71,13 +71,13 @@ def run_episodes(env, policy=None, seed: int | None = None, keys: tuple | None =
 
 def rollout_bytes(n_envs: int, n_agents: int, max_steps: int, obs_dim: int) -> int:
     """About how many bytes an evaluation of ``n_envs`` episodes needs at its peak: the kept rollout (positions,
-    rewards, slots: 28 bytes per agent and step), one step's observations and pairwise distances, the policy's
+    rewards, slots: 28 bytes per agent and step, held about three times over), one step's observations and pairwise distances, the policy's
     hidden activations and one chunk of the metrics' pairwise tensors. Measured against peak RSS in
     ``benchmarks/evaluation_memory.py``."""
-    kept = n_envs * max_steps * n_agents * 28
+    kept = 3 * n_envs * max_steps * n_agents * 28  # the steps, their stack and the metrics' gathers of them (circle-100, 1,000 episodes, 400 steps: 4.48 GiB measured)
     step = n_envs * n_agents * (8 * n_agents + 4 * obs_dim + 4 * 3 * 256)
     pairs = min(METRIC_CHUNK_ELEMENTS, n_envs * max_steps * n_agents**2) * 4 * 10  # ten float tensors of one chunk
-    return kept + step + pairs + 400 * 2**20  # + the interpreter, torch and matplotlib
+    return kept + step + pairs + 750 * 2**20  # + the interpreter, torch, matplotlib and the figures (circle-100, 100 episodes: 1.48 GiB measured)
 
 
 def available_bytes(device: torch.device) -> int:
