@@ -25,6 +25,8 @@ POLICIES = Path(__file__).resolve().parents[1] / "policies"
 def policies_root() -> Path:
     """``policies/`` of the repository, or the folder ``FORMATION_POLICIES`` names (a test's own)."""
     return Path(os.environ.get("FORMATION_POLICIES", POLICIES))
+
+
 #: what ``eval.policy`` names besides a shipped policy
 BUILT_IN_POLICIES = ("rl", "classical", "random")
 
