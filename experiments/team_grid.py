@@ -8,7 +8,7 @@
     .venv/bin/python experiments/team_grid.py report
 
 Each team's run is ``python train.py formation=<shape> formation.n_agents=<N> run.seeds=K run.threads=1`` in
-``<root>/<shape>-<N>``: its time limit is the default's, ``run.minutes_per_agent`` x N for all K seeds together.
+``<root>/<shape>-<N>``: the default budget, ``run.total_frames`` per seed (``run.time_limit_minutes`` as a safety net).
 A team already trained (its ``checkpoints/last.pt``) or evaluated is skipped, so two ``train`` commands with disjoint
 ``--teams`` share the two cores. ``report`` writes ``docs/img/team_grid.png`` and ``docs/data/team_grid.md``;
 ``experiments/results.py collect`` takes the runs into the results table.

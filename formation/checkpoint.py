@@ -14,7 +14,7 @@ from typing import Any
 import torch
 
 from formation.config import to_dict
-from formation.config_store import default_config
+from formation.config_store import default_config, without_removed_keys
 
 __all__ = ["CheckpointError", "save_checkpoint", "load_checkpoint", "find_checkpoint", "run_dir_of", "config_mismatches"]
 
@@ -61,6 +61,7 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
         raise CheckpointError(f"checkpoint {path} is truncated, corrupt or not a formation checkpoint ({reason})") from None
     if not isinstance(state, dict) or "config" not in state or "actor" not in state:
         raise CheckpointError(f"checkpoint {path} is not a formation checkpoint (no actor/config inside)")
+    state["config"] = without_removed_keys(state["config"])  # a switch removed since it was saved, at its neutral value
     return state
 
 

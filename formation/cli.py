@@ -22,7 +22,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from formation.algorithms import algorithm_class, architecture_keys
 from formation.checkpoint import CheckpointError, config_mismatches, find_checkpoint, load_checkpoint, run_dir_of
-from formation.config import FORMATION_SCENARIO, Config, ConfigError, EnvBackend, time_limit_minutes, to_dict
+from formation.config import FORMATION_SCENARIO, Config, ConfigError, EnvBackend, to_dict
 from formation.config_store import as_config
 from formation.env import resolve_device
 from formation.models import validate_model_config
@@ -58,7 +58,7 @@ def validate(config: Config) -> None:
     checks = [
         (config.run.seeds >= 1, f"run.seeds = {config.run.seeds} must be >= 1"),
         (config.run.total_frames >= 0, f"run.total_frames = {config.run.total_frames} must be >= 0 (0: no frame budget)"),
-        (config.run.total_frames or time_limit_minutes(config),
+        (config.run.total_frames or config.run.time_limit_minutes,
          "run.total_frames = 0 (no frame budget) needs a time limit: set run.time_limit_minutes > 0"),
         (config.run.steps_per_batch >= 1, f"run.steps_per_batch = {config.run.steps_per_batch} must be >= 1"),
         (config.run.eval_episodes >= 1, f"run.eval_episodes = {config.run.eval_episodes} must be >= 1"),
@@ -69,8 +69,7 @@ def validate(config: Config) -> None:
         (config.eval.use in ("last", "best"), f"eval.use = {config.eval.use!r}; known: last, best"),
         (config.eval.r_rep > 0 and min(config.eval.k_f, config.eval.k_g, config.eval.k_r) >= 0,
          "the classical gains eval.k_f, eval.k_g, eval.k_r must be >= 0 and eval.r_rep > 0"),
-        (time_limit_minutes(config) >= 0, f"run.time_limit_minutes = {config.run.time_limit_minutes} must be >= 0 (0 = no limit)"),
-        (config.run.minutes_per_agent > 0, f"run.minutes_per_agent = {config.run.minutes_per_agent} must be > 0"),
+        (config.run.time_limit_minutes >= 0, f"run.time_limit_minutes = {config.run.time_limit_minutes} must be >= 0 (0 = no limit)"),
         (config.run.keep_checkpoints >= 0, f"run.keep_checkpoints = {config.run.keep_checkpoints} must be >= 0"),
         (config.run.select_episodes >= 0, f"run.select_episodes = {config.run.select_episodes} must be >= 0 (0: no policy checkpoints)"),
         (0 <= config.run.select_tolerance < 1,
@@ -90,11 +89,8 @@ def validate(config: Config) -> None:
 
 
 def load_config(cfg) -> Config:
-    """A typed, validated ``Config`` from a Hydra ``DictConfig``, a checkpoint's dict or a ``Config``; a
-    ``run.time_limit_minutes`` of null becomes ``run.minutes_per_agent`` x ``formation.n_agents`` (what the run saves)."""
+    """A typed, validated ``Config`` from a Hydra ``DictConfig``, a checkpoint's dict or a ``Config``."""
     config = as_config(cfg)
-    if config.run.time_limit_minutes is None:  # saved as the number it is, so a resume keeps it whatever the team
-        config = dataclasses.replace(config, run=dataclasses.replace(config.run, time_limit_minutes=time_limit_minutes(config)))
     validate(config)
     return config
 

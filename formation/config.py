@@ -226,10 +226,9 @@ class ModelConfig:
 @dataclass
 class RunConfig:
     seeds: int = 1  # independent runs trained together in one process (seed-stacked networks); > 1: seed_<k>/ per member
-    total_frames: int = 0  # sub-env steps (per seed); 0: no frame budget (the time limit ends the run)
+    total_frames: int = 500_000  # sub-env steps (per seed): the run's budget; 0: none (the time limit ends the run)
     steps_per_batch: int = 10  # batched env steps per collection
-    time_limit_minutes: Optional[float] = None  # stop after this much training wall time, summed over resumes (0 = no limit; null: minutes_per_agent x formation.n_agents)
-    minutes_per_agent: float = 1.5  # the time limit that grows with the team, where time_limit_minutes is null
+    time_limit_minutes: float = 30.0  # a safety net: stop after this much training wall time, summed over resumes (0 = no limit)
     eval_every_frames: int = 32_000  # a seeded training evaluation every this many frames (per seed)
     eval_episodes: int = 200
     eval_seed: int = 12345
@@ -280,16 +279,6 @@ class Config:
     device: str = "cpu"  # cpu | cuda | cuda:K | auto
     resume: Optional[str] = None  # run directory or checkpoint file to continue
     eval: EvalConfig = field(default_factory=EvalConfig)
-
-
-def time_limit_minutes(config: Config) -> float:
-    """The run's time limit: ``run.time_limit_minutes``, or where that is null ``run.minutes_per_agent`` x
-    ``formation.n_agents`` (the largest team of a mixture), so that the default budget grows with the team."""
-    if config.run.time_limit_minutes is not None:
-        return config.run.time_limit_minutes
-    shape = config.formation
-    n_agents = shape.n_agents or len(shape.points or shape.a_fm or [])  # a custom shape: its rows
-    return config.run.minutes_per_agent * n_agents
 
 
 def to_dict(config: Config) -> dict[str, Any]:

@@ -17,7 +17,7 @@ from hydra.core.config_store import ConfigStore
 from formation.algorithms import ALGORITHMS
 from formation.config import AlgoConfig, Config, ConfigError
 
-__all__ = ["register_configs", "as_config", "default_config", "algorithm_schema", "refuse_unknown_choices", "REMOVED_KEYS", "REMOVED_IN"]
+__all__ = ["register_configs", "as_config", "default_config", "algorithm_schema", "refuse_unknown_choices", "without_removed_keys", "REMOVED_KEYS", "REMOVED_IN"]
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
@@ -31,6 +31,7 @@ REMOVED_KEYS: dict[str, Any] = {
     "reward.slot_bonus_narrow_at": None, "model.slot_gain": 0.0, "algo.deploy_polyak": None, "algo.lr_anneal_frames": 0,
     "algo.lr_end_fraction": None, "algo.memmap": False, "algo.bf16": False, "env.swap_prob": 0.0, "env.observe_goal": True,
     "formation.size_power": 0.0, "run.dip_checkpoint_ratio": 0.0,
+    "run.minutes_per_agent": None,  # after 6b318a7: a run saved the time limit it made of it (the frame budget replaced it)
 }
 
 
@@ -51,7 +52,7 @@ def register_configs() -> None:
         cs.store(group="schema", name=f"algo_{name}", node=algorithm_schema(name))
 
 
-def _without_removed_keys(plain: dict[str, Any]) -> dict[str, Any]:
+def without_removed_keys(plain: dict[str, Any]) -> dict[str, Any]:
     """A checkpoint's saved config without the :data:`REMOVED_KEYS` it holds at their neutral values; one held
     at another value is an error that names it."""
     plain = {group: dict(node) if isinstance(node, dict) else node for group, node in plain.items()}
@@ -81,7 +82,7 @@ def as_config(cfg) -> Config:
     if not isinstance(cfg, (DictConfig, dict)):
         raise TypeError(f"expected a Config, DictConfig or dict, got {type(cfg).__name__}")
     # as plain containers: a key Hydra's `+key=value` added to a typed node is then checked like any other
-    plain = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else _without_removed_keys(cfg)
+    plain = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else without_removed_keys(cfg)
     algo = plain.get("algo") or {}
     schema = algorithm_schema(algo.get("name", AlgoConfig.name))
     try:

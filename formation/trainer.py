@@ -35,7 +35,7 @@ from tqdm.auto import tqdm
 from formation.algorithms import Algorithm, algorithm_class, architecture_keys
 from formation.callbacks import Callback
 from formation.checkpoint import CheckpointError, config_mismatches, save_checkpoint
-from formation.config import Config, LoggerBackend, time_limit_minutes, to_dict
+from formation.config import Config, LoggerBackend, to_dict
 from formation.env import make_env, resolve_device
 from formation.evaluation import run_episodes
 from formation.metrics import iqm, task_metrics
@@ -263,7 +263,7 @@ class Trainer:
         previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         start, start_frames, start_minutes, last_eval, seed_evals = time.perf_counter(), self.frames, self.minutes, {}, []
         next_eval = (self.frames // run.eval_every_frames + 1) * run.eval_every_frames
-        limit_minutes = time_limit_minutes(cfg)
+        limit_minutes, out_of_time = run.time_limit_minutes, False
         next_ckpt = (self.frames // run.checkpoint_every_frames + 1) * run.checkpoint_every_frames
         next_log = self.frames + cfg.logger.log_every_frames
         bar = tqdm(total=run.total_frames or None, initial=self.frames, unit="frame", unit_scale=True,
@@ -324,6 +324,9 @@ class Trainer:
                 signal.signal(s, handler)
             if self._stop_signal:
                 print(f"{self._stop_signal}: wrote {self.ckpt_dir / 'last.pt'} at {self.frames} frames")
+            elif out_of_time and self.frames < run.total_frames:  # the budget is frames: a cut run depends on the machine's load
+                print(f"run.time_limit_minutes = {limit_minutes:g} ended the run at {self.frames} of run.total_frames = "
+                      f"{run.total_frames} frames: this machine ran slower than the budget needs (0 lifts the limit)")
         result = {"frames": self.frames, "updates": self.updates, **last_eval,
                   "best_success": sum(b[0] for b in self.best) / self.n_seeds, "minutes": self.minutes}
         if self.n_seeds > 1 and seed_evals:

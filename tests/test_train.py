@@ -306,18 +306,22 @@ def test_experiment_presets_win_over_the_root_config():
     assert dataclasses.replace(generalist.env, train_slot_assignment=None) == defaults.env  # trained on greedy slots
 
 
-@pytest.mark.parametrize("team, minutes", [("formation=v formation.n_agents=3", 4.5), ("formation=x formation.n_agents=5", 7.5),
-                                           ("formation=circle formation.n_agents=12", 18.0)])
-def test_the_defaults_fly_any_team_with_a_budget_that_grows_with_it(team, minutes):
-    """Nothing but the team on the line: the slot recipe (any N, own axes, swap slots, the paired test), and a time
-    limit of run.minutes_per_agent x N, saved as that number."""
+@pytest.mark.parametrize("team", ["formation=v formation.n_agents=3", "formation=x formation.n_agents=5", "formation=circle formation.n_agents=12"])
+def test_the_defaults_fly_any_team_on_one_frame_budget(team):
+    """Nothing but the team on the line: the slot recipe (any N, own axes, swap slots, the paired test), 500 k frames per
+    seed whatever the team (a seed's result does not depend on the machine's load), 30 minutes as a safety net."""
     from formation.cli import load_config
 
     config = load_config(compose_config(team.split()))
     assert (config.env.observation.value, config.env.agent_frame.value, config.env.slot_assignment.value) == ("slot", "slot", "swap")
-    assert (config.reward.name, config.run.select_episodes, config.run.total_frames) == ("hold_slot", 100, 0)
-    assert config.run.time_limit_minutes == pytest.approx(minutes)
-    assert load_config(compose_config([*team.split(), "run.time_limit_minutes=2"])).run.time_limit_minutes == 2
+    assert (config.reward.name, config.run.select_episodes) == ("hold_slot", 100)
+    assert (config.run.total_frames, config.run.time_limit_minutes) == (500_000, 30)
+
+
+def test_a_run_cut_by_its_time_limit_before_its_frame_budget_says_so(tmp_path):
+    proc = run_train(*TINY, "run.total_frames=10000000", "run.time_limit_minutes=0.002", "logger=none", f"hydra.run.dir={tmp_path}")
+    assert "run.time_limit_minutes = 0.002 ended the run at" in proc.stdout, proc.stdout[-2000:]
+    assert "of run.total_frames = 10000000 frames" in proc.stdout and (tmp_path / "checkpoints" / "last.pt").is_file()
 
 
 @pytest.mark.parametrize("argv, line", [

@@ -13,6 +13,7 @@ algo:
   batch_size: 512           # agent rows per update, absent ones included (about 40 % of them)
   buffer_size: 4000000      # agent rows: 333k env transitions of 12 agent slots, the same history as V-3's 1M / 3
 run:
+  total_frames: 0           # no frame budget: the hour ends the run, as for the shipped policy (policies/generalist/card.md)
   time_limit_minutes: 60
   checkpoint_every_frames: 192000  # each seed's frames_*.pt: what experiments/generalist_scaling.py plays on fixed teams
   keep_checkpoints: 40
