@@ -19,7 +19,7 @@ run:
   seeds: 1                # K > 1: K independent runs in one process (5 seeds: 1.64x the wall time of one; README, "Seeds")
   total_frames: 500000    # the budget: sub-env steps (E parallel envs x env steps) per seed, whatever the team (docs/training.md); 0: none
   steps_per_batch: 10     # batched env steps collected between update phases
-  time_limit_minutes: 30  # a safety net: stop after this much training wall time (summed over resumes; 0 = no limit)
+  time_limit_minutes: 60  # a safety net: stop after this much training wall time (summed over resumes; 0 = no limit)
   eval_every_frames: 32000
   eval_episodes: 200      # seeded evaluation episodes, batched in one env
   eval_seed: 12345        # the same scenarios at every evaluation

@@ -1,7 +1,7 @@
 """Any team from the command line: the defaults trained on a grid of teams, evaluated, drawn and tabled.
 
     # 1. train each team with the defaults and nothing else on the line (K stacked seeds a team, one thread)
-    .venv/bin/python experiments/team_grid.py train [--teams v-3 x-5 ...] [--seeds 3] [--root outputs/team_grid]
+    .venv/bin/python experiments/team_grid.py train [--teams v-3 x-5 ...] [--seeds 5] [--root outputs/team_grid]
     # 2. each seed's final policy (last.pt) on 1,000 seeded episodes, and the classical controller on the same
     .venv/bin/python experiments/team_grid.py evaluate [--teams ...]
     # 3. the shape x N map of final success (IQM over seeds) and its table
@@ -89,21 +89,22 @@ def report(root: Path, teams, docs: Path = ROOT / "docs") -> str:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows, cells = ["| team | seeds | final strict success, % (each seed) | IQM, % | worst, % | classical, % | frames per seed (M) |",
-                   "|---|---:|---|---:|---:|---:|---:|"], {}
+    rows, cells = ["| team | seeds | final strict success, % (each seed) | IQM, % | worst, % | classical, % | frames per seed (M) | minutes |",
+                   "|---|---:|---|---:|---:|---:|---:|---:|"], {}
     for name in teams:
         folder = root / name
         seeds = sorted(folder.glob("seed_*"))
         values = [success_of(s / "eval" / "rl" / "metrics.json") for s in seeds if (s / "eval" / "rl" / "metrics.json").is_file()]
         if not values:
             continue
-        frames = [load_checkpoint(s / "checkpoints" / "last.pt")["counters"]["frames"] for s in seeds]
+        counters = [load_checkpoint(s / "checkpoints" / "last.pt")["counters"] for s in seeds]
+        frames, minutes = [c["frames"] for c in counters], max(c["minutes"] for c in counters)  # stacked: one clock
         cells[name] = mid = float(iqm(torch.tensor(values)))
         classical_file = folder / "eval" / "classical" / "metrics.json"
         classical = success_of(classical_file) if classical_file.is_file() else float("nan")
         shown = ", ".join(f"{100 * v:.1f}" for v in values)
         rows.append(f"| {name} | {len(values)} | {shown} | {100 * mid:.1f} | {100 * min(values):.1f} | {100 * classical:.1f} | "
-                    f"{sum(frames) / len(frames) / 1e6:.2f} |")
+                    f"{sum(frames) / len(frames) / 1e6:.2f} | {minutes:.1f} |")
     order = [_team(t)[0] for t in TEAMS]
     shapes = sorted({_team(t)[0] for t in cells}, key=lambda s: order.index(s) if s in order else len(order))
     sizes = sorted({_team(t)[1] for t in cells})
@@ -134,7 +135,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("command", choices=["train", "evaluate", "report"])
     parser.add_argument("--teams", nargs="+", default=list(TEAMS))
-    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--root", type=Path, default=ROOT / "outputs" / "team_grid")
     parser.add_argument("--docs", type=Path, default=ROOT / "docs", help="report: where img/team_grid.png and data/team_grid.md go")

@@ -228,7 +228,7 @@ class RunConfig:
     seeds: int = 1  # independent runs trained together in one process (seed-stacked networks); > 1: seed_<k>/ per member
     total_frames: int = 500_000  # sub-env steps (per seed): the run's budget; 0: none (the time limit ends the run)
     steps_per_batch: int = 10  # batched env steps per collection
-    time_limit_minutes: float = 30.0  # a safety net: stop after this much training wall time, summed over resumes (0 = no limit)
+    time_limit_minutes: float = 60.0  # a safety net: stop after this much training wall time, summed over resumes (0 = no limit)
     eval_every_frames: int = 32_000  # a seeded training evaluation every this many frames (per seed)
     eval_episodes: int = 200
     eval_seed: int = 12345

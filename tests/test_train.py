@@ -309,13 +309,13 @@ def test_experiment_presets_win_over_the_root_config():
 @pytest.mark.parametrize("team", ["formation=v formation.n_agents=3", "formation=x formation.n_agents=5", "formation=circle formation.n_agents=12"])
 def test_the_defaults_fly_any_team_on_one_frame_budget(team):
     """Nothing but the team on the line: the slot recipe (any N, own axes, swap slots, the paired test), 500 k frames per
-    seed whatever the team (a seed's result does not depend on the machine's load), 30 minutes as a safety net."""
+    seed whatever the team (a seed's result does not depend on the machine's load), 60 minutes as a safety net."""
     from formation.cli import load_config
 
     config = load_config(compose_config(team.split()))
     assert (config.env.observation.value, config.env.agent_frame.value, config.env.slot_assignment.value) == ("slot", "slot", "swap")
     assert (config.reward.name, config.run.select_episodes) == ("hold_slot", 100)
-    assert (config.run.total_frames, config.run.time_limit_minutes) == (500_000, 30)
+    assert (config.run.total_frames, config.run.time_limit_minutes) == (500_000, 60)
 
 
 def test_a_run_cut_by_its_time_limit_before_its_frame_budget_says_so(tmp_path):
