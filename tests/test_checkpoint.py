@@ -90,3 +90,19 @@ def test_a_key_newer_than_the_checkpoint_is_compared_at_its_default():
     assert config_mismatches(saved, {"env": {"observation": "relative", "observed_neighbours": 0}}, ("env",)) == []
     diffs = config_mismatches(saved, {"env": {"observation": "relative", "observed_neighbours": 4}}, ("env",))
     assert diffs == ["env.observed_neighbours: 0 in the checkpoint, 4 requested"]
+
+
+def test_a_checkpoint_that_saved_a_removed_switch_loads_through_every_path(tmp_path):
+    """0.3.0's runs (the shipped policy among them) saved run.minutes_per_agent: evaluate and resume read the
+    checkpoint's config as a DictConfig, so load_checkpoint itself drops it."""
+    from omegaconf import OmegaConf
+
+    from formation.config import to_dict
+    from formation.config_store import as_config, default_config
+
+    config = to_dict(default_config())
+    config["run"]["minutes_per_agent"] = 1.5
+    path = save_checkpoint({"actor": {"w": torch.zeros(2)}, "config": config}, tmp_path / "old.pt")
+    loaded = load_checkpoint(path)["config"]
+    assert "minutes_per_agent" not in loaded["run"]
+    assert as_config(OmegaConf.create(loaded)) == default_config()
