@@ -300,7 +300,7 @@ def test_experiment_presets_win_over_the_root_config():
     assert paper.env.observation.value == "paper"
     assert (paper.env.slot_assignment.value, paper.env.agent_frame.value, paper.env.max_steps, paper.run.select_episodes) == ("fixed", "world", 100, 0)
     generalist = compose_config(["experiment=generalist"])
-    assert (generalist.formation.name, generalist.algo.batch_size, generalist.run.time_limit_minutes) == ("mixed", 512, 60)
+    assert (generalist.formation.name, generalist.algo.batch_size, generalist.run.total_frames) == ("mixed", 512, 1_400_000)
     defaults = compose_config([])
     assert generalist.reward == defaults.reward and generalist.env.train_slot_assignment.value == "greedy"  # the defaults' recipe,
     assert dataclasses.replace(generalist.env, train_slot_assignment=None) == defaults.env  # trained on greedy slots

@@ -2,7 +2,7 @@
 # One policy for any team (docs/generalist.md): teams of 3-12 agents in six shapes, drawn per episode
 # inside one batched env, with the default recipe (the slot observation, each agent in its own axes,
 # hold + slot bonus + near-miss ramp, swap slots, the paired test), which depends on no N.
-# What it changes: the mixture, greedy slots in training, a larger batch and buffer for 12 agent slots, an hour, and checkpoints
+# What it changes: the mixture, greedy slots in training, a larger batch and buffer for 12 agent slots, 1.4 M frames, and checkpoints
 # often enough for experiments/generalist_scaling.py. The policy under policies/generalist/ is such a run's.
 defaults:
   - override /formation: mixed
@@ -13,7 +13,8 @@ algo:
   batch_size: 512           # agent rows per update, absent ones included (about 40 % of them)
   buffer_size: 4000000      # agent rows: 333k env transitions of 12 agent slots, the same history as V-3's 1M / 3
 run:
-  total_frames: 0           # no frame budget: the hour ends the run, as for the shipped policy (policies/generalist/card.md)
-  time_limit_minutes: 60
+  total_frames: 1400000     # per seed: v10's frames in its hour on an AMD EPYC (Fig. 7 94.4 %); frames, not minutes, so that a
+                            # seed's policy does not depend on the host's load (the hour gave 1.03-1.38 M frames)
+  time_limit_minutes: 120   # the safety net
   checkpoint_every_frames: 192000  # each seed's frames_*.pt: what experiments/generalist_scaling.py plays on fixed teams
   keep_checkpoints: 40
