@@ -3,6 +3,10 @@
     .venv/bin/python -m formation.policies outputs/generalist/seed_0/checkpoints/last.pt --name generalist
     .venv/bin/python experiments/model_card.py generalist --run outputs/generalist [--episodes 1000]
 
+The scenarios that issue 37 sets a bar on (``TARGETS``: unseen sizes up to 50, unseen shapes, Fig. 7, >= 90 %) are
+evaluated on every seed of the run as well (``python evaluate.py eval.checkpoint=<run>/seed_<k>/checkpoints/last.pt
+<overrides> episodes=E``), so the card says what the recipe gives (IQM and worst seed), not only what its shipped seed does.
+
 Each scenario is one ``python evaluate.py policy=<name> <overrides> episodes=E`` (the command in the card), on the
 same seeded episodes as anyone who reruns it; the peak memory of each evaluation is read from the kernel. The
 scenarios that ``tests/test_policies.py`` replays on 100 episodes are evaluated on 100 as well, so that the test
@@ -49,6 +53,25 @@ SCENARIOS = [
 ]
 #: the scenarios tests/test_policies.py replays on 100 episodes
 TESTED = ("diamond-10", "circle-30", "Fig. 7: diamond-10, agents 8, 9 non-cooperative")
+#: issue 37's bar (>= 90 % strict) on these: unseen sizes up to 50, unseen shapes, the paper's Fig. 7; each seed of the run
+TARGETS = ("v-15", "grid-16", "circle-20", "grid-25", "circle-30", "circle-50", "hexagon-7", "square-ring-8",
+           "Fig. 7: diamond-10, agents 8, 9 non-cooperative")
+TARGET = 0.90
+
+
+def _summary(command: list[str], metrics: Path) -> tuple[dict, float, float]:
+    peak_gib, seconds, code, errors = peak_rss(command)
+    if code:
+        raise SystemExit(f"error: {' '.join(command)} failed:\n{errors}")
+    return json.loads(metrics.read_text())["summary"], seconds, peak_gib
+
+
+def evaluate_member(checkpoint: Path, overrides: str, episodes: int) -> float:
+    """One seed's final policy on a scenario, in its own process: its strict success (written to its own
+    ``eval/card/``, so that the run's own ``eval/rl`` stays)."""
+    command = [sys.executable, "evaluate.py", f"eval.checkpoint={checkpoint}", *overrides.split(), f"episodes={episodes}", "eval.gif=false",
+               "eval.name=card"]
+    return _summary(command, checkpoint.parents[1] / "eval" / "card" / "metrics.json")[0]["success"]["mean"]
 
 
 def evaluate(name: str, overrides: str, episodes: int) -> dict:
@@ -56,10 +79,7 @@ def evaluate(name: str, overrides: str, episodes: int) -> dict:
     with tempfile.TemporaryDirectory() as out:
         command = [sys.executable, "evaluate.py", f"policy={name}", *overrides.split(), f"episodes={episodes}", "eval.gif=false",
                    f"hydra.run.dir={out}"]
-        peak_gib, seconds, code, errors = peak_rss(command)
-        if code:
-            raise SystemExit(f"error: {' '.join(command)} failed:\n{errors}")
-        summary = json.loads((Path(out) / name / "metrics.json").read_text())["summary"]
+        summary, seconds, peak_gib = _summary(command, Path(out) / name / "metrics.json")
     return {"success": summary["success"]["mean"], "ci": [summary["success"]["ci_low"], summary["success"]["ci_high"]],
             "collisions": summary["collisions"]["mean"], "seconds": seconds, "peak_gib": peak_gib,
             "command": f"python evaluate.py policy={name} {overrides} episodes={episodes}"}
@@ -78,6 +98,25 @@ def run_summary(run: Path) -> dict:
         hold = min(last) / max(values) if max(values) > 0 else float("nan")
         seeds[member.name] = {"best": max(values), "last_quarter_min": min(last), "hold": hold, "final": values[-1]}
     return seeds
+
+
+def over_the_seeds(run: Path, shipped: str, rows: list[dict], episodes: int, only, kept: dict) -> dict[str, dict[str, float]]:
+    """``TARGETS``' success on every seed of ``run``: the shipped seed's from its card ``rows``, the others evaluated
+    (those ``--only`` leaves out are kept from the card before)."""
+    overrides = {label: o for _, label, o in SCENARIOS}
+    shipped_rows = {r["label"]: r["success"] for r in rows}
+    members = sorted(m.name for m in run.glob("seed_*") if (m / "checkpoints" / "last.pt").is_file())
+    table = {}
+    for label in TARGETS:
+        if label not in shipped_rows:
+            continue
+        if only is not None and label not in only and label in kept:
+            table[label] = kept[label]
+            continue
+        table[label] = {m: shipped_rows[label] if m == shipped else evaluate_member(run / m / "checkpoints" / "last.pt", overrides[label], episodes)
+                        for m in members}
+        print(f"{label} over the seeds: " + ", ".join(f"{100 * v:.1f}" for v in table[label].values()), flush=True)
+    return table
 
 
 def card_markdown(name: str, card: dict) -> str:
@@ -105,6 +144,17 @@ def card_markdown(name: str, card: dict) -> str:
         lo, hi = row["ci"]
         lines.append(f"| {row['label']} | {row['group']} | {100 * row['success']:.1f} [{100 * lo:.1f}, {100 * hi:.1f}] | "
                      f"{row['collisions']:.3f} | {row['peak_gib']:.2f} | {row['seconds']:.0f} |")
+    if card.get("over_seeds"):
+        members = list(next(iter(card["over_seeds"].values())))
+        lines += ["", "## Over the run's seeds", "",
+                  f"The rows with a bar in issue 37 (>= {100 * TARGET:.0f} % strict), each seed's final policy on the same "
+                  f"{card['episodes']} episodes (`python evaluate.py eval.checkpoint=<run>/<seed>/checkpoints/last.pt <overrides> "
+                  f"episodes={card['episodes']}`); `{source['member']}` is the shipped policy, chosen before any evaluation.", "",
+                  "| scenario | " + " | ".join(members) + " | IQM | worst |", "|---|" + "---:|" * (len(members) + 2)]
+        for label, values in card["over_seeds"].items():
+            v = torch.tensor(list(values.values()))
+            lines.append(f"| {label} | " + " | ".join(f"{100 * x:.1f}" for x in values.values())
+                         + f" | {100 * float(iqm(v)):.1f} | {100 * float(v.min()):.1f} |")
     lines += ["", "Overrides of each row:", ""] + [f"- {r['label']}: `{r['overrides']}`" for r in card["scenarios"]]
     return "\n".join(lines) + "\n"
 
@@ -137,8 +187,9 @@ def main() -> None:
     tested = {**{k: v for k, v in previous.get("tested_on_100", {}).items() if k not in tested}, **tested}
     origin = json.loads((args.run / "provenance.json").read_text()) if (args.run / "provenance.json").is_file() else {}
     member = Path(state["source"]["checkpoint"]).parent.parent.name
+    over_seeds = over_the_seeds(args.run, member, rows, args.episodes, args.only, previous.get("over_seeds", {}))
     card = {"episodes": args.episodes, "tested_episodes": args.tested_episodes, "commit": git_commit(), "cpu": cpu_name(), "scenarios": rows, "tested_on_100": tested,
-            "source": {**state["source"], "member": member}, "training": {**origin, "seeds": run_summary(args.run)}}
+            "source": {**state["source"], "member": member}, "training": {**origin, "seeds": run_summary(args.run)}, "over_seeds": over_seeds}
     holds = torch.tensor([v["hold"] for v in card["training"]["seeds"].values()])
     card["training"]["hold_iqm"], card["training"]["hold_worst"] = float(iqm(holds)), float(holds.min())
     (folder / "card.json").write_text(json.dumps(card, indent=1) + "\n")

@@ -10,8 +10,9 @@
 Each team's run is ``python train.py formation=<shape> formation.n_agents=<N> run.seeds=K run.threads=1`` in
 ``<root>/<shape>-<N>``: the default budget, ``run.total_frames`` per seed (``run.time_limit_minutes`` as a safety net).
 A team already trained (its ``checkpoints/last.pt``) or evaluated is skipped, so two ``train`` commands with disjoint
-``--teams`` share the two cores. ``report`` writes ``docs/img/team_grid.png`` and ``docs/data/team_grid.md``;
-``experiments/results.py collect`` takes the runs into the results table.
+``--teams`` share the two cores. ``report`` writes ``docs/img/team_grid.png`` and ``docs/data/team_grid.md``; a team whose
+run is not under ``--root`` keeps its row of the table already there (teams trained on other days or machines report
+together); ``experiments/results.py collect`` takes the runs into the results table.
 """
 
 from __future__ import annotations
@@ -83,6 +84,14 @@ def success_of(metrics: Path) -> float:
     return json.loads(metrics.read_text())["summary"]["success"]["mean"]
 
 
+def table_rows(table: Path) -> dict[str, str]:
+    """The rows of an earlier ``report``'s table, by team (none if there is no table)."""
+    if not table.is_file():
+        return {}
+    rows = [line for line in table.read_text().splitlines()[2:] if line.startswith("| ")]
+    return {line.split("|")[1].strip(): line for line in rows}
+
+
 def report(root: Path, teams, docs: Path = ROOT / "docs") -> str:
     import matplotlib
 
@@ -91,11 +100,15 @@ def report(root: Path, teams, docs: Path = ROOT / "docs") -> str:
 
     rows, cells = ["| team | seeds | final strict success, % (each seed) | IQM, % | worst, % | classical, % | frames per seed (M) | minutes |",
                    "|---|---:|---|---:|---:|---:|---:|---:|"], {}
+    earlier = table_rows(docs / "data" / "team_grid.md")
     for name in teams:
         folder = root / name
         seeds = sorted(folder.glob("seed_*"))
         values = [success_of(s / "eval" / "rl" / "metrics.json") for s in seeds if (s / "eval" / "rl" / "metrics.json").is_file()]
         if not values:
+            if name in earlier:  # measured before, its run not here: its row and IQM as they were
+                rows.append(earlier[name])
+                cells[name] = float(earlier[name].split("|")[4]) / 100
             continue
         counters = [load_checkpoint(s / "checkpoints" / "last.pt")["counters"] for s in seeds]
         frames, minutes = [c["frames"] for c in counters], max(c["minutes"] for c in counters)  # stacked: one clock

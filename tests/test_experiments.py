@@ -1,6 +1,7 @@
 """Every script of experiments/ runs on a tiny trained generalist: the reproduction and analysis tools keep
 working as the code changes (smoke tests: they check that a script ends and prints its table, not its numbers)."""
 
+import json
 import runpy
 import sys
 
@@ -96,7 +97,7 @@ def test_scripts_without_a_run(monkeypatch, capsys, tmp_path):
 
 def test_the_team_grid_reports_what_its_runs_measured(generalist, monkeypatch, capsys, tmp_path):
     """A grid of one team whose run (the tiny generalist's two seeds) is trained and evaluated: train and evaluate
-    skip it (no subprocess), report tables and draws it."""
+    skip it (no subprocess), report tables and draws it, beside a team whose row an earlier report wrote."""
     root = tmp_path / "grid"
     (root / "v-3").mkdir(parents=True)
     for member in ("seed_0", "seed_1"):
@@ -108,20 +109,30 @@ def test_the_team_grid_reports_what_its_runs_measured(generalist, monkeypatch, c
         rl = generalist / member / "eval" / "rl"
         rl.mkdir(parents=True, exist_ok=True)
         (rl / "metrics.json").write_bytes((generalist / "seed_0" / "eval" / "classical" / "metrics.json").read_bytes())
-    for command in ("train", "evaluate", "report"):
-        out = run_script("team_grid", command, "--teams", "v-3", "--root", str(root), "--docs", str(tmp_path / "docs"),
+    earlier = "| x-5 | 3 | 99.7, 99.6, 99.8 | 99.7 | 99.6 | 96.4 | 0.50 | 33.3 |"  # a team reported before, its run elsewhere
+    (tmp_path / "docs" / "data").mkdir(parents=True)
+    (tmp_path / "docs" / "data" / "team_grid.md").write_text("| team | ... |\n|---|\n| v-3 | 9 | stale |\n" + earlier + "\n")
+    for command, teams in (("train", ["v-3"]), ("evaluate", ["v-3"]), ("report", ["v-3", "x-5"])):
+        out = run_script("team_grid", command, "--teams", *teams, "--root", str(root), "--docs", str(tmp_path / "docs"),
                          monkeypatch=monkeypatch, capsys=capsys)
-    assert "| v-3 | 2 |" in out and (tmp_path / "docs" / "img" / "team_grid.png").is_file()
+    rows = out.strip().splitlines()[2:]
+    assert rows[0].startswith("| v-3 | 2 |") and rows[1] == earlier and (tmp_path / "docs" / "img" / "team_grid.png").is_file()
 
 
 def test_a_model_card_of_a_shipped_policy(generalist, monkeypatch, capsys, tmp_path):
-    """Ship the tiny generalist's seed 0 into a policies folder of its own and write its card on two scenarios of 4 episodes."""
+    """Ship the tiny generalist's seed 0 into a policies folder of its own and write its card on three scenarios of 4
+    episodes; the one with a bar (v-15) on both seeds of its run, the shipped seed's from its own row."""
     from formation.policies import ship
 
     monkeypatch.setenv("FORMATION_POLICIES", str(tmp_path))  # evaluate.py policy=tiny, in the script's subprocesses, too
     ship(generalist / "seed_0" / "checkpoints" / "last.pt", "tiny")
     out = run_script("model_card", "tiny", "--run", str(generalist), "--episodes", "4", "--tested-episodes", "4", "--only", "v-3",
-                     "diamond-10", monkeypatch=monkeypatch, capsys=capsys)
+                     "diamond-10", "v-15", monkeypatch=monkeypatch, capsys=capsys)
     card = (tmp_path / "tiny" / "card.md").read_text()
     assert "v-3: " in out and "| v-3 | trained |" in card and "| diamond-10 | trained |" in card
+    data = json.loads((tmp_path / "tiny" / "card.json").read_text())
+    shipped_row = next(r for r in data["scenarios"] if r["label"] == "v-15")
+    seed_1 = json.loads((generalist / "seed_1" / "eval" / "card" / "metrics.json").read_text())["summary"]["success"]["mean"]
+    assert data["over_seeds"] == {"v-15": {"seed_0": shipped_row["success"], "seed_1": seed_1}}
+    assert "## Over the run's seeds" in card and "| v-15 | " in card.split("## Over the run's seeds")[1]
     assert (tmp_path / "tiny" / "actor.onnx").is_file() and not (tmp_path / "tiny" / "actor.pt2").exists()
