@@ -90,9 +90,14 @@ def available_bytes(device: torch.device) -> int:
     return 2**62  # no /proc (not Linux): no refusal
 
 
+#: the estimate is no upper bound: circle-100 x 1,000 episodes x 400 steps peaked at 4.48 and 5.08 GiB (two policies)
+#: against its 4.85; a request is let through only with this much headroom over the estimate
+FIT_MARGIN = 1.25
+
+
 def check_fits(config: Config, n_agents: int, obs_dim: int, device: torch.device) -> None:
     """``ConfigError`` in one line when the evaluation asked for cannot fit in this machine's free memory."""
-    need = rollout_bytes(config.eval.episodes, n_agents, config.env.max_steps, obs_dim)
+    need = FIT_MARGIN * rollout_bytes(config.eval.episodes, n_agents, config.env.max_steps, obs_dim)
     free = available_bytes(device)
     if need > free:
         fits = max(1, int(config.eval.episodes * free / need))

@@ -215,6 +215,21 @@ def test_an_evaluation_that_cannot_fit_in_memory_says_so_before_it_starts(tmp_pa
     assert not (out / "classical").exists()
 
 
+def test_an_evaluation_is_let_through_only_with_headroom_over_its_estimate(monkeypatch):
+    """Measured peaks reach 1.05 times the estimate: free memory of 1.1 times it is refused, 1.3 times it passes."""
+    from types import SimpleNamespace
+
+    import formation.evaluation as evaluation
+
+    config = SimpleNamespace(eval=SimpleNamespace(episodes=1000), env=SimpleNamespace(max_steps=400))
+    estimate = evaluation.rollout_bytes(1000, 100, 400, 16)
+    monkeypatch.setattr(evaluation, "available_bytes", lambda device: int(1.1 * estimate))
+    with pytest.raises(evaluation.ConfigError, match="evaluate at most about"):
+        evaluation.check_fits(config, 100, 16, torch.device("cpu"))
+    monkeypatch.setattr(evaluation, "available_bytes", lambda device: int(1.3 * estimate))
+    evaluation.check_fits(config, 100, 16, torch.device("cpu"))
+
+
 def test_mismatched_and_corrupt_checkpoints_give_clear_errors(tiny_run, tmp_path):
     proc = run_evaluate(f"eval.run={tiny_run}", "env.observed_neighbours=2", f"hydra.run.dir={tmp_path}", check=False)
     assert proc.returncode != 0 and "env.observed_neighbours: 4 in the checkpoint, 2 requested" in proc.stderr
