@@ -27,6 +27,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import torch  # noqa: E402
 from evaluation_memory import peak_rss  # noqa: E402  (benchmarks/: the peak memory of a child process)
 
+from formation.checkpoint import load_checkpoint, run_dir_of  # noqa: E402
 from formation.metrics import iqm  # noqa: E402
 from formation.policies import policies_root  # noqa: E402
 from formation.provenance import cpu_name, git_commit  # noqa: E402
@@ -71,7 +72,7 @@ def evaluate_member(checkpoint: Path, overrides: str, episodes: int) -> float:
     ``eval/card/``, so that the run's own ``eval/rl`` stays)."""
     command = [sys.executable, "evaluate.py", f"eval.checkpoint={checkpoint}", *overrides.split(), f"episodes={episodes}", "eval.gif=false",
                "eval.name=card"]
-    return _summary(command, checkpoint.parents[1] / "eval" / "card" / "metrics.json")[0]["success"]["mean"]
+    return _summary(command, run_dir_of(checkpoint) / "eval" / "card" / "metrics.json")[0]["success"]["mean"]  # where evaluate.py writes it
 
 
 def evaluate(name: str, overrides: str, episodes: int) -> dict:
@@ -170,7 +171,6 @@ def main() -> None:
     folder = policies_root() / args.name
     previous = json.loads((folder / "card.json").read_text()) if (folder / "card.json").is_file() else {}
     kept = {r["label"]: r for r in previous.get("scenarios", [])}
-    from formation.checkpoint import load_checkpoint
 
     state = load_checkpoint(folder / "policy.pt")
     rows = []
