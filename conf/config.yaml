@@ -18,7 +18,7 @@ resume: null              # a run directory or checkpoint to continue (its confi
 run:
   seeds: 1                # K > 1: K independent runs in one process (5 seeds: 1.64x the wall time of one; README, "Seeds")
   total_frames: 500000    # the budget: sub-env steps (E parallel envs x env steps) per seed, whatever the team (docs/training.md); 0: none
-  steps_per_batch: 10     # batched env steps collected between update phases
+  steps_per_batch: 5      # batched env steps collected between update phases (5 x 48 envs: 240 frames a batch)
   time_limit_minutes: 60  # a safety net: stop after this much training wall time (summed over resumes; 0 = no limit)
   eval_every_frames: 32000
   eval_episodes: 200      # seeded evaluation episodes, batched in one env
@@ -27,6 +27,8 @@ run:
   checkpoint_every_frames: 320000
   select_episodes: 100    # > 0: deploy the policy kept by a paired test on this many fresh scenarios at each evaluation (TD7's policy checkpoints; 0: the learner's)
   select_tolerance: 0.02  # ... the learner's actor replaces the kept one unless its success rate there is lower by more than this
+  stop_success: 0.99      # > 0 (0: train to the budget): the run stops once every seed's deployed policy held this success rate (evaluation and paired test) ...
+  stop_evaluations: 3     # ... at this many training evaluations in a row (docs/training.md); the frame budget stays the cap
   save_buffer: true       # dump the replay buffer with last.pt, for exact resumes
   progress: true          # tqdm bar: frames, rate, ETA, latest success
   threads: 0              # torch threads; 0 = torch's default

@@ -9,10 +9,12 @@ reaches into another's internals. The loop calls, in order:
 * ``on_batch(trainer, batch, logs)``: after each collected batch has been learnt from; may add to ``logs``;
 * ``on_evaluation(trainer)``: before each training evaluation; returns per-seed metrics ``(K,)`` logged as
   ``eval/<name>`` beside the evaluation's own;
+* ``on_evaluated(trainer, per_seed)``: after it, with each seed's metrics (``trainer.request_stop(reason)`` ends the run);
 * ``deployed(actor)``: the policy the run evaluates, saves and exports, given the one it would otherwise;
 * ``state_dict()`` / ``load_state_dict(state)``: tensors and plain values only (``weights_only`` loads).
 
-``formation.selection.PolicySelection`` (TD7's policy checkpoints, ``run.select_episodes``) is one.
+``formation.selection.PolicySelection`` (TD7's policy checkpoints, ``run.select_episodes``) and
+``formation.stopping.StopWhenLearned`` (``run.stop_success``) are two.
 """
 
 from __future__ import annotations
@@ -48,6 +50,9 @@ class Callback:
     def on_evaluation(self, trainer: Trainer) -> dict[str, torch.Tensor]:
         """Before each training evaluation: per-seed ``(K,)`` metrics to log beside it."""
         return {}
+
+    def on_evaluated(self, trainer: Trainer, per_seed: list[dict[str, float]]) -> None:
+        """After each training evaluation: each seed's metrics (``select_*`` included), in seed order."""
 
     def deployed(self, actor: TensorDictModuleBase) -> TensorDictModuleBase:
         """The policy the run deploys, given ``actor``, the one it would deploy without this callback."""

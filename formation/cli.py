@@ -71,6 +71,8 @@ def validate(config: Config) -> None:
          "the classical gains eval.k_f, eval.k_g, eval.k_r must be >= 0 and eval.r_rep > 0"),
         (config.run.time_limit_minutes >= 0, f"run.time_limit_minutes = {config.run.time_limit_minutes} must be >= 0 (0 = no limit)"),
         (config.run.keep_checkpoints >= 0, f"run.keep_checkpoints = {config.run.keep_checkpoints} must be >= 0"),
+        (0 <= config.run.stop_success <= 1, f"run.stop_success = {config.run.stop_success} must lie in [0, 1] (0: train to the budget)"),
+        (config.run.stop_evaluations >= 1, f"run.stop_evaluations = {config.run.stop_evaluations} must be >= 1"),
         (config.run.select_episodes >= 0, f"run.select_episodes = {config.run.select_episodes} must be >= 0 (0: no policy checkpoints)"),
         (0 <= config.run.select_tolerance < 1,
          f"run.select_tolerance = {config.run.select_tolerance} must lie in [0, 1) (a difference of success rates)"),

@@ -227,7 +227,7 @@ class ModelConfig:
 class RunConfig:
     seeds: int = 1  # independent runs trained together in one process (seed-stacked networks); > 1: seed_<k>/ per member
     total_frames: int = 500_000  # sub-env steps (per seed): the run's budget; 0: none (the time limit ends the run)
-    steps_per_batch: int = 10  # batched env steps per collection
+    steps_per_batch: int = 5  # batched env steps per collection
     time_limit_minutes: float = 60.0  # a safety net: stop after this much training wall time, summed over resumes (0 = no limit)
     eval_every_frames: int = 32_000  # a seeded training evaluation every this many frames (per seed)
     eval_episodes: int = 200
@@ -236,6 +236,8 @@ class RunConfig:
     checkpoint_every_frames: int = 320_000  # checkpoints/frames_<F>.pt every this many frames
     select_episodes: int = 100  # > 0: policy checkpoints (formation.selection): deploy the kept policy, tested on this many fresh scenarios per evaluation
     select_tolerance: float = 0.02  # the candidate replaces the kept policy unless its success rate there is lower by more than this
+    stop_success: float = 0.99  # > 0: stop once every seed's deployed policy held this success rate (evaluation and paired test) ...
+    stop_evaluations: int = 3  # ... for this many training evaluations in a row (formation.stopping)
     save_buffer: bool = True  # keep the replay buffer with last.pt for exact resumes
     progress: bool = True
     threads: int = 0  # torch threads (0 = torch's default)

@@ -40,13 +40,17 @@ from formation.env import make_env, resolve_device
 from formation.evaluation import run_episodes
 from formation.metrics import iqm, task_metrics
 from formation.selection import PolicySelection
+from formation.stopping import StopWhenLearned
 
 __all__ = ["Trainer", "callbacks_from_config"]
 
 
 def callbacks_from_config(cfg: Config) -> list[Callback]:
-    """The callbacks the config asks for: ``run.select_episodes > 0``, policy selection (``formation.selection``)."""
-    return [PolicySelection(cfg.run.select_episodes, cfg.run.select_tolerance)] if cfg.run.select_episodes else []
+    """The callbacks the config asks for: ``run.select_episodes > 0``, policy selection (``formation.selection``);
+    ``run.stop_success > 0``, the stop once learned (``formation.stopping``), after it: it reads the paired test."""
+    run = cfg.run
+    return [*([PolicySelection(run.select_episodes, run.select_tolerance)] if run.select_episodes else []),
+            *([StopWhenLearned(run.stop_success, run.stop_evaluations)] if run.stop_success else [])]
 
 
 class Trainer:
@@ -85,6 +89,7 @@ class Trainer:
         self.loss_history: list[tuple[int, float]] = []  # (frames, mean of the first loss) per update phase
         self.minutes = 0.0  # training wall time, summed over resumes
         self._stop_signal: str | None = None
+        self.stop_reason: str | None = None  # set by request_stop: the run ends after this batch
         if resume_state is not None:
             self._load(resume_state)
 
@@ -171,7 +176,14 @@ class Trainer:
                     self.save("best.pt")
                 else:
                     self._save_member(k, "best.pt")
+        for callback in self.callbacks:
+            callback.on_evaluated(self, per_seed)
         return per_seed
+
+    def request_stop(self, reason: str) -> None:
+        """End the run after the current batch, as at its frame budget (``last.pt``, final evaluation); ``reason``
+        is its last line."""
+        self.stop_reason = reason
 
     # ---------------------------------------------------------------------------------- checkpoints
     def state(self, with_buffer: bool = False) -> dict[str, Any]:
@@ -296,6 +308,7 @@ class Trainer:
                     logs.update({f"eval/{k}": v for k, v in last_eval.items()})
                     for stats, metrics in zip(member_logs, seed_evals):
                         stats.update({f"eval/{k}": v for k, v in metrics.items()})
+                    stopping = stopping or self.stop_reason is not None
                 elapsed = time.perf_counter() - start
                 self.minutes = start_minutes + elapsed / 60
                 logs["time/minutes"] = self.minutes
@@ -324,10 +337,16 @@ class Trainer:
                 signal.signal(s, handler)
             if self._stop_signal:
                 print(f"{self._stop_signal}: wrote {self.ckpt_dir / 'last.pt'} at {self.frames} frames")
+            elif self.stop_reason is not None:
+                print(f"stopped at {self.frames} of run.total_frames = {run.total_frames} frames, {self.minutes:.1f} minutes: "
+                      f"{self.stop_reason}")
+            elif 0 < run.total_frames <= self.frames:
+                print(f"stopped at the frame budget, run.total_frames = {run.total_frames}, {self.minutes:.1f} minutes"
+                      + (f": not learned by run.stop_success = {run.stop_success:g}" if run.stop_success else ""))
             elif out_of_time and self.frames < run.total_frames:  # the budget is frames: a cut run depends on the machine's load
                 print(f"run.time_limit_minutes = {limit_minutes:g} ended the run at {self.frames} of run.total_frames = "
                       f"{run.total_frames} frames: this machine ran slower than the budget needs (0 lifts the limit)")
-        result = {"frames": self.frames, "updates": self.updates, **last_eval,
+        result = {"frames": self.frames, "updates": self.updates, "learned": self.stop_reason is not None, **last_eval,
                   "best_success": sum(b[0] for b in self.best) / self.n_seeds, "minutes": self.minutes}
         if self.n_seeds > 1 and seed_evals:
             name = "success" if "success" in seed_evals[0] else "episode_return"

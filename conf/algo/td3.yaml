@@ -23,3 +23,4 @@ warmup_frames: 5000            # uniform random actions first ("if memory can pr
 reward_scale: 1.0              # rewards as they are
 loss_function: l2              # Algorithm 1, line 15: squared error
 max_grad_norm: null
+compile: null                  # torch.compile the update, in CUDA graphs on cuda; null: on cuda only (eager was faster on a 2-core CPU: docs/notes/training-speed.md)

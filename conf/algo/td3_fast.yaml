@@ -4,7 +4,7 @@ defaults:
   - td3
   - _self_
 batch_size: 256                # * agent transitions per step: updates stay cheap on a CPU
-updates_per_step: 2.0          # * two gradient steps per batched env step
+updates_per_step: 4.0          # * four gradient steps per batched step of 48 envs: one per 12 frames, as two per step of 24
 reward_scale: 0.1              # * keeps Q targets O(1-10) with r_goal = 10 and r_collision = -50
 exploration_noise: 0.2         # * more exploration early ...
 exploration_noise_end: 0.05    # * ... annealed down for precise formations

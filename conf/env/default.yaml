@@ -10,7 +10,7 @@ vmas:                     # backend = vmas only
   max_force: 20.0         # pid: force bound
 scenario: formation       # with env=vmas, a scenario of VMAS's own instead (e.g. navigation), with formation.n_agents agents
 scenario_kwargs: {}       # ... and these arguments to it (command line: +env.scenario_kwargs.shared_rew=false); the formation keys below do not apply to it
-num_envs: 24              # batched sub-environments E stepped together: 24 x 10 agents = 240 agent transitions per step
+num_envs: 48              # batched sub-environments E stepped together: the env step costs about the same at 24 and 48 (docs/notes/training-speed.md)
 max_steps: 150            # time limit; reaching it sets `truncated` (never `terminated`): a 12-agent circle is 8 units across
 dt: 0.1                   # integration step: p <- p + clip(a, -v_max, v_max) * dt
 v_max: 2.0                # action bound: a_High = -a_Low = v_max (paper Table 1: 2)

@@ -38,6 +38,7 @@ from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
 from formation.algorithms.base import Algorithm, clip_grad_norm_per_seed_
+from formation.algorithms.td3_update import TD3Update
 from formation.config import AlgoConfig, Config, CriticKind, DeployedActor, require
 from formation.env import FormationEnv
 from formation.models import make_actor, make_critic
@@ -51,6 +52,14 @@ BUFFER_KEYS = [
     ("next", "agents", "observation"),
     ("next", "agents", "reward"),
     ("next", "agents", "done"),
+    ("next", "agents", "terminated"),
+]
+# What an update reads, in TD3Update's argument order (done is the collector's; TD(0) reads terminated)
+UPDATE_KEYS = [
+    ("agents", "observation"),
+    ("agents", "action"),
+    ("next", "agents", "observation"),
+    ("next", "agents", "reward"),
     ("next", "agents", "terminated"),
 ]
 
@@ -79,6 +88,7 @@ class TD3Config(AlgoConfig):
     reward_scale: float = 1.0  # rewards are multiplied by this in the critic's targets
     loss_function: str = "l2"
     max_grad_norm: Optional[float] = None  # gradient norm clip per seed (null: none)
+    compile: Optional[bool] = None  # torch.compile the update, with CUDA graphs on cuda (null: on cuda only; eager is faster on a CPU)
 
 
 class TD3(Algorithm):
@@ -112,13 +122,28 @@ class TD3(Algorithm):
         # The loss trains its own copy of the critic parameters, not `critic`'s.
         self.critic_params = list(self.loss.qvalue_network_params.values(True, True))
         self.actor_params = list(self._actor.parameters())
-        self.optim_actor = torch.optim.Adam(self.actor_params, lr=algo.lr_actor)
-        self.optim_critic = torch.optim.Adam(self.critic_params, lr=algo.lr_critic)
+        # fused: one kernel for all parameters (CPU since torch 2.4; 1.1x the updates/s of the per-parameter loop here);
+        # capturable on cuda: the step count stays on the device, so that a CUDA graph can hold the step
+        adam = dict(fused=True, capturable=device.type == "cuda")
+        self.optim_actor = torch.optim.Adam(self.actor_params, lr=algo.lr_actor, **adam)
+        self.optim_critic = torch.optim.Adam(self.critic_params, lr=algo.lr_critic, **adam)
 
         self.buffer = make_replay_buffer(algo, n, device)
         self.batch_env_steps = self.buffer.batch_size
         self.updates = 0
         self._update_credit = 0.0
+        self.fast = None  # TD3Loss's losses in few batched operator calls, where it covers the networks (td3_update)
+        if TD3Update.supports(CriticKind(algo.critic).value, config.model.critic_norm):
+            clip = algo.max_grad_norm
+            self.fast = TD3Update(
+                self.loss, n_seeds=self.n_seeds, gamma=algo.gamma, reward_scale=algo.reward_scale,
+                activation=config.model.activation, loss_function=algo.loss_function, polyak=algo.polyak,
+                optim_actor=self.optim_actor, optim_critic=self.optim_critic,
+                clip=(lambda: clip_grad_norm_per_seed_(self.critic_params, clip, self.n_seeds, 1)) if clip else None,
+                clip_actor=(lambda: clip_grad_norm_per_seed_(self.actor_params, clip, self.n_seeds)) if clip else None,
+            )
+            if algo.compile or (algo.compile is None and device.type == "cuda"):
+                self.fast.compile(cudagraphs=device.type == "cuda")
 
     @staticmethod
     def validate(config: Config) -> None:
@@ -140,6 +165,9 @@ class TD3(Algorithm):
             (algo.warmup_frames >= 0, f"algo.warmup_frames = {algo.warmup_frames} must be >= 0"),
             (algo.reward_scale > 0, f"algo.reward_scale = {algo.reward_scale} must be > 0"),
             (algo.max_grad_norm is None or algo.max_grad_norm > 0, f"algo.max_grad_norm = {algo.max_grad_norm} must be > 0 (or null: no clipping)"),
+            (not algo.compile or TD3Update.supports(CriticKind(algo.critic).value, config.model.critic_norm),
+             f"algo.compile = true compiles the batched update, which takes algo.critic = local and model.critic_norm = false "
+             f"(here {CriticKind(algo.critic).value}, {config.model.critic_norm})"),
         ]
         require(*checks)
 
@@ -169,36 +197,53 @@ class TD3(Algorithm):
         data = batch.select(*BUFFER_KEYS)
         self.buffer.extend(data.reshape(-1) if self.n_seeds == 1 else data.reshape(self.n_seeds, -1).transpose(0, 1))
 
-    def sample(self) -> TensorDictBase:
-        """A training batch: ``(B,)`` items, or ``(K * B,)`` seed-major for K seeds.
+    def sample(self, n_updates: int = 1) -> TensorDictBase:
+        """``n_updates`` training batches in one gather from the storage: ``(U, B)`` items, or ``(U, K * B)``
+        seed-major for K seeds, drawn uniformly with replacement (TorchRL's ``RandomSampler``'s rule).
 
-        For K seeds the indices are drawn by hand, independently per seed (TorchRL's samplers draw
-        one index set per batch, which would tie the seeds' minibatches together).
+        Drawn by hand: one gather for all the updates of a collected batch instead of a sampler call per
+        update, and for K seeds independent indices per seed (TorchRL's samplers draw one index set per
+        batch, which would tie the seeds' minibatches together).
         """
-        if self.n_seeds == 1:
-            return self.buffer.sample()
         k, size = self.n_seeds, self.buffer.batch_size
-        rows = torch.randint(len(self.buffer), (k, size), device=self.device)
-        seeds = torch.arange(k, device=self.device).unsqueeze(-1).expand(k, size)
-        return self.buffer.storage.get((rows, seeds)).reshape(-1)
+        storage = self.buffer.storage
+        if k == 1:
+            rows = torch.randint(len(self.buffer), (n_updates * size,), device=self.device)
+            return storage.get(rows).reshape(n_updates, size)
+        rows = torch.randint(len(self.buffer), (n_updates, k, size), device=self.device)
+        seeds = torch.arange(k, device=self.device).reshape(1, k, 1).expand_as(rows)
+        return storage.get((rows, seeds)).reshape(n_updates, k * size)
 
     def learn(self, batch: TensorDictBase, frames: int) -> dict[str, list[float]]:
         """Store the batch; after the warm-up, ``steps_per_batch * updates_per_step`` updates (the
-        fraction carried over), then one step of the exploration schedule."""
+        fraction carried over), then one step of the exploration schedule. The losses are read from
+        the device once per batch."""
         algo = self.config.algo
         self.store(batch)
-        losses: dict[str, list[float]] = {}
+        losses: dict[str, list[torch.Tensor]] = {}
         if frames > algo.warmup_frames:
             self._update_credit += self.config.run.steps_per_batch * algo.updates_per_step
             n_updates, self._update_credit = int(self._update_credit), self._update_credit % 1
-            for _ in range(n_updates):
-                for k, v in self.update(self.sample()).items():
-                    losses.setdefault(k, []).append(v)
+            if n_updates:
+                data = self.sample(n_updates)
+                columns = [data.get(key) for key in UPDATE_KEYS] if self.fast is not None else None
+                for u in range(n_updates):
+                    out = self.update(data[u]) if columns is None else self.fast_update(*(c[u] for c in columns))
+                    for name, value in out.items():
+                        losses.setdefault(name, []).append(value)
             self.exploration.step(1)
-        return losses
+        return {name: torch.stack(values).tolist() for name, values in losses.items()}
 
-    def update(self, batch: TensorDictBase) -> dict[str, float]:
-        """One critic step, and every ``policy_delay``-th an actor step plus the target update."""
+    def fast_update(self, obs, action, next_obs, reward, terminated) -> dict[str, torch.Tensor]:
+        """One critic step, and every ``policy_delay``-th an actor step plus the target update (``td3_update``)."""
+        out = {"loss_qvalue": self.fast.critic_step(obs, action, next_obs, reward, terminated)}
+        self.updates += 1
+        if self.updates % self.config.algo.policy_delay == 0:
+            out["loss_actor"] = self.fast.actor_step(obs)
+        return out
+
+    def update(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
+        """One step of ``fast_update`` through ``TD3Loss`` itself (the critics ``td3_update`` does not cover)."""
         algo = self.config.algo
         if algo.reward_scale != 1.0:
             batch.set(("next", "agents", "reward"), batch.get(("next", "agents", "reward")) * algo.reward_scale)
@@ -210,7 +255,7 @@ class TD3(Algorithm):
             self.target_updater.step()
         return out
 
-    def _descend(self, loss_fn, batch, optimizer, params, seed_dim: int = 0) -> float:
+    def _descend(self, loss_fn, batch, optimizer, params, seed_dim: int = 0) -> torch.Tensor:
         """One optimizer step on ``loss_fn(batch)`` (gradient clipping as configured)."""
         algo = self.config.algo
         loss, _ = loss_fn(batch)
@@ -221,7 +266,7 @@ class TD3(Algorithm):
         if algo.max_grad_norm:
             clip_grad_norm_per_seed_(params, algo.max_grad_norm, self.n_seeds, seed_dim)
         optimizer.step()
-        return loss.item() / self.n_seeds
+        return loss.detach() / self.n_seeds
 
     def log_values(self) -> dict[str, float]:
         return {

@@ -1,0 +1,99 @@
+"""The batched TD3 update (formation.algorithms.td3_update) is TorchRL's TD3Loss: the same loss values, the same
+parameter gradients, the same parameters after whole updates (critic, actor, targets), one seed and seed-stacked."""
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from formation.algorithms.td3 import UPDATE_KEYS
+from formation.trainer import Trainer
+from tests.test_train import TINY, compose_config
+
+CASES = {
+    "one-seed": [],
+    "three-seeds": ["run.seeds=3"],
+    "reward-scale-tanh-smooth-l1": ["algo.reward_scale=0.1", "model.activation=tanh", "algo.loss_function=smooth_l1"],
+    "x5-two-seeds": ["formation=x", "formation.n_agents=5", "run.seeds=2", "algo.gamma=0.9"],
+}
+
+
+def filled_trainer(tmp_path, extra, seed=0):
+    """A trainer of the TINY config whose buffer holds a few collected batches, with some terminated transitions."""
+    trainer = Trainer(compose_config(TINY + ["logger=none", f"seed={seed}", *extra]), tmp_path)
+    td3 = trainer.algorithm
+    batches = iter(trainer.collector)
+    for _ in range(4):
+        batch = next(batches)
+        terminated = batch.get(("next", "agents", "terminated"))
+        batch.set(("next", "agents", "terminated"), torch.rand(terminated.shape) < 0.3)  # TD(0) must drop their bootstrap
+        td3.store(batch)
+    trainer.collector.shutdown()
+    return trainer, td3
+
+
+def columns(batch: TensorDict) -> list[torch.Tensor]:
+    return [batch.get(key).clone() for key in UPDATE_KEYS]
+
+
+def loss_and_grads(loss_fn, params, seed=1):
+    torch.manual_seed(seed)  # the smoothing noise: both draw it first, with one randn_like
+    for p in params:
+        p.grad = None
+    loss = loss_fn()
+    loss.backward()
+    return loss.detach(), [p.grad.clone() for p in params]
+
+
+@pytest.mark.parametrize("extra", CASES.values(), ids=CASES.keys())
+def test_the_losses_and_their_gradients_are_td3loss(tmp_path, extra):
+    _, td3 = filled_trainer(tmp_path, extra)
+    batch = td3.sample(1)[0]
+    assert batch.batch_size == (td3.n_seeds * td3.batch_env_steps,)
+    obs, action, next_obs, reward, terminated = columns(batch)
+    assert terminated.any() and not terminated.all()
+    reference = batch.clone()
+    scale = td3.config.algo.reward_scale
+    reference.set(("next", "agents", "reward"), reference.get(("next", "agents", "reward")) * scale)  # as TD3.update does
+    for ours, theirs, params in [
+        (lambda: td3.fast.value_loss(obs, action, next_obs, reward, terminated), lambda: td3.loss.value_loss(reference)[0], td3.critic_params),
+        (lambda: td3.fast.actor_loss(obs), lambda: td3.loss.actor_loss(reference)[0], td3.actor_params),
+    ]:
+        loss, grads = loss_and_grads(ours, params)
+        expected, expected_grads = loss_and_grads(theirs, params)
+        torch.testing.assert_close(loss, expected, rtol=1e-5, atol=1e-6)
+        for grad, expected_grad in zip(grads, expected_grads, strict=True):
+            torch.testing.assert_close(grad, expected_grad, rtol=1e-4, atol=1e-6)
+        assert any(g.abs().sum() > 0 for g in grads)
+
+
+@pytest.mark.parametrize("extra", [CASES["one-seed"], CASES["three-seeds"]], ids=["one-seed", "three-seeds"])
+def test_whole_updates_leave_the_parameters_td3loss_and_softupdate_leave(tmp_path, extra):
+    """Four updates (two actor steps and target updates at policy_delay 2) through the batched path and through
+    TD3Loss + SoftUpdate, from the same start and on the same batches: the same parameters and targets."""
+    _, ours = filled_trainer(tmp_path / "a", extra)
+    _, theirs = filled_trainer(tmp_path / "b", extra)
+    for td3 in (ours, theirs):  # SGD: Adam's first steps are about sign(gradient), which rounding flips where it is ~0
+        td3.optim_actor = td3.fast.optim_actor = torch.optim.SGD(td3.actor_params, lr=1e-4)
+        td3.optim_critic = td3.fast.optim_critic = torch.optim.SGD(td3.critic_params, lr=1e-4)
+    batches = ours.sample(4)
+    for u in range(4):
+        torch.manual_seed(10 + u)
+        ours.fast_update(*columns(batches[u]))
+        torch.manual_seed(10 + u)
+        theirs.update(batches[u].clone())
+    assert ours.updates == theirs.updates == 4
+    for name in ("actor_network_params", "qvalue_network_params", "target_actor_network_params", "target_qvalue_network_params"):
+        mine, reference = getattr(ours.loss, name), getattr(theirs.loss, name)
+        for key, value in mine.items(True, True):
+            assert torch.isfinite(value).all(), f"{name} {key}"
+            torch.testing.assert_close(value.data, reference.get(key).data, rtol=1e-4, atol=1e-6, msg=lambda m: f"{name} {key}: {m}")
+    moved = TensorDict.from_module(filled_trainer(tmp_path / "c", extra)[1]._actor).data
+    assert any((moved.get(k) != v).any() for k, v in TensorDict.from_module(ours._actor).data.items(True, True)), "nothing was learnt"
+
+
+def test_the_other_critics_train_through_td3loss(tmp_path):
+    """A centralized critic is not the batched update's: TD3Loss itself trains it."""
+    _, td3 = filled_trainer(tmp_path, ["algo.critic=centralized"])
+    assert td3.fast is None
+    losses = td3.learn(td3.sample(1)[0].unsqueeze(0), frames=10**9)
+    assert set(losses) == {"loss_qvalue", "loss_actor"} and all(isinstance(v, float) for v in losses["loss_qvalue"])
