@@ -116,7 +116,7 @@ def test_one_update_of_k_seeds_equals_k_independent_updates(tmp_path, extra):
     stacked_losses = stacked.update(torch.cat([b.clone() for b in blocks]))
     single_losses = [single.update(block.clone()) for single, block in zip(singles, blocks)]
     for name in ("loss_qvalue", "loss_actor"):
-        assert stacked_losses[name] == pytest.approx(sum(s[name] for s in single_losses) / 2, rel=1e-5)
+        assert float(stacked_losses[name]) == pytest.approx(sum(float(s[name]) for s in single_losses) / 2, rel=1e-5)
     for k, single in enumerate(singles):
         for attr in ("actor_network_params", "target_actor_network_params", "qvalue_network_params", "target_qvalue_network_params"):
             mine = getattr(single.loss, attr)

@@ -80,7 +80,7 @@ def test_whole_updates_leave_the_parameters_td3loss_and_softupdate_leave(tmp_pat
         torch.manual_seed(10 + u)
         ours.fast_update(*columns(batches[u]))
         torch.manual_seed(10 + u)
-        theirs.update(batches[u].clone())
+        theirs.reference_update(batches[u].clone())
     assert ours.updates == theirs.updates == 4
     for name in ("actor_network_params", "qvalue_network_params", "target_actor_network_params", "target_qvalue_network_params"):
         mine, reference = getattr(ours.loss, name), getattr(theirs.loss, name)

@@ -303,7 +303,9 @@ def test_experiment_presets_win_over_the_root_config():
     assert (generalist.formation.name, generalist.algo.batch_size, generalist.run.total_frames) == ("mixed", 512, 1_400_000)
     defaults = compose_config([])
     assert generalist.reward == defaults.reward and generalist.env.train_slot_assignment.value == "greedy"  # the defaults' recipe,
-    assert dataclasses.replace(generalist.env, train_slot_assignment=None) == defaults.env  # trained on greedy slots
+    assert dataclasses.replace(generalist.env, train_slot_assignment=None, num_envs=defaults.env.num_envs) == defaults.env  # trained on greedy slots
+    # the shipped generalist's collection (24 envs x 10 steps x 2 updates), trained to its whole budget
+    assert (generalist.env.num_envs, generalist.run.steps_per_batch, generalist.algo.updates_per_step, generalist.run.stop_success) == (24, 10, 2.0, 0)
 
 
 @pytest.mark.parametrize("team", ["formation=v formation.n_agents=3", "formation=x formation.n_agents=5", "formation=circle formation.n_agents=12"])

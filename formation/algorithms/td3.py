@@ -228,11 +228,17 @@ class TD3(Algorithm):
                 data = self.sample(n_updates)
                 columns = [data.get(key) for key in UPDATE_KEYS] if self.fast is not None else None
                 for u in range(n_updates):
-                    out = self.update(data[u]) if columns is None else self.fast_update(*(c[u] for c in columns))
+                    out = self.reference_update(data[u]) if columns is None else self.fast_update(*(c[u] for c in columns))
                     for name, value in out.items():
                         losses.setdefault(name, []).append(value)
             self.exploration.step(1)
         return {name: torch.stack(values).tolist() for name, values in losses.items()}
+
+    def update(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
+        """One update on a batch ``(B,)`` (``(K * B,)`` seed-major): the batched one where it covers the networks."""
+        if self.fast is None:
+            return self.reference_update(batch)
+        return self.fast_update(*(batch.get(key) for key in UPDATE_KEYS))
 
     def fast_update(self, obs, action, next_obs, reward, terminated) -> dict[str, torch.Tensor]:
         """One critic step, and every ``policy_delay``-th an actor step plus the target update (``td3_update``)."""
@@ -242,8 +248,9 @@ class TD3(Algorithm):
             out["loss_actor"] = self.fast.actor_step(obs)
         return out
 
-    def update(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
-        """One step of ``fast_update`` through ``TD3Loss`` itself (the critics ``td3_update`` does not cover)."""
+    def reference_update(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
+        """The same update through ``TD3Loss`` and ``SoftUpdate`` themselves: the critics ``td3_update`` does not
+        cover train here, and the tests hold the batched update equal to it."""
         algo = self.config.algo
         if algo.reward_scale != 1.0:
             batch.set(("next", "agents", "reward"), batch.get(("next", "agents", "reward")) * algo.reward_scale)
