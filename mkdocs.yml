@@ -61,6 +61,7 @@ nav:
       - MAPPO vs TD3: notes/mappo-vs-td3.md
       - BenchMARL side by side: notes/benchmarl.md
       - Defaults for any team: notes/any-team-defaults.md
+      - Training at the machine's speed: notes/training-speed.md
       - Removed switches: notes/removed-switches.md
   - Reference:
       - Configuration: reference/config.md

@@ -166,7 +166,7 @@ def main() -> None:
     columns = ([run_in(args.before.resolve(), args.frames, overrides)] if args.before else []) + [run_in(None, args.frames, overrides)]
     for c in columns:
         print(f"{c['version']} ({c['tree']}): {c['frames']} frames, {c['updates']} updates, {c['threads']} threads, "
-              f"set-up {c['setup']:.1f} s, final training evaluation success {c['success']}")
+              f"set-up {c['setup']:.1f} s, final training evaluation success {c['success']:.2f}")
     print(table(columns))
 
 

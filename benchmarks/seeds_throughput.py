@@ -6,8 +6,9 @@
 Trains the default configuration (plus the given Hydra overrides) for the same frames per seed,
 once with ``run.seeds=1`` and once with ``run.seeds=K``, alternating, ``--repeats`` times each, and
 prints the median wall time of each and their ratio. Everything a real run does is included:
-collection, updates, the periodic evaluations of every seed, checkpoints (without the buffer).
-The issue's target: 5 seeds in <= 2x the wall time of one.
+collection, updates, the periodic evaluations of every seed, checkpoints (without the buffer); the stop once
+learned is off, so that both train the same frames.
+The target: 5 seeds in <= 1.5x the wall time of one.
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ def main() -> None:
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args()
     common = ["logger=none", "run.progress=false", "run.time_limit_minutes=0", "run.save_buffer=false",
-              f"run.total_frames={args.frames}", *args.overrides]
+              "run.stop_success=0", f"run.total_frames={args.frames}", *args.overrides]  # the same frames, learned or not
     minutes: dict[int, list[float]] = {1: [], args.seeds: []}
     for _ in range(args.repeats):
         for k in minutes:

@@ -5,8 +5,8 @@
 
 Builds the default training setup (conf/config.yaml plus the given Hydra overrides), then measures
 in one run, interleaved: a 1024^3 fp32 matmul (the machine's ceiling), collection with the actor
-in the loop, and `Trainer.update` (TorchRL's TD3Loss, clipped double-Q, delayed actor). FLOPs per
-update are counted from the layer sizes: critic step = online twin forward + backward (3 x 2 Fc)
+in the loop, and `TD3.update` (the batched update of `formation/algorithms/td3_update.py`, equal to
+TorchRL's TD3Loss: clipped double-Q, delayed actor). FLOPs per update are counted from the layer sizes: critic step = online twin forward + backward (3 x 2 Fc)
 plus target actor and twin target critics (Fa + 2 Fc); actor step (every policy_delay) = actor
 forward + backward (3 Fa) plus both critics forward and one backward (4 Fc).
 """
@@ -88,7 +88,7 @@ def main(overrides: list[str]) -> None:
           f"{m['envs']} envs, batch {m['rows']} agent rows, actor {cfg.model.actor_cells}, critic {cfg.model.critic_cells} ({algo.critic.value})")
     print("| measure | median of 5 |\n|---|---:|")
     print(f"| collection (actor in the loop, exploration noise) | {m['collect']:,.0f} frames/s |")
-    print(f"| TD3 updates (TD3Loss, policy_delay {algo.policy_delay}) | {m['updates']:,.1f} updates/s |")
+    print(f"| TD3 updates (TD3.update, policy_delay {algo.policy_delay}) | {m['updates']:,.1f} updates/s |")
     print(f"| FLOPs per update | {m['flops'] / 1e6:,.2f} MFLOP |")
     print(f"| achieved in updates | {m['achieved']:,.1f} GFLOP/s |")
     print(f"| fp32 matmul 1024^3 (same run) | {m['ceiling']:,.1f} GFLOP/s |")

@@ -158,19 +158,21 @@ EASY_TASK = [
 
 
 def test_short_training_really_learns(tmp_path):
-    """A fixed frame budget (not a time) on an easy task: the policy each seed's run ends with succeeds
-    far more often than a random one. Seeds 0, 1 and 2, stacked in one run (`run.seeds=3`; one update
-    of K stacked seeds equals K independent ones, tests/test_seeds.py), so three trajectories cost
-    about one. Measured: seeds 0-4 stacked with today's default reward=hold_slot and the deployed
-    target actor (AMD EPYC), 1.0 each at 160k frames, again once the member checkpoints stopped drawing
-    from the run's RNG; base seeds 0 and 20 with run.seeds=5 (ten
-    members), all ended at 1.0; with reward=hold (Intel Xeon) 0.69-1.0 at 80k, all 1.0 from 100k.
-    Hence 160k frames and a 0.9 bar for every member: room for another CPU's rounding."""
+    """The defaults' stop once learned on an easy task: the run stops well inside its frame budget (a cap,
+    not a time), and the policy each seed's run ends with succeeds far more often than a random one.
+    Seeds 0, 1 and 2, stacked in one run (`run.seeds=3`; one update of K stacked seeds equals K
+    independent ones, tests/test_seeds.py), so three trajectories cost about one. Measured (AMD EPYC,
+    0.4.0): base seeds 0, 3, 6 and 9 stopped learned at 80k, 60k, 60k and 60k frames (60k: the
+    third evaluation, the earliest a stop can come), every member's final policy at 1.0. Before the stop
+    (0.3.x) the run trained all 160k frames: seeds 0-4 stacked, 1.0 each. Hence the 160k budget stays as
+    the cap, the stop must come by 120k, and a 0.9 bar for every member: room for another CPU's rounding.
+    If learning breaks, the run trains to the cap and both assertions fail."""
     from formation.evaluation import episode_metrics, run_episodes
     from formation.trainer import Trainer
 
     trainer = Trainer(compose_config(EASY_TASK + ["seed=0", "run.seeds=3"]), tmp_path)
     result = trainer.train()
+    assert result["learned"] and result["frames"] <= 120_000, result
     env = trainer.eval_env
     random = episode_metrics(run_episodes(env, None, seed=1), env.formation.a_fm, env.active_agents)["success"]
     assert random.mean().item() < 0.15
