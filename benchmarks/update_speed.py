@@ -35,6 +35,7 @@ def measure(device: str, compiled: bool | None, overrides: list[str], seconds: f
     from hydra import compose, initialize_config_dir
 
     from formation.config_store import as_config, register_configs
+    from formation.provenance import cpu_name
     from formation.trainer import Trainer
 
     register_configs()
@@ -68,18 +69,8 @@ def measure(device: str, compiled: bool | None, overrides: list[str], seconds: f
         frames.append(collected.numel() / (time.perf_counter() - start))
     trainer.collector.shutdown()
     return {"updates": statistics.median(updates), "frames": statistics.median(frames), "warmup": warmup,
-            "rows": td3.batch_env_steps * trainer.n_agents, "threads": torch.get_num_threads(), "cpu": _cpu(),
+            "rows": td3.batch_env_steps * trainer.n_agents, "threads": torch.get_num_threads(), "cpu": cpu_name(),
             "torch": torch.__version__}
-
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "?"
 
 
 def run_variant(tree: Path | None, device: str, compiled: bool | None, overrides: list[str], seconds: float) -> dict:

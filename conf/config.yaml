@@ -16,7 +16,7 @@ device: cpu               # cpu | cuda | cuda:K | auto
 resume: null              # a run directory or checkpoint to continue (its config is reused)
 
 run:
-  seeds: 1                # K > 1: K independent runs in one process (5 seeds: 1.64x the wall time of one; README, "Seeds")
+  seeds: 1                # K > 1: K independent runs in one process (5 seeds: 2.3x the wall time of one at the same frames; docs/training.md)
   total_frames: 500000    # the budget: sub-env steps (E parallel envs x env steps) per seed, whatever the team (docs/training.md); 0: none
   steps_per_batch: 5      # batched env steps collected between update phases (5 x 48 envs: 240 frames a batch)
   time_limit_minutes: 60  # a safety net: stop after this much training wall time (summed over resumes; 0 = no limit)
