@@ -33,6 +33,7 @@ docs: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/env_throughput.py
 	$(PY) benchmarks/train_throughput.py
+	$(PY) benchmarks/update_speed.py
 
 clean:
 	rm -rf $(VENV) outputs multirun site
