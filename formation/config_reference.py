@@ -152,12 +152,22 @@ def train_defaults() -> dict[str, Any]:
     return flat(composed)
 
 
+def table_cell(text: str) -> str:
+    """``text`` safe in a Markdown table cell: outside code spans a ``|`` escaped (else it ends the cell) and ``<``,
+    ``>`` as entities (else the browser swallows ``seed_<k>/`` as a tag); the ``<br>`` joining enum choices stays."""
+    parts = text.split("`")
+    for i in range(0, len(parts), 2):  # the even parts lie outside code spans
+        lines = parts[i].split("<br>")
+        parts[i] = "<br>".join(line.replace("|", "\\|").replace("<", "&lt;").replace(">", "&gt;") for line in lines)
+    return "`".join(parts)
+
+
 def _table(rows, composed: dict[str, Any] | None = None) -> str:
     lines = ["| key | type | default | what it is |", "|---|---|---|---|"]
     for k, t, d, c in rows:
         if composed is not None and k in composed and _shown(composed[k]) != d:
             d = f"{d} (`train.py`: {_shown(composed[k])})"
-        lines.append(f"| `{k}` | {t} | {d} | {c.replace('|', '&#124;') if '<br>' not in c else c} |")
+        lines.append(f"| `{k}` | {t} | {d} | {table_cell(c)} |")
     return "\n".join(lines)
 
 

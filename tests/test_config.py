@@ -112,3 +112,15 @@ def test_the_generated_reference_names_every_key_with_its_comment():
     assert set(_keys(to_dict(Config()))) - {k for k in _keys(to_dict(Config())) if k.startswith("algo.")} <= documented
     assert {f"algo.{f.name}" for f in dataclasses.fields(ALGORITHMS["td3"].config_class)} <= documented
     assert not [line for line in rows if line.rstrip().endswith("|  |")], "a key without a comment"
+
+
+def test_the_reference_keeps_whole_comments_and_placeholders_when_rendered():
+    """A ``|`` in a comment ends no cell (also in rows with enum choices), and ``<k>`` is shown, not taken for a tag."""
+    import markdown as md
+
+    from formation.config_reference import markdown
+
+    html = md.markdown(markdown(), extensions=["tables"])
+    goal_bonus = html[html.index("<code>reward.goal_bonus</code>"):].split("</tr>")[0]
+    assert goal_bonus.count("</td>") == 4 and "team: r_goal once the whole formation holds" in goal_bonus
+    assert "seed_&lt;k&gt;/" in html
