@@ -37,3 +37,18 @@ def test_every_note_opens_with_its_summary():
             continue
         lines = note.read_text().splitlines()
         assert lines[0].startswith("# ") and lines[1] == "" and lines[2] and not lines[2].startswith("#"), note.name
+
+
+def test_every_list_on_the_pages_starts_after_a_blank_line():
+    """Python-Markdown joins a list to the paragraph above it unless a blank line parts them: the items would
+    render as one paragraph with literal ``*`` and ``-``."""
+    item = re.compile(r"^\s*(\* |- |\d+\. )")
+    for page in (ROOT / "docs").rglob("*.md"):
+        lines, fence = page.read_text().splitlines(), False
+        for i, line in enumerate(lines):
+            fence ^= line.startswith("```")
+            if fence or i == 0 or not item.match(line):
+                continue
+            above = lines[i - 1]
+            starts_a_list = not item.match(above) and not above.startswith(("  ", "|", "#", "<"))
+            assert not (above.strip() and starts_a_list and not line.startswith(" ")), f"{page.relative_to(ROOT)}:{i + 1}: {line[:60]}"
