@@ -6,6 +6,7 @@ exclude_docs: |
   _hooks/
 hooks:
   - docs/_hooks/generated_pages.py
+extra_css: [stylesheets/extra.css]
 theme:
   name: material
   features: [navigation.sections, navigation.top, content.code.copy]

@@ -52,3 +52,31 @@ def test_every_list_on_the_pages_starts_after_a_blank_line():
             above = lines[i - 1]
             starts_a_list = not item.match(above) and not above.startswith(("  ", "|", "#", "<"))
             assert not (above.strip() and starts_a_list and not line.startswith(" ")), f"{page.relative_to(ROOT)}:{i + 1}: {line[:60]}"
+
+
+def test_code_blocks_on_the_user_pages_wrap_instead_of_scrolling(tmp_path):
+    """The site as a browser shows it (Debian's Chromium, 1280 px): no code block is wider than its box."""
+    import shutil
+    import subprocess
+    import sys
+
+    import pytest
+
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        pytest.skip("Chromium is installed by `make test` (apt-get install chromium)")
+    from playwright.sync_api import sync_playwright
+
+    subprocess.run([sys.executable, "-m", "mkdocs", "build", "--quiet", "--site-dir", str(tmp_path)], cwd=ROOT, check=True)
+    pages = ["getting-started", "training", "evaluation", "generalist"]
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=chromium, args=["--no-sandbox"])
+        page = browser.new_page(viewport={"width": 1280, "height": 900})
+        wide = {}
+        for name in pages:
+            page.goto((tmp_path / name / "index.html").as_uri())
+            blocks = page.evaluate("() => [...document.querySelectorAll('pre > code')].map(c => c.scrollWidth > c.clientWidth + 1)")
+            assert blocks, name  # the page has code blocks to check
+            wide[name] = sum(blocks)
+        browser.close()
+    assert not any(wide.values()), wide
