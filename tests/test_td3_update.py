@@ -97,3 +97,25 @@ def test_the_other_critics_train_through_td3loss(tmp_path):
     assert td3.fast is None
     losses = td3.learn(td3.sample(1)[0].unsqueeze(0), frames=10**9)
     assert set(losses) == {"loss_qvalue", "loss_actor"} and all(isinstance(v, float) for v in losses["loss_qvalue"])
+
+
+# Dynamo reads .grad of the layers' weight views (non-leaf reshapes of the parameters) while it traces: a UserWarning
+@pytest.mark.filterwarnings("ignore:The .grad attribute of a Tensor that is not a leaf Tensor")
+def test_the_compiled_update_is_the_eager_one(tmp_path, monkeypatch):
+    """algo.compile=true (the cuda default; here on the CPU, without CUDA graphs): both steps under torch.compile
+    leave the parameters the eager steps leave (the smoothing noise drawn as eager draws it)."""
+    import torch._inductor.config as inductor
+
+    monkeypatch.setattr(inductor, "fallback_random", True)
+    _, compiled = filled_trainer(tmp_path / "a", ["algo.compile=true"])
+    _, eager = filled_trainer(tmp_path / "b", ["algo.compile=false"])
+    assert hasattr(compiled.fast._critic_step, "_torchdynamo_orig_callable") and not hasattr(eager.fast._critic_step, "_torchdynamo_orig_callable")
+    batches = compiled.sample(4)
+    for u in range(4):
+        for td3 in (compiled, eager):
+            torch.manual_seed(10 + u)
+            td3.fast_update(*columns(batches[u]))
+    for name in ("actor_network_params", "qvalue_network_params", "target_actor_network_params", "target_qvalue_network_params"):
+        mine, reference = getattr(compiled.loss, name), getattr(eager.loss, name)
+        for key, value in mine.items(True, True):
+            torch.testing.assert_close(value.data, reference.get(key).data, rtol=1e-4, atol=1e-5, msg=lambda m: f"{name} {key}: {m}")
