@@ -131,7 +131,7 @@ class TD3Update:
         """Critics ``layers`` (``(T * G, ...)``: T twins of G networks) on ``(K * B, N, D)`` and ``(K * B, N, 2)``:
         ``(T, K * B, N)``."""
         x = torch.cat([obs, action], dim=-1)
-        g = self.k if self.k > 1 else 1
+        g = self.k  # seed groups: 1 for one seed
         twins = len(layers[0][0]) // g
         x = x.reshape(1, g, -1, x.shape[-1]).expand(twins, -1, -1, -1).reshape(twins * g, -1, x.shape[-1])
         return stacked_mlp(x, layers, self.activation).reshape(twins, *obs.shape[:-1])
