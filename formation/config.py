@@ -147,7 +147,7 @@ class EnvConfig:
     scenario: str = FORMATION_SCENARIO
     scenario_kwargs: Dict[str, Any] = field(default_factory=dict)
     num_envs: int = 64
-    max_steps: int = 100
+    max_steps: Optional[int] = 100  # null: from the team (formation.task.episodes.time_limit)
     dt: float = 0.1
     v_max: float = 2.0
     goal_distance_min: float = 4.0

@@ -62,7 +62,7 @@ class FormationEnv(TaskView, EnvBase):
         reward = reward or RewardConfig()
         super().__init__(device=device, batch_size=torch.Size([config.num_envs]))
         self.task = FormationTask(formation, config, reward, self.device)
-        self.config, self.reward_config = config, reward
+        self.config, self.reward_config = self.task.config, reward  # max_steps a number
 
         e, n, dev = config.num_envs, self.n_agents, self.device
         self._positions = torch.zeros(e, n, 2, device=dev)

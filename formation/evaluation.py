@@ -95,13 +95,15 @@ def available_bytes(device: torch.device) -> int:
 FIT_MARGIN = 1.25
 
 
-def check_fits(config: Config, n_agents: int, obs_dim: int, device: torch.device) -> None:
-    """``ConfigError`` in one line when the evaluation asked for cannot fit in this machine's free memory."""
-    need = FIT_MARGIN * rollout_bytes(config.eval.episodes, n_agents, config.env.max_steps, obs_dim)
+def check_fits(config: Config, n_agents: int, obs_dim: int, device: torch.device, max_steps: int | None = None) -> None:
+    """``ConfigError`` in one line when the evaluation asked for cannot fit in this machine's free memory;
+    ``max_steps``: the episodes' time limit (default ``env.max_steps``, a number)."""
+    max_steps = config.env.max_steps if max_steps is None else max_steps
+    need = FIT_MARGIN * rollout_bytes(config.eval.episodes, n_agents, max_steps, obs_dim)
     free = available_bytes(device)
     if need > free:
         fits = max(1, int(config.eval.episodes * free / need))
-        raise ConfigError(f"eval.episodes = {config.eval.episodes} of {n_agents} agents for {config.env.max_steps} steps need about "
+        raise ConfigError(f"eval.episodes = {config.eval.episodes} of {n_agents} agents for {max_steps} steps need about "
                           f"{need / 2**30:.1f} GiB and {device} has {free / 2**30:.1f} GiB free: evaluate at most about {fits} episodes")
 
 
@@ -142,7 +144,7 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
         # the classical controller and random actions command world velocities: only the policy acts in its own axes
         config = dataclasses.replace(config, env=dataclasses.replace(config.env, agent_frame=AgentFrame.world))
     probe = make_env(config, num_envs=1)  # its sizes, before E sub-envs are allocated
-    check_fits(config, probe.n_agents, probe.obs_dim, probe.device)
+    check_fits(config, probe.n_agents, probe.obs_dim, probe.device, probe.config.max_steps)
     ensure_writable(out)  # before the episodes, not after
     env = make_env(config, num_envs=ev.episodes, seed=ev.seed)
     task = env.task
@@ -163,11 +165,12 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
     summary = summarize(metrics)
     origin = provenance(str(env.device))
     (out / "metrics.json").write_text(json.dumps({"policy": policy_kind, "summary": summary, "config": to_dict(config),
-                                                  "provenance": origin}, indent=2))
+                                                  "max_steps": env.config.max_steps, "provenance": origin}, indent=2))
     table = _markdown([(label or policy_kind, summary)])
     (out / "summary.md").write_text(table)
     title = f"{label or policy_kind}: {task.formation.name}-{task.n_agents}" if task is not None else f"{label or policy_kind}: {config.env.scenario}"
-    facts = {**origin, "episodes": ev.episodes, "scenario seed": ev.seed}
+    limit = "" if config.env.max_steps is not None else " (from the team: env.max_steps = null)"
+    facts = {**origin, "episodes": ev.episodes, "time limit": f"{env.config.max_steps} steps{limit}", "scenario seed": ev.seed}
     if task is None:  # a VMAS scenario of its own: no formation to draw; VMAS's renderer draws the episode
         if ev.gif:
             from formation.vmas_env import render_episode
@@ -221,6 +224,11 @@ def _writes_roles(scenario: list[str], ev) -> bool:
     """Whether this command line names non-cooperative or failing agents (``eval.noncooperative``,
     ``env.noncooperative``, ``env.failed_agents``, ``env.fail_step``)."""
     return ev.noncooperative is not None or any(o.startswith(_WRITTEN_ROLE_KEYS) for o in scenario)
+
+
+def _changes_team(scenario: list[str], groups: list[str]) -> bool:
+    """Whether this command line flies another team than the run's (``formation=...``, ``formation.*``)."""
+    return "formation" in groups or any(o.startswith("formation.") for o in scenario)
 
 
 def _member_index(member: Path) -> int:
@@ -278,6 +286,8 @@ def evaluate_from_config(cfg):
             merged.device = cfg.device
         if ev.noncooperative is not None:
             merged.env.noncooperative = list(ev.noncooperative)
+        if _changes_team(scenario, groups) and not any(o.startswith("env.max_steps=") for o in scenario):
+            merged.env.max_steps = None  # the run's time limit was its own team's: another team gets its own
         if _writes_roles(scenario, ev):  # a written scenario replaces the training's random roles
             for key in _RANDOM_ROLE_KEYS:
                 if not any(o.startswith(f"env.{key}=") for o in scenario):

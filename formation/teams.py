@@ -180,25 +180,39 @@ def greedy_assignment(starts: Tensor, slots: Tensor, active: Tensor) -> Tensor:
 
 def _greedy_rounds(cost: Tensor) -> Tensor:
     """``(E, agent, slot)`` costs, inf where a pair is not allowed -> ``(E, N)`` slot of each agent: the
-    cheapest free pair first, N rounds; an agent left without a finite pair keeps its own slot."""
+    cheapest free pair first; an agent left without a finite pair keeps its own slot.
+
+    Each round takes every pair that is the first minimum of both its row and its column: nearest-first
+    takes each such pair (no pair it takes before reaches that row or column more cheaply), so the rounds give
+    the sequential greedy's slots exactly, ties included, in far fewer than N rounds (the global first
+    minimum is always among them)."""
     e, n = cost.shape[:2]
     cost = cost.clone()
     slot_of = torch.arange(n, device=cost.device).expand(e, n).clone()
-    rows = torch.arange(e, device=cost.device)
+    index = torch.arange(n, device=cost.device)
     for _ in range(n):
-        flat = cost.flatten(1).argmin(-1)  # (E,)
-        agent, slot = flat // n, flat % n
-        free = cost.flatten(1).gather(1, flat.unsqueeze(1)).squeeze(1).isfinite()
-        slot_of[rows[free], agent[free]] = slot[free]
-        cost[rows[free], agent[free], :] = float("inf")
-        cost[rows[free], :, slot[free]] = float("inf")
+        row_min, best_slot = cost.min(-1)  # (E, agent): min's index is the first minimum
+        col_min, best_agent = cost.min(-2)  # (E, slot)
+        take = (best_agent.gather(1, best_slot) == index) & row_min.isfinite()  # (E, agent)
+        if not take.any():
+            break
+        taken = (best_slot.gather(1, best_agent) == index) & col_min.isfinite()  # (E, slot): the same pairs
+        slot_of = torch.where(take, best_slot, slot_of)
+        cost.masked_fill_(take.unsqueeze(-1) | taken.unsqueeze(-2), float("inf"))
     return slot_of
+
+
+#: up to this many agents, one swap per round (the best of each episode); beyond, every pair of agents that are
+#: each other's best swap in the round: the sequential rounds' slots unchanged for every team trained or carded so
+#: far, and a 1,000-agent episode assigned in seconds instead of thousands of rounds of (N, N) work
+SEQUENTIAL_SWAPS_UP_TO = 64
 
 
 def swap_refined_assignment(starts: Tensor, slots: Tensor, active: Tensor, slot_of: Tensor, max_rounds: int | None = None) -> Tensor:
     """``(E, N)`` long: ``slot_of`` ``(E, N)`` (e.g. :func:`greedy_assignment`) improved by swapping the slots
-    of two active agents, the best swap of each episode per round, while one lowers the summed squared
-    distance from ``starts`` ``(E, N, 2)`` to ``slots`` ``(E, N, 2)`` (slot k at ``slots[:, k]``).
+    of two active agents while a swap lowers the summed squared distance from ``starts`` ``(E, N, 2)`` to
+    ``slots`` ``(E, N, 2)`` (slot k at ``slots[:, k]``): per round the best swap of each episode, or beyond
+    ``SEQUENTIAL_SWAPS_UP_TO`` agents every pair that is each other's best swap (disjoint, so their gains add).
 
     At the end no swap of two agents lowers that sum. That pairwise condition is all the collision
     argument of CAPT (Turpin, Michael & Kumar 2014) uses: on straight paths flown in the same time, two
@@ -213,16 +227,22 @@ def swap_refined_assignment(starts: Tensor, slots: Tensor, active: Tensor, slot_
     cost = torch.cdist(starts, slots).square()  # (E, agent, slot)
     slot_of = slot_of.clone()
     rows = torch.arange(e, device=starts.device)
+    agents = torch.arange(n, device=starts.device)
     for _ in range(n * n if max_rounds is None else max_rounds):
         own = cost.gather(2, slot_of.unsqueeze(-1)).squeeze(-1)  # (E, N) each agent's cost on its slot
         theirs = cost.gather(2, slot_of.unsqueeze(1).expand(e, n, n))  # (E, i, j) agent i on j's slot
-        gain = own.unsqueeze(-1) + own.unsqueeze(-2) - theirs - theirs.transpose(1, 2)  # (E, i, j)
+        gain = own.unsqueeze(-1) + own.unsqueeze(-2) - theirs - theirs.transpose(1, 2)  # (E, i, j), symmetric
         gain = gain.masked_fill(~pair, 0.0)
-        best, flat = gain.flatten(1).max(-1)
-        better = best > 1e-9
-        if not better.any():
+        best, flat = gain.flatten(1).max(-1)  # (E,): each episode's best swap
+        one = best > 1e-9
+        if not one.any():
             break
-        r, i, j = rows[better], (flat // n)[better], (flat % n)[better]
+        if n > SEQUENTIAL_SWAPS_UP_TO:  # every pair of agents that are each other's best swap (disjoint)
+            row_best, partner = gain.max(-1)  # (E, i)
+            mutual = (partner.gather(1, partner) == agents) & (row_best > 1e-9)
+            slot_of = torch.where(mutual, slot_of.gather(1, partner), slot_of)
+            one &= ~mutual.any(-1)  # where a tie hid every mutual pair: the episode's best swap alone
+        r, i, j = rows[one], (flat // n)[one], (flat % n)[one]
         slot_i, slot_j = slot_of[r, i], slot_of[r, j]
         slot_of[r, i], slot_of[r, j] = slot_j, slot_i
     return slot_of

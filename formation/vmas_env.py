@@ -47,7 +47,7 @@ class FormationVmasEnv(TaskView, VmasEnv):
         task = FormationTask(formation, config, reward, device)
         if task.reassigns:
             raise ConfigError("env.reassign_on_failure = true with failing agents is implemented for env.backend = native only")
-        self.task, self.config, self.reward_config, self.replicas = task, config, reward, replicas
+        self.task, self.config, self.reward_config, self.replicas = task, task.config, reward, replicas  # max_steps a number
         self.mixed = task.pool is not None
         self.assigned = SlotAssignment(config.slot_assignment) is not SlotAssignment.fixed
         self.draws_roles = task.draws_roles

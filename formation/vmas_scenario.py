@@ -37,6 +37,9 @@ def validate_vmas_config(config: EnvConfig) -> None:
     if config.scenario != FORMATION_SCENARIO and config.scenario not in known:
         raise ConfigError(f"env.scenario = {config.scenario!r} is neither 'formation' nor a VMAS scenario; known: "
                           f"formation, {', '.join(known)}")
+    if config.scenario != FORMATION_SCENARIO and config.max_steps is None:
+        raise ConfigError(f"env.max_steps = null takes the time limit from the formation, and env.scenario = {config.scenario!r} "
+                          "has none: give env.max_steps a number (env=navigation sets 100)")
     vmas = config.vmas
     if VmasDynamics(vmas.dynamics) is VmasDynamics.kinematic and vmas.substeps != 1:
         raise ConfigError(f"env.vmas.substeps = {vmas.substeps}: kinematic dynamics set the velocity once per step, use 1 "

@@ -1,5 +1,7 @@
 """FormationEnv: specs, dynamics, episodes, resets, seeding, scripted agents, config errors."""
 
+import math
+
 import pytest
 import torch
 from hypothesis import given, settings
@@ -319,6 +321,24 @@ def test_time_out_is_truncated_not_terminated():
         td = env.step(zero_action(env))["next"]
         assert bool(td["truncated"].any()) == (t == 4)
     assert td["truncated"].all() and not td["terminated"].any() and td["done"].all()
+
+
+@pytest.mark.parametrize("name, n, steps", [
+    ("v", 3, 150),  # its farthest trip takes 69 steps: the floor of 150
+    # start grid G = ceil(sqrt(2 N)) of pitch 2 (corner to centre (G - 1) sqrt(2) + jitter 1), goal 8 away, farthest slot
+    # R (a circle's chord 2: R = 1 / sin(pi / N)), at 0.2 a step, + 50
+    ("circle", 100, math.ceil((8 + 14 * math.sqrt(2) + 1 + 1 / math.sin(math.pi / 100)) / 0.2) + 50),  # 354
+    ("line", 30, math.ceil((8 + 7 * math.sqrt(2) + 1 + 29) / 0.2) + 50),  # 290: slots 29 from the line's centre
+])
+def test_a_null_time_limit_is_the_teams_farthest_trip_at_v_max_plus_settling(name, n, steps):
+    env = FormationEnv(make_formation(name, n), max_steps=None, num_envs=2, seed=0)
+    assert env.config.max_steps == steps
+    assert FormationEnv(make_formation(name, n), max_steps=77, num_envs=2, seed=0).config.max_steps == 77  # a number is kept
+    td = env.reset()
+    for _ in range(steps - 1):
+        td = env.step(zero_action(env))["next"]
+        assert not td["truncated"].any()
+    assert env.step(zero_action(env))["next", "truncated"].all()
 
 
 def test_goal_terminates_on_rings_the_paper_way():

@@ -259,11 +259,17 @@ def test_a_slot_policy_evaluates_on_teams_it_never_trained_on(tmp_path):
         summary = json.loads((run / "eval" / name / "metrics.json").read_text())
         assert summary["config"]["formation"]["n_agents"] == (3 if name == "v3" else 15)
         assert (run / "eval" / name / "trajectories.png").exists()
+        # the run's time limit (150) was its own team's: another team gets its own, the circle's farthest trip + 50
+        trip = 8 + 5 * math.sqrt(2) + 1 + 1 / math.sin(math.pi / 15)
+        assert summary["max_steps"] == (150 if name == "v3" else math.ceil(trip / 0.2) + 50) and summary["config"]["env"]["max_steps"] is None
+        assert "time limit" in (run / "eval" / name / "report.html").read_text()
     # the paper's Fig. 7 written on the command line replaces the training's random roles
     run_evaluate(f"run={run}", "formation=diamond", "formation.n_agents=10", "eval.noncooperative=[8,9]", "episodes=4",
-                 "eval.gif=false", "eval.name=fig7", f"hydra.run.dir={tmp_path}")
-    env = json.loads((run / "eval" / "fig7" / "metrics.json").read_text())["config"]["env"]
+                 "env.max_steps=120", "eval.gif=false", "eval.name=fig7", f"hydra.run.dir={tmp_path}")
+    fig7 = json.loads((run / "eval" / "fig7" / "metrics.json").read_text())
+    env = fig7["config"]["env"]
     assert env["noncooperative"] == [8, 9] and env["noncooperative_prob"] == env["failure_prob"] == 0.0
+    assert fig7["max_steps"] == env["max_steps"] == 120  # a number on the command line is kept
     summary = json.loads((run / "eval" / "circle15" / "metrics.json").read_text())
     assert summary["config"]["env"]["noncooperative_prob"] == 0.5  # no roles written: the training's distribution
     proc = run_evaluate(f"run={run}", "formation=v", "env.observed_neighbours=2", f"hydra.run.dir={tmp_path}", check=False)

@@ -3,6 +3,8 @@ mixture is the same task as that team alone."""
 
 import dataclasses
 
+import math
+
 import pytest
 import torch
 from tensordict import TensorDict
@@ -114,6 +116,49 @@ def test_greedy_assignment_is_a_permutation_of_the_active_agents_nearest_first()
     assert greedy_assignment(starts, slots, torch.tensor([True, False, True])).tolist() == [[2, 1, 0]]
     many = greedy_assignment(torch.randn(64, 12, 2), torch.randn(64, 12, 2), torch.ones(12, dtype=torch.bool))
     assert (many.sort(-1).values == torch.arange(12)).all()
+
+
+def sequential_greedy(cost):
+    """The definition, one pair per round: the first cheapest free (agent, slot) pair of ``cost`` ``(agent, slot)``."""
+    cost, n = cost.clone(), cost.shape[0]
+    slot_of = list(range(n))
+    while cost.isfinite().any():
+        agent, slot = divmod(int(cost.flatten().argmin()), n)
+        slot_of[agent] = slot
+        cost[agent, :], cost[:, slot] = math.inf, math.inf
+    return slot_of
+
+
+@pytest.mark.parametrize("integers", [False, True])  # integer positions: ties everywhere
+def test_greedy_assignment_in_rounds_hands_out_the_slots_the_one_pair_at_a_time_definition_does(integers):
+    gen = torch.Generator().manual_seed(1)
+    for n in (2, 7, 30, 90):
+        draw = (lambda: torch.randint(0, 4, (16, n, 2), generator=gen).float()) if integers else (lambda: torch.randn(16, n, 2, generator=gen))
+        starts, slots, active = draw(), draw(), torch.rand(16, n, generator=gen) > 0.2
+        rounds = greedy_assignment(starts, slots, active)
+        cost = torch.cdist(starts, slots).masked_fill(~(active.unsqueeze(-1) & active.unsqueeze(-2)), math.inf)
+        assert rounds.tolist() == [sequential_greedy(c) for c in cost]
+
+
+def test_swap_refinement_of_a_large_team_swaps_many_pairs_a_round_and_ends_pair_stable():
+    """Beyond SEQUENTIAL_SWAPS_UP_TO agents the rounds swap every mutual best pair: still a permutation that
+    no pair swap improves, cheaper than greedy's."""
+    from formation.teams import SEQUENTIAL_SWAPS_UP_TO
+
+    gen = torch.Generator().manual_seed(2)
+    n = SEQUENTIAL_SWAPS_UP_TO + 16
+    starts, slots = torch.rand(4, n, 2, generator=gen) * 20, torch.rand(4, n, 2, generator=gen) * 20 + 8
+    active = torch.ones(n, dtype=torch.bool)
+    greedy = greedy_assignment(starts, slots, active)
+    swapped = swap_refined_assignment(starts, slots, active, greedy)
+    assert (swapped.sort(-1).values == torch.arange(n)).all()
+    after = squared_cost(starts, slots, swapped)
+    assert (after < squared_cost(starts, slots, greedy) - 1e-3).all()
+    cost = torch.cdist(starts, slots).square()
+    own = cost.gather(2, swapped.unsqueeze(-1)).squeeze(-1)  # (E, N)
+    theirs = cost.gather(2, swapped.unsqueeze(1).expand(4, n, n))  # (E, i, j): agent i on j's slot
+    gain = own.unsqueeze(-1) + own.unsqueeze(-2) - theirs - theirs.transpose(1, 2)
+    assert gain.max() <= 1e-3 * after.max()  # no swap of two agents lowers the sum
 
 
 def squared_cost(starts, slots, slot_of):

@@ -11,7 +11,7 @@ vmas:                     # backend = vmas only
 scenario: formation       # with env=vmas, a scenario of VMAS's own instead (e.g. navigation), with formation.n_agents agents
 scenario_kwargs: {}       # ... and these arguments to it (command line: +env.scenario_kwargs.shared_rew=false); the formation keys below do not apply to it
 num_envs: 48              # batched sub-environments E stepped together: the env step costs about the same at 24 and 48 (docs/notes/training-speed.md)
-max_steps: 150            # time limit; reaching it sets `truncated` (never `terminated`): a 12-agent circle is 8 units across
+max_steps: null           # time limit; reaching it sets `truncated` (never `terminated`); null: from the team, the farthest trip at v_max + 50, at least 150
 dt: 0.1                   # integration step: p <- p + clip(a, -v_max, v_max) * dt
 v_max: 2.0                # action bound: a_High = -a_Low = v_max (paper Table 1: 2)
 goal_distance_min: 4.0    # goal drawn at a uniform distance in [min, max] from the start centroid ...

@@ -9,6 +9,7 @@ defaults:
 env:
   num_envs: 24                    # the shipped generalist's collection: 24 envs x 10 steps x 2 updates a step (docs/generalist.md,
                                   # "v4: 24 sub-envs"); the defaults' 48 x 5 x 4 gives the same updates per frame, not yet measured here
+  max_steps: 150                  # what the shipped generalist trained with (null, from the mixture's largest trip, gives 179)
   train_slot_assignment: greedy   # trained on greedy slots, evaluated and deployed with swap slots: greedy's crossing paths teach the
                                   # avoidance that Fig. 7 and failing agents need (swap in training: Fig. 7 58.6 %, v8; greedy: 94.4 %, v10)
 algo:

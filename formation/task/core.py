@@ -27,7 +27,7 @@ from formation import reward as R
 from formation.config import EnvConfig, RewardConfig, SlotFrame, require
 from formation.shapes import Formation
 from formation.task.dynamics import Dynamics
-from formation.task.episodes import Episodes, EpisodeSampler
+from formation.task.episodes import Episodes, EpisodeSampler, with_time_limit
 from formation.task.measuring import measure_errors
 from formation.task.observers import Observer
 from formation.task.rewarding import Rewarder
@@ -55,7 +55,7 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
     mixed = isinstance(formation, TeamPool)
     offsets = formation.teams.offsets if mixed else formation.offsets
     require((config.num_envs >= 1, f"env.num_envs must be >= 1, got {config.num_envs}"),
-            (config.max_steps >= 1, f"env.max_steps must be >= 1, got {config.max_steps}"))
+            (config.max_steps is None or config.max_steps >= 1, f"env.max_steps must be >= 1 (null: from the team), got {config.max_steps}"))
     Dynamics.check(config, formation)
     EpisodeSampler.check(config, reward, formation)
     Observer.check(config, reward, formation)
@@ -68,13 +68,15 @@ class FormationTask:
     Args:
         formation: the target formation (``shapes.make_formation``), or a ``TeamPool``: every episode
             draws its own team from it (``formation.name: mixed``).
-        config: environment parameters (dynamics, episodes, observation, scripted agents).
+        config: environment parameters (dynamics, episodes, observation, scripted agents); ``self.config`` is it
+            with ``max_steps`` a number (``null``: the team's time limit, :func:`formation.task.episodes.time_limit`).
         reward: reward constants and variant.
         device: where the constant tensors live.
     """
 
     def __init__(self, formation: Formation | TeamPool, config: EnvConfig, reward: RewardConfig, device: torch.device | str = "cpu") -> None:
         validate_task_config(config, reward, formation)
+        config = with_time_limit(config, formation, reward.d_safe)
         dev = torch.device(device)
         self.config, self.reward_config, self.device = config, reward, dev
         self.pool = formation.to(dev) if isinstance(formation, TeamPool) else None

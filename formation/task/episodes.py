@@ -6,6 +6,7 @@ Every draw takes the generator it draws from, so an env's episodes depend on its
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import NamedTuple
 
@@ -16,9 +17,41 @@ from formation.config import EnvConfig, RewardConfig, SlotAssignment, SlotFrame,
 from formation.shapes import Formation
 from formation.teams import MIXED, Team, TeamPool, failure_reassignment, greedy_assignment, random_roles, swap_refined_assignment
 
-__all__ = ["Episodes", "EpisodeSampler"]
+__all__ = ["Episodes", "EpisodeSampler", "time_limit", "with_time_limit"]
 
 _FAR_AWAY = 1.0e4  # where obstacles that found no free spot are parked (effectively absent)
+#: the time limit of ``env.max_steps: null`` never falls below the recipe's 150 steps, which every team of up to
+#: 12 agents trained and was measured with (diamond-10's longest trip takes 94 steps at v_max)
+MIN_STEPS = 150
+#: the steps an episode gets beyond the farthest trip at v_max: the shipped generalist holds its formation
+#: 60-110 % of the trip's steps after the start (v-15, grid-25, line-20/30, circle-50/100/200), so trip + 50
+#: leaves a margin of 1.4x or more on every team measured (docs/notes/time-limit.md)
+SETTLE_STEPS = 50
+
+
+def start_grid_side(config: EnvConfig, n_agents: int) -> int:
+    """Cells per side G of the start grid (``env.start_grid``, 0: ceil(sqrt(2 N)))."""
+    return config.start_grid or math.ceil(math.sqrt(2 * n_agents))
+
+
+def time_limit(config: EnvConfig, n_agents: int, slot_radius: float, d_safe: float) -> int:
+    """The steps of an episode for ``env.max_steps: null``: the farthest trip an agent can have, from the start
+    grid's corner to the farthest slot (``slot_radius``: the largest A_GFM entry) past a goal at
+    ``env.goal_distance_max``, at ``env.v_max``, plus ``SETTLE_STEPS``; at least ``MIN_STEPS``."""
+    pitch = 2.0 * max(d_safe, 0.5)
+    start_radius = (start_grid_side(config, n_agents) - 1) * pitch / math.sqrt(2) + pitch / 2
+    trip = config.goal_distance_max + start_radius + slot_radius
+    return max(MIN_STEPS, math.ceil(trip / (config.v_max * config.dt)) + SETTLE_STEPS)
+
+
+def with_time_limit(config: EnvConfig, formation: Formation | TeamPool, d_safe: float) -> EnvConfig:
+    """``config`` with ``max_steps`` a number: its own, or for ``null`` the team's :func:`time_limit` (of a
+    mixture: its largest team's and farthest slot's)."""
+    if config.max_steps is not None:
+        return config
+    a_gfm = formation.teams.a_gfm if isinstance(formation, TeamPool) else formation.a_gfm
+    steps = time_limit(config, formation.n_agents, float(a_gfm.max()), d_safe)
+    return dataclasses.replace(config, max_steps=steps)
 
 
 class Episodes(NamedTuple):
@@ -58,7 +91,7 @@ class EpisodeSampler:
         offsets = formation.teams.offsets if mixed else formation.offsets
         name = MIXED if mixed else formation.name
         assigned = SlotAssignment(config.slot_assignment) is not SlotAssignment.fixed
-        grid = config.start_grid or math.ceil(math.sqrt(2 * n_agents))
+        grid = start_grid_side(config, n_agents)
         obstacles = config.obstacles
         require(
             (0 <= config.goal_distance_min <= config.goal_distance_max,
@@ -91,7 +124,7 @@ class EpisodeSampler:
         self.slot_frame = SlotFrame(reward.slot_frame)
         self.slot_assignment = SlotAssignment(config.slot_assignment)
         self.draws_roles = config.noncooperative_prob > 0 or config.failure_prob > 0
-        self.start_grid = config.start_grid or math.ceil(math.sqrt(2 * self.n_agents))
+        self.start_grid = start_grid_side(config, self.n_agents)
 
     def sample(self, rng: torch.Generator, e: int) -> Episodes:
         """``E`` new ``Episodes``; absent agents (of a mixture's smaller teams) start parked far apart."""
