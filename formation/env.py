@@ -70,6 +70,7 @@ class FormationEnv(TaskView, EnvBase):
         self._obstacles = torch.zeros(e, self.n_obstacles, 3, device=dev)
         self._steps = torch.zeros(e, dtype=torch.long, device=dev)
         self._observation: Tensor | None = None  # the last one returned
+        self._team_key = None  # what self.team was built from
         self.mixed = self.task.pool is not None
         self._team_index = torch.zeros(e, dtype=torch.long, device=dev) if self.mixed else None
         self.assigned = SlotAssignment(config.slot_assignment) is not SlotAssignment.fixed
@@ -130,8 +131,13 @@ class FormationEnv(TaskView, EnvBase):
 
     @property
     def team(self):
-        """The current episodes' ``teams.Team``: batched ``(E, ...)`` for a mixture or assigned slots, else the run's one."""
-        return self.task.episode_team(self._team_index, self._slot_of, self._roles)
+        """The current episodes' ``teams.Team``: batched ``(E, ...)`` for a mixture or assigned slots, else the run's one.
+        Built again only when episodes start or slots change: the state tensors are replaced, never mutated, so their
+        identity says when (the (E, N, N) gathers of A_FM and the edges cost a 1,000-agent step 15 %)."""
+        key = (self._team_index, self._slot_of, self._roles)
+        if self._team_key is None or any(now is not then for now, then in zip(key, self._team_key)):
+            self._team_key, self._team = key, self.task.episode_team(*key)
+        return self._team
 
     def _output(self, info, rings, formation, observation) -> TensorDict:
         e, n = self.batch_size[0], self.n_agents

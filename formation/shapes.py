@@ -109,6 +109,17 @@ def _grid_shape(n: int) -> Tensor:
     return points - points.mean(dim=0)
 
 
+def _random_shape(n: int) -> Tensor:
+    """n slots at random, the same for every n: n of the G x G cells of a grid with G = ceil(sqrt(1.5 n)) (a third
+    of them left empty, so the outline and the holes are irregular), each slot jittered by up to 0.3 of a cell per axis
+    (any two at least 0.4 apart before rescaling to the spacing). Seeded by n: a fixed shape that no mixture trains on."""
+    gen = torch.Generator().manual_seed(n)
+    g = math.ceil(math.sqrt(1.5 * n))
+    cells = torch.randperm(g * g, generator=gen)[:n]
+    points = torch.stack([cells // g, cells % g], dim=-1).float() + 0.6 * (torch.rand(n, 2, generator=gen) - 0.5)
+    return points - points.mean(dim=0)
+
+
 @dataclass(frozen=True)
 class _ShapeSpec:
     build: Callable[[int], Tensor]
@@ -124,6 +135,7 @@ BUILTIN_SHAPES: dict[str, _ShapeSpec] = {
     "line": _ShapeSpec(_line_shape, lambda n: n >= 2, "N >= 2", 4),
     "circle": _ShapeSpec(_circle_shape, lambda n: n >= 3, "N >= 3", 6),
     "grid": _ShapeSpec(_grid_shape, lambda n: n >= 2, "N >= 2", 4),
+    "random": _ShapeSpec(_random_shape, lambda n: n >= 2, "N >= 2", 20),
 }
 
 

@@ -225,6 +225,10 @@ def swap_refined_assignment(starts: Tensor, slots: Tensor, active: Tensor, slot_
     active = active.expand(e, n)
     pair = active.unsqueeze(-1) & active.unsqueeze(-2) & ~torch.eye(n, dtype=torch.bool, device=starts.device)
     cost = torch.cdist(starts, slots).square()  # (E, agent, slot)
+    tolerance = 1e-9
+    if n > SEQUENTIAL_SWAPS_UP_TO:  # float32's rounding of a 1,000-agent circle's squared trips (~1e5) swaps back and forth
+        cost = cost.double()
+        tolerance = 1e-9 * cost.flatten(1).amax(-1)  # (E,)
     slot_of = slot_of.clone()
     rows = torch.arange(e, device=starts.device)
     agents = torch.arange(n, device=starts.device)
@@ -234,12 +238,12 @@ def swap_refined_assignment(starts: Tensor, slots: Tensor, active: Tensor, slot_
         gain = own.unsqueeze(-1) + own.unsqueeze(-2) - theirs - theirs.transpose(1, 2)  # (E, i, j), symmetric
         gain = gain.masked_fill(~pair, 0.0)
         best, flat = gain.flatten(1).max(-1)  # (E,): each episode's best swap
-        one = best > 1e-9
+        one = best > tolerance
         if not one.any():
             break
         if n > SEQUENTIAL_SWAPS_UP_TO:  # every pair of agents that are each other's best swap (disjoint)
             row_best, partner = gain.max(-1)  # (E, i)
-            mutual = (partner.gather(1, partner) == agents) & (row_best > 1e-9)
+            mutual = (partner.gather(1, partner) == agents) & (row_best > tolerance.unsqueeze(-1))
             slot_of = torch.where(mutual, slot_of.gather(1, partner), slot_of)
             one &= ~mutual.any(-1)  # where a tie hid every mutual pair: the episode's best swap alone
         r, i, j = rows[one], (flat // n)[one], (flat % n)[one]

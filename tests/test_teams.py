@@ -161,6 +161,19 @@ def test_swap_refinement_of_a_large_team_swaps_many_pairs_a_round_and_ends_pair_
     assert gain.max() <= 1e-3 * after.max()  # no swap of two agents lowers the sum
 
 
+
+def test_swap_refinement_of_a_1000_agent_circle_ends():
+    """Its squared trips are ~1e5: in float32 the rounding of the gains swapped a pair back and forth for N^2 rounds."""
+    n, gen = 1000, torch.Generator().manual_seed(0)
+    g = math.ceil(math.sqrt(2 * n))
+    cells = torch.rand(4, g * g, generator=gen).argsort(-1)[:, :n]
+    starts = torch.stack([cells % g, cells // g], -1).float() * 2 - (g - 1)
+    slots = make_formation("circle", n).offsets.expand(4, n, 2) + 6.0
+    active = torch.ones(n, dtype=torch.bool)
+    swapped = swap_refined_assignment(starts, slots, active, greedy_assignment(starts, slots, active), max_rounds=150)
+    assert torch.equal(swapped, swap_refined_assignment(starts, slots, active, swapped, max_rounds=1))  # stable within 150 rounds
+
+
 def squared_cost(starts, slots, slot_of):
     """``(E,)`` summed squared distance of each agent's start to its assigned slot."""
     return (starts - slots.gather(1, slot_of.unsqueeze(-1).expand(-1, -1, 2))).square().sum((-1, -2))
