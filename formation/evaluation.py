@@ -161,7 +161,7 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
     else:
         raise ConfigError(f"eval.policy = {policy_kind!r}; known: rl, classical, random")
     rollout = run_episodes(env, policy, seed=ev.seed)
-    metrics = task_metrics(rollout, task)
+    metrics = task_metrics(rollout, task, compiled=env.config.compile)
     summary = summarize(metrics)
     origin = provenance(str(env.device))
     (out / "metrics.json").write_text(json.dumps({"policy": policy_kind, "summary": summary, "config": to_dict(config),

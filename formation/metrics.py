@@ -24,6 +24,8 @@ Per-episode metrics (each ``(E,)``):
 * ``obstacle_contacts`` (with obstacles in the rollout): a cooperative agent (a disc of diameter
   d_safe) touching an obstacle, counted once per contact like ``collisions``. Reported, not part of
   ``success``: the paper's success has no obstacles.
+* ``infeasible_slots`` (where the env has non-cooperative agents, ``env.noncooperative`` or ``env.noncooperative_prob``): cooperative agents whose slot lies within d_safe
+  of the goal, where the non-cooperative agents park (:func:`infeasible_slots`).
 """
 
 from __future__ import annotations
@@ -50,9 +52,13 @@ METRICS = (
     "episode_return",
     "final_worst_error",
     "obstacle_contacts",
+    "infeasible_slots",
     "scenario_done",
     "episode_length",
 )
+
+#: the metrics' pairwise tensors ``(e, t, N, N)`` hold at most this many elements: episodes, and their steps, are measured in chunks
+METRIC_CHUNK_ELEMENTS = 2**24
 
 
 def first_episode_mask(done: Tensor) -> Tensor:
@@ -67,8 +73,60 @@ def _take_last(x: Tensor, last: Tensor) -> Tensor:
     return x.gather(1, index).squeeze(1)
 
 
+def _pair_chunk(positions: Tensor, before: Tensor, a_fm: Tensor, edges: Tensor, counted: Tensor, n_edges: Tensor,
+                d_safe: float) -> tuple[Tensor, ...]:
+    """:func:`pair_step_stats` of ``t`` steps ``(E, t, N, 2)``; ``before`` ``(E, 1, N, N)`` the close pairs of the step before.
+    Returns the five ``(E, t)`` statistics and this chunk's last close pairs."""
+    if torch.compiler.is_compiling():  # one fused pass over the pairs; cdist is an opaque kernel to the compiler
+        pair = torch.linalg.vector_norm(positions.unsqueeze(-2) - positions.unsqueeze(-3), dim=-1)
+    else:
+        pair = pairwise_distances(positions)  # (E, t, N, N)
+    error = (pair - a_fm).abs().masked_fill(~edges, 0.0)
+    close = (pair < d_safe) & counted
+    previous = torch.cat([before, close[:, :-1]], dim=1)
+    return (error.sum((-1, -2)) / n_edges, error.flatten(-2).amax(-1), (close & ~previous).flatten(-2).sum(-1, dtype=pair.dtype),
+            close.flatten(-2).any(-1), pair.masked_fill(~counted, math.inf).flatten(-2).min(-1).values, close[:, -1:])
+
+
+_compiled_pair_chunk = None
+
+
+def pair_step_stats(positions: Tensor, start: Tensor, a_fm: Tensor, edges: Tensor, counted: Tensor, d_safe: float,
+                    chunk_elements: int | None = None, compiled: bool = False) -> dict[str, Tensor]:
+    """What the metrics read of the pairwise distances, per step, each ``(E, T)``: ``edge_error`` (mean | |p_i - p_j| -
+    A_FM_ij | over ``edges``), ``worst_edge`` (its max), ``new_contacts`` (``counted`` pairs closer than d_safe that were
+    not at the step before; before the first step: at ``start``), ``any_close`` and ``min_distance`` (the closest
+    ``counted`` pair: ``counted`` is upper-triangular, the distances symmetric).
+
+    ``positions`` ``(E, T, N, 2)`` after each step, ``start`` ``(E, N, 2)``; ``a_fm``, ``edges``, ``counted``: ``(N, N)`` or
+    ``(E, N, N)``. The steps are taken ``t`` at a time with ``E t N^2 <= chunk_elements`` (the contacts carry the
+    last step's pairs across), so a 1,000-agent rollout of 2,000 steps needs no ``(E, T, N, N)`` tensor.
+    ``compiled``: each chunk through ``torch.compile`` (one fused pass over its pairs instead of about ten; a
+    1,000-agent evaluation's metrics would otherwise take longer than its episodes). The steps are padded to whole
+    chunks (the last step repeated, its results dropped) so that one shape is compiled."""
+    global _compiled_pair_chunk
+    e, t, n = positions.shape[:3]
+    before = ((pairwise_distances(start) < d_safe) & counted).unsqueeze(1)  # (E, 1, N, N): the pairs close at the start
+    a_fm, edges, counted = (x.unsqueeze(1) if x.dim() == 3 else x for x in (a_fm, edges, counted))  # (E, N, N) -> (E, 1, N, N)
+    n_edges = edges.sum((-1, -2)).clamp_min(1)  # (E, 1) or ()
+    step_chunk = min(t, max(1, (chunk_elements or METRIC_CHUNK_ELEMENTS) // max(1, e * n * n)))
+    chunk = _pair_chunk
+    if compiled:
+        _compiled_pair_chunk = _compiled_pair_chunk or torch.compile(_pair_chunk, dynamic=False)
+        chunk = _compiled_pair_chunk
+        padding = -t % step_chunk
+        positions = torch.cat([positions, positions[:, -1:].expand(e, padding, n, 2)], dim=1) if padding else positions
+    parts = []
+    for s in range(0, positions.shape[1], step_chunk):
+        *stats, before = chunk(positions[:, s: s + step_chunk], before, a_fm, edges, counted, n_edges, d_safe)
+        parts.append(stats)
+    names = ("edge_error", "worst_edge", "new_contacts", "any_close", "min_distance")
+    return {name: torch.cat([part[i] for part in parts], dim=1)[:, :t] for i, name in enumerate(names)}
+
+
 def episode_metrics(rollout: TensorDictBase, a_fm: Tensor, active: Tensor, d_safe: float = 1.0, edge_mask: Tensor | None = None,
-                    a_gfm: Tensor | None = None, present: Tensor | None = None) -> dict[str, Tensor]:
+                    a_gfm: Tensor | None = None, present: Tensor | None = None, chunk_elements: int | None = None,
+                    compiled: bool = False) -> dict[str, Tensor]:
     """Per-episode metrics ``(E,)`` of the first episode of every sub-env; see the module docstring.
 
     ``rollout``: batch ``(E, T)`` with ``("agents", "position")``, ``("next", "agents", "position")``,
@@ -77,6 +135,9 @@ def episode_metrics(rollout: TensorDictBase, a_fm: Tensor, active: Tensor, d_saf
     With ``a_gfm`` ``(N,)`` and ``"goal"`` in the rollout, also ``final_worst_error``. Each episode
     its own team (a mixture): ``a_fm`` ``(E, N, N)``, ``active`` ``(E, N)``, ``edge_mask`` ``(E, N, N)``,
     ``a_gfm`` ``(E, N)``, and ``present`` ``(E, N)`` (the return averages over present agents).
+    ``chunk_elements``: the pairwise tensors are built a few steps at a time, ``(E, t, N, N)`` of at most this
+    many elements (default ``METRIC_CHUNK_ELEMENTS``), so that no ``(E, T, N, N)`` tensor is ever whole; ``compiled``:
+    through ``torch.compile`` (:func:`pair_step_stats`).
     """
     per_step = (lambda t: t.unsqueeze(1)) if active.dim() == 2 else (lambda t: t)  # (E, ...) -> (E, 1, ...) against (E, T, ...)
     done = rollout["next", "done"].squeeze(-1)
@@ -89,23 +150,18 @@ def episode_metrics(rollout: TensorDictBase, a_fm: Tensor, active: Tensor, d_saf
     n = positions.shape[-2]
     eye = torch.eye(n, dtype=torch.bool, device=positions.device)
     edges = (~eye if edge_mask is None else edge_mask & ~eye) & active.unsqueeze(-1) & active.unsqueeze(-2)
-    pair = pairwise_distances(positions)  # (E, T, N, N)
-    edge_error = ((pair - per_step(a_fm)).abs() * per_step(edges)).sum((-1, -2)) / per_step(edges.sum((-1, -2))).clamp_min(1)  # (E, T)
+    # Pairs with at least one cooperative agent: two scripted agents (the paper's Fig. 7 sends both
+    # non-cooperative agents to the goal, where they meet in every episode) are no policy's contact.
+    upper = torch.triu(torch.ones(n, n, dtype=torch.bool, device=positions.device), diagonal=1)
+    counted = upper & (active.unsqueeze(-1) | active.unsqueeze(-2))  # (N, N) or (E, N, N)
+    pairs = pair_step_stats(positions, start, a_fm, edges, counted, d_safe, chunk_elements, compiled)
+    edge_error = pairs["edge_error"]  # (E, T)
 
     reached = rollout["next", "formation_reached"].squeeze(-1) & mask
     first_reach = torch.where(reached.any(-1), reached.float().argmax(-1).float() + 1, torch.full_like(last, math.nan, dtype=torch.float))
-
-    # Pairs with at least one cooperative agent: two scripted agents (the paper's Fig. 7 sends both
-    # non-cooperative agents to the goal, where they meet in every episode) are no policy's contact.
-    upper = torch.triu(torch.ones(n, n, dtype=torch.bool, device=pair.device), diagonal=1)
-    counted = upper & (active.unsqueeze(-1) | active.unsqueeze(-2))  # (N, N) or (E, N, N)
-    close = (pair < d_safe) & per_step(counted)  # (E, T, N, N)
-    close_before = torch.cat([((pairwise_distances(start) < d_safe) & counted).unsqueeze(1), close[:, :-1]], dim=1)
-    contacts = ((close & ~close_before).flatten(-2).sum(-1) * mask).sum(-1)  # (E,)
-    collided = (close.flatten(-2).any(-1) & mask).any(-1)
-
-    off_diag = pair.masked_fill(~per_step(counted | counted.transpose(-1, -2)), math.inf).flatten(-2).min(-1).values  # (E, T)
-    min_distance = off_diag.masked_fill(~mask, math.inf).min(-1).values
+    contacts = (pairs["new_contacts"] * mask).sum(-1)  # (E,)
+    collided = (pairs["any_close"] & mask).any(-1)
+    min_distance = pairs["min_distance"].masked_fill(~mask, math.inf).min(-1).values
 
     path = torch.cat([start.unsqueeze(1), positions], dim=1)
     step_len = torch.linalg.vector_norm(path[:, 1:] - path[:, :-1], dim=-1) * steps.unsqueeze(-1)  # (E, T, N)
@@ -120,8 +176,7 @@ def episode_metrics(rollout: TensorDictBase, a_fm: Tensor, active: Tensor, d_saf
     if a_gfm is not None and "goal" in rollout.keys():
         ring_error = (torch.linalg.vector_norm(positions - rollout["goal"].unsqueeze(-2), dim=-1) - per_step(a_gfm)).abs()  # (E, T, N)
         worst_ring = ring_error.masked_fill(~per_step(active), 0.0).amax(-1)
-        worst_edge = ((pair - per_step(a_fm)).abs() * per_step(edges)).flatten(-2).amax(-1)
-        extra["final_worst_error"] = _take_last(torch.maximum(worst_ring, worst_edge), last)
+        extra["final_worst_error"] = _take_last(torch.maximum(worst_ring, pairs["worst_edge"]), last)
     if "obstacles" in rollout.keys() and rollout["obstacles"].shape[-2]:
         extra["obstacle_contacts"] = obstacle_contacts(start, positions, rollout["obstacles"], per_step(active), mask, d_safe)
     return {
@@ -169,30 +224,27 @@ def scenario_metrics(rollout: TensorDictBase) -> dict[str, Tensor]:
     }
 
 
-#: the metrics' pairwise tensors ``(e, T, N, N)`` hold at most this many elements: episodes are measured in chunks
-METRIC_CHUNK_ELEMENTS = 2**24
-
-
-def task_metrics(rollout: TensorDictBase, task, chunk_elements: int = METRIC_CHUNK_ELEMENTS) -> dict[str, Tensor]:
+def task_metrics(rollout: TensorDictBase, task, chunk_elements: int = METRIC_CHUNK_ELEMENTS, compiled: bool = False) -> dict[str, Tensor]:
     """:func:`episode_metrics` of a rollout of ``task`` (a ``formation.task.FormationTask``, or any
     description with ``a_fm``, ``active``, ``d_safe`` and ``edges``); of a mixture, with each episode's team;
     with assigned slots, each episode's slots at its end; ``task`` None (a VMAS scenario of VMAS's own): :func:`scenario_metrics`.
 
-    Episodes are measured in chunks whose ``(e, T, N, N)`` pairwise tensors hold at most ``chunk_elements``
-    elements each (every metric is per episode: the chunks change no value), so the memory stays that of the rollout.
+    Episodes, and their steps, are measured in chunks whose ``(e, t, N, N)`` pairwise tensors hold at most
+    ``chunk_elements`` elements each (every metric is per episode: the chunks change no value), so the memory stays
+    that of the rollout. ``compiled``: the pairwise maths through ``torch.compile`` (``env.compile``: at a thousand agents).
     """
     if task is None:
         return scenario_metrics(rollout)
-    e, t = rollout.batch_size[:2]
+    e = rollout.batch_size[0]
     n = rollout["next", "agents", "position"].shape[-2]
-    per_chunk = max(1, chunk_elements // (t * n * n))
+    per_chunk = max(1, chunk_elements // (n * n))  # episodes of which one step's pairs fit
     if e <= per_chunk:
-        return _task_metrics(rollout, task)
-    parts = [_task_metrics(rollout[i: i + per_chunk], task) for i in range(0, e, per_chunk)]
+        return _task_metrics(rollout, task, chunk_elements, compiled)
+    parts = [_task_metrics(rollout[i: i + per_chunk], task, chunk_elements, compiled) for i in range(0, e, per_chunk)]
     return {name: torch.cat([part[name] for part in parts]) for name in parts[0]}
 
 
-def _task_metrics(rollout: TensorDictBase, task) -> dict[str, Tensor]:
+def _task_metrics(rollout: TensorDictBase, task, chunk_elements: int, compiled: bool) -> dict[str, Tensor]:
     team_index = rollout["team"][:, 0, 0] if "team" in rollout.keys() else None
     slot_of = None
     if ("agents", "slot") in rollout.keys(True):  # the slots at the episode's end (env.reassign_on_failure changes them)
@@ -201,9 +253,27 @@ def _task_metrics(rollout: TensorDictBase, task) -> dict[str, Tensor]:
     roles = rollout["agents", "role"][:, 0] if ("agents", "role") in rollout.keys(True) else None
     if team_index is not None or slot_of is not None or roles is not None:  # each episode its own team, slots or roles
         team = task.episode_team(team_index, slot_of, roles)
-        return episode_metrics(rollout, team.a_fm, team.active.expand(team.a_gfm.shape), task.d_safe, team.edges, team.a_gfm,
-                               team.present.expand(team.a_gfm.shape))
-    return episode_metrics(rollout, task.a_fm, task.active, task.d_safe, task.edges, task.formation.a_gfm)
+        metrics = episode_metrics(rollout, team.a_fm, team.active.expand(team.a_gfm.shape), task.d_safe, team.edges, team.a_gfm,
+                                  team.present.expand(team.a_gfm.shape), chunk_elements, compiled)
+    else:
+        team = task.episode_team(None) if hasattr(task, "episode_team") else None  # None: a bare description
+        metrics = episode_metrics(rollout, task.a_fm, task.active, task.d_safe, task.edges, task.formation.a_gfm,
+                                  chunk_elements=chunk_elements, compiled=compiled)
+    config = getattr(task, "config", None)
+    if team is not None and config is not None and (config.noncooperative or config.noncooperative_prob > 0):  # intruders possible
+        intruders = (team.present & team.noncooperative).expand(rollout.batch_size[0], -1)  # (E, N)
+        metrics["infeasible_slots"] = infeasible_slots(team.a_gfm, team.active, intruders, task.d_safe)
+    return metrics
+
+
+def infeasible_slots(a_gfm: Tensor, active: Tensor, intruders: Tensor, d_safe: float) -> Tensor:
+    """``(E,)`` float: the cooperative agents whose slot no one can take, for ``a_gfm`` ``(..., N)`` (agent-indexed: each
+    agent's slot), ``active`` ``(..., N)`` and ``intruders`` ``(E, N)`` bool (present non-cooperative agents): a slot
+    closer than d_safe to the goal, where the intruders park. Swap and greedy slots give such slots to the intruders
+    (``teams.parked_slots_to_intruders``): a count above 0 says an episode was infeasible, not that the policy failed."""
+    e, n = intruders.shape
+    blocked = (active.expand(e, n) & (a_gfm.expand(e, n) < d_safe)).sum(-1)
+    return (blocked * intruders.any(-1)).float()
 
 
 def summarize(metrics: dict[str, Tensor], n_boot: int = 1000, seed: int = 0) -> dict[str, dict[str, float]]:

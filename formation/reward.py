@@ -68,15 +68,15 @@ def edge_error_sums(edge_error: Tensor, edge_mask: Tensor | None = None) -> Tens
     """``(..., N, N)`` edge errors | |p_i - p_j| - A_FM_ij | -> ``(..., N)`` their sum over the
     formation-graph edges j != i of each agent (eq. 6 without its weight)."""
     n = edge_error.shape[-1]
-    edges = _off_diagonal(n, edge_error.device, edge_mask).to(edge_error.dtype)
-    return (edge_error * edges).sum(-1)
+    edges = _off_diagonal(n, edge_error.device, edge_mask)
+    return torch.where(edges, edge_error, 0.0).sum(-1)  # not a product with the mask made floats: 1.6x faster at (20, 1000, 1000)
 
 
 def collision_counts(pair_dist: Tensor, d_safe: float = 1.0) -> Tensor:
     """``(..., N, N)`` pairwise distances -> ``(..., N)`` number of others closer than d_safe (float)."""
     n = pair_dist.shape[-1]
     others = ~torch.eye(n, dtype=torch.bool, device=pair_dist.device)
-    return ((pair_dist < d_safe) & others).sum(-1).to(pair_dist.dtype)
+    return ((pair_dist < d_safe) & others).sum(-1, dtype=pair_dist.dtype)  # summed as floats: a bool sum goes through int64, 1.7x slower
 
 
 def reward_terms_from_sums(
@@ -212,7 +212,7 @@ def formation_reached_from_errors(
     """:func:`formation_reached` from ``edge_error`` ``(..., N, N)`` and ``ring_error`` ``(..., N)``."""
     n = edge_error.shape[-1]
     edges = _off_diagonal(n, edge_error.device, edge_mask) & active.unsqueeze(-1) & active.unsqueeze(-2)
-    worst_edge = (edge_error * edges.to(edge_error.dtype)).flatten(-2).amax(-1)
+    worst_edge = torch.where(edges, edge_error, 0.0).flatten(-2).amax(-1)
     return rings_reached_from_errors(ring_error, active, d_wp) & (worst_edge < d_wp)
 
 

@@ -25,7 +25,8 @@ from torch import Tensor
 from formation.config import ConfigError, FormationConfig
 from formation.shapes import BUILTIN_SHAPES, Formation, FormationError, make_formation
 
-__all__ = ["Team", "TeamPool", "fixed_team", "failure_reassignment", "greedy_assignment", "random_roles", "swap_refined_assignment",
+__all__ = ["Team", "TeamPool", "fixed_team", "failure_reassignment", "greedy_assignment", "parked_slots_to_intruders", "random_roles",
+           "swap_refined_assignment",
            "MIXED", "ROLE_COOPERATIVE", "ROLE_NONCOOPERATIVE", "ROLE_FAILING"]
 
 MIXED = "mixed"  # formation.name of a mixture of teams
@@ -249,6 +250,35 @@ def swap_refined_assignment(starts: Tensor, slots: Tensor, active: Tensor, slot_
         r, i, j = rows[one], (flat // n)[one], (flat % n)[one]
         slot_i, slot_j = slot_of[r, i], slot_of[r, j]
         slot_of[r, i], slot_of[r, j] = slot_j, slot_i
+    return slot_of
+
+
+def parked_slots_to_intruders(slot_of: Tensor, a_gfm: Tensor, noncooperative: Tensor, active: Tensor, radius: float) -> Tensor:
+    """``(E, N)`` long: ``slot_of`` ``(E, N)`` with every slot closer than ``radius`` to the goal (``a_gfm`` ``(..., N)``,
+    slot-indexed) that an ``active`` agent holds swapped with the slot of a ``noncooperative`` agent (both ``(..., N)``
+    bool) that holds none such. A non-cooperative agent flies to the goal and parks there: a cooperative agent
+    sent to a slot within d_safe of it could never take it (a grid's centre slot, a V's apex, an X's centre).
+
+    One swap per episode a round, at most as many rounds as such slots (one or two for shapes whose slots are
+    >= d_safe apart); episodes with more such slots than non-cooperative agents keep the rest (the metrics count
+    them: ``infeasible_slots``)."""
+    e, n = slot_of.shape
+    blocked = a_gfm.expand(e, n) < radius  # (E, slot)
+    if not bool((blocked.any(-1) & noncooperative.expand(e, n).any(-1)).any()):
+        return slot_of
+    slot_of = slot_of.clone()
+    rows = torch.arange(e, device=slot_of.device)
+    for _ in range(int(blocked.sum(-1).max())):
+        on_blocked = blocked.gather(1, slot_of)  # (E, agent)
+        holder = active.expand(e, n) & on_blocked
+        intruder = noncooperative.expand(e, n) & ~on_blocked
+        swap = holder.any(-1) & intruder.any(-1)
+        if not swap.any():
+            break
+        h, q = holder.float().argmax(-1)[swap], intruder.float().argmax(-1)[swap]  # the first of each
+        r = rows[swap]
+        slot_h, slot_q = slot_of[r, h], slot_of[r, q]
+        slot_of[r, h], slot_of[r, q] = slot_q, slot_h
     return slot_of
 
 

@@ -371,13 +371,32 @@ def test_the_kept_rollout_is_env_rollout_without_the_observations():
 
 
 def test_metrics_in_chunks_equal_metrics_at_once():
-    """Chunks of episodes change no metric of a mixture with slots and random roles."""
+    """Chunks of episodes and of steps change no metric of a mixture with slots and random roles: contacts that span
+    two chunks of steps are counted once (a 1,000-agent rollout is measured a few steps at a time)."""
     from formation.metrics import task_metrics
 
     env = _mixture_env(num_envs=12)
     rollout = run_episodes(env, None, seed=4)
     whole = task_metrics(rollout, env.task, chunk_elements=2**40)
-    n, t = env.n_agents, env.config.max_steps
-    chunked = task_metrics(rollout, env.task, chunk_elements=5 * t * n * n)  # chunks of 5, 5 and 2 episodes
-    for name in whole:
-        torch.testing.assert_close(chunked[name], whole[name], equal_nan=True, rtol=0, atol=0)
+    assert whole["collisions"].sum() > 0  # random actions: contacts, so the carry across chunks is exercised
+    n = env.n_agents
+    for elements in (5 * n * n, 5 * 7 * n * n, 12 * 64 * n * n):  # 5 episodes a step at a time, 5 x 7 steps, 12 x 64
+        chunked = task_metrics(rollout, env.task, chunk_elements=elements)
+        for name in whole:
+            torch.testing.assert_close(chunked[name], whole[name], equal_nan=True, rtol=0, atol=0, msg=f"{name}, {elements}")
+
+
+def test_compiled_metrics_are_the_eager_ones():
+    """``env.compile``'s metrics (the pairwise maths through torch.compile, steps padded to whole chunks of 7) count
+    the same contacts and successes as the eager ones, and the same errors and distances to float rounding."""
+    from formation.metrics import task_metrics
+
+    env = _mixture_env(num_envs=6)
+    rollout = run_episodes(env, None, seed=4)
+    eager = task_metrics(rollout, env.task)
+    compiled = task_metrics(rollout, env.task, chunk_elements=6 * 7 * env.n_agents**2, compiled=True)
+    assert eager["collisions"].sum() > 0
+    for name in ("success", "collisions", "goal_reached", "time_to_goal"):
+        assert torch.equal(compiled[name].nan_to_num(-1), eager[name].nan_to_num(-1)), name
+    for name in eager:
+        torch.testing.assert_close(compiled[name], eager[name], equal_nan=True, rtol=1e-5, atol=1e-5, msg=name)

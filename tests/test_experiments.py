@@ -41,7 +41,7 @@ def run_script(name: str, *argv: str, monkeypatch, capsys) -> str:
 
 def test_every_script_has_a_smoke_test():
     tested = {"comparison_table", "contact_diagnosis", "dip_rate", "draw_formations", "generalist_map", "generalist_scaling",
-              "generalist_table", "holding_diagnosis", "model_card", "results", "slot_oracle", "team_grid", "tune_classical"}
+              "generalist_table", "holding_diagnosis", "model_card", "results", "scale_suite", "slot_oracle", "team_grid", "tune_classical"}
     assert {p.stem for p in EXPERIMENTS.glob("*.py")} == tested
 
 
@@ -83,6 +83,14 @@ def test_the_generalist_scripts(generalist, monkeypatch, capsys, tmp_path):
     assert (tmp_path / "scaling.png").is_file() and "| V-3 | 5 |" in (tmp_path / "scaling.md").read_text()
     out = run_script("generalist_table", str(generalist), "--episodes", "2", "--only", "v3", monkeypatch=monkeypatch, capsys=capsys)
     assert "| V-3 |" in out
+
+
+def test_the_scale_suite_evaluates_each_seed_of_a_run(generalist, monkeypatch, capsys, tmp_path):
+    out = run_script("scale_suite", "validation", "--run", str(generalist), "--episodes", "2", "--only", "x-13, agent 3 non-cooperative",
+                     "--out", str(tmp_path), monkeypatch=monkeypatch, capsys=capsys)
+    row = json.loads((tmp_path / "validation.json").read_text())["rows"]["x-13, agent 3 non-cooperative"]
+    assert set(row) == {f"{generalist.name}/seed_0", f"{generalist.name}/seed_1"} and "| x-13, agent 3 non-cooperative |" in out
+    assert all(r["infeasible"] == 0.0 for r in row.values()), row  # the centre goes to the intruder
 
 
 def test_scripts_without_a_run(monkeypatch, capsys, tmp_path):

@@ -300,3 +300,37 @@ def test_random_roles_one_scripted_and_one_failing_agent_per_episode():
     # the episodes' success ignores both: the metrics read the roles
     team = env.task.episode_team(None, None, roles)
     assert (team.active.sum(-1) == 3).all()
+
+
+def test_a_slot_where_the_intruders_park_goes_to_an_intruder():
+    """A non-cooperative agent flies to the goal and parks there: the grid's centre slot (on the goal) goes to it,
+    not to a cooperative agent that could never take it; the others keep a full assignment (a permutation)."""
+    from formation.teams import parked_slots_to_intruders
+
+    grid = make_formation("grid", 9)
+    centre = int(grid.a_gfm.argmin())
+    assert float(grid.a_gfm[centre]) < 1.0
+    slot_of = torch.stack([torch.arange(9), torch.arange(9).roll(1), torch.arange(9)])  # (3, 9): agent 4 / 5 / 4 on the centre
+    intruders = torch.zeros(3, 9, dtype=torch.bool)
+    intruders[0, 0] = intruders[1, 8] = True  # episode 2: no intruder
+    active = ~intruders
+    fixed = parked_slots_to_intruders(slot_of, grid.a_gfm, intruders, active, radius=1.0)
+    assert fixed[0, 0] == centre and fixed[1, 8] == centre and torch.equal(fixed[2], slot_of[2])
+    assert fixed[0, 4] == 0 and fixed[1, 5] == slot_of[1, 8]  # the two swapped their slots
+    assert all(sorted(row.tolist()) == list(range(9)) for row in fixed)
+    # the metric: with the swap no slot is infeasible; on fixed slots (no swap) the centre's holder is counted
+    from formation.metrics import infeasible_slots
+
+    a_gfm_of = lambda s: grid.a_gfm[s]  # noqa: E731  (each agent's slot's A_GFM)
+    assert infeasible_slots(a_gfm_of(fixed), active, intruders, 1.0).tolist() == [0.0, 0.0, 0.0]
+    assert infeasible_slots(a_gfm_of(slot_of), active, intruders, 1.0).tolist() == [1.0, 1.0, 0.0]
+
+
+def test_intruders_parked_inside_a_grid_leave_no_infeasible_slot_in_an_evaluation():
+    """Swap slots with agent 0 non-cooperative on grid-9: every episode's centre slot is agent 0's (0 infeasible);
+    on fixed slots agent 4 holds it in every episode (1 infeasible, which the metrics report)."""
+    for assignment, expected in (("swap", 0.0), ("fixed", 1.0)):
+        env = FormationEnv(make_formation("grid", 9), dataclasses.replace(SLOT_OBS, slot_assignment=assignment, noncooperative=[0],
+                                                                          max_steps=5), TEAM_SLOT, num_envs=8, seed=0)
+        metrics = task_metrics(run_episodes(env, None, seed=1), env.task)
+        assert metrics["infeasible_slots"].tolist() == [expected] * 8, assignment

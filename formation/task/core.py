@@ -156,7 +156,7 @@ class FormationTask:
         reward, terms, r_obstacle = rewarder.reward(errors, pair_dist, positions, obstacles, team)
         info = {
             "goal_error": errors.ring_error,
-            "formation_error": errors.edge_error_sum / team.edges.sum(-1).clamp_min(1),
+            "formation_error": errors.edge_error_sum / team.edges.sum(-1, dtype=errors.edge_error_sum.dtype).clamp_min(1),
             "collisions": errors.collisions,
             "r_goal": terms.goal,
             "r_formation": terms.formation,

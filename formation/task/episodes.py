@@ -15,7 +15,8 @@ from torch import Tensor
 
 from formation.config import EnvConfig, RewardConfig, SlotAssignment, SlotFrame, require
 from formation.shapes import Formation
-from formation.teams import MIXED, Team, TeamPool, failure_reassignment, greedy_assignment, random_roles, swap_refined_assignment
+from formation.teams import (MIXED, Team, TeamPool, failure_reassignment, greedy_assignment, parked_slots_to_intruders, random_roles,
+                             swap_refined_assignment)
 
 __all__ = ["Episodes", "EpisodeSampler", "time_limit", "with_time_limit"]
 
@@ -149,6 +150,7 @@ class EpisodeSampler:
             team = self.episode_team(team_index, roles=roles)
             slots = self.start_slots(starts, goal, team)
             slot_of = greedy_assignment(starts, slots, team.active)
+            slot_of = parked_slots_to_intruders(slot_of, team.a_gfm, team.present & team.noncooperative, team.active, self.d_safe)
             if self.slot_assignment is SlotAssignment.swap:
                 slot_of = swap_refined_assignment(starts, slots, team.active, slot_of)
         return Episodes(starts, goal, obstacles, team_index, slot_of, roles, fail_at)

@@ -1,0 +1,114 @@
+"""The generalist at scale: crowds, intruders inside the formation, failures and a thousand agents, for one or more
+policies side by side (the shipped one, each seed of a run), one ``evaluate.py`` process a row.
+
+    .venv/bin/python experiments/scale_suite.py bars --policy generalist --run outputs/crowd30_k6 [--episodes 200]
+    .venv/bin/python experiments/scale_suite.py validation --run outputs/<run>         # which seed ships
+    .venv/bin/python experiments/scale_suite.py thousand --policy generalist --episodes 20
+
+``bars``: the scenarios the generalist's scale targets are set on (lines, dense lattices, large circles, random
+slots, intruders parked inside filled shapes, failing agents). ``validation``: a suite fixed before the run it
+chooses from was evaluated, disjoint from the model card's rows and from ``bars``: a seed is chosen on it, then
+measured on the others. ``thousand``: 1,000 agents (``env.compile=true``: the step's and the metrics' pairwise maths
+compiled). Every row: strict success % [95 % CI], contacts per episode, infeasible slots where intruders are, the time
+limit, wall seconds and peak memory of its process (read from the kernel). Results in ``<out>/<suite>.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from evaluation_memory import peak_rss  # noqa: E402  (benchmarks/: the peak memory of a child process)
+
+from formation.checkpoint import run_dir_of  # noqa: E402
+
+#: suite -> [(label, overrides)]
+SUITES = {
+    "bars": [
+        ("line-20", "formation=line formation.n_agents=20"),
+        ("line-30", "formation=line formation.n_agents=30"),
+        ("grid-25", "formation=grid formation.n_agents=25"),
+        ("grid-36", "formation=grid formation.n_agents=36"),
+        ("grid-49", "formation=grid formation.n_agents=49"),
+        ("circle-100", "formation=circle formation.n_agents=100"),
+        ("circle-200", "formation=circle formation.n_agents=200"),
+        ("random-20", "formation=random formation.n_agents=20"),
+        ("random-50", "formation=random formation.n_agents=50"),
+        ("grid-9, agent 0 non-cooperative", "formation=grid formation.n_agents=9 env.noncooperative=[0]"),
+        ("grid-25, agents 0, 1 non-cooperative", "formation=grid formation.n_agents=25 env.noncooperative=[0,1]"),
+        ("x-9, agent 0 non-cooperative", "formation=x formation.n_agents=9 env.noncooperative=[0]"),
+        ("v-15, agents 0, 5, 10 stop at step 20", "formation=v formation.n_agents=15 env.failed_agents=[0,5,10] env.fail_step=20"),
+        ("circle-50, 10 agents stop at step 20", "formation=circle formation.n_agents=50 env.failed_agents=[0,5,10,15,20,25,30,35,40,45] env.fail_step=20"),
+    ],
+    "validation": [
+        ("line-24", "formation=line formation.n_agents=24"),
+        ("grid-30", "formation=grid formation.n_agents=30"),
+        ("circle-75", "formation=circle formation.n_agents=75"),
+        ("random-35", "formation=random formation.n_agents=35"),
+        ("x-13, agent 3 non-cooperative", "formation=x formation.n_agents=13 env.noncooperative=[3]"),
+        ("diamond-16, agents 2, 9 stop at step 30", "formation=diamond formation.n_agents=16 env.failed_agents=[2,9] env.fail_step=30"),
+    ],
+    "thousand": [
+        ("grid-1000", "formation=grid formation.n_agents=1000 env.compile=true"),
+        ("random-1000", "formation=random formation.n_agents=1000 env.compile=true"),
+        ("circle-1000", "formation=circle formation.n_agents=1000 env.compile=true"),
+    ],
+}
+
+
+def evaluate(source: str, overrides: str, episodes: int) -> dict:
+    """One row for one policy (``policy=<name>`` or ``eval.checkpoint=<path>``), in its own process."""
+    with tempfile.TemporaryDirectory() as out:
+        command = [sys.executable, "evaluate.py", source, *overrides.split(), f"episodes={episodes}", "eval.gif=false",
+                   "eval.name=suite", f"hydra.run.dir={out}"]
+        peak_gib, seconds, code, errors = peak_rss(command)
+        if code:
+            return {"error": errors.strip().splitlines()[-1] if errors.strip() else f"exit {code}"}
+        found = list(Path(out).rglob("metrics.json"))  # policy=<name> writes under the run dir; a checkpoint under its run's eval/
+        checkpoint = source.removeprefix("eval.checkpoint=")
+        path = found[0] if found else run_dir_of(Path(checkpoint)) / "eval" / "suite" / "metrics.json"
+        metrics = json.loads(path.read_text())
+    s = metrics["summary"]
+    return {"success": s["success"]["mean"], "ci": [s["success"]["ci_low"], s["success"]["ci_high"]], "contacts": s["collisions"]["mean"],
+            "infeasible": s.get("infeasible_slots", {}).get("mean"), "max_steps": metrics["max_steps"], "seconds": seconds, "peak_gib": peak_gib,
+            "command": f"python evaluate.py {source} {overrides} episodes={episodes}"}
+
+
+def cell(row: dict) -> str:
+    if "error" in row:
+        return f"error: {row['error'][:60]}"
+    infeasible = "" if row["infeasible"] is None else f", {row['infeasible']:.2f} infeasible"
+    return (f"{100 * row['success']:.1f} [{100 * row['ci'][0]:.1f}, {100 * row['ci'][1]:.1f}], {row['contacts']:.3f} contacts{infeasible} "
+            f"({row['max_steps']} steps, {row['seconds']:.0f} s, {row['peak_gib']:.2f} GiB)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("suite", choices=sorted(SUITES))
+    parser.add_argument("--policy", nargs="*", default=[], help="shipped policies by name (policies/<name>)")
+    parser.add_argument("--run", nargs="*", default=[], type=Path, help="training runs: each seed's last.pt")
+    parser.add_argument("--episodes", type=int, default=200)
+    parser.add_argument("--only", nargs="*", help="labels of the rows to run")
+    parser.add_argument("--out", type=Path, default=ROOT / "outputs" / "scale_suite")
+    args = parser.parse_args()
+    sources = {name: f"policy={name}" for name in args.policy}
+    for run in args.run:
+        sources |= {f"{run.name}/{m.name}": f"eval.checkpoint={m / 'checkpoints' / 'last.pt'}" for m in sorted(run.glob("seed_*"))}
+    rows = [(label, o) for label, o in SUITES[args.suite] if args.only is None or label in args.only]
+    args.out.mkdir(parents=True, exist_ok=True)
+    results = {}
+    print(f"| scenario | {' | '.join(sources)} |\n|---|" + "---|" * len(sources), flush=True)
+    for label, overrides in rows:
+        results[label] = {name: evaluate(source, overrides, args.episodes) for name, source in sources.items()}
+        print(f"| {label} | " + " | ".join(cell(r) for r in results[label].values()) + " |", flush=True)
+        (args.out / f"{args.suite}.json").write_text(json.dumps({"episodes": args.episodes, "rows": results}, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
