@@ -63,6 +63,9 @@ nav:
       - BenchMARL side by side: notes/benchmarl.md
       - Defaults for any team: notes/any-team-defaults.md
       - Training at the machine's speed: notes/training-speed.md
+      - The time limit from the team: notes/time-limit.md
+      - A thousand agents: notes/thousand-agents.md
+      - Crowds: notes/crowds.md
       - Removed switches: notes/removed-switches.md
   - Reference:
       - Configuration: reference/config.md

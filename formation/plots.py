@@ -12,6 +12,7 @@ matplotlib.use("Agg")  # no display needed
 import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
 from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
+from matplotlib.collections import EllipseCollection, LineCollection  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 from torch import Tensor  # noqa: E402
 
@@ -30,25 +31,48 @@ def _episode(rollout, index: int):
     return path.cpu(), rollout["goal"][index, 0].cpu(), obstacles.cpu()
 
 
+#: beyond this many agents a picture draws each agent's edges to its 3 nearest partners, not the whole graph
+DRAWN_GRAPH_UP_TO = 30
+
+
+def _drawn_edges(final: Tensor, edges: Tensor, cooperative: Tensor) -> Tensor:
+    """``(K, 2)`` the agent pairs ``i < j`` whose formation edge a picture draws, of ``final`` ``(N, 2)``, ``edges``
+    ``(N, N)`` bool and ``cooperative`` ``(N,)`` bool: every one up to ``DRAWN_GRAPH_UP_TO`` agents, beyond each
+    agent's 3 nearest (the complete graph of 1,000 agents is half a million lines)."""
+    n = final.shape[0]
+    keep = edges & cooperative.unsqueeze(0) & cooperative.unsqueeze(1) & ~torch.eye(n, dtype=torch.bool)
+    if n > DRAWN_GRAPH_UP_TO:
+        dist = torch.cdist(final, final).masked_fill(~keep, float("inf"))
+        nearest = dist.topk(min(3, n - 1), dim=-1, largest=False)
+        near = torch.zeros_like(keep).scatter_(1, nearest.indices, nearest.values.isfinite())
+        keep = near | near.T
+    return torch.triu(keep, diagonal=1).nonzero()
+
+
 def _draw_scene(ax, path, goal, obstacles, formation: Formation, noncooperative: Sequence[int], d_safe: float, upto: int | None = None):
+    """One episode on ``ax``: ``path`` ``(T + 1, N, 2)``, ``goal`` ``(2,)``, ``obstacles`` ``(M, 3)``; the agents' paths,
+    final markers, d_safe discs and the final formation's edges as one collection each (1,000 agents draw in a second)."""
     t = path.shape[0] - 1 if upto is None else upto
-    path = path.numpy() if isinstance(path, torch.Tensor) else path  # matplotlib takes arrays (a tensor warns on NumPy 2)
+    path = path if isinstance(path, torch.Tensor) else torch.as_tensor(path)
     final = path[t]
+    n = formation.n_agents
+    scripted = torch.zeros(n, dtype=torch.bool)
+    scripted[list(noncooperative)] = True
     ax.add_patch(Circle(goal.tolist(), 0.25, color="red", zorder=3))
     for x, y, r in obstacles.tolist():
         if abs(x) < 1e3:
             ax.add_patch(Circle((x, y), r, color="black", zorder=2))
-    edges = formation.edge_mask.cpu()
-    n = formation.n_agents
-    for i in range(n):
-        for j in range(i + 1, n):
-            if edges[i, j] and i not in noncooperative and j not in noncooperative:
-                ax.plot(*final[[i, j]].T, color="tab:gray", lw=0.6, alpha=0.6, zorder=1)
-    for i in range(n):
-        ax.plot(path[: t + 1, i, 0], path[: t + 1, i, 1], lw=1, color="tab:orange" if i in noncooperative else "tab:blue", alpha=0.7)
-        marker = "s" if i in noncooperative else "o"
-        ax.plot(*final[i], marker=marker, ms=9, color="tab:orange" if i in noncooperative else "tab:blue", zorder=4)
-        ax.add_patch(Circle(final[i].tolist(), d_safe / 2, fill=False, lw=0.5, color="tab:blue"))
+    pairs = _drawn_edges(final, formation.edge_mask.cpu(), ~scripted)
+    ax.add_collection(LineCollection(final[pairs].numpy(), colors="tab:gray", linewidths=0.6, alpha=0.6, zorder=1))
+    colours = ["tab:orange" if s else "tab:blue" for s in scripted.tolist()]
+    ax.add_collection(LineCollection(path[: t + 1].transpose(0, 1).numpy(), colors=colours, linewidths=1, alpha=0.7))
+    size = 9 if n <= DRAWN_GRAPH_UP_TO else max(1.5, 9 * (DRAWN_GRAPH_UP_TO / n) ** 0.5)
+    for mask, marker, colour in ((~scripted, "o", "tab:blue"), (scripted, "s", "tab:orange")):
+        if mask.any():
+            ax.plot(*final[mask].numpy().T, ls="", marker=marker, ms=size, color=colour, zorder=4)
+    ax.add_collection(EllipseCollection(d_safe, d_safe, 0.0, units="xy", offsets=final.numpy(), offset_transform=ax.transData,
+                                        facecolors="none", edgecolors="tab:blue", linewidths=0.5))
+    ax.autoscale_view()
     ax.set_aspect("equal")
     ax.grid(alpha=0.3)
 
