@@ -116,12 +116,15 @@ def pair_step_stats(positions: Tensor, start: Tensor, a_fm: Tensor, edges: Tenso
         chunk = _compiled_pair_chunk
         padding = -t % step_chunk
         positions = torch.cat([positions, positions[:, -1:].expand(e, padding, n, 2)], dim=1) if padding else positions
-    parts = []
+    names = ("edge_error", "worst_edge", "new_contacts", "any_close", "min_distance")
+    out = None  # allocated once: small results kept chunk by chunk between its big temporaries fragment the heap (GBs)
     for s in range(0, positions.shape[1], step_chunk):
         *stats, before = chunk(positions[:, s: s + step_chunk], before, a_fm, edges, counted, n_edges, d_safe)
-        parts.append(stats)
-    names = ("edge_error", "worst_edge", "new_contacts", "any_close", "min_distance")
-    return {name: torch.cat([part[i] for part in parts], dim=1)[:, :t] for i, name in enumerate(names)}
+        if out is None:
+            out = [x.new_empty(e, positions.shape[1]) for x in stats]
+        for kept, x in zip(out, stats):
+            kept[:, s: s + x.shape[1]] = x
+    return {name: kept[:, :t] for name, kept in zip(names, out)}
 
 
 def episode_metrics(rollout: TensorDictBase, a_fm: Tensor, active: Tensor, d_safe: float = 1.0, edge_mask: Tensor | None = None,
