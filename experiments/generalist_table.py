@@ -83,8 +83,9 @@ def main() -> None:
                       f"eval.episodes={args.episodes}", "eval.gif=false", f"eval.name={tagged}", f"hydra.run.dir={run / 'eval' / tagged}"])
         classical = ROOT / "outputs" / "eval" / "classical" / f"{name}_{args.episodes}"
         if not (classical / "classical" / "metrics.json").is_file():
-            generalist = json.loads(files[0].read_text())["config"]
-            evaluate(["eval.policy=classical", *scenario.split(), f"env.max_steps={generalist['env']['max_steps']}",
+            generalist = json.loads(files[0].read_text())  # the limit it was evaluated with (its config may say null)
+            steps = generalist.get("max_steps") or generalist["config"]["env"]["max_steps"]
+            evaluate(["eval.policy=classical", *scenario.split(), f"env.max_steps={steps}",
                       f"eval.episodes={args.episodes}", "eval.gif=false", f"hydra.run.dir={classical}"])
         values = success_of(files)
         mid, low, high = iqm_ci(values)

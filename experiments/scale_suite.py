@@ -44,7 +44,8 @@ SUITES = {
         ("grid-25, agents 0, 1 non-cooperative", "formation=grid formation.n_agents=25 env.noncooperative=[0,1]"),
         ("x-9, agent 0 non-cooperative", "formation=x formation.n_agents=9 env.noncooperative=[0]"),
         ("v-15, agents 0, 5, 10 stop at step 20", "formation=v formation.n_agents=15 env.failed_agents=[0,5,10] env.fail_step=20"),
-        ("circle-50, 10 agents stop at step 20", "formation=circle formation.n_agents=50 env.failed_agents=[0,5,10,15,20,25,30,35,40,45] env.fail_step=20"),
+        ("circle-50, 10 agents stop at step 20",
+         "formation=circle formation.n_agents=50 env.failed_agents=[0,5,10,15,20,25,30,35,40,45] env.fail_step=20"),
     ],
     "validation": [
         ("line-24", "formation=line formation.n_agents=24"),

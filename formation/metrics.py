@@ -24,8 +24,8 @@ Per-episode metrics (each ``(E,)``):
 * ``obstacle_contacts`` (with obstacles in the rollout): a cooperative agent (a disc of diameter
   d_safe) touching an obstacle, counted once per contact like ``collisions``. Reported, not part of
   ``success``: the paper's success has no obstacles.
-* ``infeasible_slots`` (where the env has non-cooperative agents, ``env.noncooperative`` or ``env.noncooperative_prob``): cooperative agents whose slot lies within d_safe
-  of the goal, where the non-cooperative agents park (:func:`infeasible_slots`).
+* ``infeasible_slots`` (where the env has non-cooperative agents: ``env.noncooperative``, ``env.noncooperative_prob``):
+  cooperative agents whose slot lies within d_safe of the goal, where those agents park (:func:`infeasible_slots`).
 """
 
 from __future__ import annotations

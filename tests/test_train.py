@@ -305,7 +305,11 @@ def test_experiment_presets_win_over_the_root_config():
     assert (generalist.formation.name, generalist.algo.batch_size, generalist.run.total_frames) == ("mixed", 512, 1_400_000)
     defaults = compose_config([])
     assert generalist.reward == defaults.reward and generalist.env.train_slot_assignment.value == "greedy"  # the defaults' recipe,
-    assert dataclasses.replace(generalist.env, train_slot_assignment=None, num_envs=defaults.env.num_envs) == defaults.env  # trained on greedy slots
+    assert dataclasses.replace(generalist.env, train_slot_assignment=None, num_envs=defaults.env.num_envs, max_steps=None) == defaults.env  # greedy
+    assert (generalist.env.max_steps, defaults.env.max_steps) == (150, None)  # the shipped generalist's episodes; the defaults' from the team
+    crowds = compose_config(["experiment=generalist_crowds"])  # the generalist's recipe on teams of up to 30
+    assert (crowds.formation.n_agents, crowds.env.max_steps, crowds.env.observed_neighbours, crowds.run.total_frames) == (30, None, 6, 1_400_000)
+    assert crowds.reward == generalist.reward and crowds.env.train_slot_assignment.value == "greedy"
     # the shipped generalist's collection (24 envs x 10 steps x 2 updates), trained to its whole budget
     assert (generalist.env.num_envs, generalist.run.steps_per_batch, generalist.algo.updates_per_step, generalist.run.stop_success) == (24, 10, 2.0, 0)
 
@@ -329,7 +333,7 @@ def test_a_run_cut_by_its_time_limit_before_its_frame_budget_says_so(tmp_path):
 
 
 @pytest.mark.parametrize("argv, line", [
-    (["formation=hexagon"], "error: formation=hexagon: conf/formation/ has no such option; known: circle, custom, diamond, grid, line, mixed, v, x"),
+    (["formation=hexagon"], "error: formation=hexagon: conf/formation/ has no such option; known: circle, custom, diamond, grid, line, mixed, random, v, x"),
     (["-m", "formation=v,hex"], "error: formation=hex: conf/formation/ has no such option"),
     (["formation=x", "formation.n_agents=6"], "error: formation 'x' cannot take n_agents = 6; it takes N = 4k + 1 >= 5 (paper: 5)"),
     (["env.observation=relative"], "error: env.neighbour_radius = 1.8 needs env.observation = slot"),
@@ -416,7 +420,7 @@ def test_integer_points_and_the_list_of_formations(tmp_path):
     config = load_config(compose_config(["formation=custom", "formation.n_agents=null", "formation.points=[[0,0],[2,0],[1,2]]"]))
     assert make_formation_from_config(config).n_agents == 3
     proc = run_train("formation=star", f"hydra.run.dir={tmp_path}", check=False)
-    assert proc.returncode != 0 and "known: circle, custom, diamond, grid, line, mixed, v, x" in proc.stderr
+    assert proc.returncode != 0 and "known: circle, custom, diamond, grid, line, mixed, random, v, x" in proc.stderr
     assert "base_" not in proc.stderr  # the schemas are not offered as formations
 
 
