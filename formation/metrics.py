@@ -228,8 +228,7 @@ def scenario_metrics(rollout: TensorDictBase) -> dict[str, Tensor]:
 
 
 def task_metrics(rollout: TensorDictBase, task, chunk_elements: int = METRIC_CHUNK_ELEMENTS, compiled: bool = False) -> dict[str, Tensor]:
-    """:func:`episode_metrics` of a rollout of ``task`` (a ``formation.task.FormationTask``, or any
-    description with ``a_fm``, ``active``, ``d_safe`` and ``edges``); of a mixture, with each episode's team;
+    """:func:`episode_metrics` of a rollout of ``task`` (a ``formation.task.FormationTask``); of a mixture, with each episode's team;
     with assigned slots, each episode's slots at its end; ``task`` None (a VMAS scenario of VMAS's own): :func:`scenario_metrics`.
 
     Episodes, and their steps, are measured in chunks whose ``(e, t, N, N)`` pairwise tensors hold at most
@@ -254,16 +253,14 @@ def _task_metrics(rollout: TensorDictBase, task, chunk_elements: int, compiled: 
         last = first_episode_mask(rollout["next", "done"].squeeze(-1)).sum(-1) - 1
         slot_of = _take_last(rollout["next", "agents", "slot"], last)
     roles = rollout["agents", "role"][:, 0] if ("agents", "role") in rollout.keys(True) else None
+    team = task.episode_team(team_index, slot_of, roles)  # all None: the run's one team
     if team_index is not None or slot_of is not None or roles is not None:  # each episode its own team, slots or roles
-        team = task.episode_team(team_index, slot_of, roles)
         metrics = episode_metrics(rollout, team.a_fm, team.active.expand(team.a_gfm.shape), task.d_safe, team.edges, team.a_gfm,
                                   team.present.expand(team.a_gfm.shape), chunk_elements, compiled)
     else:
-        team = task.episode_team(None) if hasattr(task, "episode_team") else None  # None: a bare description
         metrics = episode_metrics(rollout, task.a_fm, task.active, task.d_safe, task.edges, task.formation.a_gfm,
                                   chunk_elements=chunk_elements, compiled=compiled)
-    config = getattr(task, "config", None)
-    if team is not None and config is not None and (config.noncooperative or config.noncooperative_prob > 0):  # intruders possible
+    if task.config.noncooperative or task.config.noncooperative_prob > 0:  # intruders possible: the key in every chunk
         intruders = (team.present & team.noncooperative).expand(rollout.batch_size[0], -1)  # (E, N)
         metrics["infeasible_slots"] = infeasible_slots(team.a_gfm, team.active, intruders, task.d_safe)
     return metrics
