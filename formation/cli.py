@@ -104,7 +104,8 @@ def _is_plain_value_override(override: str) -> bool:
 
 
 def _resumed_config(cfg: DictConfig) -> tuple[DictConfig, Path, dict[str, Any]]:
-    """The checkpoint's own config, with this command line's plain ``key=value`` overrides on top."""
+    """The checkpoint's own config, with this command line's plain ``key=value`` overrides on top; says on stdout
+    which checkpoint and frame the run continues from."""
     path = find_checkpoint(cfg.resume, prefer=("last.pt", "best.pt"))
     state = load_checkpoint(path)
     if "member" in state:
@@ -116,6 +117,9 @@ def _resumed_config(cfg: DictConfig) -> tuple[DictConfig, Path, dict[str, Any]]:
     if bad:
         raise ConfigError(f"a resumed run keeps its config groups; only key=value overrides can change it, not {bad}")
     merged = OmegaConf.merge(OmegaConf.create(state["config"]), OmegaConf.from_dotlist(overrides))
+    counters = state.get("counters", {})
+    print(f"resuming from {path}: frame {counters.get('frames', 0):,} (per seed), {counters.get('minutes', 0.0):.1f} "
+          "training minutes so far", flush=True)
     return merged, run_dir_of(path), state
 
 

@@ -22,17 +22,18 @@ from formation.algorithms import architecture_keys
 from formation.baselines import ClassicalGains, make_classical_policy
 from formation.checkpoint import CheckpointError, config_mismatches, find_checkpoint, load_checkpoint, run_dir_of
 from formation.cli import load_config
+from formation.comparison import comparison_table, swept_overrides
 from formation.rundir import RunDirError, ensure_writable
 from formation.config import AgentFrame, Config, ConfigError, EnvBackend, ObservationMode, to_dict
 from formation.env import make_env
-from formation.metrics import METRIC_CHUNK_ELEMENTS, METRICS, episode_metrics, first_episode_mask, iqm_ci, summarize, task_metrics
+from formation.metrics import METRIC_CHUNK_ELEMENTS, METRICS, episode_metrics, first_episode_mask, summarize, task_metrics
 from formation.models import load_policy, make_actor
 from formation.plots import animate_episode, plot_error_histogram, plot_trajectories
 from formation.policies import BUILT_IN_POLICIES, load_shipped
 from formation.provenance import provenance
 from formation.report import episodes_for_player, write_report
 
-__all__ = ["run_episodes", "ROLLOUT_KEYS", "rollout_bytes", "check_fits", "evaluate_policy", "evaluate_from_config", "episode_metrics", "first_episode_mask", "summarize", "METRICS"]
+__all__ = ["run_episodes", "ROLLOUT_KEYS", "rollout_bytes", "check_fits", "evaluate_policy", "evaluate_from_config", "results_dir", "episode_metrics", "first_episode_mask", "summarize", "METRICS"]
 
 
 #: what the metrics, the pictures and the player read of a rollout: the observations and actions, most of
@@ -120,26 +121,25 @@ _SCENARIO_GROUPS = ("formation=", "env=", "reward=")
 _APPLIES_TO_EVALUATION = (*_SCENARIO_PREFIXES, *_SCENARIO_GROUPS, "eval.", "device=")
 
 
-def _markdown(rows: list[tuple[str, dict[str, dict[str, float]]]]) -> str:
-    names = [n for n in METRICS if n in rows[0][1]]
+def _markdown(label: str, summary: dict[str, dict[str, float]]) -> str:
+    names = [n for n in METRICS if n in summary]
     header = "| policy | " + " | ".join(names) + " |\n|---|" + "---:|" * len(names) + "\n"
-    lines = []
-    for label, summary in rows:
-        cells = [f"{summary[n]['mean']:.3g} [{summary[n]['ci_low']:.3g}, {summary[n]['ci_high']:.3g}]" for n in names]
-        lines.append(f"| {label} | " + " | ".join(cells) + " |")
-    return header + "\n".join(lines) + "\n"
+    cells = [f"{summary[n]['mean']:.3g} [{summary[n]['ci_low']:.3g}, {summary[n]['ci_high']:.3g}]" for n in names]
+    return header + f"| {label} | " + " | ".join(cells) + " |\n"
 
 
-def _aggregate(rows: list[tuple[str, dict[str, dict[str, float]]]], names=("success", "collisions", "final_worst_error")) -> str:
-    """Across runs (seeds): IQM [95 % bootstrap CI] and the worst run of each per-run mean."""
-    lines = [f"Across {len(rows)} runs (IQM [95 % CI over runs], worst run):", ""]
-    names = [n for n in names if n in rows[0][1]] or ["episode_return"]  # a VMAS scenario of its own: its return
-    for metric in names:
-        values = torch.tensor([summary[metric]["mean"] for _, summary in rows], dtype=torch.float64)
-        mid, low, high = iqm_ci(values)
-        worst = values.min() if metric in ("success", "episode_return") else values.max()
-        lines.append(f"* {metric}: {mid:.3g} [{low:.3g}, {high:.3g}], worst {worst:.3g}")
-    return "\n".join(lines) + "\n"
+#: where results of a run inside the source tree (a shipped policy's folder) are not written: the code
+_SOURCE_TREE = Path(__file__).resolve().parents[1]
+_RESULT_FOLDERS = ("outputs", "multirun")
+
+
+def results_dir(run_dir: Path, name: str, output_dir: Path) -> Path:
+    """``<run>/eval/<name>``: an evaluation's results beside its run, or ``<output_dir>/<name>`` (Hydra's
+    ``outputs/eval/...``) where the run lies inside the source tree outside ``outputs/`` and ``multirun/``:
+    an evaluation never writes into the code (``eval.checkpoint=policies/generalist/policy.pt``)."""
+    run = run_dir.resolve()
+    in_source = run.is_relative_to(_SOURCE_TREE) and not any(run.is_relative_to(_SOURCE_TREE / f) for f in _RESULT_FOLDERS)
+    return output_dir / name if in_source else run_dir / "eval" / name
 
 
 def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=None, label: str = ""):
@@ -172,7 +172,7 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
     origin = provenance(str(env.device))
     (out / "metrics.json").write_text(json.dumps({"policy": policy_kind, "summary": summary, "config": to_dict(config),
                                                   "max_steps": env.config.max_steps, "provenance": origin}, indent=2))
-    table = _markdown([(label or policy_kind, summary)])
+    table = _markdown(label or policy_kind, summary)
     (out / "summary.md").write_text(table)
     title = f"{label or policy_kind}: {task.formation.name}-{task.n_agents}" if task is not None else f"{label or policy_kind}: {config.env.scenario}"
     limit = "" if config.env.max_steps is not None else " (from the team: env.max_steps = null)"
@@ -319,6 +319,7 @@ def evaluate_from_config(cfg):
             raise ConfigError("eval.policy = rl needs eval.run=<run dir> or eval.checkpoint=<file>")
         rows = []
         name = ev.name or (f"{ev.policy}-best" if ev.use == "best" and not ev.checkpoint else ev.policy)
+        output_dir = Path(HydraConfig.get().runtime.output_dir)
         for path in _checkpoints_of(ev):
             state = load_checkpoint(path)
             seeds = state["config"].get("run", {}).get("seeds", 1)
@@ -328,14 +329,15 @@ def evaluate_from_config(cfg):
             config = with_eval(state["config"])
             _check_fits_architecture(state["config"], config, f"checkpoint {path}")
             run_dir = run_dir_of(path)
-            label = f"{ev.policy} {run_dir.name}"
-            out, table, summary = evaluate_policy(config, ev.policy, state["actor"], run_dir / "eval" / name, label=label)
-            rows.append((label, summary))
+            configuration, seed = swept_overrides(run_dir), state["config"].get("seed", 0)
+            label = f"{ev.policy} {' '.join(configuration) or 'defaults'} seed {seed}"
+            out, table, summary = evaluate_policy(config, ev.policy, state["actor"], results_dir(run_dir, name, output_dir), label=label)
+            rows.append((configuration, seed, summary))
             yield out, table
         if len(rows) > 1:
-            comparison = Path(ev.run) / "eval" / name
+            comparison = results_dir(Path(ev.run), name, output_dir)
             comparison.mkdir(parents=True, exist_ok=True)
-            table = _markdown(rows) + "\n" + _aggregate(rows)
+            table = comparison_table(rows)
             (comparison / "comparison.md").write_text(table)
             yield comparison, table
     except (ConfigError, CheckpointError, RunDirError, ValueError) as err:

@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 from pathlib import Path
 from typing import Any
 
 from formation.checkpoint import CheckpointError, find_checkpoint, load_checkpoint, save_checkpoint
 
-__all__ = ["POLICIES", "policies_root", "shipped_names", "load_shipped", "ship", "BUILT_IN_POLICIES"]
+__all__ = ["POLICIES", "policies_root", "shipped_names", "check_policy_name", "load_shipped", "ship", "BUILT_IN_POLICIES"]
 
 POLICIES = Path(__file__).resolve().parents[1] / "policies"
 
@@ -31,6 +32,17 @@ def policies_root() -> Path:
 BUILT_IN_POLICIES = ("rl", "classical", "random")
 
 
+_PLAIN_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
+
+
+def check_policy_name(name: str) -> str:
+    """``name`` if it is a plain folder name (letters, digits, ``_.-``; no path, no leading dot), else ``ValueError``."""
+    if not _PLAIN_NAME.fullmatch(name) or ".." in name:
+        raise ValueError(f"policy name {name!r}: a plain folder name under policies/ (letters, digits, '_', '.', '-'), "
+                         "not a path")
+    return name
+
+
 def shipped_names(root: Path | None = None) -> list[str]:
     """The names of the shipped policies: the folders of ``policies/`` with a ``policy.pt``."""
     root = root or policies_root()
@@ -41,7 +53,7 @@ def load_shipped(name: str, root: Path | None = None) -> dict[str, Any]:
     """``{"actor", "config", "source"}`` of the shipped policy ``name``; ``CheckpointError`` naming the known ones."""
     root = root or policies_root()
     path = root / name / "policy.pt"
-    if not path.is_file():
+    if not _PLAIN_NAME.fullmatch(name) or ".." in name or not path.is_file():
         known = ", ".join(shipped_names(root)) or "none"
         raise CheckpointError(f"eval.policy = {name!r}; known: {', '.join(BUILT_IN_POLICIES)} and the shipped policies "
                               f"(policies/<name>/policy.pt): {known}")
@@ -53,6 +65,7 @@ def ship(checkpoint: str | Path, name: str, root: Path | None = None) -> dict[st
     and its ONNX export beside it; returns the files written."""
     from formation.export import export_actor
 
+    check_policy_name(name)  # before anything is read or written
     path = find_checkpoint(checkpoint, prefer=("last.pt",))
     state = load_checkpoint(path)
     if "member" not in state and state["config"].get("run", {}).get("seeds", 1) > 1:

@@ -56,3 +56,20 @@ def test_evaluate_runs_a_shipped_policy_by_name(tmp_path):
     assert proc.returncode == 1 and proc.stderr.strip().splitlines()[-1] == (
         "error: eval.policy = 'generalst'; known: rl, classical, random and the shipped policies (policies/<name>/policy.pt): "
         + ", ".join(SHIPPED))
+
+
+def test_evaluating_a_shipped_checkpoint_writes_nothing_into_the_source_tree(tmp_path):
+    before = {p.name for p in (POLICIES / "generalist").iterdir()}
+    evaluate("checkpoint=policies/generalist/policy.pt", "episodes=4", "eval.gif=false", f"hydra.run.dir={tmp_path}")
+    assert {p.name for p in (POLICIES / "generalist").iterdir()} == before  # no policies/generalist/eval/
+    assert (tmp_path / "rl" / "metrics.json").is_file()  # under the evaluation's own output directory instead
+
+
+@pytest.mark.parametrize("name", ["../../escape", "a/b", ".hidden", "..", ""])
+def test_a_policy_name_is_a_plain_name(name, tmp_path):
+    from formation.policies import main
+
+    with pytest.raises(SystemExit) as stop:
+        main([str(ROOT / "policies" / "generalist" / "policy.pt"), "--name", name])
+    assert str(stop.value).startswith(f"error: policy name {name!r}: a plain folder name under policies/")
+    assert not (ROOT / "escape").exists() and not (ROOT / "policies" / "a").exists()

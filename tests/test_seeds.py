@@ -195,7 +195,8 @@ def test_a_seeds_run_keeps_each_member_and_evaluates_each(tmp_path):
                            f"hydra.run.dir={tmp_path}/eval_hydra"], cwd=ROOT, capture_output=True, text=True, timeout=300,
                           env={"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline"})
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert "Across 2 runs" in (tmp_path / "eval" / "rl" / "comparison.md").read_text()
+    grouped = (tmp_path / "eval" / "rl" / "comparison.md").read_text().split("Over seeds")[1]
+    assert [line.split("|")[2].strip() for line in grouped.splitlines() if line.startswith("| ") and "configuration" not in line] == ["2"]
     assert all((tmp_path / f"seed_{k}" / "eval" / "rl" / "metrics.json").is_file() for k in range(2))
 
     # the stacked checkpoint is for resumes; a member is not resumable on its own

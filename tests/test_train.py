@@ -108,7 +108,8 @@ def test_resumed_run_continues_exactly_where_it_stopped(tmp_path, seeds, team):
 
 def test_resume_through_the_command_line(tmp_path):
     run_train(*TINY, "run.total_frames=200", f"hydra.run.dir={tmp_path}")
-    run_train(f"resume={tmp_path}", "run.total_frames=400", f"hydra.run.dir={tmp_path}/ignored")
+    proc = run_train(f"resume={tmp_path}", "run.total_frames=400", f"hydra.run.dir={tmp_path}/ignored")
+    assert f"resuming from {tmp_path / 'checkpoints' / 'last.pt'}: frame 200 (per seed)" in proc.stdout  # which checkpoint, which frame
     assert load_checkpoint(tmp_path / "checkpoints" / "last.pt")["counters"]["frames"] == 400
     # a resume whose networks would not fit the checkpoint: one line, before any work
     proc = run_train(f"resume={tmp_path}", "formation.n_agents=5", f"hydra.run.dir={tmp_path}/ignored", check=False)
@@ -140,12 +141,26 @@ def test_bad_configs_are_rejected_before_work_starts(tmp_path, override, message
     assert not (tmp_path / "checkpoints").exists()
 
 
-def test_two_job_multirun(tmp_path):
-    run_train("-m", *TINY, "run.total_frames=120", "seed=0,1", f"hydra.sweep.dir={tmp_path}")
+def test_a_sweep_evaluates_as_a_table_of_what_was_swept(tmp_path):
+    run_train("-m", *TINY, "run.total_frames=120", "seed=0,1", "formation=v,line", "formation.n_agents=3", f"hydra.sweep.dir={tmp_path}")
     jobs = sorted(p for p in tmp_path.iterdir() if p.is_dir() and not p.name.startswith("."))
-    assert len(jobs) == 2
-    seeds = [load_checkpoint(j / "checkpoints" / "last.pt")["config"]["seed"] for j in jobs]
-    assert sorted(seeds) == [0, 1]
+    assert len(jobs) == 4
+    configs = [load_checkpoint(j / "checkpoints" / "last.pt")["config"] for j in jobs]
+    assert sorted((c["seed"], c["formation"]["name"]) for c in configs) == [(0, "line"), (0, "v"), (1, "line"), (1, "v")]
+
+    proc = subprocess.run([sys.executable, "evaluate.py", f"run={tmp_path}", "episodes=4", "eval.gif=false",
+                           f"hydra.run.dir={tmp_path}/eval_hydra"], cwd=ROOT, capture_output=True, text=True, timeout=300,
+                          env={"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline"})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    table = (tmp_path / "eval" / "rl" / "comparison.md").read_text()
+    grouped = table.split("Over seeds")[1]
+    # one row per configuration, named by what was swept (the overrides every job shares said once), two seeds each
+    assert table.startswith("Every run: env.num_envs=8 ") and "formation.n_agents=3" in table.splitlines()[0]
+    for shape in ("v", "line"):
+        rows = [line for line in grouped.splitlines() if line.startswith(f"| formation={shape} |")]
+        assert len(rows) == 1 and "| 2 |" in rows[0], grouped
+    rows = [line for line in grouped.splitlines() if line.startswith("| ") and "| seeds |" not in line]
+    assert "seed=" not in table and len(rows) == 2, table  # never an IQM across configurations
 
 
 # The learning tests' task: easy enough to learn in a minute, hard enough that a random policy fails.
