@@ -20,17 +20,10 @@ stop_at_once_on_signals("during evaluation: stopped; the results written so far 
 
 os.environ.setdefault("WANDB_MODE", "offline")
 
-# `run=...` would collide with the training config's `run` group (the loop settings), so these
-# evaluation keys live under `eval.`; accept the short forms on the command line too.
-_SHORT_KEYS = ("run", "checkpoint", "policy", "episodes")
-
-
-def _expand_short_keys(argv: list[str]) -> list[str]:
-    return [f"eval.{a}" if "=" in a and a.split("=", 1)[0] in _SHORT_KEYS else a for a in argv]
-
 import hydra
 from omegaconf import DictConfig
 
+from formation.cli import expand_short_keys  # run=, checkpoint=, policy=, episodes= for eval.*
 from formation.config_store import refuse_unknown_choices, register_configs
 from formation.rundir import refuse_a_file_as_output_dir
 
@@ -47,7 +40,7 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    sys.argv = [sys.argv[0], *_expand_short_keys(sys.argv[1:])]
+    sys.argv = [sys.argv[0], *expand_short_keys(sys.argv[1:])]
     refuse_a_file_as_output_dir(sys.argv[1:])
     refuse_unknown_choices(sys.argv[1:])
     main()

@@ -46,6 +46,7 @@ nav:
       - Algorithms: algorithms.md
       - Seeds, sweeps, resumes, checkpoints: training.md
       - One policy for any team: generalist.md
+      - "The shipped generalist's card": policies/generalist.md
   - Evaluation:
       - Evaluation, metrics, baseline: evaluation.md
       - Onboard export: export.md
@@ -66,8 +67,12 @@ nav:
       - The time limit from the team: notes/time-limit.md
       - A thousand agents: notes/thousand-agents.md
       - Crowds: notes/crowds.md
+      - "The generalist's recipe": notes/generalist-recipe.md
       - Removed switches: notes/removed-switches.md
+      - Rerunning an older command: notes/rerunning-older-commands.md
   - Reference:
+      - Catalogue: reference/catalogue.md
       - Configuration: reference/config.md
+      - Code layout: reference/layout.md
       - API: reference/api.md
   - Changelog: changelog.md

@@ -148,7 +148,7 @@ def card_markdown(name: str, card: dict) -> str:
     if card.get("over_seeds"):
         members = list(next(iter(card["over_seeds"].values())))
         lines += ["", "## Over the run's seeds", "",
-                  f"The rows with a bar in issue 37 (>= {100 * TARGET:.0f} % strict), each seed's final policy on the same "
+                  f"The rows with a bar (>= {100 * TARGET:.0f} % strict: unseen sizes up to 50, unseen shapes, Fig. 7), each seed's final policy on the same "
                   f"{card['episodes']} episodes (`python evaluate.py eval.checkpoint=<run>/<seed>/checkpoints/last.pt <overrides> "
                   f"episodes={card['episodes']}`); `{source['member']}` is the shipped policy, chosen before any evaluation.", "",
                   "| scenario | " + " | ".join(members) + " | IQM | worst |", "|---|" + "---:|" * (len(members) + 2)]

@@ -33,6 +33,21 @@ from formation.task import make_formation_from_config, validate_task_config
 __all__ = ["load_config", "prepare_run", "validate"]
 
 
+#: ``evaluate.py``'s keys taken without their ``eval.`` prefix (``run=`` would otherwise be the training config's
+#: ``run`` group, the loop settings), with what each is
+EVALUATE_SHORT_KEYS = {
+    "run": "a run directory (each `seed_<k>/` of a stacked run, each run of a sweep folder)",
+    "checkpoint": "one checkpoint file",
+    "policy": "`rl` (the checkpoint), `classical`, `random`, or a shipped policy's name",
+    "episodes": "seeded episodes, batched in one env (1,000 by default)",
+}
+
+
+def expand_short_keys(argv: list[str]) -> list[str]:
+    """``run=x`` -> ``eval.run=x`` for each of ``EVALUATE_SHORT_KEYS`` on an ``evaluate.py`` command line."""
+    return [f"eval.{a}" if "=" in a and a.split("=", 1)[0] in EVALUATE_SHORT_KEYS else a for a in argv]
+
+
 def _non_finite(node, key: str = "") -> list[tuple[str, float]]:
     """``(dotted key, value)`` of every NaN or infinite number in a config dataclass (lists included)."""
     if dataclasses.is_dataclass(node):

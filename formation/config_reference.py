@@ -23,7 +23,7 @@ from typing import Any
 from formation.algorithms import ALGORITHMS
 from formation.config import Config
 
-__all__ = ["field_comments", "yaml_comments", "schema_rows", "markdown"]
+__all__ = ["field_comments", "yaml_comments", "schema_rows", "reference_sections", "table_cell", "markdown"]
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 # the file of each group whose comments stand in for a field that has none in its dataclass (each sets every key)
@@ -171,6 +171,31 @@ def _table(rows, composed: dict[str, Any] | None = None) -> str:
     return "\n".join(lines)
 
 
+def reference_sections() -> list[tuple[str, list[tuple[str, str, str, str]], bool]]:
+    """``(heading, rows, compare with train.py's defaults)`` of every table of the page: one per group of the root
+    schema, the top-level keys, one per algorithm's schema; each row ``(dotted key, type, default, comment)``."""
+    hints = typing.get_type_hints(Config)
+    comments, fallback = field_comments(Config), _yaml_fallback()
+    sections, top = [], []
+    for field in dataclasses.fields(Config):
+        default = _default(field)
+        if field.name == "algo":
+            continue
+        if dataclasses.is_dataclass(default):
+            sections.append((f"`{field.name}`", schema_rows(type(default), field.name + ".", fallback), True))
+        else:
+            top.append((field.name, _type_name(hints[field.name]), _shown(default), comments.get(field.name) or fallback.get(field.name, "")))
+    sections.append(("Top level", top, True))
+    schemas: dict[type, list[str]] = {}
+    for name, cls in ALGORITHMS.items():
+        schemas.setdefault(cls.config_class, []).append(name)
+    for schema, names in schemas.items():
+        own = {f"algo.{k.split('.', 1)[1]}": v for k, v in fallback.items() if k.startswith(f"algo[{names[0]}].")}
+        sections.append((f"`algo` ({', '.join(f'`algo={n}`' for n in names)}: `{schema.__name__}`)",
+                         schema_rows(schema, "algo.", {**fallback, **own}), "td3" in names))
+    return sections
+
+
 def markdown() -> str:
     """The whole reference page: one table per group of the root schema, one per algorithm's schema."""
     parts = ["# Configuration reference", "",
@@ -180,25 +205,8 @@ def markdown() -> str:
              "defaults are the paper's task and reward; where `python train.py` with nothing on the line runs another value "
              "(the recipe of `env/default.yaml`, `reward/hold_slot.yaml`, `algo/td3_fast.yaml`), the default column says so.", ""]
     composed = train_defaults()
-    hints = typing.get_type_hints(Config)
-    comments, fallback = field_comments(Config), _yaml_fallback()
-    top = []
-    for field in dataclasses.fields(Config):
-        default = _default(field)
-        if field.name == "algo":
-            continue
-        if dataclasses.is_dataclass(default):
-            parts += [f"## `{field.name}`", "", _table(schema_rows(type(default), field.name + ".", fallback), composed), ""]
-        else:
-            top.append((field.name, _type_name(hints[field.name]), _shown(default), comments.get(field.name) or fallback.get(field.name, "")))
-    parts += ["## Top level", "", _table(top, composed), ""]
-    schemas: dict[type, list[str]] = {}
-    for name, cls in ALGORITHMS.items():
-        schemas.setdefault(cls.config_class, []).append(name)
-    for schema, names in schemas.items():
-        own = {f"algo.{k.split('.', 1)[1]}": v for k, v in fallback.items() if k.startswith(f"algo[{names[0]}].")}
-        parts += [f"## `algo` ({', '.join(f'`algo={n}`' for n in names)}: `{schema.__name__}`)", "",
-                  _table(schema_rows(schema, "algo.", {**fallback, **own}), composed if "td3" in names else None), ""]
+    for heading, rows, compare in reference_sections():
+        parts += [f"## {heading}", "", _table(rows, composed if compare else None), ""]
     return "\n".join(parts)
 
 

@@ -18,7 +18,7 @@ from typing import Any
 
 from formation.checkpoint import CheckpointError, find_checkpoint, load_checkpoint, save_checkpoint
 
-__all__ = ["POLICIES", "policies_root", "shipped_names", "check_policy_name", "load_shipped", "ship", "BUILT_IN_POLICIES"]
+__all__ = ["POLICIES", "policies_root", "shipped_names", "check_policy_name", "load_shipped", "team_config", "ship", "BUILT_IN_POLICIES"]
 
 POLICIES = Path(__file__).resolve().parents[1] / "policies"
 
@@ -58,6 +58,20 @@ def load_shipped(name: str, root: Path | None = None) -> dict[str, Any]:
         raise CheckpointError(f"eval.policy = {name!r}; known: {', '.join(BUILT_IN_POLICIES)} and the shipped policies "
                               f"(policies/<name>/policy.pt): {known}")
     return load_checkpoint(path)
+
+
+def team_config(config: dict[str, Any], shape: str, n_agents: int | None, **formation: Any):
+    """The typed ``Config`` of a policy's saved ``config`` flying another team: ``shape`` with ``n_agents`` agents
+    (``formation`` sets the shape's other keys, e.g. ``points`` of ``shape="custom"``), with the time limit taken
+    from that team (``env.max_steps = null``), as ``evaluate.py policy=<name> formation=<shape>`` does."""
+    import copy
+
+    from formation.cli import load_config
+
+    config = copy.deepcopy(config)
+    config["formation"].update({"name": shape, "n_agents": n_agents, "shapes": [], **formation})
+    config["env"]["max_steps"] = None
+    return load_config(config)
 
 
 def ship(checkpoint: str | Path, name: str, root: Path | None = None) -> dict[str, Path]:

@@ -1,4 +1,4 @@
-# TorchRL logger writing under <run dir>/logs. Schema: formation.config.LoggerConfig.
+# CSV files under <run dir>/logs (TorchRL's CSVLogger): the default. Schema: formation.config.LoggerConfig.
 backend: csv                    # csv | wandb | tensorboard | none
 project: formation             # wandb project
 wandb_mode: offline            # wandb never needs the internet unless set to online

@@ -1,4 +1,4 @@
-# TorchRL logger writing under <run dir>/logs. Schema: formation.config.LoggerConfig.
+# TensorBoard event files under <run dir>/logs (TorchRL's TensorboardLogger). Schema: formation.config.LoggerConfig.
 backend: tensorboard                    # csv | wandb | tensorboard | none
 project: formation             # wandb project
 wandb_mode: offline            # wandb never needs the internet unless set to online

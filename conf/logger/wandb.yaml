@@ -1,4 +1,4 @@
-# TorchRL logger writing under <run dir>/logs. Schema: formation.config.LoggerConfig.
+# Weights & Biases under <run dir>/logs, offline unless wandb_mode=online (TorchRL's WandbLogger). Schema: formation.config.LoggerConfig.
 backend: wandb                    # csv | wandb | tensorboard | none
 project: formation             # wandb project
 wandb_mode: offline            # wandb never needs the internet unless set to online

@@ -1,4 +1,4 @@
-# Hold the formation (README, "Holding the formation instead of touching it"). Schema: RewardConfig.
+# Hold the formation to the time limit instead of touching it (docs/notes/knife-edge.md). Schema: RewardConfig.
 # team_slot ends the episode on the first step inside d_wp, so the fastest return aims at the edge of
 # the tolerance (the knife edge). Here the episode runs to the time limit and every step the team
 # holds pays the bonus: inside, the slot term keeps pulling to the centre. r_goal = 1, not 10: a bonus

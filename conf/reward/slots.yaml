@@ -1,4 +1,4 @@
-# The team variant plus slot shaping (README, "Diamond-10"). Schema: RewardConfig.
+# The team variant plus slot shaping and a near-miss ramp (docs/notes/x5-and-diamond10.md). Schema: RewardConfig.
 # Eq. 6's pairwise sum makes each agent's reward depend on N - 1 others: at N = 10 the shared
 # critic never found the formation. Here each agent also pays its own distance to its slot,
 # and a near-miss ramp before the collision cliff.

@@ -1,4 +1,4 @@
-# The variant that learns (README, "Why the paper's reward fails"). Schema: RewardConfig.
+# The paper's reward with one team bonus that ends the episode (docs/notes/reward.md). Schema: RewardConfig.
 # Same eq. 6-7; eq. 5 loses its per-agent ring bonus; one team bonus ends the episode.
 name: team                # a label for logs and tables (the keys below define the reward)
 r_goal: 10.0              # paid to every agent on the step rings AND formation edges hold

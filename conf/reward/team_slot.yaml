@@ -1,5 +1,5 @@
-# The team variant plus each agent's distance to its slot: the default (README, "Why learning
-# collapsed, and what holds"). Schema: RewardConfig. Eq. 6's pairwise term lets a whole formation
+# The team variant plus each agent's distance to its slot (docs/notes/reward.md). Schema: RewardConfig.
+# Eq. 6's pairwise term lets a whole formation
 # stand translated off the goal (moving alone, an agent gains on its ring what it loses on its
 # edges); the slot term pulls every agent to its own place, so that equilibrium is gone.
 defaults:

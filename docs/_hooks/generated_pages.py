@@ -1,5 +1,5 @@
-"""MkDocs hook: the pages that are generated, never written by hand (the configuration reference, the results
-page, the changelog), built from the code and the files they describe."""
+"""MkDocs hook: the pages that are generated, never written by hand (the configuration reference, the
+catalogue, the shipped policies' cards, the results page, the changelog), built from the code and the files they describe."""
 
 import importlib.util
 from pathlib import Path
@@ -17,9 +17,21 @@ def _results_page() -> str:
 
 
 def on_files(files, config):
+    from formation import catalogue
     from formation.config_reference import markdown
+    from formation.policies import policies_root, shipped_names
 
     files.append(File.generated(config, "reference/config.md", content=markdown()))
+    files.append(File.generated(config, "reference/catalogue.md", content=catalogue.markdown()))
+    for name in shipped_names():  # each shipped policy's model card, as it lies beside the policy
+        files.append(File.generated(config, f"policies/{name}.md", content=(policies_root() / name / "card.md").read_text()))
     files.append(File.generated(config, "results.md", content=_results_page()))
     files.append(File.generated(config, "changelog.md", content=(ROOT / "CHANGELOG.md").read_text()))
     return files
+
+
+def on_page_markdown(markdown, page, config, files):
+    """The evidence tables under ``data/`` stay out of search: a search answers with the pages that explain them."""
+    if page.file.src_uri.startswith("data/"):
+        page.meta.setdefault("search", {})["exclude"] = True
+    return markdown

@@ -1,0 +1,173 @@
+"""The documentation site as it is built: every page rendered right, the user pages free of the lab notebook, the
+landing page's snippets running, as a newcomer copies them."""
+
+import json
+import re
+import subprocess
+import sys
+from html.parser import HTMLParser
+from pathlib import Path
+
+import pytest
+
+from tests.test_train import ROOT
+
+#: outside these a page is a user page: notes are the lab notebook, data/ their evidence, the changelog a dated record
+NOTEBOOK = ("notes", "data", "changelog")
+#: pages whose provenance columns name commits: the results page and the shipped policies' cards
+PROVENANCE = ("results", "policies")
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("site")
+    subprocess.run([sys.executable, "-m", "mkdocs", "build", "--quiet", "--site-dir", str(out)], cwd=ROOT, check=True)
+    return out
+
+
+class _Page(HTMLParser):
+    """A page's article: its paragraphs' text outside code, every table row's cells, and all its text."""
+
+    def __init__(self):
+        super().__init__()
+        self.paragraphs, self.rows, self.text = [], [], []
+        self._p = self._cell = self._row = None
+        self._code = self._skip = 0
+
+    def handle_starttag(self, tag, attrs):
+        if tag in ("script", "style", "nav", "header", "footer"):
+            self._skip += 1
+        elif tag == "p":
+            self._p = []
+        elif tag in ("code", "pre"):
+            self._code += 1
+        elif tag == "tr":
+            self._row = []
+        elif tag in ("td", "th"):
+            self._cell = []
+
+    def handle_endtag(self, tag):
+        if tag in ("script", "style", "nav", "header", "footer"):
+            self._skip -= 1
+        elif tag == "p" and self._p is not None:
+            self.paragraphs.append("".join(self._p))
+            self._p = None
+        elif tag in ("code", "pre"):
+            self._code -= 1
+        elif tag in ("td", "th") and self._row is not None:
+            self._row.append("".join(self._cell))
+        elif tag == "tr":
+            self.rows.append(self._row)
+
+    def handle_data(self, data):
+        if self._skip:
+            return
+        self.text.append(data)
+        if self._p is not None and not self._code:
+            self._p.append(data)
+        if self._cell is not None:
+            self._cell.append(data)
+
+
+def _pages(site: Path):
+    for page in sorted(site.rglob("index.html")):
+        name = page.parent.relative_to(site).as_posix()
+        if name.startswith(("assets", "search")):
+            continue
+        parsed = _Page()
+        parsed.feed(page.read_text())
+        yield name, parsed
+
+
+def test_no_page_shows_a_list_marker_inside_a_paragraph(site):
+    """A list that Python-Markdown did not see as one (no blank line before it, a nested list indented by two)
+    renders as one paragraph with literal ``*`` and ``-``."""
+    marker = re.compile(r"^\s*([*-]|\d+\.)\s+\S")
+    found = [f"{name}: {line.strip()[:70]}" for name, page in _pages(site) for p in page.paragraphs
+             for line in p.splitlines() if marker.match(line)]
+    assert not found, "\n".join(found)
+
+
+def _letters(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9]", "", text)
+
+
+def test_every_configuration_key_renders_its_comment_whole(site):
+    """Each row of the configuration reference shows its key's whole comment: a ``|`` or a ``<k>`` in it would
+    end the cell early or vanish as a tag."""
+    from formation.config_reference import reference_sections
+
+    page = _Page()
+    page.feed((site / "reference" / "config" / "index.html").read_text())
+    shown = [row for row in page.rows if row and len(row) == 4 and row[0] != "key"]
+    expected = [row for _, rows, _ in reference_sections() for row in rows]
+    assert len(shown) == len(expected)
+    for (key, _, _, comment), cells in zip(expected, shown):
+        assert cells[0] == key
+        assert _letters(cells[3]) == _letters(comment.replace("<br>", "")), key
+    assert any("seed_<k>/" in cells[3] for cells in shown)  # a placeholder shown as written
+
+
+NOTEBOOK_PATTERNS = {
+    "a date": re.compile(r"\b20\d\d-\d\d-\d\d\b"),
+    "an issue number": re.compile(r"\b[Ii]ssues? #?\d+"),
+    "a machine path": re.compile(r"(?<![\w.])/(work|root|home|tmp|Users)/"),
+    "host load": re.compile(r"host stole|busy host|beside other work|a busier host"),
+    "a commit hash": re.compile(r"(?<![\w-])(?=[0-9a-f]*\d)(?=[0-9a-f]*[a-f])[0-9a-f]{7,40}(?![\w-])"),
+}
+
+
+def test_the_user_pages_carry_no_lab_notebook(site):
+    found = []
+    for name, page in _pages(site):
+        if name.startswith(NOTEBOOK):
+            continue
+        text = "".join(page.text)
+        for what, pattern in NOTEBOOK_PATTERNS.items():
+            if what == "a commit hash" and name.startswith(PROVENANCE):
+                continue
+            found += [f"{name}: {what}: {m.group(0)}" for m in pattern.finditer(text)]
+    assert not found, "\n".join(found)
+
+
+def test_the_evidence_tables_stay_out_of_search(site):
+    """Search answers with pages, not with the bare tables the notes link to."""
+    index = json.loads((site / "search" / "search_index.json").read_text())
+    locations = {doc["location"].split("#")[0] for doc in index["docs"]}
+    assert "generalist/" in locations and not any(loc.startswith("data/") for loc in locations)
+
+
+def _python_blocks(text: str) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", text, flags=re.S)
+
+
+def test_the_landing_page_snippets_run_and_the_readme_has_them():
+    """The docs home's Python snippets (the shipped policy flying a team; onnxruntime on a robot) are the README's,
+    and each runs as a newcomer copies it, from the repository root."""
+    blocks = _python_blocks((ROOT / "docs" / "index.md").read_text())
+    readme = (ROOT / "README.md").read_text()
+    assert len(blocks) == 2 and all(block in readme for block in blocks)
+    outputs = []
+    for block in blocks:
+        proc = subprocess.run([sys.executable, "-c", block], cwd=ROOT, capture_output=True, text=True, timeout=300,
+                              env={"PATH": "", "OMP_NUM_THREADS": "1", "RL_WARNINGS": "False"})
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        outputs.append(proc.stdout)
+    flown = re.fullmatch(r"success (\d\.\d\d), contacts per episode (\d\.\d{3})\n", outputs[0])
+    assert flown and float(flown.group(1)) >= 0.9, outputs[0]  # circle-30: 1.00 on 20 episodes (AMD EPYC)
+    velocity = re.fullmatch(r"velocity command \[\s*(\S+)\s+(\S+)\s*\]\n", outputs[1])
+    assert velocity and float(velocity.group(1)) > 0 and float(velocity.group(2)) > 0, outputs[1]  # towards the goal
+
+
+def test_the_catalogue_lists_every_option_of_every_group_and_every_shipped_policy(site):
+    from formation.catalogue import CONF, GROUPS
+    from formation.policies import shipped_names
+
+    page = _Page()
+    page.feed((site / "reference" / "catalogue" / "index.html").read_text())
+    rows = {cells[0].removesuffix(" (default)"): cells[1] for cells in page.rows if cells and len(cells) == 2}
+    options = [f"{group}={path.stem}" for group in GROUPS for path in (CONF / group).glob("*.yaml")]
+    assert options and all(rows.get(option, "").endswith(".") for option in options), set(options) - set(rows)
+    assert "formation=v (default)" in "".join(page.text) and "experiment=generalist (default)" not in "".join(page.text)
+    for name in shipped_names():
+        assert name in rows and (site / "policies" / name / "index.html").is_file()  # its card, a page of the site
