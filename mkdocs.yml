@@ -16,7 +16,7 @@ plugins:
       handlers:
         python:
           options:
-            show_source: false
+            show_source: true
             docstring_style: google
             show_root_heading: true
             members_order: source
@@ -74,5 +74,14 @@ nav:
       - Catalogue: reference/catalogue.md
       - Configuration: reference/config.md
       - Code layout: reference/layout.md
-      - API: reference/api.md
+      - API:
+          - reference/api/index.md
+          - Environments: reference/api/envs.md
+          - The task core: reference/api/task.md
+          - Formations, teams, rewards: reference/api/formations.md
+          - Algorithms and networks: reference/api/algorithms.md
+          - Training: reference/api/training.md
+          - Evaluation: reference/api/evaluation.md
+          - Policies, export, checkpoints: reference/api/deploy.md
+          - Configuration: reference/api/config.md
   - Changelog: changelog.md

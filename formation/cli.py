@@ -112,6 +112,18 @@ def load_config(cfg) -> Config:
     return config
 
 
+def compose_config(overrides: list[str] | tuple[str, ...] = (), config_name: str = "config") -> Config:
+    """The typed, validated ``Config`` that ``python train.py <overrides>`` runs (``config_name="evaluate"``:
+    ``evaluate.py``'s), composed from ``conf/`` with Hydra's compose API: no Hydra app, no run directory."""
+    from hydra import compose, initialize_config_dir
+
+    from formation.config_store import register_configs
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(Path(__file__).resolve().parents[1] / "conf"), version_base="1.3"):
+        return load_config(compose(config_name, overrides=list(overrides)))
+
+
 def _is_plain_value_override(override: str) -> bool:
     """``run.total_frames=4000000`` or ``seed=1``: yes; ``formation=x``, ``+a=b``, ``~a``: no."""
     key = override.split("=", 1)[0]

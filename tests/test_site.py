@@ -171,3 +171,40 @@ def test_the_catalogue_lists_every_option_of_every_group_and_every_shipped_polic
     assert "formation=v (default)" in "".join(page.text) and "experiment=generalist (default)" not in "".join(page.text)
     for name in shipped_names():
         assert name in rows and (site / "policies" / name / "index.html").is_file()  # its card, a page of the site
+
+
+_RUN_EACH = """
+import sys, traceback
+for path in sys.argv[1:]:
+    try:
+        exec(compile(open(path).read(), path, "exec"), {"__name__": "__main__"})
+    except Exception:
+        traceback.print_exc()
+        sys.exit(f"the example in {path} failed")
+"""
+
+
+def test_every_api_page_opens_with_an_example_that_runs(tmp_path):
+    """Each page of the API reference has a Python example, and each runs from the repository root (one process,
+    a fresh namespace each)."""
+    pages = sorted((ROOT / "docs" / "reference" / "api").glob("*.md"))
+    examples = []
+    for page in pages:
+        if page.name == "index.md":
+            continue
+        blocks = _python_blocks(page.read_text())
+        assert blocks, f"{page.name} has no example"
+        examples.append(tmp_path / f"{page.stem}.py")
+        examples[-1].write_text(blocks[0])
+    proc = subprocess.run([sys.executable, "-c", _RUN_EACH, *map(str, examples)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=600, env={"PATH": "", "OMP_NUM_THREADS": "1", "RL_WARNINGS": "False"})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+
+
+def test_the_api_reference_covers_every_module_of_the_package():
+    entries = [line.removeprefix("::: ").strip() for page in (ROOT / "docs" / "reference" / "api").glob("*.md")
+               for line in page.read_text().splitlines() if line.startswith("::: ")]
+    files = [p.relative_to(ROOT).with_suffix("") for p in (ROOT / "formation").rglob("*.py") if not p.name.startswith("_")]
+    modules = [".".join(f.parts) for f in files]
+    missing = [m for m in modules if not any(e == m or e.startswith(m + ".") for e in entries)]  # the module or a class of it
+    assert not missing, missing
