@@ -194,7 +194,7 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
                 from formation.vmas_env import render_episode
 
                 render_episode(make_env(config, num_envs=1, seed=ev.seed), policy, out / "episode_vmas.gif")
-    write_report(out, title, summary, episodes_for_player(rollout, task), facts)
+    write_report(out, title, summary, episodes_for_player(rollout, task, metrics, fit_slots=policy_kind == "classical"), facts)
     return out, table, summary
 
 

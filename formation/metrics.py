@@ -38,7 +38,7 @@ from torch import Tensor
 
 from formation.reward import pairwise_distances
 
-__all__ = ["first_episode_mask", "episode_metrics", "scenario_metrics", "task_metrics", "METRIC_CHUNK_ELEMENTS", "summarize", "iqm", "iqm_ci", "METRICS"]
+__all__ = ["first_episode_mask", "episode_metrics", "scenario_metrics", "task_metrics", "METRIC_CHUNK_ELEMENTS", "summarize", "iqm", "iqm_ci", "METRICS", "METRIC_DEFINITIONS"]
 
 METRICS = (
     "success",
@@ -56,6 +56,26 @@ METRICS = (
     "scenario_done",
     "episode_length",
 )
+
+#: ``metric -> (unit, what it is)``: the definitions beside every table a person reads (``report.html``)
+METRIC_DEFINITIONS = {
+    "success": ("share of episodes", "strict success: at the last step every ring and formation edge within d_wp, and no contact "
+                                     "during the episode"),
+    "goal_reached": ("share of episodes", "the paper's terminal condition alone: every agent within d_wp of its goal distance"),
+    "time_to_goal": ("steps", "until the formation condition first held (episodes where it never did left out)"),
+    "final_formation_error": ("m", "mean | |p_i - p_j| - A_FM_ij | over the formation's edges, at the last step"),
+    "mean_formation_error": ("m", "the same, averaged over the episode's steps"),
+    "min_distance": ("m", "the smallest distance between a cooperative agent and any other agent"),
+    "collisions": ("contacts per episode", "pairs closer than d_safe, each counted once per contact"),
+    "path_ratio": ("ratio", "path length over the straight start-to-end distance, mean over cooperative agents"),
+    "episode_return": ("reward", "sum over steps of the mean per-agent reward"),
+    "final_worst_error": ("m", "the largest ring or edge error at the last step; success needs it below d_wp"),
+    "obstacle_contacts": ("contacts per episode", "a cooperative agent touching an obstacle (not part of success)"),
+    "infeasible_slots": ("agents per episode", "cooperative agents whose slot lies within d_safe of the goal, where "
+                                               "non-cooperative agents park"),
+    "scenario_done": ("share of episodes", "the episode ended by the scenario's own termination, not the time limit"),
+    "episode_length": ("steps", "steps the episode lasted"),
+}
 
 #: the metrics' pairwise tensors ``(e, t, N, N)`` hold at most this many elements: episodes, and their steps, are measured in chunks
 METRIC_CHUNK_ELEMENTS = 2**24

@@ -61,3 +61,45 @@ def test_the_report_plays_in_a_headless_browser(report, tmp_path):
     pixels = Counter(raw[i:i + 3] for i in range(0, len(raw), 3))
     blue, orange = pixels[bytes((0x1F, 0x77, 0xB4))], pixels[bytes((0xFF, 0x7F, 0x0E))]  # cooperative agents, the scripted one
     assert blue > 50 and orange > 20
+
+
+@pytest.fixture(scope="module")
+def classical_report(tmp_path_factory):
+    """The classical controller on X-5, 12 episodes: it keeps distances only, so it flies the formation turned or
+    mirrored, in an orientation of its own."""
+    from formation.evaluation import evaluate_policy
+
+    config = compose_config(["formation=x", "formation.n_agents=5", "eval.episodes=12", "eval.gif=false"])
+    out, _, summary = evaluate_policy(config, "classical", out_dir=tmp_path_factory.mktemp("classical") / "classical")
+    assert 0 < summary["success"]["mean"] < 1  # episodes of both outcomes to list
+    return out / "report.html"
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Chromium is installed by `make test` (apt-get install chromium)")
+def test_the_player_lists_outcomes_and_draws_the_slots_the_controller_flies(classical_report):
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        page = browser.new_page(viewport={"width": 390, "height": 844})  # a phone
+        errors = []
+        page.on("pageerror", lambda error: errors.append(str(error)))
+        page.goto(classical_report.as_uri())
+        outcomes = page.evaluate("() => [...document.querySelectorAll('#outcomes tbody tr')].map(r => r.children[1].textContent)")
+        assert len(outcomes) == 12 and {"success", "failure"} <= set(outcomes)
+        # the jump to the next failure lands on one, and says so
+        page.click("#nextfail")
+        current = int(page.input_value("#episode"))
+        assert outcomes[current] == "failure" and page.text_content("#outcome").startswith("failure")
+        # every successful episode ends with each cooperative agent inside the d_wp ring of the slot drawn for it
+        for episode in [e for e, o in enumerate(outcomes) if o == "success"]:
+            page.fill("#episode", str(episode))
+            page.dispatch_event("#episode", "change")
+            far = page.evaluate("""() => { const path = DATA.paths[episode], last = path[path.length - 1], slots = drawnSlots();
+                return Math.max(...slots.map((s, i) => DATA.scripted[episode][i] ? 0 : Math.hypot(s[0] - last[i][0], s[1] - last[i][1]))); }""")
+            assert far <= page.evaluate("() => DATA.d_wp"), (episode, far)
+        # on a phone the page does not scroll sideways, and the canvas fits the screen
+        assert page.evaluate("() => document.documentElement.scrollWidth") <= 390
+        assert page.evaluate("() => document.getElementById('player').getBoundingClientRect().width") <= 390
+        browser.close()
+    assert errors == []
