@@ -9,6 +9,7 @@ hooks:
 extra_css: [stylesheets/extra.css]
 theme:
   name: material
+  font: false   # the system's fonts: the site fetches nothing from the internet
   features: [navigation.sections, navigation.top, content.code.copy]
 plugins:
   - search

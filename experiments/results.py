@@ -94,10 +94,18 @@ def _percent(values: torch.Tensor) -> str:
     return f"{100 * mid:.1f} [{100 * low:.1f}, {100 * high:.1f}]"
 
 
+def _commit(commit: str, links_from: str) -> str:
+    """The README's full 12-digit commit; the site's first 7 digits (and ``+dirty``), as ``git log --oneline`` shows it."""
+    return commit if links_from == "README" else commit[:7] + ("+dirty" if commit.endswith("+dirty") else "")
+
+
 def table(groups: dict[str, list[dict]], links_from: str = "README") -> str:
     """The Markdown results table: one row per label. ``links_from`` README or docs: where its page links point."""
-    rows = ["| preset (page) | team | seeds | final strict success, % IQM [95 % CI] | range over seeds, % | classical, % "
-            "| frames per seed (M) | minutes per seed | CPU | commit |", "|---|---|---:|---|---|---:|---:|---:|---|---|"]
+    header = ("| preset (page) | team | seeds | final strict success, % IQM [95 % CI] | range over seeds, % | classical, % "
+              "| frames per seed (M) | minutes per seed | CPU | commit |") if links_from == "README" else (  # the site's: fits 1,280 px
+              "| preset (page) | team | seeds | success, % IQM [95 % CI] | range, % | classical, % | M frames a seed "
+              "| minutes a seed | CPU | commit |")
+    rows = [header, "|---|---|---:|---|---|---:|---:|---:|---|---|"]
     for label, records in groups.items():
         success = torch.tensor([r["rl"]["summary"]["success"]["mean"] for r in records], dtype=torch.float64)
         classical = [r["classical"]["summary"]["success"]["mean"] for r in records if r["classical"]]
@@ -108,7 +116,7 @@ def table(groups: dict[str, list[dict]], links_from: str = "README") -> str:
             f"| {link} | {records[0]['team']} | {len(records)} | {_percent(success)} | {100 * success.min():.1f}-{100 * success.max():.1f} "
             f"| {'—' if not classical else f'{100 * sum(classical) / len(classical):.1f}'} "
             f"| {sum(r['frames'] for r in records) / len(records) / 1e6:.2f} | {sum(r['minutes'] for r in records) / len(records):.1f} "
-            f"| {origin.get('cpu', '?')} | `{origin.get('commit', '?')}` |")
+            f"| {origin.get('cpu', '?')} | `{_commit(origin.get('commit', '?'), links_from)}` |")
     return "\n".join(rows)
 
 

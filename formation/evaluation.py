@@ -198,6 +198,14 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
     return out, table, summary
 
 
+def _output_dir() -> Path:
+    """This command's Hydra output directory (``outputs/eval/<date>/<time>``); ``outputs/eval`` outside a Hydra app."""
+    try:
+        return Path(HydraConfig.get().runtime.output_dir)
+    except ValueError:  # called outside a Hydra app
+        return Path("outputs") / "eval"
+
+
 def _command_line() -> list[str]:
     """This command line's overrides (none outside a Hydra app)."""
     try:
@@ -319,7 +327,7 @@ def evaluate_from_config(cfg):
             raise ConfigError("eval.policy = rl needs eval.run=<run dir> or eval.checkpoint=<file>")
         rows = []
         name = ev.name or (f"{ev.policy}-best" if ev.use == "best" and not ev.checkpoint else ev.policy)
-        output_dir = Path(HydraConfig.get().runtime.output_dir)
+        output_dir = _output_dir()
         for path in _checkpoints_of(ev):
             state = load_checkpoint(path)
             seeds = state["config"].get("run", {}).get("seeds", 1)

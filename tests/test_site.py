@@ -208,3 +208,36 @@ def test_the_api_reference_covers_every_module_of_the_package():
     modules = [".".join(f.parts) for f in files]
     missing = [m for m in modules if not any(e == m or e.startswith(m + ".") for e in entries)]  # the module or a class of it
     assert not missing, missing
+
+
+def test_the_tables_of_the_user_pages_fit_a_1280_px_screen(site):
+    """In Chromium at 1,280 px no table of a user page scrolls sideways (the notes' evidence may)."""
+    import shutil
+
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        pytest.skip("Chromium is installed by `make test` (apt-get install chromium)")
+    from playwright.sync_api import sync_playwright
+
+    wide = {}
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=chromium, args=["--no-sandbox"])
+        page = browser.new_page(viewport={"width": 1280, "height": 900})
+        for name, _ in _pages(site):
+            if name.startswith(NOTEBOOK) or name == ".":
+                continue
+            page.goto((site / name / "index.html").as_uri())
+            over = page.evaluate("() => [...document.querySelectorAll('article .md-typeset__scrollwrap')]"
+                                 ".filter(w => w.scrollWidth > w.clientWidth + 1).length")
+            if over:
+                wide[name] = over
+        browser.close()
+    assert not wide, wide
+
+
+def test_the_404_page_renders_styled_under_any_sub_path_and_nothing_is_fetched_from_the_internet(site):
+    page = (site / "404.html").read_text()
+    assert "<style>" in page and not re.search(r'<link rel="stylesheet" href="/', page)  # its styles inline
+    for name in ("index.html", "404.html", "generalist/index.html"):
+        text = (site / name).read_text()
+        assert not re.search(r'<(link|script)[^>]+(href|src)="https?://', text), name  # no fonts or scripts from outside

@@ -2,6 +2,7 @@
 catalogue, the shipped policies' cards, the results page, the changelog), built from the code and the files they describe."""
 
 import importlib.util
+import re
 from pathlib import Path
 
 from mkdocs.structure.files import File
@@ -31,7 +32,26 @@ def on_files(files, config):
 
 
 def on_page_markdown(markdown, page, config, files):
-    """The evidence tables under ``data/`` stay out of search: a search answers with the pages that explain them."""
+    """The evidence tables under ``data/`` stay out of search (a search answers with the pages that explain them);
+    the results page shows no table of contents (its table needs the width)."""
     if page.file.src_uri.startswith("data/"):
         page.meta.setdefault("search", {})["exclude"] = True
+    if page.file.src_uri == "results.md":  # its table's ten columns take the width of the table of contents
+        page.meta["hide"] = ["toc"]
     return markdown
+
+
+def on_post_build(config):
+    """``404.html`` carries its stylesheets inline: a server returns it for any missing address, at any depth and
+    under any sub-path, where the links MkDocs writes for it (``/assets/...``, from the site root) would not resolve."""
+    site = Path(config["site_dir"])
+    page = site / "404.html"
+    if not page.is_file():
+        return
+
+    def inline(match):
+        sheet = site / match.group(1).lstrip("/")
+        return f"<style>{sheet.read_text()}</style>" if sheet.is_file() else match.group(0)
+
+    text = re.sub(r'<link rel="stylesheet" href="([^"]+\.css)"\s*/?>', inline, page.read_text())
+    page.write_text(text.replace('href="/."', 'href="./"'))
