@@ -251,28 +251,31 @@ def _member_index(member: Path) -> int:
     return int(tail) if tail.isdigit() else -1
 
 
+def _members_or_run(run: Path, prefer: tuple[str, ...]) -> list[Path]:
+    """The ``prefer`` checkpoint of each member ``seed_<k>/`` of a ``run.seeds`` run, in seed order, or the run's own."""
+    members = sorted((d.parent for d in run.glob("seed_*/checkpoints")), key=_member_index)
+    return [find_checkpoint(member, prefer) for member in members] if members else [find_checkpoint(run, prefer)]
+
+
 def _checkpoints_of(ev) -> list[Path]:
     """``eval.checkpoint``, or the ``eval.use`` checkpoint of the run ``eval.run``: of each member
-    ``seed_<k>/`` of a ``run.seeds`` run, of every run in a sweep (a folder of runs, e.g. one per
-    seed), or of the run itself."""
+    ``seed_<k>/`` of a ``run.seeds`` run, of every run in a sweep (a folder of runs, each one seed or
+    stacked seeds), or of the run itself."""
     if ev.checkpoint:
         return [find_checkpoint(ev.checkpoint)]
     if ev.use not in ("last", "best"):
         raise ConfigError(f"eval.use = {ev.use!r}; known: last, best")
     prefer = ("last.pt", "best.pt") if ev.use == "last" else ("best.pt", "last.pt")
     root = Path(ev.run)
-    members = sorted((d.parent for d in root.glob("seed_*/checkpoints")), key=_member_index)
-    if members:
-        return [find_checkpoint(member, prefer) for member in members]
     try:
-        return [find_checkpoint(root, prefer)]
+        return _members_or_run(root, prefer)
     except CheckpointError:
         if not root.is_dir():
             raise
-        checkpoints = sorted(find_checkpoint(d, prefer) for d in root.iterdir() if (d / "checkpoints").is_dir())
-        if not checkpoints:
+        runs = sorted(d for d in root.iterdir() if (d / "checkpoints").is_dir())
+        if not runs:
             raise
-        return checkpoints
+        return [path for run in runs for path in _members_or_run(run, prefer)]
 
 
 def _check_fits_architecture(saved: dict, config: Config, what: str) -> None:

@@ -142,11 +142,13 @@ def test_bad_configs_are_rejected_before_work_starts(tmp_path, override, message
 
 
 def test_a_sweep_evaluates_as_a_table_of_what_was_swept(tmp_path):
-    run_train("-m", *TINY, "run.total_frames=120", "seed=0,1", "formation=v,line", "formation.n_agents=3", f"hydra.sweep.dir={tmp_path}")
+    """A sweep of two teams, each job two stacked seeds: evaluated, every member gets a row named by its job's
+    overrides, and each team its own IQM over its two seeds."""
+    run_train("-m", *TINY, "run.total_frames=120", "run.seeds=2", "formation=v,line", "formation.n_agents=3", f"hydra.sweep.dir={tmp_path}")
     jobs = sorted(p for p in tmp_path.iterdir() if p.is_dir() and not p.name.startswith("."))
-    assert len(jobs) == 4
-    configs = [load_checkpoint(j / "checkpoints" / "last.pt")["config"] for j in jobs]
-    assert sorted((c["seed"], c["formation"]["name"]) for c in configs) == [(0, "line"), (0, "v"), (1, "line"), (1, "v")]
+    assert len(jobs) == 2
+    members = [load_checkpoint(j / f"seed_{k}" / "checkpoints" / "last.pt")["config"] for j in jobs for k in (0, 1)]
+    assert sorted((c["seed"], c["formation"]["name"]) for c in members) == [(0, "line"), (0, "v"), (1, "line"), (1, "v")]
 
     proc = subprocess.run([sys.executable, "evaluate.py", f"run={tmp_path}", "episodes=4", "eval.gif=false",
                            f"hydra.run.dir={tmp_path}/eval_hydra"], cwd=ROOT, capture_output=True, text=True, timeout=300,
@@ -156,6 +158,7 @@ def test_a_sweep_evaluates_as_a_table_of_what_was_swept(tmp_path):
     grouped = table.split("Over seeds")[1]
     # one row per configuration, named by what was swept (the overrides every job shares said once), two seeds each
     assert table.startswith("Every run: env.num_envs=8 ") and "formation.n_agents=3" in table.splitlines()[0]
+    assert "run.seeds" not in table  # stacking seeds is not a configuration
     for shape in ("v", "line"):
         rows = [line for line in grouped.splitlines() if line.startswith(f"| formation={shape} |")]
         assert len(rows) == 1 and "| 2 |" in rows[0], grouped
