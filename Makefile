@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv train test browser docs bench clean
+.PHONY: venv train test lint browser docs bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -21,6 +21,11 @@ train: $(STAMP)
 
 test: $(STAMP) browser
 	$(PY) -m pytest -q -n 2 $(ARGS)
+
+# ruff (configured in pyproject.toml): lint, and the code formatted as `ruff format` writes it
+lint: $(STAMP)
+	$(PY) -m ruff check .
+	$(PY) -m ruff format --check .
 
 # tests/test_report.py drives Debian's Chromium headless (through Playwright): installed here where it is missing
 browser:

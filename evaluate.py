@@ -1,13 +1,13 @@
 """Evaluate logged checkpoints (or the classical / random baselines) offline on seeded scenarios.
 
-    python evaluate.py run=outputs/<date>/<time>                            # last.pt, 1000 episodes (eval.use=best: best.pt)
-    python evaluate.py checkpoint=<file> policy=classical episodes=200      # run/checkpoint/policy/episodes
-                                                                            #   are short for eval.<key>
-    python evaluate.py eval.run=<run> eval.noncooperative=[8,9] eval.name=noncoop
-    python evaluate.py eval.run=<run> env.obs_noise=0.1 env.failed_agents=[0] env.fail_step=20
-    python evaluate.py eval.policy=classical formation=x                    # the baseline
-    python evaluate.py eval.run=multirun/<date>/<time>                      # every run of a sweep
-    python evaluate.py eval.run=<run of run.seeds=K>                        # every seed_<k>/, and their IQM
+python evaluate.py run=outputs/<date>/<time>                            # last.pt, 1000 episodes (eval.use=best: best.pt)
+python evaluate.py checkpoint=<file> policy=classical episodes=200      # run/checkpoint/policy/episodes
+                                                                        #   are short for eval.<key>
+python evaluate.py eval.run=<run> eval.noncooperative=[8,9] eval.name=noncoop
+python evaluate.py eval.run=<run> env.obs_noise=0.1 env.failed_agents=[0] env.fail_step=20
+python evaluate.py eval.policy=classical formation=x                    # the baseline
+python evaluate.py eval.run=multirun/<date>/<time>                      # every run of a sweep
+python evaluate.py eval.run=<run of run.seeds=K>                        # every seed_<k>/, and their IQM
 """
 
 import os

@@ -24,9 +24,9 @@ import hydra  # noqa: E402
 from omegaconf import DictConfig  # noqa: E402
 
 from formation.cli import prepare_run  # noqa: E402
-from formation.rundir import discard_if_unused, refuse_a_file_as_output_dir, release_run_dir  # noqa: E402
 from formation.config import ConfigError  # noqa: E402
 from formation.config_store import refuse_unknown_choices, register_configs  # noqa: E402
+from formation.rundir import discard_if_unused, refuse_a_file_as_output_dir, release_run_dir  # noqa: E402
 
 register_configs()
 

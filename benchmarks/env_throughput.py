@@ -22,8 +22,8 @@ from torchrl.envs.utils import RandomPolicy
 
 from formation.config import EnvConfig, RewardConfig
 from formation.env import FormationEnv
-from formation.vmas_env import FormationVmasEnv
 from formation.shapes import make_formation
+from formation.vmas_env import FormationVmasEnv
 
 warnings.filterwarnings("ignore")
 
@@ -48,9 +48,7 @@ def env_steps_per_second(env, seconds: float) -> float:
     e = env.batch_size[0]
     steps_per_batch = max(1, min(100, 4096 // e))
     # return_same_td: the trainer's setting (each batch is consumed before the next), no clone per batch
-    collector = Collector(
-        env, RandomPolicy(env.full_action_spec), frames_per_batch=e * steps_per_batch, total_frames=-1, return_same_td=True
-    )
+    collector = Collector(env, RandomPolicy(env.full_action_spec), frames_per_batch=e * steps_per_batch, total_frames=-1, return_same_td=True)
     rates, start = [], time.perf_counter()
     it = iter(collector)
     next(it)  # warm-up
@@ -83,6 +81,7 @@ def main() -> None:
                 compiled = env_steps_per_second(formation_env(n, e, compile=True), args.seconds) * n
                 row += f" {compiled:,.0f} | {compiled / theirs:.1f}x |"
             print(row, flush=True)
+
 
 if __name__ == "__main__":
     main()

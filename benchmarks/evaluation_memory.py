@@ -4,7 +4,7 @@
                                                      [--policy classical] [--run <run dir>]
 
 Each cell is one ``evaluate.py`` process (a circle of N agents, E episodes of ``--steps`` steps, no GIF),
-its peak resident memory read from the kernel (``os.wait4``) beside what ``formation.evaluation.rollout_bytes``
+its peak resident memory read from the kernel (``os.wait4``) beside what ``formation.rollout.rollout_bytes``
 (the estimate an evaluation refuses by) predicted. Prints a Markdown table; ``--run`` evaluates a run's
 policy instead of the classical controller.
 """
@@ -43,15 +43,24 @@ def main() -> None:
     parser.add_argument("--run", default=None, help="a run directory: evaluate its policy")
     args = parser.parse_args()
 
-    from formation.evaluation import rollout_bytes
+    from formation.rollout import rollout_bytes
 
     print("| N | episodes | steps | peak RSS (GiB) | estimate (GiB) | wall (s) |\n|---:|---:|---:|---:|---:|---:|")
     for n in args.agents:
         for e in args.episodes:
             with tempfile.TemporaryDirectory() as out:
                 who = [f"eval.run={args.run}", f"eval.name=memory_{n}_{e}"] if args.run else [f"eval.policy={args.policy}"]
-                command = [sys.executable, "evaluate.py", *who, "formation=circle", f"formation.n_agents={n}",
-                           f"eval.episodes={e}", f"env.max_steps={args.steps}", "eval.gif=false", f"hydra.run.dir={out}"]
+                command = [
+                    sys.executable,
+                    "evaluate.py",
+                    *who,
+                    "formation=circle",
+                    f"formation.n_agents={n}",
+                    f"eval.episodes={e}",
+                    f"env.max_steps={args.steps}",
+                    "eval.gif=false",
+                    f"hydra.run.dir={out}",
+                ]
                 rss, wall, code, errors = peak_rss(command)
                 if code:
                     sys.stderr.write(errors)

@@ -83,8 +83,9 @@ def profile(frames: int, overrides: list[str]) -> dict:
     register_configs()
     conf = Path(__import__("formation").__file__).resolve().parents[1] / "conf"
     with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
-        cfg = as_config(compose("config", overrides=["logger=csv", "run.progress=false", f"run.total_frames={frames}",
-                                                    "run.save_buffer=false", *overrides]))
+        cfg = as_config(
+            compose("config", overrides=["logger=csv", "run.progress=false", f"run.total_frames={frames}", "run.save_buffer=false", *overrides])
+        )
     if hasattr(cfg.run, "stop_success"):
         cfg.run.stop_success = 0.0  # the frames asked for, not fewer: a run that has learned would stop
     run_dir = tempfile.mkdtemp()
@@ -121,9 +122,17 @@ def profile(frames: int, overrides: list[str]) -> dict:
     wall = time.perf_counter() - start
     seconds = dict(t.total)
     seconds["loop rest"] = wall - sum(seconds.values())
-    return {"seconds": seconds, "wall": wall, "setup": setup, "frames": trainer.frames, "updates": trainer.updates,
-            "success": result.get("success"), "threads": torch.get_num_threads(), "tree": str(conf.parent),
-            "version": _version(conf.parent)}
+    return {
+        "seconds": seconds,
+        "wall": wall,
+        "setup": setup,
+        "frames": trainer.frames,
+        "updates": trainer.updates,
+        "success": result.get("success"),
+        "threads": torch.get_num_threads(),
+        "tree": str(conf.parent),
+        "version": _version(conf.parent),
+    }
 
 
 def _version(tree: Path) -> str:
@@ -137,8 +146,9 @@ def run_in(tree: Path | None, frames: int, overrides: list[str]) -> dict:
     """``profile`` in a subprocess that imports ``formation`` from ``tree`` (None: this checkout)."""
     env = dict(os.environ)
     env["PYTHONPATH"] = str(tree or HERE.parents[1])
-    out = subprocess.run([sys.executable, str(HERE), "--json", "--frames", str(frames), *overrides], env=env,
-                         capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, str(HERE), "--json", "--frames", str(frames), *overrides], env=env, capture_output=True, text=True, check=True
+    )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -165,8 +175,10 @@ def main() -> None:
         return
     columns = ([run_in(args.before.resolve(), args.frames, overrides)] if args.before else []) + [run_in(None, args.frames, overrides)]
     for c in columns:
-        print(f"{c['version']} ({c['tree']}): {c['frames']} frames, {c['updates']} updates, {c['threads']} threads, "
-              f"set-up {c['setup']:.1f} s, final training evaluation success {c['success']:.2f}")
+        print(
+            f"{c['version']} ({c['tree']}): {c['frames']} frames, {c['updates']} updates, {c['threads']} threads, "
+            f"set-up {c['setup']:.1f} s, final training evaluation success {c['success']:.2f}"
+        )
     print(table(columns))
 
 

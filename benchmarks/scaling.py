@@ -60,8 +60,13 @@ def measure(n: int, e: int, steps: int, compile_step: bool) -> dict[str, float]:
             if t >= 3:
                 policy_times.append(middle - start)
                 step_times.append(time.perf_counter() - middle)
-    return {"max_steps": env.config.max_steps, "reset_s": reset, "step_s": statistics.median(step_times),
-            "policy_s": statistics.median(policy_times), "peak_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20}
+    return {
+        "max_steps": env.config.max_steps,
+        "reset_s": reset,
+        "step_s": statistics.median(step_times),
+        "policy_s": statistics.median(policy_times),
+        "peak_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
+    }
 
 
 def main() -> None:
@@ -87,8 +92,11 @@ def main() -> None:
             continue
         m = json.loads(done.stdout.strip().splitlines()[-1])
         per_step = m["step_s"] + m["policy_s"]
-        print(f"| {n:,} | {m['max_steps']} | {m['reset_s']:.2f} | {m['step_s'] * 1e3:,.1f} | {m['step_s'] * 1e6 / (n * args.envs):.2f} | "
-              f"{m['policy_s'] * 1e3:,.1f} | {per_step * m['max_steps']:,.0f} | {m['peak_gib']:.2f} |", flush=True)
+        print(
+            f"| {n:,} | {m['max_steps']} | {m['reset_s']:.2f} | {m['step_s'] * 1e3:,.1f} | {m['step_s'] * 1e6 / (n * args.envs):.2f} | "
+            f"{m['policy_s'] * 1e3:,.1f} | {per_step * m['max_steps']:,.0f} | {m['peak_gib']:.2f} |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -49,16 +49,22 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args()
-    common = ["logger=none", "run.progress=false", "run.time_limit_minutes=0", "run.save_buffer=false",
-              "run.stop_success=0", f"run.total_frames={args.frames}", *args.overrides]  # the same frames, learned or not
+    common = [
+        "logger=none",
+        "run.progress=false",
+        "run.time_limit_minutes=0",
+        "run.save_buffer=false",
+        "run.stop_success=0",
+        f"run.total_frames={args.frames}",
+        *args.overrides,
+    ]  # the same frames, learned or not
     minutes: dict[int, list[float]] = {1: [], args.seeds: []}
     for _ in range(args.repeats):
         for k in minutes:
             minutes[k].append(train_minutes([*common, f"run.seeds={k}"]))
             print(f"run.seeds={k}: {minutes[k][-1]:.2f} min", flush=True)
     one, many = (statistics.median(minutes[k]) for k in minutes)
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, {args.frames:,} frames per seed, "
-          f"overrides {args.overrides or 'none'}")
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, {args.frames:,} frames per seed, overrides {args.overrides or 'none'}")
     print("| run.seeds | wall minutes (median of %d) | per seed |" % args.repeats)
     print("|---:|---:|---:|")
     print(f"| 1 | {one:.2f} | {one:.2f} |")

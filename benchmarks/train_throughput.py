@@ -6,8 +6,8 @@
 Builds the default training setup (conf/config.yaml plus the given Hydra overrides), then measures
 in one run, interleaved: a 1024^3 fp32 matmul (the machine's ceiling), collection with the actor
 in the loop, and `TD3.update` (the batched update of `formation/algorithms/td3_update.py`, equal to
-TorchRL's TD3Loss: clipped double-Q, delayed actor). FLOPs per update are counted from the layer sizes: critic step = online twin forward + backward (3 x 2 Fc)
-plus target actor and twin target critics (Fa + 2 Fc); actor step (every policy_delay) = actor
+TorchRL's TD3Loss: clipped double-Q, delayed actor). FLOPs per update are counted from the layer sizes:
+critic step = online twin forward + backward (3 x 2 Fc) plus target actor and twin target critics (Fa + 2 Fc); actor step (every policy_delay) = actor
 forward + backward (3 Fa) plus both critics forward and one backward (4 Fc).
 """
 
@@ -76,16 +76,25 @@ def measure(overrides: list[str], repeats: int = 5, updates_per_repeat: int = 50
     trainer.collector.shutdown()
     ups = statistics.median(updates)
     return dict(
-        cfg=cfg, n=n, envs=env.batch_size[0], rows=rows, collect=statistics.median(collect), updates=ups,
-        flops=flops_per_update, achieved=ups * flops_per_update / 1e9, ceiling=statistics.median(ceiling),
+        cfg=cfg,
+        n=n,
+        envs=env.batch_size[0],
+        rows=rows,
+        collect=statistics.median(collect),
+        updates=ups,
+        flops=flops_per_update,
+        achieved=ups * flops_per_update / 1e9,
+        ceiling=statistics.median(ceiling),
     )
 
 
 def main(overrides: list[str]) -> None:
     m = measure(overrides)
     cfg, algo = m["cfg"], m["cfg"].algo
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; {cfg.formation.name}-{m['n']}, "
-          f"{m['envs']} envs, batch {m['rows']} agent rows, actor {cfg.model.actor_cells}, critic {cfg.model.critic_cells} ({algo.critic.value})")
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads; {cfg.formation.name}-{m['n']}, "
+        f"{m['envs']} envs, batch {m['rows']} agent rows, actor {cfg.model.actor_cells}, critic {cfg.model.critic_cells} ({algo.critic.value})"
+    )
     print("| measure | median of 5 |\n|---|---:|")
     print(f"| collection (actor in the loop, exploration noise) | {m['collect']:,.0f} frames/s |")
     print(f"| TD3 updates (TD3.update, policy_delay {algo.policy_delay}) | {m['updates']:,.1f} updates/s |")
@@ -104,10 +113,16 @@ def grid(overrides: list[str]) -> None:
     for cells in (128, 256):
         for batch in (256, 1024, 4096, 16384):
             net = f"[{cells},{cells}]"
-            m = measure([*overrides, f"algo.batch_size={batch}", f"model.actor_cells={net}", f"model.critic_cells={net}"],
-                        repeats=3, updates_per_repeat=max(5, 20_000 // batch))
-            print(f"| {m['rows']} | {cells} | {m['updates']:,.1f} | {m['updates'] * m['rows']:,.0f} "
-                  f"| {m['achieved']:,.1f} | {100 * m['achieved'] / m['ceiling']:.0f} % |", flush=True)
+            m = measure(
+                [*overrides, f"algo.batch_size={batch}", f"model.actor_cells={net}", f"model.critic_cells={net}"],
+                repeats=3,
+                updates_per_repeat=max(5, 20_000 // batch),
+            )
+            print(
+                f"| {m['rows']} | {cells} | {m['updates']:,.1f} | {m['updates'] * m['rows']:,.0f} "
+                f"| {m['achieved']:,.1f} | {100 * m['achieved'] / m['ceiling']:.0f} % |",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

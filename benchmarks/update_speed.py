@@ -68,9 +68,15 @@ def measure(device: str, compiled: bool | None, overrides: list[str], seconds: f
         sync()
         frames.append(collected.numel() / (time.perf_counter() - start))
     trainer.collector.shutdown()
-    return {"updates": statistics.median(updates), "frames": statistics.median(frames), "warmup": warmup,
-            "rows": td3.batch_env_steps * trainer.n_agents, "threads": torch.get_num_threads(), "cpu": cpu_name(),
-            "torch": torch.__version__}
+    return {
+        "updates": statistics.median(updates),
+        "frames": statistics.median(frames),
+        "warmup": warmup,
+        "rows": td3.batch_env_steps * trainer.n_agents,
+        "threads": torch.get_num_threads(),
+        "cpu": cpu_name(),
+        "torch": torch.__version__,
+    }
 
 
 def run_variant(tree: Path | None, device: str, compiled: bool | None, overrides: list[str], seconds: float) -> dict:
@@ -103,16 +109,20 @@ def main() -> None:
         for i, (_, tree, device, compiled) in enumerate(variants):
             results[i].append(run_variant(tree, device, compiled, overrides, args.seconds))
     first = results[0][0]
-    print(f"{first['cpu']}, {first['threads']} threads, torch {first['torch']}, {first['rows']} agent rows per update, "
-          f"medians of {args.repeats} alternating runs")
+    print(
+        f"{first['cpu']}, {first['threads']} threads, torch {first['torch']}, {first['rows']} agent rows per update, "
+        f"medians of {args.repeats} alternating runs"
+    )
     print("| code | device | update | updates/s | agent rows/s | collection frames/s | compile warm-up s |")
     print("|---|---|---|---:|---:|---:|---:|")
     for i, (name, _, device, compiled) in enumerate(variants):
         rows = results[i]
         ups = statistics.median(r["updates"] for r in rows)
         mode = "TD3Loss (0.3.2)" if compiled is None else ("compiled" + (" + CUDA graphs" if device == "cuda" else "") if compiled else "eager")
-        print(f"| {name} | {device} | {mode} | {ups:,.0f} | {ups * rows[0]['rows']:,.0f} | "
-              f"{statistics.median(r['frames'] for r in rows):,.0f} | {statistics.median(r['warmup'] for r in rows):.1f} |")
+        print(
+            f"| {name} | {device} | {mode} | {ups:,.0f} | {ups * rows[0]['rows']:,.0f} | "
+            f"{statistics.median(r['frames'] for r in rows):,.0f} | {statistics.median(r['warmup'] for r in rows):.1f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -20,9 +20,9 @@ steps at which contacts begin (median, 90th percentile). Single-seed checkpoints
 import argparse
 
 import torch
-
 from generalist_scaling import team_config  # noqa: E402  (this folder)
 from holding_diagnosis import play  # noqa: E402
+
 from formation.checkpoint import load_checkpoint
 from formation.config import SlotFrame
 from formation.config_store import register_configs
@@ -83,8 +83,11 @@ def main() -> None:
     print("|---|" + "---:|" * (len(CLASSES) + 3))
     for path in args.checkpoints:
         d = diagnose(path, args.team, args.episodes)
-        print(f"| {path} | " + " | ".join(f"{d[c]:.2f}" for c in CLASSES)
-              + f" | {d['episodes with a contact']:.2f} | {d['median step']:.0f} | {d['p90 step']:.0f} |")
+        print(
+            f"| {path} | "
+            + " | ".join(f"{d[c]:.2f}" for c in CLASSES)
+            + f" | {d['episodes with a contact']:.2f} | {d['median step']:.0f} | {d['p90 step']:.0f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from formation.plots import read_scalar, seed_groups  # noqa: E402
+from formation.curves import read_scalar, seed_groups  # noqa: E402
 
 
 def dip_events(frames: list[float], success: list[float], ratio: float, learned: float) -> tuple[list[float], float]:
@@ -55,8 +55,10 @@ def main(argv=None) -> None:
             quarters.append(0.25 * frames[-1])
         rate = len(starts) / max(exposure / 1e6, 1e-9)
         hold = math.exp(-rate * (sum(quarters) / len(quarters)) / 1e6)
-        print(f"| {label} | {len(runs)} | {len(starts)} ({', '.join(f'{s / 1e6:.2f}' for s in sorted(starts))}) "
-              f"| {exposure / 1e6:.2f} | {rate:.2f} | {hold:.2f} |")
+        print(
+            f"| {label} | {len(runs)} | {len(starts)} ({', '.join(f'{s / 1e6:.2f}' for s in sorted(starts))}) "
+            f"| {exposure / 1e6:.2f} | {rate:.2f} | {hold:.2f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Draw every built-in formation (slots, A_FM edges, the goal as a red cross) to docs/img/formations.png.
 
-    .venv/bin/python experiments/draw_formations.py [OUT.png]
+.venv/bin/python experiments/draw_formations.py [OUT.png]
 """
 
 import sys

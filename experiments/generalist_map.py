@@ -17,8 +17,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
-
 from generalist_scaling import members, team_player  # noqa: E402  (this folder)
+
 from formation.checkpoint import load_checkpoint  # noqa: E402
 from formation.config_store import register_configs  # noqa: E402
 from formation.shapes import BUILTIN_SHAPES  # noqa: E402
@@ -55,8 +55,7 @@ def main() -> None:
     for i in range(len(shapes)):
         for j in range(len(sizes)):
             if not torch.isnan(success[i, j]):
-                ax.text(j, i, f"{100 * success[i, j]:.0f}", ha="center", va="center", fontsize=7,
-                        color="white" if success[i, j] < 0.6 else "black")
+                ax.text(j, i, f"{100 * success[i, j]:.0f}", ha="center", va="center", fontsize=7, color="white" if success[i, j] < 0.6 else "black")
     ax.set_xticks(range(len(sizes)), [str(n) for n in sizes])
     ax.set_yticks(range(len(shapes)), shapes)
     trained = [j for j, n in enumerate(sizes) if n <= 12]

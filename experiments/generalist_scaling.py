@@ -27,19 +27,19 @@ import matplotlib.ticker
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
+from generalist_table import SCENARIOS  # noqa: E402  (this folder)
 from hydra import compose, initialize_config_dir  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
-from generalist_table import SCENARIOS  # noqa: E402  (this folder)
 from formation.checkpoint import load_checkpoint  # noqa: E402
 from formation.cli import load_config  # noqa: E402
 from formation.config import ObservationMode  # noqa: E402
 from formation.config_store import register_configs  # noqa: E402
+from formation.curves import read_scalar, time_to_threshold  # noqa: E402
 from formation.env import make_env  # noqa: E402
 from formation.evaluation import run_episodes  # noqa: E402
 from formation.metrics import iqm, summarize, task_metrics  # noqa: E402
 from formation.models import load_policy, make_actor  # noqa: E402
-from formation.plots import read_scalar, time_to_threshold  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -137,8 +137,10 @@ def main() -> None:
     register_configs()
     torch.set_num_threads(1)
 
-    rows = ["| team | N | specialist: M frames to 90 % | specialist: minutes | generalist: M frames to 90 % | generalist: minutes |",
-            "|---|---:|---|---|---|---|"]
+    rows = [
+        "| team | N | specialist: M frames to 90 % | specialist: minutes | generalist: M frames to 90 % | generalist: minutes |",
+        "|---|---:|---|---|---|---|",
+    ]
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     total_minutes = load_checkpoint(members(args.generalist)[0] / "checkpoints" / "last.pt")["counters"]["minutes"]
     for spec in args.specialist:
@@ -154,8 +156,10 @@ def main() -> None:
                 ax.plot([x] * len(never), never, "x", color=color, ms=6)
                 if ys:
                     ax.plot([x], [iqm(torch.tensor(ys, dtype=torch.float64))], marker, color=color, ms=9, mfc="none", mew=2)
-        rows.append(f"| {SCENARIOS[team][0]} | {n} | {summary([p[0] / 1e6 for p in special])} | {summary([p[1] for p in special])} "
-                    f"| {summary([p[0] / 1e6 for p in general])} | {summary([p[1] for p in general])} |")
+        rows.append(
+            f"| {SCENARIOS[team][0]} | {n} | {summary([p[0] / 1e6 for p in special])} | {summary([p[1] for p in special])} "
+            f"| {summary([p[0] / 1e6 for p in general])} | {summary([p[1] for p in general])} |"
+        )
     axes[1].axhline(total_minutes, color="C1", ls="--", lw=1, label=f"the generalist's whole run ({total_minutes:.0f} min, every team)")
     for ax, label in zip(axes, ("M frames per seed", "minutes (of the stacked run)")):
         ax.set_xlabel("agents N")

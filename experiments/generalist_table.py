@@ -50,8 +50,7 @@ SCENARIOS = {
 def evaluate(args: list[str]) -> None:
     command = [sys.executable, "evaluate.py", *args]
     print("$ python " + " ".join(command[1:]), flush=True)
-    proc = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, env={"RL_WARNINGS": "False", "PATH": "",
-                                                                                      "MPLBACKEND": "Agg"})
+    proc = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, env={"RL_WARNINGS": "False", "PATH": "", "MPLBACKEND": "Agg"})
     if proc.returncode != 0:
         raise SystemExit(proc.stderr[-2000:])
 
@@ -72,21 +71,42 @@ def main() -> None:
         raise SystemExit("error: --override needs a --tag, or its results would be read as the run's own")
     run = Path(args.run)
     members = sorted(run.glob("seed_*")) or [run]
-    rows = ["| scenario | generalist success: IQM [95 % CI], worst seed | per seed | collisions / episode | obstacle contacts / episode | classical |",
-            "|---|---|---|---:|---:|---:|"]
+    rows = [
+        "| scenario | generalist success: IQM [95 % CI], worst seed | per seed | collisions / episode | obstacle contacts / episode | classical |",
+        "|---|---|---|---:|---:|---:|",
+    ]
     for name in args.only:
         label, scenario = SCENARIOS[name]
         tagged = name + args.tag
         files = [m / "eval" / tagged / "metrics.json" for m in members]
         if not all(f.is_file() for f in files):  # the scenario as written: no random roles of the training's
-            evaluate([f"eval.run={run}", *scenario.split(), "env.noncooperative_prob=0", "env.failure_prob=0", *args.override,
-                      f"eval.episodes={args.episodes}", "eval.gif=false", f"eval.name={tagged}", f"hydra.run.dir={run / 'eval' / tagged}"])
+            evaluate(
+                [
+                    f"eval.run={run}",
+                    *scenario.split(),
+                    "env.noncooperative_prob=0",
+                    "env.failure_prob=0",
+                    *args.override,
+                    f"eval.episodes={args.episodes}",
+                    "eval.gif=false",
+                    f"eval.name={tagged}",
+                    f"hydra.run.dir={run / 'eval' / tagged}",
+                ]
+            )
         classical = ROOT / "outputs" / "eval" / "classical" / f"{name}_{args.episodes}"
         if not (classical / "classical" / "metrics.json").is_file():
             generalist = json.loads(files[0].read_text())  # the limit it was evaluated with (its config may say null)
             steps = generalist.get("max_steps") or generalist["config"]["env"]["max_steps"]
-            evaluate(["eval.policy=classical", *scenario.split(), f"env.max_steps={steps}",
-                      f"eval.episodes={args.episodes}", "eval.gif=false", f"hydra.run.dir={classical}"])
+            evaluate(
+                [
+                    "eval.policy=classical",
+                    *scenario.split(),
+                    f"env.max_steps={steps}",
+                    f"eval.episodes={args.episodes}",
+                    "eval.gif=false",
+                    f"hydra.run.dir={classical}",
+                ]
+            )
         values = success_of(files)
         mid, low, high = iqm_ci(values)
         summaries = [json.loads(f.read_text())["summary"] for f in files]
@@ -94,8 +114,10 @@ def main() -> None:
         obstacles = f"{sum(s['obstacle_contacts']['mean'] for s in summaries) / len(files):.3f}" if "obstacle_contacts" in summaries[0] else "—"
         per_seed = " / ".join(f"{100 * v:.1f}" for v in values.tolist())
         baseline = success_of([classical / "classical" / "metrics.json"])[0]
-        rows.append(f"| {label} | {100 * mid:.1f} [{100 * low:.1f}, {100 * high:.1f}], worst {100 * values.min():.1f} | "
-                    f"{per_seed} | {collisions:.3f} | {obstacles} | {100 * baseline:.1f} |")
+        rows.append(
+            f"| {label} | {100 * mid:.1f} [{100 * low:.1f}, {100 * high:.1f}], worst {100 * values.min():.1f} | "
+            f"{per_seed} | {collisions:.3f} | {obstacles} | {100 * baseline:.1f} |"
+        )
     print("\n".join(rows))
 
 

@@ -33,9 +33,9 @@ Means per episode. Single-seed checkpoints only (each ``seed_<k>/`` of a ``run.s
 import argparse
 
 import torch
+from generalist_scaling import team_config  # noqa: E402  (this folder)
 from omegaconf import OmegaConf
 
-from generalist_scaling import team_config  # noqa: E402  (this folder)
 from formation.checkpoint import load_checkpoint
 from formation.cli import load_config
 from formation.config import SlotFrame
@@ -57,8 +57,7 @@ def play(state: dict, config, episodes: int):
     return env, rollout, env.task.episode_team(None, slot_of)
 
 
-def diagnose(path: str, episodes: int, team_overrides: str | None = None, per_slot: bool = False,
-             per_agent: bool = False) -> dict:
+def diagnose(path: str, episodes: int, team_overrides: str | None = None, per_slot: bool = False, per_agent: bool = False) -> dict:
     state = load_checkpoint(path)
     if team_overrides:
         config = team_config(state["config"], team_overrides, episodes, state["config"]["eval"]["seed"])
@@ -98,8 +97,10 @@ def agent_table(ring_error, edge_error, slot_error, d_wp: float) -> list[tuple[i
     ``slot_error`` ``(E, N)``."""
     edge_out = (edge_error > d_wp).any(-1).float().mean(0)  # (N,)
     ring_out = (ring_error > d_wp).float().mean(0)
-    return [(i, ring_error[:, i].mean().item(), ring_out[i].item(), edge_out[i].item(), slot_error[:, i].mean().item())
-            for i in range(ring_error.shape[1])]
+    return [
+        (i, ring_error[:, i].mean().item(), ring_out[i].item(), edge_out[i].item(), slot_error[:, i].mean().item())
+        for i in range(ring_error.shape[1])
+    ]
 
 
 def slot_table(positions, goal, offsets, slot_error, slot_of) -> list[tuple[int, float, float, float]]:
@@ -115,8 +116,7 @@ def slot_table(positions, goal, offsets, slot_error, slot_of) -> list[tuple[int,
     rows = []
     for k in range(n):  # a table of N rows, not a hot path
         flying = slot_of == k
-        rows.append((k, slot_error[flying].mean().item(), (slot_error[flying] > 0.4).float().mean().item(),
-                     inward_offset[flying].mean().item()))
+        rows.append((k, slot_error[flying].mean().item(), (slot_error[flying] > 0.4).float().mean().item(), inward_offset[flying].mean().item()))
     return rows
 
 
@@ -134,8 +134,10 @@ def main() -> None:
     print("|---|---:|---:|---:|---:|---:|---:|")
     results = {path: diagnose(path, args.episodes, args.team, args.per_slot, args.per_agent) for path in args.checkpoints}
     for path, d in results.items():
-        print(f"| {path} | {d['oscillating']:.2f} | {d['moving']:.2f} | {d['stalled']:.2f} | {d['mean slot error']:.2f} "
-              f"| {d['worst slot error']:.2f} | {d['worst edge error']:.2f} |")
+        print(
+            f"| {path} | {d['oscillating']:.2f} | {d['moving']:.2f} | {d['stalled']:.2f} | {d['mean slot error']:.2f} "
+            f"| {d['worst slot error']:.2f} | {d['worst edge error']:.2f} |"
+        )
     for path, d in results.items() if args.per_slot else ():
         print(f"\n{path}\n\n| slot | mean slot error | episodes > 0.4 | offset toward the goal |\n|---:|---:|---:|---:|")
         for k, error, share, inward in d["slots"]:

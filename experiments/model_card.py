@@ -36,8 +36,10 @@ HEXAGON = "formation=custom formation.n_agents=null formation.points=[[0,0],[2,0
 SQUARE_RING = "formation=custom formation.n_agents=null formation.points=[[-2,-2],[0,-2],[2,-2],[2,0],[2,2],[0,2],[-2,2],[-2,0]]"
 #: (group, label, overrides): the trained teams, unseen sizes and shapes, scripted and failing agents, 100 agents
 SCENARIOS = [
-    *(("trained", f"{s}-{n}", f"formation={s} formation.n_agents={n}") for s, n in
-      (("v", 3), ("x", 5), ("line", 6), ("v", 7), ("circle", 8), ("grid", 9), ("diamond", 10), ("circle", 12))),
+    *(
+        ("trained", f"{s}-{n}", f"formation={s} formation.n_agents={n}")
+        for s, n in (("v", 3), ("x", 5), ("line", 6), ("v", 7), ("circle", 8), ("grid", 9), ("diamond", 10), ("circle", 12))
+    ),
     ("unseen size", "v-15", "formation=v formation.n_agents=15 env.max_steps=250"),
     ("unseen size", "grid-16", "formation=grid formation.n_agents=16 env.max_steps=250"),
     ("unseen size", "circle-20", "formation=circle formation.n_agents=20 env.max_steps=250"),
@@ -48,15 +50,28 @@ SCENARIOS = [
     ("unseen shape", "square-ring-8", SQUARE_RING),
     ("scripted agents", "Fig. 7: diamond-10, agents 8, 9 non-cooperative", "formation=diamond formation.n_agents=10 eval.noncooperative=[8,9]"),
     ("failing agents", "diamond-10, agent 0 stops at step 20", "formation=diamond formation.n_agents=10 env.failed_agents=[0] env.fail_step=20"),
-    ("failing agents", "diamond-10, agents 0 and 5 stop at step 20", "formation=diamond formation.n_agents=10 env.failed_agents=[0,5] env.fail_step=20"),
+    (
+        "failing agents",
+        "diamond-10, agents 0 and 5 stop at step 20",
+        "formation=diamond formation.n_agents=10 env.failed_agents=[0,5] env.fail_step=20",
+    ),
     ("noise", "diamond-10, observation noise 0.1", "formation=diamond formation.n_agents=10 env.obs_noise=0.1"),
     ("100 agents", "circle-100", "formation=circle formation.n_agents=100 env.max_steps=400"),
 ]
 #: the scenarios tests/test_policies.py replays on 100 episodes
 TESTED = ("diamond-10", "circle-30", "Fig. 7: diamond-10, agents 8, 9 non-cooperative")
 #: issue 37's bar (>= 90 % strict) on these: unseen sizes up to 50, unseen shapes, the paper's Fig. 7; each seed of the run
-TARGETS = ("v-15", "grid-16", "circle-20", "grid-25", "circle-30", "circle-50", "hexagon-7", "square-ring-8",
-           "Fig. 7: diamond-10, agents 8, 9 non-cooperative")
+TARGETS = (
+    "v-15",
+    "grid-16",
+    "circle-20",
+    "grid-25",
+    "circle-30",
+    "circle-50",
+    "hexagon-7",
+    "square-ring-8",
+    "Fig. 7: diamond-10, agents 8, 9 non-cooperative",
+)
 TARGET = 0.90
 
 
@@ -70,20 +85,39 @@ def _summary(command: list[str], metrics: Path) -> tuple[dict, float, float]:
 def evaluate_member(checkpoint: Path, overrides: str, episodes: int) -> float:
     """One seed's final policy on a scenario, in its own process: its strict success (written to its own
     ``eval/card/``, so that the run's own ``eval/rl`` stays)."""
-    command = [sys.executable, "evaluate.py", f"eval.checkpoint={checkpoint}", *overrides.split(), f"episodes={episodes}", "eval.gif=false",
-               "eval.name=card"]
+    command = [
+        sys.executable,
+        "evaluate.py",
+        f"eval.checkpoint={checkpoint}",
+        *overrides.split(),
+        f"episodes={episodes}",
+        "eval.gif=false",
+        "eval.name=card",
+    ]
     return _summary(command, run_dir_of(checkpoint) / "eval" / "card" / "metrics.json")[0]["success"]["mean"]  # where evaluate.py writes it
 
 
 def evaluate(name: str, overrides: str, episodes: int) -> dict:
     """One evaluation in its own process: its summary, wall time and peak RSS."""
     with tempfile.TemporaryDirectory() as out:
-        command = [sys.executable, "evaluate.py", f"policy={name}", *overrides.split(), f"episodes={episodes}", "eval.gif=false",
-                   f"hydra.run.dir={out}"]
+        command = [
+            sys.executable,
+            "evaluate.py",
+            f"policy={name}",
+            *overrides.split(),
+            f"episodes={episodes}",
+            "eval.gif=false",
+            f"hydra.run.dir={out}",
+        ]
         summary, seconds, peak_gib = _summary(command, Path(out) / name / "metrics.json")
-    return {"success": summary["success"]["mean"], "ci": [summary["success"]["ci_low"], summary["success"]["ci_high"]],
-            "collisions": summary["collisions"]["mean"], "seconds": seconds, "peak_gib": peak_gib,
-            "command": f"python evaluate.py policy={name} {overrides} episodes={episodes}"}
+    return {
+        "success": summary["success"]["mean"],
+        "ci": [summary["success"]["ci_low"], summary["success"]["ci_high"]],
+        "collisions": summary["collisions"]["mean"],
+        "seconds": seconds,
+        "peak_gib": peak_gib,
+        "command": f"python evaluate.py policy={name} {overrides} episodes={episodes}",
+    }
 
 
 def run_summary(run: Path) -> dict:
@@ -95,7 +129,7 @@ def run_summary(run: Path) -> dict:
         with (member / "logs" / "train" / "scalars" / "eval" / "success.csv").open() as file:
             rows = list(csv.reader(file))
         values = [float(r[1]) for r in rows]
-        last = values[len(values) * 3 // 4:]
+        last = values[len(values) * 3 // 4 :]
         hold = min(last) / max(values) if max(values) > 0 else float("nan")
         seeds[member.name] = {"best": max(values), "last_quarter_min": min(last), "hold": hold, "final": values[-1]}
     return seeds
@@ -114,48 +148,75 @@ def over_the_seeds(run: Path, shipped: str, rows: list[dict], episodes: int, onl
         if only is not None and label not in only and label in kept:
             table[label] = kept[label]
             continue
-        table[label] = {m: shipped_rows[label] if m == shipped else evaluate_member(run / m / "checkpoints" / "last.pt", overrides[label], episodes)
-                        for m in members}
+        table[label] = {
+            m: shipped_rows[label] if m == shipped else evaluate_member(run / m / "checkpoints" / "last.pt", overrides[label], episodes)
+            for m in members
+        }
         print(f"{label} over the seeds: " + ", ".join(f"{100 * v:.1f}" for v in table[label].values()), flush=True)
     return table
 
 
 def card_markdown(name: str, card: dict) -> str:
     source, training = card["source"], card["training"]
-    lines = [f"# Model card: `{name}`", "",
-             "One TD3 actor shared by every agent (decentralized execution), trained on a mixture of teams of 3-12 agents in "
-             "six shapes (v, x, diamond, line, circle, grid), each agent observing its goal, its own slot and its 4 nearest "
-             "neighbours within 1.8, in its own axes; trained on greedy slot assignments, evaluated and deployed on swap "
-             "assignments (its config says so: no override). `policy.pt` holds the deployed actor's weights and the config it was "
-             "trained with; `actor.onnx` takes the observation and the slot offset in world axes and gives the world "
-             "velocity (`docs/export.md`).", "",
-             "## Training", "",
-             f"- command: `{training.get('command', '?')}` at commit `{training.get('commit', '?')}`, on {training.get('cpu', '?')}",
-             f"- shipped: seed `{source['member']}`'s final policy (`last.pt`: {source['frames'] / 1e6:.2f} M frames, "
-             f"{source['minutes']:.0f} minutes), not a best checkpoint",
-             "- each seed's training evaluation (200 episodes of the mixture): best, lowest of its last quarter, final:", ""]
-    lines += [f"  - {seed}: {v['best']:.3f}, {v['last_quarter_min']:.3f} ({v['hold']:.2f} of its best), {v['final']:.3f}"
-              for seed, v in training["seeds"].items()]
-    lines += ["", "## Measured", "",
-              f"Each row: `python evaluate.py policy={name} <overrides> episodes={card['episodes']}` (seeded episodes, strict "
-              f"success: every ring and edge within d_wp at the end, no collision), at commit `{card['commit']}` on {card['cpu']}.", "",
-              "| scenario | group | strict success, % [95 % CI] | collisions / episode | peak memory (GiB) | seconds |",
-              "|---|---|---|---:|---:|---:|"]
+    lines = [
+        f"# Model card: `{name}`",
+        "",
+        "One TD3 actor shared by every agent (decentralized execution), trained on a mixture of teams of 3-12 agents in "
+        "six shapes (v, x, diamond, line, circle, grid), each agent observing its goal, its own slot and its 4 nearest "
+        "neighbours within 1.8, in its own axes; trained on greedy slot assignments, evaluated and deployed on swap "
+        "assignments (its config says so: no override). `policy.pt` holds the deployed actor's weights and the config it was "
+        "trained with; `actor.onnx` takes the observation and the slot offset in world axes and gives the world "
+        "velocity (`docs/export.md`).",
+        "",
+        "## Training",
+        "",
+        f"- command: `{training.get('command', '?')}` at commit `{training.get('commit', '?')}`, on {training.get('cpu', '?')}",
+        f"- shipped: seed `{source['member']}`'s final policy (`last.pt`: {source['frames'] / 1e6:.2f} M frames, "
+        f"{source['minutes']:.0f} minutes), not a best checkpoint",
+        "- each seed's training evaluation (200 episodes of the mixture): best, lowest of its last quarter, final:",
+        "",
+    ]
+    lines += [
+        f"  - {seed}: {v['best']:.3f}, {v['last_quarter_min']:.3f} ({v['hold']:.2f} of its best), {v['final']:.3f}"
+        for seed, v in training["seeds"].items()
+    ]
+    lines += [
+        "",
+        "## Measured",
+        "",
+        f"Each row: `python evaluate.py policy={name} <overrides> episodes={card['episodes']}` (seeded episodes, strict "
+        f"success: every ring and edge within d_wp at the end, no collision), at commit `{card['commit']}` on {card['cpu']}.",
+        "",
+        "| scenario | group | strict success, % [95 % CI] | collisions / episode | peak memory (GiB) | seconds |",
+        "|---|---|---|---:|---:|---:|",
+    ]
     for row in card["scenarios"]:
         lo, hi = row["ci"]
-        lines.append(f"| {row['label']} | {row['group']} | {100 * row['success']:.1f} [{100 * lo:.1f}, {100 * hi:.1f}] | "
-                     f"{row['collisions']:.3f} | {row['peak_gib']:.2f} | {row['seconds']:.0f} |")
+        lines.append(
+            f"| {row['label']} | {row['group']} | {100 * row['success']:.1f} [{100 * lo:.1f}, {100 * hi:.1f}] | "
+            f"{row['collisions']:.3f} | {row['peak_gib']:.2f} | {row['seconds']:.0f} |"
+        )
     if card.get("over_seeds"):
         members = list(next(iter(card["over_seeds"].values())))
-        lines += ["", "## Over the run's seeds", "",
-                  f"The rows with a bar (>= {100 * TARGET:.0f} % strict: unseen sizes up to 50, unseen shapes, Fig. 7), each seed's final policy on the same "
-                  f"{card['episodes']} episodes (`python evaluate.py eval.checkpoint=<run>/<seed>/checkpoints/last.pt <overrides> "
-                  f"episodes={card['episodes']}`); `{source['member']}` is the shipped policy, chosen before any evaluation.", "",
-                  "| scenario | " + " | ".join(members) + " | IQM | worst |", "|---|" + "---:|" * (len(members) + 2)]
+        lines += [
+            "",
+            "## Over the run's seeds",
+            "",
+            f"The rows with a bar (>= {100 * TARGET:.0f} % strict: unseen sizes up to 50, unseen shapes, Fig. 7), "
+            "each seed's final policy on the same "
+            f"{card['episodes']} episodes (`python evaluate.py eval.checkpoint=<run>/<seed>/checkpoints/last.pt <overrides> "
+            f"episodes={card['episodes']}`); `{source['member']}` is the shipped policy, chosen before any evaluation.",
+            "",
+            "| scenario | " + " | ".join(members) + " | IQM | worst |",
+            "|---|" + "---:|" * (len(members) + 2),
+        ]
         for label, values in card["over_seeds"].items():
             v = torch.tensor(list(values.values()))
-            lines.append(f"| {label} | " + " | ".join(f"{100 * x:.1f}" for x in values.values())
-                         + f" | {100 * float(iqm(v)):.1f} | {100 * float(v.min()):.1f} |")
+            lines.append(
+                f"| {label} | "
+                + " | ".join(f"{100 * x:.1f}" for x in values.values())
+                + f" | {100 * float(iqm(v)):.1f} | {100 * float(v.min()):.1f} |"
+            )
     lines += ["", "Overrides of each row:", ""] + [f"- {r['label']}: `{r['overrides']}`" for r in card["scenarios"]]
     return "\n".join(lines) + "\n"
 
@@ -182,14 +243,26 @@ def main() -> None:
         row = {"group": group, "label": label, "overrides": overrides, **evaluate(args.name, overrides, args.episodes)}
         print(f"{label}: {100 * row['success']:.1f} % ({row['seconds']:.0f} s, {row['peak_gib']:.2f} GiB)", flush=True)
         rows.append(row)
-    tested = {label: evaluate(args.name, overrides, args.tested_episodes)["success"] for _, label, overrides in SCENARIOS
-              if label in TESTED and (args.only is None or label in args.only)}
+    tested = {
+        label: evaluate(args.name, overrides, args.tested_episodes)["success"]
+        for _, label, overrides in SCENARIOS
+        if label in TESTED and (args.only is None or label in args.only)
+    }
     tested = {**{k: v for k, v in previous.get("tested_on_100", {}).items() if k not in tested}, **tested}
     origin = json.loads((args.run / "provenance.json").read_text()) if (args.run / "provenance.json").is_file() else {}
     member = Path(state["source"]["checkpoint"]).parent.parent.name
     over_seeds = over_the_seeds(args.run, member, rows, args.episodes, args.only, previous.get("over_seeds", {}))
-    card = {"episodes": args.episodes, "tested_episodes": args.tested_episodes, "commit": git_commit(), "cpu": cpu_name(), "scenarios": rows, "tested_on_100": tested,
-            "source": {**state["source"], "member": member}, "training": {**origin, "seeds": run_summary(args.run)}, "over_seeds": over_seeds}
+    card = {
+        "episodes": args.episodes,
+        "tested_episodes": args.tested_episodes,
+        "commit": git_commit(),
+        "cpu": cpu_name(),
+        "scenarios": rows,
+        "tested_on_100": tested,
+        "source": {**state["source"], "member": member},
+        "training": {**origin, "seeds": run_summary(args.run)},
+        "over_seeds": over_seeds,
+    }
     holds = torch.tensor([v["hold"] for v in card["training"]["seeds"].values()])
     card["training"]["hold_iqm"], card["training"]["hold_worst"] = float(iqm(holds)), float(holds.min())
     (folder / "card.json").write_text(json.dumps(card, indent=1) + "\n")

@@ -48,8 +48,7 @@ def _summary(path: Path) -> dict | None:
     return {"summary": data["summary"], "provenance": data.get("provenance", {}), "episodes": data["config"]["eval"]["episodes"]}
 
 
-def collect(label: str, folder: Path, out: Path, rl: str, classical: str, page: str, commit: str | None = None,
-            cpu: str | None = None) -> list[Path]:
+def collect(label: str, folder: Path, out: Path, rl: str, classical: str, page: str, commit: str | None = None, cpu: str | None = None) -> list[Path]:
     """``results/<label>/<run>.json`` for every run of ``folder``; see the module docstring. A label collected
     before keeps its place in the table; a new one comes last."""
     written = []
@@ -68,10 +67,17 @@ def collect(label: str, folder: Path, out: Path, rl: str, classical: str, page: 
             origin["command"] = "python train.py " + " ".join(overrides)
         config = state["config"]
         record = {
-            "label": label, "order": order, "run": run.name, "page": page, "seed": config["seed"],
+            "label": label,
+            "order": order,
+            "run": run.name,
+            "page": page,
+            "seed": config["seed"],
             "team": f"{config['formation']['name']}-{config['formation']['n_agents']}",
-            "frames": state["counters"]["frames"], "minutes": state["counters"]["minutes"], "training": origin,
-            "rl": evaluation, "classical": _summary(run / "eval" / classical / "metrics.json"),
+            "frames": state["counters"]["frames"],
+            "minutes": state["counters"]["minutes"],
+            "training": origin,
+            "rl": evaluation,
+            "classical": _summary(run / "eval" / classical / "metrics.json"),
         }
         path = out / re.sub(r"[^A-Za-z0-9_.-]+", "_", label).strip("_") / f"{run.name}.json"
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -101,10 +107,17 @@ def _commit(commit: str, links_from: str) -> str:
 
 def table(groups: dict[str, list[dict]], links_from: str = "README") -> str:
     """The Markdown results table: one row per label. ``links_from`` README or docs: where its page links point."""
-    header = ("| preset (page) | team | seeds | final strict success, % IQM [95 % CI] | range over seeds, % | classical, % "
-              "| frames per seed (M) | minutes per seed | CPU | commit |") if links_from == "README" else (  # the site's: fits 1,280 px
-              "| preset (page) | team | seeds | success, % IQM [95 % CI] | range, % | classical, % | M frames a seed "
-              "| minutes a seed | CPU | commit |")
+    header = (
+        (
+            "| preset (page) | team | seeds | final strict success, % IQM [95 % CI] | range over seeds, % | classical, % "
+            "| frames per seed (M) | minutes per seed | CPU | commit |"
+        )
+        if links_from == "README"
+        # the site's: fits 1,280 px
+        else (
+            "| preset (page) | team | seeds | success, % IQM [95 % CI] | range, % | classical, % | M frames a seed | minutes a seed | CPU | commit |"
+        )
+    )
     rows = [header, "|---|---|---:|---|---|---:|---:|---:|---|---|"]
     for label, records in groups.items():
         success = torch.tensor([r["rl"]["summary"]["success"]["mean"] for r in records], dtype=torch.float64)
@@ -116,26 +129,35 @@ def table(groups: dict[str, list[dict]], links_from: str = "README") -> str:
             f"| {link} | {records[0]['team']} | {len(records)} | {_percent(success)} | {100 * success.min():.1f}-{100 * success.max():.1f} "
             f"| {'—' if not classical else f'{100 * sum(classical) / len(classical):.1f}'} "
             f"| {sum(r['frames'] for r in records) / len(records) / 1e6:.2f} | {sum(r['minutes'] for r in records) / len(records):.1f} "
-            f"| {origin.get('cpu', '?')} | `{_commit(origin.get('commit', '?'), links_from)}` |")
+            f"| {origin.get('cpu', '?')} | `{_commit(origin.get('commit', '?'), links_from)}` |"
+        )
     return "\n".join(rows)
 
 
 def results_page(groups: dict[str, list[dict]], links_from: str = "docs") -> str:
     """The site's results page: the table, then each row's seeds, episodes and commands."""
-    parts = ["# Results", "",
-             "Generated from `results/` by `experiments/results.py` (each file there was collected from a run folder: "
-             "its final policy's evaluation, `last.pt` on seeded episodes, and where the run came from). Strict success: "
-             "at the time limit every ring and formation edge within d_wp, and no collision during the episode.", ""]
+    parts = [
+        "# Results",
+        "",
+        "Generated from `results/` by `experiments/results.py` (each file there was collected from a run folder: "
+        "its final policy's evaluation, `last.pt` on seeded episodes, and where the run came from). Strict success: "
+        "at the time limit every ring and formation edge within d_wp, and no collision during the episode.",
+        "",
+    ]
     if not groups:
         return "\n".join(parts + ["No results collected yet: see `experiments/results.py`."])
     parts += [table(groups, links_from), ""]
     for label, records in groups.items():
         origin, evaluation = records[0]["training"], records[0]["rl"]
-        parts += [f"## {label}", "",
-                  f"- seeds {', '.join(str(r['seed']) for r in records)}: final success "
-                  + ", ".join(f"{100 * r['rl']['summary']['success']['mean']:.1f} %" for r in records),
-                  f"- each on {evaluation['episodes']} seeded episodes (`{evaluation['provenance'].get('command', 'python evaluate.py')}`)",
-                  f"- trained by `{origin.get('command', '?')}` at `{origin.get('commit', '?')}` on {origin.get('cpu', '?')}", ""]
+        parts += [
+            f"## {label}",
+            "",
+            f"- seeds {', '.join(str(r['seed']) for r in records)}: final success "
+            + ", ".join(f"{100 * r['rl']['summary']['success']['mean']:.1f} %" for r in records),
+            f"- each on {evaluation['episodes']} seeded episodes (`{evaluation['provenance'].get('command', 'python evaluate.py')}`)",
+            f"- trained by `{origin.get('command', '?')}` at `{origin.get('commit', '?')}` on {origin.get('cpu', '?')}",
+            "",
+        ]
     return "\n".join(parts)
 
 

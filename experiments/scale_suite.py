@@ -44,8 +44,10 @@ SUITES = {
         ("grid-25, agents 0, 1 non-cooperative", "formation=grid formation.n_agents=25 env.noncooperative=[0,1]"),
         ("x-9, agent 0 non-cooperative", "formation=x formation.n_agents=9 env.noncooperative=[0]"),
         ("v-15, agents 0, 5, 10 stop at step 20", "formation=v formation.n_agents=15 env.failed_agents=[0,5,10] env.fail_step=20"),
-        ("circle-50, 10 agents stop at step 20",
-         "formation=circle formation.n_agents=50 env.failed_agents=[0,5,10,15,20,25,30,35,40,45] env.fail_step=20"),
+        (
+            "circle-50, 10 agents stop at step 20",
+            "formation=circle formation.n_agents=50 env.failed_agents=[0,5,10,15,20,25,30,35,40,45] env.fail_step=20",
+        ),
     ],
     "validation": [
         ("line-24", "formation=line formation.n_agents=24"),
@@ -66,8 +68,16 @@ SUITES = {
 def evaluate(source: str, overrides: str, episodes: int) -> dict:
     """One row for one policy (``policy=<name>`` or ``eval.checkpoint=<path>``), in its own process."""
     with tempfile.TemporaryDirectory() as out:
-        command = [sys.executable, "evaluate.py", source, *overrides.split(), f"episodes={episodes}", "eval.gif=false",
-                   "eval.name=suite", f"hydra.run.dir={out}"]
+        command = [
+            sys.executable,
+            "evaluate.py",
+            source,
+            *overrides.split(),
+            f"episodes={episodes}",
+            "eval.gif=false",
+            "eval.name=suite",
+            f"hydra.run.dir={out}",
+        ]
         peak_gib, seconds, code, errors = peak_rss(command)
         if code:
             return {"error": errors.strip().splitlines()[-1] if errors.strip() else f"exit {code}"}
@@ -76,17 +86,26 @@ def evaluate(source: str, overrides: str, episodes: int) -> dict:
         path = found[0] if found else run_dir_of(Path(checkpoint)) / "eval" / "suite" / "metrics.json"
         metrics = json.loads(path.read_text())
     s = metrics["summary"]
-    return {"success": s["success"]["mean"], "ci": [s["success"]["ci_low"], s["success"]["ci_high"]], "contacts": s["collisions"]["mean"],
-            "infeasible": s.get("infeasible_slots", {}).get("mean"), "max_steps": metrics["max_steps"], "seconds": seconds, "peak_gib": peak_gib,
-            "command": f"python evaluate.py {source} {overrides} episodes={episodes}"}
+    return {
+        "success": s["success"]["mean"],
+        "ci": [s["success"]["ci_low"], s["success"]["ci_high"]],
+        "contacts": s["collisions"]["mean"],
+        "infeasible": s.get("infeasible_slots", {}).get("mean"),
+        "max_steps": metrics["max_steps"],
+        "seconds": seconds,
+        "peak_gib": peak_gib,
+        "command": f"python evaluate.py {source} {overrides} episodes={episodes}",
+    }
 
 
 def cell(row: dict) -> str:
     if "error" in row:
         return f"error: {row['error'][:60]}"
     infeasible = "" if row["infeasible"] is None else f", {row['infeasible']:.2f} infeasible"
-    return (f"{100 * row['success']:.1f} [{100 * row['ci'][0]:.1f}, {100 * row['ci'][1]:.1f}], {row['contacts']:.3f} contacts{infeasible} "
-            f"({row['max_steps']} steps, {row['seconds']:.0f} s, {row['peak_gib']:.2f} GiB)")
+    return (
+        f"{100 * row['success']:.1f} [{100 * row['ci'][0]:.1f}, {100 * row['ci'][1]:.1f}], {row['contacts']:.3f} contacts{infeasible} "
+        f"({row['max_steps']} steps, {row['seconds']:.0f} s, {row['peak_gib']:.2f} GiB)"
+    )
 
 
 def main() -> None:

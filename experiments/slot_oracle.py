@@ -29,11 +29,10 @@ def main() -> None:
     args = parser.parse_args()
     team = RewardConfig(name="team", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation")
     for fit in (True, False):
-        env = FormationEnv(make_formation(args.formation, args.agents), reward=team, num_envs=args.episodes,
-                           max_steps=args.max_steps, seed=2024)
+        env = FormationEnv(make_formation(args.formation, args.agents), reward=team, num_envs=args.episodes, max_steps=args.max_steps, seed=2024)
         offsets, dt, v_max = env.formation.offsets, env.config.dt, env.config.v_max
 
-        def fly_to_slot(positions, goal):
+        def fly_to_slot(positions, goal, offsets=offsets, fit=fit, dt=dt, v_max=v_max):  # this iteration's values
             velocity = (slot_targets(positions, goal, offsets, fit_rotation=fit) - positions) / dt
             speed = torch.linalg.vector_norm(velocity, dim=-1, keepdim=True)
             return velocity * (v_max / speed.clamp_min(1e-9)).clamp(max=1.0)

@@ -58,8 +58,19 @@ def train(root: Path, teams, seeds: int) -> None:
         if (folder / "checkpoints" / "last.pt").is_file():
             continue
         root.mkdir(parents=True, exist_ok=True)
-        _run([sys.executable, "train.py", f"formation={shape}", f"formation.n_agents={n}", f"run.seeds={seeds}", "run.threads=1",
-              "run.progress=false", f"hydra.run.dir={folder}"], root / f"{name}.train.log")
+        _run(
+            [
+                sys.executable,
+                "train.py",
+                f"formation={shape}",
+                f"formation.n_agents={n}",
+                f"run.seeds={seeds}",
+                "run.threads=1",
+                "run.progress=false",
+                f"hydra.run.dir={folder}",
+            ],
+            root / f"{name}.train.log",
+        )
 
 
 def evaluate(root: Path, teams, episodes: int) -> None:
@@ -72,9 +83,23 @@ def evaluate(root: Path, teams, episodes: int) -> None:
         classical = folder / "eval" / "classical"
         if not (classical / "metrics.json").is_file():
             k_f, k_g, k_r, r_rep = CLASSICAL_GAINS.get(name, DEFAULT_GAINS)
-            _run([sys.executable, "evaluate.py", "policy=classical", f"formation={shape}", f"formation.n_agents={n}", f"episodes={episodes}",
-                  "eval.gif=false", f"eval.k_f={k_f}", f"eval.k_g={k_g}", f"eval.k_r={k_r}", f"eval.r_rep={r_rep}",
-                  f"hydra.run.dir={folder / 'eval'}"], root / f"{name}.classical.log")
+            _run(
+                [
+                    sys.executable,
+                    "evaluate.py",
+                    "policy=classical",
+                    f"formation={shape}",
+                    f"formation.n_agents={n}",
+                    f"episodes={episodes}",
+                    "eval.gif=false",
+                    f"eval.k_f={k_f}",
+                    f"eval.k_g={k_g}",
+                    f"eval.k_r={k_r}",
+                    f"eval.r_rep={r_rep}",
+                    f"hydra.run.dir={folder / 'eval'}",
+                ],
+                root / f"{name}.classical.log",
+            )
         for seed in seeds:  # what experiments/results.py reads beside each run's own evaluation
             (seed / "eval" / "classical").mkdir(parents=True, exist_ok=True)
             shutil.copy(classical / "metrics.json", seed / "eval" / "classical" / "metrics.json")
@@ -98,8 +123,13 @@ def report(root: Path, teams, docs: Path = ROOT / "docs") -> str:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows, cells = ["| team | seeds | final strict success, % (each seed) | IQM, % | worst, % | classical, % | frames per seed (M) | minutes |",
-                   "|---|---:|---|---:|---:|---:|---:|---:|"], {}
+    rows, cells = (
+        [
+            "| team | seeds | final strict success, % (each seed) | IQM, % | worst, % | classical, % | frames per seed (M) | minutes |",
+            "|---|---:|---|---:|---:|---:|---:|---:|",
+        ],
+        {},
+    )
     earlier = table_rows(docs / "data" / "team_grid.md")
     for name in teams:
         folder = root / name
@@ -116,8 +146,10 @@ def report(root: Path, teams, docs: Path = ROOT / "docs") -> str:
         classical_file = folder / "eval" / "classical" / "metrics.json"
         classical = success_of(classical_file) if classical_file.is_file() else float("nan")
         shown = ", ".join(f"{100 * v:.1f}" for v in values)
-        rows.append(f"| {name} | {len(values)} | {shown} | {100 * mid:.1f} | {100 * min(values):.1f} | {100 * classical:.1f} | "
-                    f"{sum(frames) / len(frames) / 1e6:.2f} | {minutes:.1f} |")
+        rows.append(
+            f"| {name} | {len(values)} | {shown} | {100 * mid:.1f} | {100 * min(values):.1f} | {100 * classical:.1f} | "
+            f"{sum(frames) / len(frames) / 1e6:.2f} | {minutes:.1f} |"
+        )
     order = [_team(t)[0] for t in TEAMS]
     shapes = sorted({_team(t)[0] for t in cells}, key=lambda s: order.index(s) if s in order else len(order))
     sizes = sorted({_team(t)[1] for t in cells})

@@ -68,8 +68,7 @@ class DistanceFormationController(nn.Module):
         return command * (self.v_max / speed.clamp_min(self.v_max))  # clip the norm to v_max
 
 
-def make_classical_policy(formation: Formation, v_max: float, gains: ClassicalGains | None = None,
-                          assigned_slots: bool = False) -> TensorDictModule:
+def make_classical_policy(formation: Formation, v_max: float, gains: ClassicalGains | None = None, assigned_slots: bool = False) -> TensorDictModule:
     """The controller as a TensorDict policy: ``("agents", "position")``, ``"goal"`` (and, with
     ``assigned_slots``, the env's ``("agents", "slot")``) -> ``("agents", "action")``."""
     return TensorDictModule(

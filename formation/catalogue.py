@@ -77,23 +77,38 @@ def _group_table(group: str, default: str | None) -> list[str]:
 
 def markdown() -> str:
     """The whole catalogue page."""
-    parts = ["# Catalogue", "",
-             "Every choice a command line can make, generated from `conf/` and `policies/` when the site is built. "
-             "`python train.py <group>=<option>` picks an option; each key of a group is in the "
-             "[configuration reference](config.md). The default of each group is what `python train.py` runs with nothing "
-             "on the line (`conf/config.yaml`); `experiment` has none.", ""]
+    parts = [
+        "# Catalogue",
+        "",
+        "Every choice a command line can make, generated from `conf/` and `policies/` when the site is built. "
+        "`python train.py <group>=<option>` picks an option; each key of a group is in the "
+        "[configuration reference](config.md). The default of each group is what `python train.py` runs with nothing "
+        "on the line (`conf/config.yaml`); `experiment` has none.",
+        "",
+    ]
     defaults = group_defaults()
     for group, what in GROUPS.items():
         parts += [f"## `{group}=`: {what}", "", *_group_table(group, defaults.get(group)), ""]
-    parts += ["## `evaluate.py`'s short keys", "",
-              "`evaluate.py` takes these without their `eval.` prefix (`run=<run>` is `eval.run=<run>`); every other "
-              "key keeps its group (`env.*`, `formation.*`, `reward.*`, `eval.*`, `device`).", "",
-              "| short key | is | what it is |", "|---|---|---|"]
+    parts += [
+        "## `evaluate.py`'s short keys",
+        "",
+        "`evaluate.py` takes these without their `eval.` prefix (`run=<run>` is `eval.run=<run>`); every other "
+        "key keeps its group (`env.*`, `formation.*`, `reward.*`, `eval.*`, `device`).",
+        "",
+        "| short key | is | what it is |",
+        "|---|---|---|",
+    ]
     parts += [f"| `{key}=` | `eval.{key}` | {what} |" for key, what in EVALUATE_SHORT_KEYS.items()]
-    parts += ["", "## Shipped policies", "",
-              "Under `policies/<name>/`: the deployed actor and its config (`policy.pt`), its ONNX export and its model "
-              "card. `python evaluate.py policy=<name> formation=<shape> formation.n_agents=<N>` flies one.", "",
-              "| policy | card |", "|---|---|"]
+    parts += [
+        "",
+        "## Shipped policies",
+        "",
+        "Under `policies/<name>/`: the deployed actor and its config (`policy.pt`), its ONNX export and its model "
+        "card. `python evaluate.py policy=<name> formation=<shape> formation.n_agents=<N>` flies one.",
+        "",
+        "| policy | card |",
+        "|---|---|",
+    ]
     for name in shipped_names(policies_root()):
         parts.append(f"| [`{name}`](../policies/{name}.md) | {table_cell(card_summary(policies_root() / name / 'card.md'))} |")
     return "\n".join(parts) + "\n"

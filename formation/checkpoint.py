@@ -52,12 +52,17 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
         state = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as err:  # the weights-only unpickler fails on foreign bytes with any kind of error
         # torch's own message suggests retrying with weights_only=False: only its unpickler's line is kept
-        lines = [line.strip() for line in str(err).splitlines()
-                 if line.strip() and not line.startswith(("Weights only load failed", "Check the documentation", "Please file an issue"))]
+        lines = [
+            line.strip()
+            for line in str(err).splitlines()
+            if line.strip() and not line.startswith(("Weights only load failed", "Check the documentation", "Please file an issue"))
+        ]
         reason = lines[0].removeprefix("WeightsUnpickler error:").strip() if lines else type(err).__name__
         if "GLOBAL" in reason or "global" in reason:
-            raise CheckpointError(f"checkpoint {path} holds objects other than tensors and plain values, refused "
-                                  f"(a checkpoint must never be able to run code): {reason}") from None
+            raise CheckpointError(
+                f"checkpoint {path} holds objects other than tensors and plain values, refused "
+                f"(a checkpoint must never be able to run code): {reason}"
+            ) from None
         raise CheckpointError(f"checkpoint {path} is truncated, corrupt or not a formation checkpoint ({reason})") from None
     if not isinstance(state, dict) or "config" not in state or "actor" not in state:
         raise CheckpointError(f"checkpoint {path} is not a formation checkpoint (no actor/config inside)")

@@ -73,8 +73,10 @@ def validate(config: Config) -> None:
     checks = [
         (config.run.seeds >= 1, f"run.seeds = {config.run.seeds} must be >= 1"),
         (config.run.total_frames >= 0, f"run.total_frames = {config.run.total_frames} must be >= 0 (0: no frame budget)"),
-        (config.run.total_frames or config.run.time_limit_minutes,
-         "run.total_frames = 0 (no frame budget) needs a time limit: set run.time_limit_minutes > 0"),
+        (
+            config.run.total_frames or config.run.time_limit_minutes,
+            "run.total_frames = 0 (no frame budget) needs a time limit: set run.time_limit_minutes > 0",
+        ),
         (config.run.steps_per_batch >= 1, f"run.steps_per_batch = {config.run.steps_per_batch} must be >= 1"),
         (config.run.eval_episodes >= 1, f"run.eval_episodes = {config.run.eval_episodes} must be >= 1"),
         (config.run.eval_every_frames >= 1, f"run.eval_every_frames = {config.run.eval_every_frames} must be >= 1"),
@@ -82,18 +84,24 @@ def validate(config: Config) -> None:
         (config.logger.log_every_frames >= 1, f"logger.log_every_frames = {config.logger.log_every_frames} must be >= 1"),
         (config.eval.episodes >= 1, f"eval.episodes = {config.eval.episodes} must be >= 1"),
         (config.eval.use in ("last", "best"), f"eval.use = {config.eval.use!r}; known: last, best"),
-        (config.eval.r_rep > 0 and min(config.eval.k_f, config.eval.k_g, config.eval.k_r) >= 0,
-         "the classical gains eval.k_f, eval.k_g, eval.k_r must be >= 0 and eval.r_rep > 0"),
+        (
+            config.eval.r_rep > 0 and min(config.eval.k_f, config.eval.k_g, config.eval.k_r) >= 0,
+            "the classical gains eval.k_f, eval.k_g, eval.k_r must be >= 0 and eval.r_rep > 0",
+        ),
         (config.run.time_limit_minutes >= 0, f"run.time_limit_minutes = {config.run.time_limit_minutes} must be >= 0 (0 = no limit)"),
         (config.run.keep_checkpoints >= 0, f"run.keep_checkpoints = {config.run.keep_checkpoints} must be >= 0"),
         (0 <= config.run.stop_success <= 1, f"run.stop_success = {config.run.stop_success} must lie in [0, 1] (0: train to the budget)"),
         (config.run.stop_evaluations >= 1, f"run.stop_evaluations = {config.run.stop_evaluations} must be >= 1"),
         (config.run.select_episodes >= 0, f"run.select_episodes = {config.run.select_episodes} must be >= 0 (0: no policy checkpoints)"),
-        (0 <= config.run.select_tolerance < 1,
-         f"run.select_tolerance = {config.run.select_tolerance} must lie in [0, 1) (a difference of success rates)"),
+        (
+            0 <= config.run.select_tolerance < 1,
+            f"run.select_tolerance = {config.run.select_tolerance} must lie in [0, 1) (a difference of success rates)",
+        ),
         (config.run.threads >= 0, f"run.threads = {config.run.threads} must be >= 0 (0 = torch's default)"),
-        (config.logger.wandb_mode in ("offline", "online", "disabled"),
-         f"logger.wandb_mode = {config.logger.wandb_mode!r}; known: offline, online, disabled"),
+        (
+            config.logger.wandb_mode in ("offline", "online", "disabled"),
+            f"logger.wandb_mode = {config.logger.wandb_mode!r}; known: offline, online, disabled",
+        ),
         (0 <= config.seed < 2**63, f"seed = {config.seed} must lie in 0 .. 2^63 - 1"),
     ]
     for ok, message in checks:
@@ -137,16 +145,20 @@ def _resumed_config(cfg: DictConfig) -> tuple[DictConfig, Path, dict[str, Any]]:
     state = load_checkpoint(path)
     if "member" in state:
         member = state["member"]
-        raise CheckpointError(f"resume={cfg.resume} is seed {member['index']} of the {member['seeds']}-seed run "
-                              f"{member['run']}: resume that run (resume={member['run']})")
+        raise CheckpointError(
+            f"resume={cfg.resume} is seed {member['index']} of the {member['seeds']}-seed run "
+            f"{member['run']}: resume that run (resume={member['run']})"
+        )
     overrides = [o for o in HydraConfig.get().overrides.task if not o.startswith("resume=")]
     bad = [o for o in overrides if not _is_plain_value_override(o)]
     if bad:
         raise ConfigError(f"a resumed run keeps its config groups; only key=value overrides can change it, not {bad}")
     merged = OmegaConf.merge(OmegaConf.create(state["config"]), OmegaConf.from_dotlist(overrides))
     counters = state.get("counters", {})
-    print(f"resuming from {path}: frame {counters.get('frames', 0):,} (per seed), {counters.get('minutes', 0.0):.1f} "
-          "training minutes so far", flush=True)
+    print(
+        f"resuming from {path}: frame {counters.get('frames', 0):,} (per seed), {counters.get('minutes', 0.0):.1f} training minutes so far",
+        flush=True,
+    )
     return merged, run_dir_of(path), state
 
 

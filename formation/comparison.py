@@ -58,8 +58,13 @@ def comparison_table(rows: list[tuple[tuple[str, ...], int, dict[str, dict[str, 
     groups: dict[str, list[dict]] = {}
     for label, (_, _, summary) in zip(labels, rows):
         groups.setdefault(label, []).append(summary)
-    lines += ["", "Over seeds of each configuration (IQM [95 % CI over seeds], worst seed; one seed: its mean):", "",
-              "| configuration | seeds | " + " | ".join(names) + " |", "|---|---:|" + "---:|" * len(names)]
+    lines += [
+        "",
+        "Over seeds of each configuration (IQM [95 % CI over seeds], worst seed; one seed: its mean):",
+        "",
+        "| configuration | seeds | " + " | ".join(names) + " |",
+        "|---|---:|" + "---:|" * len(names),
+    ]
     for label, summaries in groups.items():
         cells = []
         for metric in names:

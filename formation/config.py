@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any, Dict, List, Optional
 
-
 __all__ = [
     "ObservationMode",
     "Termination",
@@ -234,7 +233,9 @@ class RunConfig:
     eval_seed: int = 12345
     keep_checkpoints: int = 3  # periodic checkpoints kept besides last and best
     checkpoint_every_frames: int = 320_000  # checkpoints/frames_<F>.pt every this many frames
-    select_episodes: int = 100  # > 0: policy checkpoints (formation.selection): deploy the kept policy, tested on this many fresh scenarios per evaluation
+    select_episodes: int = (
+        100  # > 0: policy checkpoints (formation.selection): deploy the kept policy, tested on this many fresh scenarios per evaluation
+    )
     select_tolerance: float = 0.02  # the candidate replaces the kept policy unless its success rate there is lower by more than this
     stop_success: float = 0.99  # > 0: stop once every seed's deployed policy held this success rate (evaluation and paired test) ...
     stop_evaluations: int = 3  # ... for this many training evaluations in a row (formation.stopping)

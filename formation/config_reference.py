@@ -27,8 +27,16 @@ __all__ = ["field_comments", "yaml_comments", "schema_rows", "reference_sections
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 # the file of each group whose comments stand in for a field that has none in its dataclass (each sets every key)
-_BASE_FILES = {"formation": "formation/v.yaml", "env": "env/default.yaml", "reward": "reward/paper.yaml", "model": "model/mlp.yaml",
-               "logger": "logger/csv.yaml", "algo": "algo/td3.yaml", "": "config.yaml", "eval": "evaluate.yaml"}
+_BASE_FILES = {
+    "formation": "formation/v.yaml",
+    "env": "env/default.yaml",
+    "reward": "reward/paper.yaml",
+    "model": "model/mlp.yaml",
+    "logger": "logger/csv.yaml",
+    "algo": "algo/td3.yaml",
+    "": "config.yaml",
+    "eval": "evaluate.yaml",
+}
 
 
 def field_comments(cls: type, above: bool = True) -> dict[str, str]:
@@ -191,19 +199,28 @@ def reference_sections() -> list[tuple[str, list[tuple[str, str, str, str]], boo
         schemas.setdefault(cls.config_class, []).append(name)
     for schema, names in schemas.items():
         own = {f"algo.{k.split('.', 1)[1]}": v for k, v in fallback.items() if k.startswith(f"algo[{names[0]}].")}
-        sections.append((f"`algo` ({', '.join(f'`algo={n}`' for n in names)}: `{schema.__name__}`)",
-                         schema_rows(schema, "algo.", {**fallback, **own}), "td3" in names))
+        sections.append(
+            (
+                f"`algo` ({', '.join(f'`algo={n}`' for n in names)}: `{schema.__name__}`)",
+                schema_rows(schema, "algo.", {**fallback, **own}),
+                "td3" in names,
+            )
+        )
     return sections
 
 
 def markdown() -> str:
     """The whole reference page: one table per group of the root schema, one per algorithm's schema."""
-    parts = ["# Configuration reference", "",
-             "Generated from the typed schema (`formation/config.py`, each algorithm's beside its class) when the site "
-             "is built: every key, its type, its default and the comment written beside it. A group's YAML in `conf/` "
-             "sets the same keys (`python train.py --cfg job` prints the composed config of a command line). The schema's "
-             "defaults are the paper's task and reward; where `python train.py` with nothing on the line runs another value "
-             "(the recipe of `env/default.yaml`, `reward/hold_slot.yaml`, `algo/td3_fast.yaml`), the default column says so.", ""]
+    parts = [
+        "# Configuration reference",
+        "",
+        "Generated from the typed schema (`formation/config.py`, each algorithm's beside its class) when the site "
+        "is built: every key, its type, its default and the comment written beside it. A group's YAML in `conf/` "
+        "sets the same keys (`python train.py --cfg job` prints the composed config of a command line). The schema's "
+        "defaults are the paper's task and reward; where `python train.py` with nothing on the line runs another value "
+        "(the recipe of `env/default.yaml`, `reward/hold_slot.yaml`, `algo/td3_fast.yaml`), the default column says so.",
+        "",
+    ]
     composed = train_defaults()
     for heading, rows, compare in reference_sections():
         parts += [f"## {heading}", "", _table(rows, composed if compare else None), ""]

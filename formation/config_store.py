@@ -17,7 +17,16 @@ from hydra.core.config_store import ConfigStore
 from formation.algorithms import ALGORITHMS
 from formation.config import AlgoConfig, Config, ConfigError
 
-__all__ = ["register_configs", "as_config", "default_config", "algorithm_schema", "refuse_unknown_choices", "without_removed_keys", "REMOVED_KEYS", "REMOVED_IN"]
+__all__ = [
+    "register_configs",
+    "as_config",
+    "default_config",
+    "algorithm_schema",
+    "refuse_unknown_choices",
+    "without_removed_keys",
+    "REMOVED_KEYS",
+    "REMOVED_IN",
+]
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
@@ -27,10 +36,21 @@ REMOVED_IN = "7ff5df1"
 #: (None: a setting of another removed switch, inert without it). A checkpoint that saved one at that value loads
 #: as before; one that set it otherwise needs ``REMOVED_IN``.
 REMOVED_KEYS: dict[str, Any] = {
-    "reward.margin": 0.0, "reward.slot_bonus_depth": 0.0, "reward.slot_bonus_radius": 0.0, "reward.slot_bonus_narrow_to": 0.0,
-    "reward.slot_bonus_narrow_at": None, "model.slot_gain": 0.0, "algo.deploy_polyak": None, "algo.lr_anneal_frames": 0,
-    "algo.lr_end_fraction": None, "algo.memmap": False, "algo.bf16": False, "env.swap_prob": 0.0, "env.observe_goal": True,
-    "formation.size_power": 0.0, "run.dip_checkpoint_ratio": 0.0,
+    "reward.margin": 0.0,
+    "reward.slot_bonus_depth": 0.0,
+    "reward.slot_bonus_radius": 0.0,
+    "reward.slot_bonus_narrow_to": 0.0,
+    "reward.slot_bonus_narrow_at": None,
+    "model.slot_gain": 0.0,
+    "algo.deploy_polyak": None,
+    "algo.lr_anneal_frames": 0,
+    "algo.lr_end_fraction": None,
+    "algo.memmap": False,
+    "algo.bf16": False,
+    "env.swap_prob": 0.0,
+    "env.observe_goal": True,
+    "formation.size_power": 0.0,
+    "run.dip_checkpoint_ratio": 0.0,
     "run.minutes_per_agent": None,  # after 6b318a7: a run saved the time limit it made of it (the frame budget replaced it)
 }
 
@@ -62,8 +82,10 @@ def without_removed_keys(plain: dict[str, Any]) -> dict[str, Any]:
         if isinstance(node, dict) and key in node:
             value = node.pop(key)
             if neutral is not None and value != neutral:
-                raise ConfigError(f"{dotted} = {value!r}: this switch was removed after commit {REMOVED_IN} "
-                                  f"(docs/notes/removed-switches.md); run that commit to use this checkpoint")
+                raise ConfigError(
+                    f"{dotted} = {value!r}: this switch was removed after commit {REMOVED_IN} "
+                    f"(docs/notes/removed-switches.md); run that commit to use this checkpoint"
+                )
     if isinstance(plain.get("algo"), dict) and plain["algo"].get("deploy") == "average":
         raise ConfigError(f"algo.deploy = 'average': removed after commit {REMOVED_IN} (docs/notes/removed-switches.md)")
     return plain

@@ -91,9 +91,7 @@ class FormationEnv(TaskView, EnvBase):
         flag = lambda: Categorical(2, shape=(e, 1), dtype=torch.bool, device=dev)  # noqa: E731
         per_agent = lambda *s: Unbounded(shape=(e, n, *s), device=dev)  # noqa: E731
         info = Composite({k: per_agent(1) for k in INFO_KEYS}, shape=(e, n), device=dev)
-        agents_obs = Composite(
-            observation=per_agent(self.obs_dim), position=per_agent(2), info=info, shape=(e, n), device=dev
-        )
+        agents_obs = Composite(observation=per_agent(self.obs_dim), position=per_agent(2), info=info, shape=(e, n), device=dev)
         if self.assigned:  # which slot each agent flies this episode (metrics need it)
             agents_obs["slot"] = Categorical(n, shape=(e, n), dtype=torch.long, device=dev)
         if self.draws_roles:  # teams.ROLE_*: cooperative, non-cooperative or failing this episode
@@ -115,9 +113,7 @@ class FormationEnv(TaskView, EnvBase):
             shape=(e,),
             device=dev,
         )
-        self.reward_spec = Composite(
-            agents=Composite(reward=per_agent(1), shape=(e, n)), shape=(e,), device=dev
-        )
+        self.reward_spec = Composite(agents=Composite(reward=per_agent(1), shape=(e, n)), shape=(e,), device=dev)
         self.done_spec = Composite(done=flag(), terminated=flag(), truncated=flag(), shape=(e,), device=dev)
 
     # ------------------------------------------------------------------------------ seeding
@@ -174,8 +170,12 @@ class FormationEnv(TaskView, EnvBase):
     def get_state(self) -> dict[str, Tensor]:
         """The simulation state and RNG, for exact resumes."""
         state = {
-            "positions": self._positions, "goal": self._goal, "obstacles": self._obstacles,
-            "steps": self._steps, "rng": self._rng.get_state(), "observation": self._observation,
+            "positions": self._positions,
+            "goal": self._goal,
+            "obstacles": self._obstacles,
+            "steps": self._steps,
+            "rng": self._rng.get_state(),
+            "observation": self._observation,
         }
         if self.mixed:
             state["team_index"] = self._team_index
@@ -233,16 +233,15 @@ class FormationEnv(TaskView, EnvBase):
             self._steps = torch.where(mask, 0, self._steps)
         else:
             self._steps = torch.zeros_like(self._steps)
-        (self._positions, self._goal, self._obstacles, self._team_index, self._slot_of, self._roles,
-         self._fail_at) = episodes
+        (self._positions, self._goal, self._obstacles, self._team_index, self._slot_of, self._roles, self._fail_at) = episodes
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         if self.task.reassigns:  # agents that stop now leave their slots to the others
-            self._slot_of = self.task.failure_slots(self._positions, self._goal, self._steps, self._team_index, self._slot_of,
-                                                    self._roles, self._fail_at)
+            self._slot_of = self.task.failure_slots(
+                self._positions, self._goal, self._steps, self._team_index, self._slot_of, self._roles, self._fail_at
+            )
         team = self.team
-        velocity = self.task.velocities(tensordict.get(("agents", "action")), self._positions, self._goal, self._steps, team,
-                                        self._fail_at)
+        velocity = self.task.velocities(tensordict.get(("agents", "action")), self._positions, self._goal, self._steps, team, self._fail_at)
         self._positions = self._positions + velocity * self.config.dt
         self._steps = self._steps + 1
 
@@ -262,8 +261,7 @@ class FormationEnv(TaskView, EnvBase):
         return out
 
 
-def make_env(config: Config, *, num_envs: int | None = None, seed: int | None = None, device=None, replicas: int = 1,
-             **overrides) -> FormationEnv:
+def make_env(config: Config, *, num_envs: int | None = None, seed: int | None = None, device=None, replicas: int = 1, **overrides) -> FormationEnv:
     """A ``FormationEnv`` from a typed ``Config`` (``formation``, ``env``, ``reward``, ``seed``, ``device``); with
     ``env.backend: vmas`` the same task under VMAS physics (``formation.vmas_env.FormationVmasEnv``, the same keys);
     with ``env.scenario`` another than ``formation``, that scenario of VMAS's own (``formation.vmas_env.VmasScenarioEnv``).
@@ -276,15 +274,23 @@ def make_env(config: Config, *, num_envs: int | None = None, seed: int | None = 
     if EnvBackend(config.env.backend) is EnvBackend.vmas and config.env.scenario != FORMATION_SCENARIO:
         from formation.vmas_env import VmasScenarioEnv  # a scenario of VMAS's own: no task core
 
-        return VmasScenarioEnv(dataclasses.replace(config.env, **overrides), config.formation.n_agents,
-                               device=resolve_device(device or config.device), seed=config.seed if seed is None else seed,
-                               replicas=replicas)
+        return VmasScenarioEnv(
+            dataclasses.replace(config.env, **overrides),
+            config.formation.n_agents,
+            device=resolve_device(device or config.device),
+            seed=config.seed if seed is None else seed,
+            replicas=replicas,
+        )
     if EnvBackend(config.env.backend) is EnvBackend.vmas:
         from formation.vmas_env import FormationVmasEnv  # VMAS is imported only when asked for
 
         return FormationVmasEnv(
-            make_formation_from_config(config), dataclasses.replace(config.env, **overrides), config.reward,
-            device=resolve_device(device or config.device), seed=config.seed if seed is None else seed, replicas=replicas,
+            make_formation_from_config(config),
+            dataclasses.replace(config.env, **overrides),
+            config.reward,
+            device=resolve_device(device or config.device),
+            seed=config.seed if seed is None else seed,
+            replicas=replicas,
         )
     return FormationEnv(
         make_formation_from_config(config),

@@ -1,9 +1,8 @@
-"""Offline evaluation: seeded batched episodes of a policy, and what ``evaluate.py`` does.
+"""Offline evaluation: what ``evaluate.py`` does, callable from Python.
 
-``run_episodes`` plays one full episode per sub-env with a deterministic policy; the metrics
-(``formation.metrics``) are computed from that rollout; ``evaluate_policy`` writes them with their
-bootstrap CIs, a trajectory picture and a GIF; ``evaluate_from_config`` resolves runs, sweeps and
-checkpoints from the command line.
+``evaluate_policy`` plays a policy's seeded episodes (``formation.rollout``), computes their metrics
+(``formation.metrics``) and writes them with their bootstrap CIs, the pictures and ``report.html``;
+``evaluate_from_config`` resolves runs, sweeps, checkpoints and shipped policies from a command line.
 """
 
 from __future__ import annotations
@@ -12,106 +11,38 @@ import dataclasses
 import json
 from pathlib import Path
 
-import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
-from tensordict import TensorDictBase
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from formation.algorithms import architecture_keys
 from formation.baselines import ClassicalGains, make_classical_policy
 from formation.checkpoint import CheckpointError, config_mismatches, find_checkpoint, load_checkpoint, run_dir_of
 from formation.cli import load_config
 from formation.comparison import comparison_table, swept_overrides
-from formation.rundir import RunDirError, ensure_writable
 from formation.config import AgentFrame, Config, ConfigError, EnvBackend, ObservationMode, to_dict
 from formation.env import make_env
-from formation.metrics import METRIC_CHUNK_ELEMENTS, METRICS, episode_metrics, first_episode_mask, summarize, task_metrics
+from formation.metrics import METRICS, episode_metrics, first_episode_mask, summarize, task_metrics
 from formation.models import load_policy, make_actor
 from formation.plots import animate_episode, plot_error_histogram, plot_trajectories
 from formation.policies import BUILT_IN_POLICIES, load_shipped
 from formation.provenance import provenance
 from formation.report import episodes_for_player, write_report
+from formation.rollout import ROLLOUT_KEYS, check_fits, rollout_bytes, run_episodes
+from formation.rundir import RunDirError, ensure_writable
 
-__all__ = ["run_episodes", "ROLLOUT_KEYS", "rollout_bytes", "check_fits", "evaluate_policy", "evaluate_from_config", "results_dir", "episode_metrics", "first_episode_mask", "summarize", "METRICS"]
-
-
-#: what the metrics, the pictures and the player read of a rollout: the observations and actions, most of
-#: its memory (a 100-agent team's observations are 20x its positions), are dropped step by step
-ROLLOUT_KEYS = (
-    ("agents", "position"), ("next", "agents", "position"), ("next", "agents", "reward"), ("next", "done"),
-    ("next", "terminated"), ("next", "rings_reached"), ("next", "formation_reached"), "goal", "team", "obstacles",
-    ("agents", "slot"), ("next", "agents", "slot"), ("agents", "role"),
-)
-
-
-@torch.no_grad()
-def run_episodes(env, policy=None, seed: int | None = None, keys: tuple | None = ROLLOUT_KEYS) -> TensorDictBase:
-    """One full episode per sub-env of ``env`` with the deterministic ``policy`` (None: uniform random).
-
-    Returns the ``(E, max_steps)`` rollout of ``keys`` (None: every key, as ``env.rollout`` returns it);
-    reseeding with ``seed`` replays the same scenarios. The steps are those of ``env.rollout(max_steps,
-    policy, break_when_any_done=False)``; only the kept keys are stored as the episodes run, so the memory
-    is that of the positions, not of the observations.
-    """
-    if seed is not None:
-        env.set_seed(seed)
-    act = policy if policy is not None else env.rand_action
-    steps, time_dim = env.config.max_steps, len(env.batch_size)
-    rollout = None
-    with set_exploration_type(ExplorationType.DETERMINISTIC):
-        state = env.reset()
-        for t in range(steps):
-            state.update(act(state))
-            if t == steps - 1:
-                step = env.step(state)
-            else:
-                step, state = env.step_and_maybe_reset(state)
-            kept = step if keys is None else step.select(*keys, strict=False)
-            if rollout is None:  # the whole rollout at once: steps kept one by one between a big step's temporaries
-                # fragment the heap (a 1,000-agent evaluation grew 11 MB a step for 0.7 MB kept), and a stack doubles it
-                rollout = kept.unsqueeze(time_dim).expand(*env.batch_size, steps).clone()
-            else:
-                rollout[(slice(None),) * time_dim + (t,)] = kept
-    return rollout
-
-
-def rollout_bytes(n_envs: int, n_agents: int, max_steps: int, obs_dim: int) -> int:
-    """About how many bytes an evaluation of ``n_envs`` episodes needs at its peak: the kept rollout (positions,
-    rewards, slots: 28 bytes per agent and step, held about three times over), one step's observations and pairwise distances, the policy's
-    hidden activations and one chunk of the metrics' pairwise tensors. Measured against peak RSS in
-    ``benchmarks/evaluation_memory.py``."""
-    kept = 3 * n_envs * max_steps * n_agents * 28  # the steps, their stack and the metrics' gathers of them (circle-100, 1,000 episodes, 400 steps: 4.48 GiB measured)
-    step = n_envs * n_agents * (8 * n_agents + 4 * obs_dim + 4 * 3 * 256)
-    pairs = min(METRIC_CHUNK_ELEMENTS, n_envs * max_steps * n_agents**2) * 4 * 10  # ten float tensors of one chunk
-    return kept + step + pairs + 750 * 2**20  # + the interpreter, torch, matplotlib and the figures (circle-100, 100 episodes: 1.48 GiB measured)
-
-
-def available_bytes(device: torch.device) -> int:
-    """Free memory on ``device``: the GPU's free memory, or the kernel's MemAvailable."""
-    if device.type == "cuda":
-        return torch.cuda.mem_get_info(device)[0]
-    for line in Path("/proc/meminfo").read_text().splitlines():
-        if line.startswith("MemAvailable:"):
-            return int(line.split()[1]) * 1024
-    return 2**62  # no /proc (not Linux): no refusal
-
-
-#: the estimate is no upper bound: circle-100 x 1,000 episodes x 400 steps peaked at 4.48 and 5.08 GiB (two policies)
-#: against its 4.85; a request is let through only with this much headroom over the estimate
-FIT_MARGIN = 1.25
-
-
-def check_fits(config: Config, n_agents: int, obs_dim: int, device: torch.device, max_steps: int | None = None) -> None:
-    """``ConfigError`` in one line when the evaluation asked for cannot fit in this machine's free memory;
-    ``max_steps``: the episodes' time limit (default ``env.max_steps``, a number)."""
-    max_steps = config.env.max_steps if max_steps is None else max_steps
-    need = FIT_MARGIN * rollout_bytes(config.eval.episodes, n_agents, max_steps, obs_dim)
-    free = available_bytes(device)
-    if need > free:
-        fits = max(1, int(config.eval.episodes * free / need))
-        raise ConfigError(f"eval.episodes = {config.eval.episodes} of {n_agents} agents for {max_steps} steps need about "
-                          f"{need / 2**30:.1f} GiB and {device} has {free / 2**30:.1f} GiB free: evaluate at most about {fits} episodes")
+__all__ = [
+    "run_episodes",
+    "ROLLOUT_KEYS",
+    "rollout_bytes",
+    "check_fits",
+    "evaluate_policy",
+    "evaluate_from_config",
+    "results_dir",
+    "episode_metrics",
+    "first_episode_mask",
+    "summarize",
+    "METRICS",
+]
 
 
 # ------------------------------------------------------------------------------------ the CLI's work
@@ -160,8 +91,12 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
     elif policy_kind == "classical":
         if task is None:
             raise ConfigError(f"eval.policy = classical flies the formation task; env.scenario = {config.env.scenario!r} has none")
-        policy = make_classical_policy(task.formation, env.config.v_max, ClassicalGains(ev.k_f, ev.k_g, ev.k_r, ev.r_rep),
-                                       assigned_slots=("agents", "slot") in env.observation_spec.keys(True))
+        policy = make_classical_policy(
+            task.formation,
+            env.config.v_max,
+            ClassicalGains(ev.k_f, ev.k_g, ev.k_r, ev.r_rep),
+            assigned_slots=("agents", "slot") in env.observation_spec.keys(True),
+        )
     elif policy_kind == "random":
         policy = None
     else:
@@ -170,8 +105,11 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
     metrics = task_metrics(rollout, task, compiled=env.config.compile)
     summary = summarize(metrics)
     origin = provenance(str(env.device))
-    (out / "metrics.json").write_text(json.dumps({"policy": policy_kind, "summary": summary, "config": to_dict(config),
-                                                  "max_steps": env.config.max_steps, "provenance": origin}, indent=2))
+    (out / "metrics.json").write_text(
+        json.dumps(
+            {"policy": policy_kind, "summary": summary, "config": to_dict(config), "max_steps": env.config.max_steps, "provenance": origin}, indent=2
+        )
+    )
     table = _markdown(label or policy_kind, summary)
     (out / "summary.md").write_text(table)
     title = f"{label or policy_kind}: {task.formation.name}-{task.n_agents}" if task is not None else f"{label or policy_kind}: {config.env.scenario}"
@@ -186,8 +124,7 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
         return out, table, summary
     plot_error_histogram(metrics["final_worst_error"], config.reward.d_wp, out / "errors.png", title=title)
     if not env.mixed:  # the pictures draw one formation; evaluate the policy on a fixed team for them
-        plot_trajectories(rollout, task.formation, out / "trajectories.png", noncooperative=task.noncooperative, d_safe=task.d_safe,
-                          title=title)
+        plot_trajectories(rollout, task.formation, out / "trajectories.png", noncooperative=task.noncooperative, d_safe=task.d_safe, title=title)
         if ev.gif:
             animate_episode(rollout, task.formation, out / "episode.gif", noncooperative=task.noncooperative, d_safe=task.d_safe)
             if EnvBackend(config.env.backend) is EnvBackend.vmas:  # and one drawn by VMAS's renderer
@@ -226,8 +163,10 @@ def refuse_training_overrides(task: list[str]) -> None:
     networks, the loop, the logger and the seed are the checkpoint's own (``algo=mappo`` would be ignored)."""
     ignored = [o for o in task if not o.lstrip("+~").startswith(_APPLIES_TO_EVALUATION)]
     if ignored:
-        raise ConfigError(f"{' '.join(ignored)}: training settings do not apply to an evaluation, which runs the checkpoint's "
-                          "own algorithm, networks and seeds; an evaluation takes env.*, formation.*, reward.*, eval.* and device")
+        raise ConfigError(
+            f"{' '.join(ignored)}: training settings do not apply to an evaluation, which runs the checkpoint's "
+            "own algorithm, networks and seeds; an evaluation takes env.*, formation.*, reward.*, eval.* and device"
+        )
 
 
 _WRITTEN_ROLE_KEYS = ("env.noncooperative=", "env.failed_agents=", "env.fail_step=")
@@ -317,8 +256,9 @@ def evaluate_from_config(cfg):
             state = load_shipped(ev.policy)  # or one line naming the known ones
             config = with_eval(state["config"])
             _check_fits_architecture(state["config"], config, f"policies/{ev.policy}")
-            out, table, _ = evaluate_policy(config, "rl", state["actor"], Path(HydraConfig.get().runtime.output_dir) / (ev.name or ev.policy),
-                                            label=ev.policy)
+            out, table, _ = evaluate_policy(
+                config, "rl", state["actor"], Path(HydraConfig.get().runtime.output_dir) / (ev.name or ev.policy), label=ev.policy
+            )
             yield out, table
             return
         if ev.policy != "rl" and not (ev.run or ev.checkpoint):
@@ -335,8 +275,10 @@ def evaluate_from_config(cfg):
             state = load_checkpoint(path)
             seeds = state["config"].get("run", {}).get("seeds", 1)
             if seeds > 1:
-                raise CheckpointError(f"checkpoint {path} holds {seeds} stacked seeds (for resumes); evaluate its run "
-                                      f"directory, eval.run={run_dir_of(path)}, to evaluate each seed_<k>/")
+                raise CheckpointError(
+                    f"checkpoint {path} holds {seeds} stacked seeds (for resumes); evaluate its run "
+                    f"directory, eval.run={run_dir_of(path)}, to evaluate each seed_<k>/"
+                )
             config = with_eval(state["config"])
             _check_fits_architecture(state["config"], config, f"checkpoint {path}")
             run_dir = run_dir_of(path)

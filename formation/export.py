@@ -133,8 +133,17 @@ def export_actor(checkpoint: str | Path, out_dir: str | Path) -> dict[str, Path]
     names = ["observation", "slot_offset"][: len(example)]
     with warnings.catch_warnings():  # both inputs share the batch dimension, which the exporter names once: as meant
         warnings.filterwarnings("ignore", message="# The axis name: batch will not be used")
-        torch.onnx.export(module, example, str(written["onnx"]), input_names=names, output_names=["action"],
-                          dynamic_shapes=shapes, dynamo=True, external_data=False, verbose=False)
+        torch.onnx.export(
+            module,
+            example,
+            str(written["onnx"]),
+            input_names=names,
+            output_names=["action"],
+            dynamic_shapes=shapes,
+            dynamo=True,
+            external_data=False,
+            verbose=False,
+        )
     return written
 
 

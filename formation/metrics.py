@@ -38,7 +38,18 @@ from torch import Tensor
 
 from formation.reward import pairwise_distances
 
-__all__ = ["first_episode_mask", "episode_metrics", "scenario_metrics", "task_metrics", "METRIC_CHUNK_ELEMENTS", "summarize", "iqm", "iqm_ci", "METRICS", "METRIC_DEFINITIONS"]
+__all__ = [
+    "first_episode_mask",
+    "episode_metrics",
+    "scenario_metrics",
+    "task_metrics",
+    "METRIC_CHUNK_ELEMENTS",
+    "summarize",
+    "iqm",
+    "iqm_ci",
+    "METRICS",
+    "METRIC_DEFINITIONS",
+]
 
 METRICS = (
     "success",
@@ -59,8 +70,7 @@ METRICS = (
 
 #: ``metric -> (unit, what it is)``: the definitions beside every table a person reads (``report.html``)
 METRIC_DEFINITIONS = {
-    "success": ("share of episodes", "strict success: at the last step every ring and formation edge within d_wp, and no contact "
-                                     "during the episode"),
+    "success": ("share of episodes", "strict success: at the last step every ring and formation edge within d_wp, and no contact during the episode"),
     "goal_reached": ("share of episodes", "the paper's terminal condition alone: every agent within d_wp of its goal distance"),
     "time_to_goal": ("steps", "until the formation condition first held (episodes where it never did left out)"),
     "final_formation_error": ("m", "mean | |p_i - p_j| - A_FM_ij | over the formation's edges, at the last step"),
@@ -71,8 +81,7 @@ METRIC_DEFINITIONS = {
     "episode_return": ("reward", "sum over steps of the mean per-agent reward"),
     "final_worst_error": ("m", "the largest ring or edge error at the last step; success needs it below d_wp"),
     "obstacle_contacts": ("contacts per episode", "a cooperative agent touching an obstacle (not part of success)"),
-    "infeasible_slots": ("agents per episode", "cooperative agents whose slot lies within d_safe of the goal, where "
-                                               "non-cooperative agents park"),
+    "infeasible_slots": ("agents per episode", "cooperative agents whose slot lies within d_safe of the goal, where non-cooperative agents park"),
     "scenario_done": ("share of episodes", "the episode ended by the scenario's own termination, not the time limit"),
     "episode_length": ("steps", "steps the episode lasted"),
 }
@@ -93,8 +102,9 @@ def _take_last(x: Tensor, last: Tensor) -> Tensor:
     return x.gather(1, index).squeeze(1)
 
 
-def _pair_chunk(positions: Tensor, before: Tensor, a_fm: Tensor, edges: Tensor, counted: Tensor, n_edges: Tensor,
-                d_safe: float) -> tuple[Tensor, ...]:
+def _pair_chunk(
+    positions: Tensor, before: Tensor, a_fm: Tensor, edges: Tensor, counted: Tensor, n_edges: Tensor, d_safe: float
+) -> tuple[Tensor, ...]:
     """:func:`pair_step_stats` of ``t`` steps ``(E, t, N, 2)``; ``before`` ``(E, 1, N, N)`` the close pairs of the step before.
     Returns the five ``(E, t)`` statistics and this chunk's last close pairs."""
     if torch.compiler.is_compiling():  # one fused pass over the pairs; cdist is an opaque kernel to the compiler
@@ -104,15 +114,29 @@ def _pair_chunk(positions: Tensor, before: Tensor, a_fm: Tensor, edges: Tensor, 
     error = (pair - a_fm).abs().masked_fill(~edges, 0.0)
     close = (pair < d_safe) & counted
     previous = torch.cat([before, close[:, :-1]], dim=1)
-    return (error.sum((-1, -2)) / n_edges, error.flatten(-2).amax(-1), (close & ~previous).flatten(-2).sum(-1, dtype=pair.dtype),
-            close.flatten(-2).any(-1), pair.masked_fill(~counted, math.inf).flatten(-2).min(-1).values, close[:, -1:])
+    return (
+        error.sum((-1, -2)) / n_edges,
+        error.flatten(-2).amax(-1),
+        (close & ~previous).flatten(-2).sum(-1, dtype=pair.dtype),
+        close.flatten(-2).any(-1),
+        pair.masked_fill(~counted, math.inf).flatten(-2).min(-1).values,
+        close[:, -1:],
+    )
 
 
 _compiled_pair_chunk = None
 
 
-def pair_step_stats(positions: Tensor, start: Tensor, a_fm: Tensor, edges: Tensor, counted: Tensor, d_safe: float,
-                    chunk_elements: int | None = None, compiled: bool = False) -> dict[str, Tensor]:
+def pair_step_stats(
+    positions: Tensor,
+    start: Tensor,
+    a_fm: Tensor,
+    edges: Tensor,
+    counted: Tensor,
+    d_safe: float,
+    chunk_elements: int | None = None,
+    compiled: bool = False,
+) -> dict[str, Tensor]:
     """What the metrics read of the pairwise distances, per step, each ``(E, T)``: ``edge_error`` (mean | |p_i - p_j| -
     A_FM_ij | over ``edges``), ``worst_edge`` (its max), ``new_contacts`` (``counted`` pairs closer than d_safe that were
     not at the step before; before the first step: at ``start``), ``any_close`` and ``min_distance`` (the closest
@@ -139,17 +163,25 @@ def pair_step_stats(positions: Tensor, start: Tensor, a_fm: Tensor, edges: Tenso
     names = ("edge_error", "worst_edge", "new_contacts", "any_close", "min_distance")
     out = None  # allocated once: small results kept chunk by chunk between its big temporaries fragment the heap (GBs)
     for s in range(0, positions.shape[1], step_chunk):
-        *stats, before = chunk(positions[:, s: s + step_chunk], before, a_fm, edges, counted, n_edges, d_safe)
+        *stats, before = chunk(positions[:, s : s + step_chunk], before, a_fm, edges, counted, n_edges, d_safe)
         if out is None:
             out = [x.new_empty(e, positions.shape[1]) for x in stats]
         for kept, x in zip(out, stats):
-            kept[:, s: s + x.shape[1]] = x
+            kept[:, s : s + x.shape[1]] = x
     return {name: kept[:, :t] for name, kept in zip(names, out)}
 
 
-def episode_metrics(rollout: TensorDictBase, a_fm: Tensor, active: Tensor, d_safe: float = 1.0, edge_mask: Tensor | None = None,
-                    a_gfm: Tensor | None = None, present: Tensor | None = None, chunk_elements: int | None = None,
-                    compiled: bool = False) -> dict[str, Tensor]:
+def episode_metrics(
+    rollout: TensorDictBase,
+    a_fm: Tensor,
+    active: Tensor,
+    d_safe: float = 1.0,
+    edge_mask: Tensor | None = None,
+    a_gfm: Tensor | None = None,
+    present: Tensor | None = None,
+    chunk_elements: int | None = None,
+    compiled: bool = False,
+) -> dict[str, Tensor]:
     """Per-episode metrics ``(E,)`` of the first episode of every sub-env; see the module docstring.
 
     ``rollout``: batch ``(E, T)`` with ``("agents", "position")``, ``("next", "agents", "position")``,
@@ -222,6 +254,7 @@ def obstacle_contacts(start: Tensor, positions: Tensor, obstacles: Tensor, activ
     ``start`` ``(E, N, 2)``, ``positions`` ``(E, T, N, 2)`` after each step, ``obstacles`` ``(E, T, M, 3)``
     ``(x, y, radius)``, ``active`` ``(N,)`` or ``(E, 1, N)`` bool, ``mask`` ``(E, T)`` the steps counted.
     """
+
     def touching(p: Tensor, o: Tensor) -> Tensor:  # (..., N, 2), (..., M, 3) -> (..., N, M)
         return torch.cdist(p, o[..., :2]) < o[..., 2].unsqueeze(-2) + d_safe / 2
 
@@ -262,7 +295,7 @@ def task_metrics(rollout: TensorDictBase, task, chunk_elements: int = METRIC_CHU
     per_chunk = max(1, chunk_elements // (n * n))  # episodes of which one step's pairs fit
     if e <= per_chunk:
         return _task_metrics(rollout, task, chunk_elements, compiled)
-    parts = [_task_metrics(rollout[i: i + per_chunk], task, chunk_elements, compiled) for i in range(0, e, per_chunk)]
+    parts = [_task_metrics(rollout[i : i + per_chunk], task, chunk_elements, compiled) for i in range(0, e, per_chunk)]
     return {name: torch.cat([part[name] for part in parts]) for name in parts[0]}
 
 
@@ -275,11 +308,21 @@ def _task_metrics(rollout: TensorDictBase, task, chunk_elements: int, compiled: 
     roles = rollout["agents", "role"][:, 0] if ("agents", "role") in rollout.keys(True) else None
     team = task.episode_team(team_index, slot_of, roles)  # all None: the run's one team
     if team_index is not None or slot_of is not None or roles is not None:  # each episode its own team, slots or roles
-        metrics = episode_metrics(rollout, team.a_fm, team.active.expand(team.a_gfm.shape), task.d_safe, team.edges, team.a_gfm,
-                                  team.present.expand(team.a_gfm.shape), chunk_elements, compiled)
+        metrics = episode_metrics(
+            rollout,
+            team.a_fm,
+            team.active.expand(team.a_gfm.shape),
+            task.d_safe,
+            team.edges,
+            team.a_gfm,
+            team.present.expand(team.a_gfm.shape),
+            chunk_elements,
+            compiled,
+        )
     else:
-        metrics = episode_metrics(rollout, task.a_fm, task.active, task.d_safe, task.edges, task.formation.a_gfm,
-                                  chunk_elements=chunk_elements, compiled=compiled)
+        metrics = episode_metrics(
+            rollout, task.a_fm, task.active, task.d_safe, task.edges, task.formation.a_gfm, chunk_elements=chunk_elements, compiled=compiled
+        )
     if task.config.noncooperative or task.config.noncooperative_prob > 0:  # intruders possible: the key in every chunk
         intruders = (team.present & team.noncooperative).expand(rollout.batch_size[0], -1)  # (E, N)
         metrics["infeasible_slots"] = infeasible_slots(team.a_gfm, team.active, intruders, task.d_safe)
@@ -323,7 +366,7 @@ def iqm(values: Tensor) -> Tensor:
     IQM). Written here in torch: rliable and scipy would be two dependency trees for ten lines."""
     s = values.shape[-1]
     cut = s // 4
-    return values.sort(-1).values[..., cut: s - cut].mean(-1)
+    return values.sort(-1).values[..., cut : s - cut].mean(-1)
 
 
 def iqm_ci(values: Tensor, n_boot: int = 2000, seed: int = 0, level: float = 0.95) -> tuple[Tensor, Tensor, Tensor]:
@@ -336,4 +379,3 @@ def iqm_ci(values: Tensor, n_boot: int = 2000, seed: int = 0, level: float = 0.9
     boot = iqm(v[..., idx])  # (..., n_boot)
     tail = (1 - level) / 2
     return iqm(v), boot.quantile(tail, dim=-1), boot.quantile(1 - tail, dim=-1)
-

@@ -28,8 +28,7 @@ from torchrl.modules import MultiAgentMLP, TanhModule
 
 from formation.config import ConfigError, ModelConfig
 
-__all__ = ["make_actor", "make_critic", "make_mlp", "member_actor", "load_policy", "SeedStackedMLP", "validate_model_config",
-           "ACTIVATIONS"]
+__all__ = ["make_actor", "make_critic", "make_mlp", "member_actor", "load_policy", "SeedStackedMLP", "validate_model_config", "ACTIVATIONS"]
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 
@@ -56,8 +55,19 @@ class SeedStackedMLP(nn.Module):
     2.1x a one-seed update here, these batched matmuls 1.5x (2 cores, 128 cells, 258 rows a seed).
     """
 
-    def __init__(self, n_seeds: int, n_in: int, n_out: int, cells: list[int], activation: str, device=None, *,
-                 n_agents: int = 1, centralized: bool = False, norm: bool = False) -> None:
+    def __init__(
+        self,
+        n_seeds: int,
+        n_in: int,
+        n_out: int,
+        cells: list[int],
+        activation: str,
+        device=None,
+        *,
+        n_agents: int = 1,
+        centralized: bool = False,
+        norm: bool = False,
+    ) -> None:
         super().__init__()
         if centralized and n_agents == 1:
             raise ConfigError("a centralized stacked network needs one network per agent (n_agents = N)")
@@ -106,14 +116,14 @@ class SeedStackedMLP(nn.Module):
         g = self.n_agents
         for name, weight, bias in self._named_parameter_pairs(mlp):
             for target, source in ((mlp.params[name]["weight"], weight), (mlp.params[name]["bias"], bias)):
-                target.data.copy_(source.data[k * g:(k + 1) * g].reshape(target.shape))
+                target.data.copy_(source.data[k * g : (k + 1) * g].reshape(target.shape))
 
     def copy_member_from(self, k: int, mlp: MultiAgentMLP) -> None:
         """Seed ``k``'s parameters := those of a ``MultiAgentMLP`` of the same sizes (and sharing)."""
         g = self.n_agents
         for name, weight, bias in self._named_parameter_pairs(mlp):
             for source, target in ((mlp.params[name]["weight"], weight), (mlp.params[name]["bias"], bias)):
-                target.data[k * g:(k + 1) * g].copy_(source.data.reshape(g, *target.shape[1:]))
+                target.data[k * g : (k + 1) * g].copy_(source.data.reshape(g, *target.shape[1:]))
 
     def _named_parameter_pairs(self, mlp: MultiAgentMLP) -> list[tuple[str, nn.Parameter, nn.Parameter]]:
         """``(name in mlp, weight, bias)`` of every linear layer, then of every LayerNorm."""
@@ -137,16 +147,28 @@ def validate_model_config(config: ModelConfig) -> None:
             raise ConfigError(f"model.{key} = {cells}: every hidden layer needs >= 1 cell ([] = no hidden layer)")
 
 
-def make_mlp(n_in: int, n_out: int, n_agents: int, cells: list[int], activation: str, *, centralized: bool, share: bool, device,
-             n_seeds: int = 1, norm: bool = False):
+def make_mlp(
+    n_in: int,
+    n_out: int,
+    n_agents: int,
+    cells: list[int],
+    activation: str,
+    *,
+    centralized: bool,
+    share: bool,
+    device,
+    n_seeds: int = 1,
+    norm: bool = False,
+):
     """A multi-agent MLP ``(..., N, n_in)`` -> ``(..., N, n_out)``: ``MultiAgentMLP`` for one seed, a
     ``SeedStackedMLP`` over a seed-major batch for ``n_seeds > 1``; ``norm``: LayerNorm after each hidden layer."""
     validate_model_config(ModelConfig(activation=activation))
     if n_seeds > 1:
         if centralized and share:
             raise ConfigError("run.seeds > 1 stacks shared local networks and per-agent networks; not a shared centralized one")
-        return SeedStackedMLP(n_seeds, n_in, n_out, cells, activation, device=device, n_agents=1 if share else n_agents,
-                              centralized=centralized, norm=norm)
+        return SeedStackedMLP(
+            n_seeds, n_in, n_out, cells, activation, device=device, n_agents=1 if share else n_agents, centralized=centralized, norm=norm
+        )
     return MultiAgentMLP(
         n_agent_inputs=n_in,
         n_agent_outputs=n_out,
@@ -166,8 +188,7 @@ def make_actor(n_agents: int, obs_dim: int, action_spec: Bounded, config: ModelC
     ``action_spec``: the leaf action spec of one env, shape ``(N, 2)``; ``n_seeds > 1``: one policy
     per seed over a seed-major batch.
     """
-    net = make_mlp(obs_dim, 2, n_agents, config.actor_cells, config.activation, centralized=False, share=True, device=device,
-                   n_seeds=n_seeds)
+    net = make_mlp(obs_dim, 2, n_agents, config.actor_cells, config.activation, centralized=False, share=True, device=device, n_seeds=n_seeds)
     return TensorDictSequential(
         TensorDictModule(net, in_keys=[("agents", "observation")], out_keys=[("agents", "param")]),
         TanhModule(in_keys=[("agents", "param")], out_keys=[("agents", "action")], spec=action_spec),
@@ -196,16 +217,27 @@ def make_critic(n_agents: int, obs_dim: int, config: ModelConfig, kind: str = "l
     if kind not in ("local", "centralized"):
         raise ValueError(f"algo.critic = {kind!r}; known: local, centralized")
     centralized = kind == "centralized"
-    net = make_mlp(obs_dim + 2, 1, n_agents, config.critic_cells, config.activation, centralized=centralized, share=not centralized,
-                   device=device, n_seeds=n_seeds, norm=config.critic_norm)
+    net = make_mlp(
+        obs_dim + 2,
+        1,
+        n_agents,
+        config.critic_cells,
+        config.activation,
+        centralized=centralized,
+        share=not centralized,
+        device=device,
+        n_seeds=n_seeds,
+        norm=config.critic_norm,
+    )
     return TensorDictSequential(
         TensorDictModule(_ConcatObsAction(), in_keys=[("agents", "observation"), ("agents", "action")], out_keys=[("agents", "obs_action")]),
         TensorDictModule(net, in_keys=[("agents", "obs_action")], out_keys=[("agents", "state_action_value")]),
     )
 
 
-def member_actor(stacked: TensorDictSequential, k: int, n_agents: int, obs_dim: int, action_spec: Bounded, config: ModelConfig,
-                 device=None) -> TensorDictSequential:
+def member_actor(
+    stacked: TensorDictSequential, k: int, n_agents: int, obs_dim: int, action_spec: Bounded, config: ModelConfig, device=None
+) -> TensorDictSequential:
     """Seed ``k``'s policy of a ``make_actor(..., n_seeds=K)`` actor, as the plain ``make_actor`` actor."""
     actor = make_actor(n_agents, obs_dim, action_spec, config, device)
     stacked[0].module.copy_member_to(k, actor[0].module)

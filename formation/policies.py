@@ -38,8 +38,7 @@ _PLAIN_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 def check_policy_name(name: str) -> str:
     """``name`` if it is a plain folder name (letters, digits, ``_.-``; no path, no leading dot), else ``ValueError``."""
     if not _PLAIN_NAME.fullmatch(name) or ".." in name:
-        raise ValueError(f"policy name {name!r}: a plain folder name under policies/ (letters, digits, '_', '.', '-'), "
-                         "not a path")
+        raise ValueError(f"policy name {name!r}: a plain folder name under policies/ (letters, digits, '_', '.', '-'), not a path")
     return name
 
 
@@ -55,8 +54,9 @@ def load_shipped(name: str, root: Path | None = None) -> dict[str, Any]:
     path = root / name / "policy.pt"
     if not _PLAIN_NAME.fullmatch(name) or ".." in name or not path.is_file():
         known = ", ".join(shipped_names(root)) or "none"
-        raise CheckpointError(f"eval.policy = {name!r}; known: {', '.join(BUILT_IN_POLICIES)} and the shipped policies "
-                              f"(policies/<name>/policy.pt): {known}")
+        raise CheckpointError(
+            f"eval.policy = {name!r}; known: {', '.join(BUILT_IN_POLICIES)} and the shipped policies (policies/<name>/policy.pt): {known}"
+        )
     return load_checkpoint(path)
 
 
@@ -85,8 +85,11 @@ def ship(checkpoint: str | Path, name: str, root: Path | None = None) -> dict[st
     if "member" not in state and state["config"].get("run", {}).get("seeds", 1) > 1:
         raise CheckpointError(f"{path} holds stacked seeds: ship one member's (seed_<k>/checkpoints/last.pt)")
     folder = (root or policies_root()) / name
-    small = {"actor": state["actor"], "config": state["config"], "source": {"checkpoint": str(path), "frames": state["counters"]["frames"],
-                                                                            "minutes": state["counters"]["minutes"]}}
+    small = {
+        "actor": state["actor"],
+        "config": state["config"],
+        "source": {"checkpoint": str(path), "frames": state["counters"]["frames"], "minutes": state["counters"]["minutes"]},
+    }
     written = {"policy": save_checkpoint(small, folder / "policy.pt")}
     exported = export_actor(folder / "policy.pt", folder)
     exported.pop("pt2").unlink()  # the ONNX file is what a robot loads; the .pt2 would double the folder's size

@@ -72,8 +72,7 @@ def episodes_for_player(rollout, task, metrics: dict | None = None, fit_slots: b
     keys = rollout.keys(True)
     first = lambda key: rollout[key][:count, 0] if key in keys else None  # noqa: E731  (per episode, its first step)
     team_index = first("team")
-    team = task.episode_team(None if team_index is None else team_index.squeeze(-1), first(("agents", "slot")),
-                             first(("agents", "role")))
+    team = task.episode_team(None if team_index is None else team_index.squeeze(-1), first(("agents", "slot")), first(("agents", "role")))
     goal = rollout["goal"][:count, 0]
     final = torch.stack([paths[e, lengths[e]] for e in range(count)]).to(goal.device)
     active = team.active.expand(count, n)
@@ -90,16 +89,28 @@ def episodes_for_player(rollout, task, metrics: dict | None = None, fit_slots: b
     rounded = lambda t: torch.round(t * 100).div(100).tolist()  # noqa: E731
     outcome = None
     if metrics is not None:
-        outcome = [{"success": bool(metrics["success"][e] > 0.5), "collisions": int(metrics["collisions"][e]),
-                    "final_worst_error": round(float(metrics["final_worst_error"][e]), 3)} for e in range(count)]
+        outcome = [
+            {
+                "success": bool(metrics["success"][e] > 0.5),
+                "collisions": int(metrics["collisions"][e]),
+                "final_worst_error": round(float(metrics["final_worst_error"][e]), 3),
+            }
+            for e in range(count)
+        ]
     return {
-        "episodes": e_total, "playable": count, "dt": float(task.config.dt), "d_safe": float(task.d_safe),
-        "d_wp": float(task.reward_config.d_wp), "paths": [rounded(paths[e, : lengths[e] + 1]) for e in range(count)],
+        "episodes": e_total,
+        "playable": count,
+        "dt": float(task.config.dt),
+        "d_safe": float(task.d_safe),
+        "d_wp": float(task.reward_config.d_wp),
+        "paths": [rounded(paths[e, : lengths[e] + 1]) for e in range(count)],
         "goal": rounded(goal.cpu()),
         "slots": None if slots is None else rounded(slots),
         "edges": [_drawn_edge_pairs(edge_mask[e].cpu(), final[e].cpu()) for e in range(count)],
         "obstacles": [[o for o in rounded(obstacles[e]) if abs(o[0]) < 1e3] for e in range(count)],
-        "present": present.tolist(), "scripted": scripted.tolist(), "outcome": outcome,
+        "present": present.tolist(),
+        "scripted": scripted.tolist(),
+        "outcome": outcome,
     }
 
 
@@ -114,10 +125,14 @@ def _table(summary: dict) -> str:
         cells = [s["mean"], s["ci_low"], s["ci_high"]]
         text = ["—" if isinstance(v, float) and math.isnan(v) else f"{v:.4g}" for v in cells]
         unit, meaning = METRIC_DEFINITIONS.get(name, ("", ""))
-        rows.append(f"<tr><td>{html.escape(name)}</td><td>{text[0]}</td><td>[{text[1]}, {text[2]}]</td><td>{s['n']}</td>"
-                    f"<td>{html.escape(unit)}</td><td class='what'>{html.escape(meaning)}</td></tr>")
-    return ("<table><thead><tr><th>metric</th><th>mean</th><th>95 % CI</th><th>episodes</th><th>unit</th><th class='what'>what it is</th>"
-            "</tr></thead><tbody>" + "".join(rows) + "</tbody></table>")
+        rows.append(
+            f"<tr><td>{html.escape(name)}</td><td>{text[0]}</td><td>[{text[1]}, {text[2]}]</td><td>{s['n']}</td>"
+            f"<td>{html.escape(unit)}</td><td class='what'>{html.escape(meaning)}</td></tr>"
+        )
+    return (
+        "<table><thead><tr><th>metric</th><th>mean</th><th>95 % CI</th><th>episodes</th><th>unit</th><th class='what'>what it is</th>"
+        "</tr></thead><tbody>" + "".join(rows) + "</tbody></table>"
+    )
 
 
 def write_report(out_dir: Path, title: str, summary: dict, player: dict | None, provenance: dict) -> Path:
@@ -127,9 +142,14 @@ def write_report(out_dir: Path, title: str, summary: dict, player: dict | None, 
     figures = [p for p in (out_dir / "trajectories.png", out_dir / "errors.png", out_dir / "episode.gif") if p.is_file()]
     images = "".join(f'<figure><img alt="{p.stem}" src="{_data_uri(p)}"><figcaption>{p.name}</figcaption></figure>' for p in figures)
     facts = "".join(f"<li><b>{html.escape(str(k))}</b>: <code>{html.escape(str(v))}</code></li>" for k, v in provenance.items())
-    page = (_PAGE.read_text().replace("{{title}}", html.escape(title)).replace("{{table}}", _table(summary))
-            .replace("{{facts}}", facts).replace("{{figures}}", images)
-            .replace("{{data}}", json.dumps(player, separators=(",", ":")).replace("</", "<\\/") if player else "null"))
+    page = (
+        _PAGE.read_text()
+        .replace("{{title}}", html.escape(title))
+        .replace("{{table}}", _table(summary))
+        .replace("{{facts}}", facts)
+        .replace("{{figures}}", images)
+        .replace("{{data}}", json.dumps(player, separators=(",", ":")).replace("</", "<\\/") if player else "null")
+    )
     path = out_dir / "report.html"
     tmp = path.with_suffix(".html.tmp")
     tmp.write_text(page)

@@ -126,13 +126,23 @@ def formation_reward_terms(
 ) -> RewardTerms:
     """The terms r_G, r_F, r_C of eq. 4-7, each ``(..., N)``; see :func:`formation_reward`."""
     return _terms_from_distances(
-        pairwise_distances(positions), goal_distances(positions, goal), a_fm, a_gfm,
-        r_goal=r_goal, r_collision=r_collision, d_wp=d_wp, d_safe=d_safe, c_f=c_f, c_g=c_g, edge_mask=edge_mask,
+        pairwise_distances(positions),
+        goal_distances(positions, goal),
+        a_fm,
+        a_gfm,
+        r_goal=r_goal,
+        r_collision=r_collision,
+        d_wp=d_wp,
+        d_safe=d_safe,
+        c_f=c_f,
+        c_g=c_g,
+        edge_mask=edge_mask,
     )
 
 
-def _terms_from_distances(pair_dist: Tensor, goal_dist: Tensor, a_fm: Tensor, a_gfm: Tensor, *, d_safe: float,
-                          edge_mask: Tensor | None, **constants) -> RewardTerms:
+def _terms_from_distances(
+    pair_dist: Tensor, goal_dist: Tensor, a_fm: Tensor, a_gfm: Tensor, *, d_safe: float, edge_mask: Tensor | None, **constants
+) -> RewardTerms:
     """:func:`reward_terms_from_sums` from ``pair_dist`` ``(..., N, N)`` and ``goal_dist`` ``(..., N)``."""
     return reward_terms_from_sums(
         (goal_dist - a_gfm).abs(),
@@ -233,8 +243,17 @@ def team_reward_terms(
     """The variant that learns (see :func:`reward_terms_from_sums`) from ``pair_dist`` ``(..., N, N)``,
     ``goal_dist`` ``(..., N)`` and ``team_done`` ``(...)``; r_F and r_C are the paper's eq. 6 and 7."""
     return _terms_from_distances(
-        pair_dist, goal_dist, a_fm, a_gfm,
-        r_goal=r_goal, r_collision=r_collision, d_safe=d_safe, c_f=c_f, c_g=c_g, edge_mask=edge_mask, team_done=team_done,
+        pair_dist,
+        goal_dist,
+        a_fm,
+        a_gfm,
+        r_goal=r_goal,
+        r_collision=r_collision,
+        d_safe=d_safe,
+        c_f=c_f,
+        c_g=c_g,
+        edge_mask=edge_mask,
+        team_done=team_done,
     )
 
 

@@ -56,8 +56,7 @@ def claim_run_dir(run_dir: Path) -> str | None:
     except BlockingIOError:
         owner = os.read(fd, 300).decode(errors="replace").strip() or "another process"
         os.close(fd)
-        raise RunDirError(f"run directory {run_dir} is in use by {owner}; give this run another "
-                          "hydra.run.dir, or wait for that one to end") from None
+        raise RunDirError(f"run directory {run_dir} is in use by {owner}; give this run another hydra.run.dir, or wait for that one to end") from None
     previous = os.read(fd, 300).decode(errors="replace").strip() or None
     os.ftruncate(fd, 0)
     os.pwrite(fd, f"process {os.getpid()} on {socket.gethostname()}, since {time.strftime('%Y-%m-%d %H:%M:%S')}\n".encode(), 0)

@@ -25,8 +25,8 @@ from tensordict.nn import TensorDictModuleBase
 
 from formation.callbacks import Callback
 from formation.env import make_env
-from formation.evaluation import run_episodes
 from formation.metrics import task_metrics
+from formation.rollout import run_episodes
 
 __all__ = ["PolicySelection", "selection_seed"]
 
@@ -63,8 +63,7 @@ class PolicySelection(Callback):
     def on_setup(self, trainer) -> None:
         cfg = trainer.cfg
         self.n_seeds, self.seed, self.eval_seed = cfg.run.seeds, cfg.seed, cfg.run.eval_seed
-        self.env = make_env(cfg, num_envs=self.n_seeds * self.episodes, seed=cfg.run.eval_seed, device=trainer.device,
-                            replicas=self.n_seeds)
+        self.env = make_env(cfg, num_envs=self.n_seeds * self.episodes, seed=cfg.run.eval_seed, device=trainer.device, replicas=self.n_seeds)
         self.kept = copy.deepcopy(trainer.algorithm.actor).requires_grad_(False)
 
     def on_resume(self, trainer, checkpoint: dict[str, Any]) -> None:

@@ -25,9 +25,20 @@ from torch import Tensor
 from formation.config import ConfigError, FormationConfig
 from formation.shapes import BUILTIN_SHAPES, Formation, FormationError, make_formation
 
-__all__ = ["Team", "TeamPool", "fixed_team", "failure_reassignment", "greedy_assignment", "parked_slots_to_intruders", "random_roles",
-           "swap_refined_assignment",
-           "MIXED", "ROLE_COOPERATIVE", "ROLE_NONCOOPERATIVE", "ROLE_FAILING"]
+__all__ = [
+    "Team",
+    "TeamPool",
+    "fixed_team",
+    "failure_reassignment",
+    "greedy_assignment",
+    "parked_slots_to_intruders",
+    "random_roles",
+    "swap_refined_assignment",
+    "MIXED",
+    "ROLE_COOPERATIVE",
+    "ROLE_NONCOOPERATIVE",
+    "ROLE_FAILING",
+]
 
 MIXED = "mixed"  # formation.name of a mixture of teams
 ROLE_COOPERATIVE, ROLE_NONCOOPERATIVE, ROLE_FAILING = 0, 1, 2  # per-episode roles (env.noncooperative_prob, env.failure_prob)
@@ -73,8 +84,7 @@ class Team(NamedTuple):
         """The team with per-episode roles ``roles`` ``(E, N)`` long (``ROLE_*``) added to its own (None: as is)."""
         if roles is None:
             return self
-        return self._replace(noncooperative=self.noncooperative | (roles == ROLE_NONCOOPERATIVE),
-                             failing=self.failing | (roles == ROLE_FAILING))
+        return self._replace(noncooperative=self.noncooperative | (roles == ROLE_NONCOOPERATIVE), failing=self.failing | (roles == ROLE_FAILING))
 
     def index(self, i: Tensor) -> "Team":
         """Rows ``i`` ``(E,)`` of a pool's stacked teams ``(P, ...)`` -> ``(E, ...)``."""
@@ -88,8 +98,13 @@ def fixed_team(formation: Formation, noncooperative: list[int], failing: list[in
     mask = lambda indices: torch.isin(agent, torch.tensor(list(indices), dtype=torch.long, device=device))  # noqa: E731
     f = formation.to(device)
     return Team(
-        a_fm=f.a_fm, a_gfm=f.a_gfm, offsets=f.offsets, edges=f.edge_mask & ~torch.eye(n, dtype=torch.bool, device=device),
-        present=torch.ones(n, dtype=torch.bool, device=device), noncooperative=mask(noncooperative), failing=mask(failing),
+        a_fm=f.a_fm,
+        a_gfm=f.a_gfm,
+        offsets=f.offsets,
+        edges=f.edge_mask & ~torch.eye(n, dtype=torch.bool, device=device),
+        present=torch.ones(n, dtype=torch.bool, device=device),
+        noncooperative=mask(noncooperative),
+        failing=mask(failing),
     )
 
 
@@ -114,8 +129,10 @@ class TeamPool:
         for s, shape in enumerate(config.shapes):
             sizes = [n for n in range(config.min_agents, n_max + 1) if BUILTIN_SHAPES[shape].accepts(n)]
             if not sizes:
-                raise ConfigError(f"formation.shapes: {shape!r} takes {BUILTIN_SHAPES[shape].counts}, none in "
-                                  f"{config.min_agents}..{n_max} (formation.min_agents..n_agents)")
+                raise ConfigError(
+                    f"formation.shapes: {shape!r} takes {BUILTIN_SHAPES[shape].counts}, none in "
+                    f"{config.min_agents}..{n_max} (formation.min_agents..n_agents)"
+                )
             for n in sizes:
                 try:
                     formations.append(make_formation(shape, n, config.spacing, d_safe=d_safe))
@@ -301,8 +318,7 @@ def failure_reassignment(positions: Tensor, slots: Tensor, cooperative: Tensor, 
     return swap_refined_assignment(positions, slots, cooperative & ~stopped, _greedy_rounds(cost))
 
 
-def random_roles(rng: torch.Generator, team: Team, e: int, noncooperative_prob: float, failure_prob: float,
-                 max_steps: int) -> tuple[Tensor, Tensor]:
+def random_roles(rng: torch.Generator, team: Team, e: int, noncooperative_prob: float, failure_prob: float, max_steps: int) -> tuple[Tensor, Tensor]:
     """Per-episode roles ``(E, N)`` long and failure steps ``(E,)`` long (-1: none).
 
     With probability ``noncooperative_prob`` one cooperative agent of the episode's ``team`` (drawn

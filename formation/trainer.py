@@ -37,8 +37,8 @@ from formation.callbacks import Callback
 from formation.checkpoint import CheckpointError, config_mismatches, save_checkpoint
 from formation.config import Config, LoggerBackend, to_dict
 from formation.env import make_env, resolve_device
-from formation.evaluation import run_episodes
 from formation.metrics import iqm, task_metrics
+from formation.rollout import episode_stats, mean_over_seeds, run_episodes
 from formation.selection import PolicySelection
 from formation.stopping import StopWhenLearned
 
@@ -49,16 +49,17 @@ def callbacks_from_config(cfg: Config) -> list[Callback]:
     """The callbacks the config asks for: ``run.select_episodes > 0``, policy selection (``formation.selection``);
     ``run.stop_success > 0``, the stop once learned (``formation.stopping``), after it: it reads the paired test."""
     run = cfg.run
-    return [*([PolicySelection(run.select_episodes, run.select_tolerance)] if run.select_episodes else []),
-            *([StopWhenLearned(run.stop_success, run.stop_evaluations)] if run.stop_success else [])]
+    return [
+        *([PolicySelection(run.select_episodes, run.select_tolerance)] if run.select_episodes else []),
+        *([StopWhenLearned(run.stop_success, run.stop_evaluations)] if run.stop_success else []),
+    ]
 
 
 class Trainer:
     """Builds everything from a ``Config`` and trains; ``resume_state`` continues a checkpoint; ``callbacks``
     come after those of :func:`callbacks_from_config`."""
 
-    def __init__(self, cfg: Config, run_dir: str | Path, resume_state: dict[str, Any] | None = None,
-                 callbacks: Sequence[Callback] = ()) -> None:
+    def __init__(self, cfg: Config, run_dir: str | Path, resume_state: dict[str, Any] | None = None, callbacks: Sequence[Callback] = ()) -> None:
         self.cfg, self.run_dir = cfg, Path(run_dir)
         self.ckpt_dir = self.run_dir / "checkpoints"
         if cfg.run.threads:
@@ -131,8 +132,12 @@ class Trainer:
             return None
         kwargs: dict[str, Any] = {}
         if backend is LoggerBackend.wandb:
-            kwargs["wandb_kwargs"] = dict(project=self.cfg.logger.project, offline=self.cfg.logger.wandb_mode == "offline",
-                                          mode=self.cfg.logger.wandb_mode, config=to_dict(self.cfg))
+            kwargs["wandb_kwargs"] = dict(
+                project=self.cfg.logger.project,
+                offline=self.cfg.logger.wandb_mode == "offline",
+                mode=self.cfg.logger.wandb_mode,
+                config=to_dict(self.cfg),
+            )
         return get_logger(backend.value, logger_name=str(directory / "logs"), experiment_name="train", **kwargs)
 
     def _log(self, values: dict[str, float], logger=None, prefix: str = "") -> None:
@@ -196,11 +201,15 @@ class Trainer:
             "actor": self.deployed.state_dict(),
             "algorithm": self.algorithm.state_dict(with_buffer=with_buffer),
             "callbacks": {c.name: state for c in self.callbacks if (state := c.state_dict())},
-            "counters": {"frames": self.frames, "iteration": self.iteration, "best_success": best_success,
-                         "best_return": best_return, "minutes": self.minutes},
+            "counters": {
+                "frames": self.frames,
+                "iteration": self.iteration,
+                "best_success": best_success,
+                "best_return": best_return,
+                "minutes": self.minutes,
+            },
             "periodic": list(self.periodic),
-            "rng": {"torch": torch.get_rng_state(),
-                    **({"cuda": torch.cuda.get_rng_state(self.device)} if self.device.type == "cuda" else {})},
+            "rng": {"torch": torch.get_rng_state(), **({"cuda": torch.cuda.get_rng_state(self.device)} if self.device.type == "cuda" else {})},
             "config": to_dict(self.cfg),
             "env": self.env.base_env.get_state(),
         }
@@ -210,8 +219,9 @@ class Trainer:
         if diffs:
             raise CheckpointError("checkpoint was trained with another configuration:\n  " + "\n  ".join(diffs))
         if "algorithm" not in state:
-            raise CheckpointError("checkpoint was written before the algorithm's state had its own key (formation < 0.2): "
-                                  "it can be evaluated and exported, not resumed")
+            raise CheckpointError(
+                "checkpoint was written before the algorithm's state had its own key (formation < 0.2): it can be evaluated and exported, not resumed"
+            )
         for callback in self.callbacks:
             callback.on_resume(self, state)
         self.algorithm.load_state_dict(state["algorithm"])
@@ -239,8 +249,13 @@ class Trainer:
         state = {
             "actor": actor.state_dict(),
             "config": config,
-            "counters": {"frames": self.frames, "iteration": self.iteration, "best_success": self.best[k][0],
-                         "best_return": self.best[k][1], "minutes": self.minutes},
+            "counters": {
+                "frames": self.frames,
+                "iteration": self.iteration,
+                "best_success": self.best[k][0],
+                "best_return": self.best[k][1],
+                "minutes": self.minutes,
+            },
             "member": {"run": str(self.run_dir), "index": k, "seeds": self.n_seeds},
         }
         return save_checkpoint(state, self.member_dir(k) / "checkpoints" / name)
@@ -278,8 +293,15 @@ class Trainer:
         limit_minutes, out_of_time = run.time_limit_minutes, False
         next_ckpt = (self.frames // run.checkpoint_every_frames + 1) * run.checkpoint_every_frames
         next_log = self.frames + cfg.logger.log_every_frames
-        bar = tqdm(total=run.total_frames or None, initial=self.frames, unit="frame", unit_scale=True,
-                   disable=not run.progress, dynamic_ncols=True, desc="train")
+        bar = tqdm(
+            total=run.total_frames or None,
+            initial=self.frames,
+            unit="frame",
+            unit_scale=True,
+            disable=not run.progress,
+            dynamic_ncols=True,
+            desc="train",
+        )
         try:
             for batch in self.collector:
                 self.iteration += 1
@@ -338,16 +360,25 @@ class Trainer:
             if self._stop_signal:
                 print(f"{self._stop_signal}: wrote {self.ckpt_dir / 'last.pt'} at {self.frames} frames")
             elif self.stop_reason is not None:
-                print(f"stopped at {self.frames} of run.total_frames = {run.total_frames} frames, {self.minutes:.1f} minutes: "
-                      f"{self.stop_reason}")
+                print(f"stopped at {self.frames} of run.total_frames = {run.total_frames} frames, {self.minutes:.1f} minutes: {self.stop_reason}")
             elif 0 < run.total_frames <= self.frames:
-                print(f"stopped at the frame budget, run.total_frames = {run.total_frames}, {self.minutes:.1f} minutes"
-                      + (f": not learned by run.stop_success = {run.stop_success:g}" if run.stop_success else ""))
+                print(
+                    f"stopped at the frame budget, run.total_frames = {run.total_frames}, {self.minutes:.1f} minutes"
+                    + (f": not learned by run.stop_success = {run.stop_success:g}" if run.stop_success else "")
+                )
             elif out_of_time and self.frames < run.total_frames:  # the budget is frames: a cut run depends on the machine's load
-                print(f"run.time_limit_minutes = {limit_minutes:g} ended the run at {self.frames} of run.total_frames = "
-                      f"{run.total_frames} frames: this machine ran slower than the budget needs (0 lifts the limit)")
-        result = {"frames": self.frames, "updates": self.updates, "learned": self.stop_reason is not None, **last_eval,
-                  "best_success": sum(b[0] for b in self.best) / self.n_seeds, "minutes": self.minutes}
+                print(
+                    f"run.time_limit_minutes = {limit_minutes:g} ended the run at {self.frames} of run.total_frames = "
+                    f"{run.total_frames} frames: this machine ran slower than the budget needs (0 lifts the limit)"
+                )
+        result = {
+            "frames": self.frames,
+            "updates": self.updates,
+            "learned": self.stop_reason is not None,
+            **last_eval,
+            "best_success": sum(b[0] for b in self.best) / self.n_seeds,
+            "minutes": self.minutes,
+        }
         if self.n_seeds > 1 and seed_evals:
             name = "success" if "success" in seed_evals[0] else "episode_return"
             final = torch.tensor([m[name] for m in seed_evals], dtype=torch.float64)
@@ -355,22 +386,3 @@ class Trainer:
             for k, metrics in enumerate(seed_evals):
                 print(f"seed_{k}: {name}={metrics[name]:.4g} best_success={self.best[k][0]:.4g} -> {self.member_dir(k)}")
         return result
-
-
-def mean_over_seeds(per_seed: list[dict[str, float]]) -> dict[str, float]:
-    """Each metric's mean over the seeds' evaluations (one seed: its own)."""
-    return {name: sum(m[name] for m in per_seed) / len(per_seed) for name in per_seed[0]}
-
-
-def episode_stats(batch) -> dict[str, float]:
-    """Means over the episodes that ended in a collected batch ``(E, T)``: return, length, formation reached (where known)."""
-    ended = batch["next", "done"].squeeze(-1)
-    if not ended.any():
-        return {}
-    stats = {
-        "train/episode_return": batch["next", "agents", "episode_reward"].mean(-2).squeeze(-1)[ended].mean().item(),
-        "train/episode_length": batch["next", "step_count"].squeeze(-1)[ended].float().mean().item(),
-    }
-    if ("next", "formation_reached") in batch.keys(True):  # not in a VMAS scenario of VMAS's own
-        stats["train/formation_reached"] = batch["next", "formation_reached"].squeeze(-1)[ended].float().mean().item()
-    return stats

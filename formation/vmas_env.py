@@ -8,7 +8,6 @@ native env's keys and attributes, so the trainer, evaluation and plots run on it
 scenario of VMAS's own (e.g. ``navigation``) through the same trainer and evaluation.
 """
 
-
 from __future__ import annotations
 
 import contextlib
@@ -24,7 +23,6 @@ from formation.config import ConfigError, EnvConfig, RewardConfig, SlotAssignmen
 from formation.shapes import Formation
 from formation.task import Episodes, FormationTask, TaskView
 from formation.teams import TeamPool
-
 from formation.vmas_scenario import FormationScenario, validate_vmas_config
 
 __all__ = ["FormationScenario", "FormationVmasEnv", "VmasScenarioEnv", "validate_vmas_config"]
@@ -39,8 +37,16 @@ class FormationVmasEnv(TaskView, VmasEnv):
     scenario's batched tensors, set once.
     """
 
-    def __init__(self, formation: Formation | TeamPool, config: EnvConfig, reward: RewardConfig, *,
-                 device: torch.device | str = "cpu", seed: int | None = None, replicas: int = 1) -> None:
+    def __init__(
+        self,
+        formation: Formation | TeamPool,
+        config: EnvConfig,
+        reward: RewardConfig,
+        *,
+        device: torch.device | str = "cpu",
+        seed: int | None = None,
+        replicas: int = 1,
+    ) -> None:
         validate_vmas_config(config)
         if replicas < 1 or config.num_envs % replicas:
             raise ConfigError(f"env: {config.num_envs} sub-envs cannot form {replicas} equal replica blocks")
@@ -52,8 +58,17 @@ class FormationVmasEnv(TaskView, VmasEnv):
         self.assigned = SlotAssignment(config.slot_assignment) is not SlotAssignment.fixed
         self.draws_roles = task.draws_roles
         self._pending_state = None
-        super().__init__(FormationScenario(), num_envs=config.num_envs, continuous_actions=True, max_steps=None,
-                         device=device, seed=seed, clamp_actions=True, task=task, replicas=replicas)
+        super().__init__(
+            FormationScenario(),
+            num_envs=config.num_envs,
+            continuous_actions=True,
+            max_steps=None,
+            device=device,
+            seed=seed,
+            clamp_actions=True,
+            task=task,
+            replicas=replicas,
+        )
         # VmasEnv hands the seed to VMAS alone; the scenario's generator (episodes, noise) is ours
         self.set_seed(int(torch.empty((), dtype=torch.int64).random_().item()) if seed is None else seed)
 
@@ -133,8 +148,7 @@ class FormationVmasEnv(TaskView, VmasEnv):
         out = self._output(with_reward=True)
         terminated = self.scenario.measured.terminated
         truncated = (self.scenario.steps >= self.config.max_steps) & ~terminated
-        out.update({"terminated": terminated.unsqueeze(-1), "truncated": truncated.unsqueeze(-1),
-                    "done": (terminated | truncated).unsqueeze(-1)})
+        out.update({"terminated": terminated.unsqueeze(-1), "truncated": truncated.unsqueeze(-1), "done": (terminated | truncated).unsqueeze(-1)})
         return out
 
     # ------------------------------------------------------------------------------ checkpoints
@@ -142,11 +156,21 @@ class FormationVmasEnv(TaskView, VmasEnv):
         """The simulation state and RNG, for exact resumes (as ``FormationEnv.get_state``, plus velocities)."""
         scenario = self.scenario
         episodes = scenario.episodes
-        state = {"positions": scenario.positions, "velocities": torch.stack([a.state.vel for a in scenario.world.agents], 1),
-                 "goal": episodes.goal, "obstacles": episodes.obstacles, "steps": scenario.steps,
-                 "rng": scenario.rng.get_state(), "observation": scenario._cache[1]}
-        for key, value in (("team_index", episodes.team_index), ("slot_of", episodes.slot_of), ("roles", episodes.roles),
-                           ("fail_at", episodes.fail_at)):
+        state = {
+            "positions": scenario.positions,
+            "velocities": torch.stack([a.state.vel for a in scenario.world.agents], 1),
+            "goal": episodes.goal,
+            "obstacles": episodes.obstacles,
+            "steps": scenario.steps,
+            "rng": scenario.rng.get_state(),
+            "observation": scenario._cache[1],
+        }
+        for key, value in (
+            ("team_index", episodes.team_index),
+            ("slot_of", episodes.slot_of),
+            ("roles", episodes.roles),
+            ("fail_at", episodes.fail_at),
+        ):
             if value is not None:
                 state[key] = value
         if scenario.dynamics is VmasDynamics.pid:
@@ -163,8 +187,7 @@ class FormationVmasEnv(TaskView, VmasEnv):
         scenario, dev = self.scenario, self.device
         get = lambda key: state[key].to(dev) if key in state else None  # noqa: E731
         positions = get("positions")
-        scenario.episodes = Episodes(positions, get("goal"), get("obstacles"), get("team_index"), get("slot_of"),
-                                     get("roles"), get("fail_at"))
+        scenario.episodes = Episodes(positions, get("goal"), get("obstacles"), get("team_index"), get("slot_of"), get("roles"), get("fail_at"))
         scenario.steps = get("steps")
         velocities = get("velocities")
         scenario.set_bodies(positions, torch.zeros_like(positions) if velocities is None else velocities)
@@ -195,7 +218,7 @@ def render_episode(env: FormationVmasEnv | VmasScenarioEnv, policy, path, env_in
         reach = float(scenario.team.a_gfm.max()) + scenario.task.reward_config.d_safe
         scenario.render_origin = tuple(((start + goal) / 2).tolist())
         half_width = float((goal - start).norm() / 2 + reach + 1.0)
-        scenario.viewer_zoom = half_width ** 0.5  # VMAS shows max(zoom^2, what fits the agents) either side of the origin
+        scenario.viewer_zoom = half_width**0.5  # VMAS shows max(zoom^2, what fits the agents) either side of the origin
     frames = [env._env.render(mode="rgb_array", env_index=env_index)]
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         for _ in range(env.config.max_steps):
@@ -229,22 +252,33 @@ class VmasScenarioEnv(VmasEnv):
     mixed = False
     n_obstacles = 0
 
-    def __init__(self, config: EnvConfig, n_agents: int, *, device: torch.device | str = "cpu", seed: int | None = None,
-                 replicas: int = 1) -> None:
+    def __init__(self, config: EnvConfig, n_agents: int, *, device: torch.device | str = "cpu", seed: int | None = None, replicas: int = 1) -> None:
         validate_vmas_config(config)
         self.replicas = replicas
         self._own_state: tuple[Tensor, ...] | None = None  # (CPU, [CUDA]) generator states
         self._rng_device = torch.device(device)
         with self._own_random_state():
-            super().__init__(config.scenario, num_envs=config.num_envs, continuous_actions=True, max_steps=None, device=device,
-                             seed=seed, n_agents=n_agents, **dict(config.scenario_kwargs))
+            super().__init__(
+                config.scenario,
+                num_envs=config.num_envs,
+                continuous_actions=True,
+                max_steps=None,
+                device=device,
+                seed=seed,
+                n_agents=n_agents,
+                **dict(config.scenario_kwargs),
+            )
         if list(self.group_map) != ["agents"] or isinstance(self.observation_spec["agents", "observation"], Composite):
-            raise ConfigError(f"env.scenario = {config.scenario!r}: its agents form the groups {dict(self.group_map)}; the "
-                              "trainer needs one group 'agents' whose agents each observe one tensor")
+            raise ConfigError(
+                f"env.scenario = {config.scenario!r}: its agents form the groups {dict(self.group_map)}; the "
+                "trainer needs one group 'agents' whose agents each observe one tensor"
+            )
         high = self.full_action_spec_unbatched["agents", "action"].space.high
         if high.shape[-1] != 2 or not bool((high == high.flatten()[0]).all()):
-            raise ConfigError(f"env.scenario = {config.scenario!r}: its actions {tuple(high.shape)} in [-{high.tolist()}, ...] "
-                              "are not one 2-D velocity bounded alike on both axes")
+            raise ConfigError(
+                f"env.scenario = {config.scenario!r}: its actions {tuple(high.shape)} in [-{high.tolist()}, ...] "
+                "are not one 2-D velocity bounded alike on both axes"
+            )
         self.config = dataclasses.replace(config, v_max=float(high.flatten()[0]))  # the algorithms scale their noise by it
         self._steps = torch.zeros(self.batch_size[0], dtype=torch.long, device=self.device)
 
@@ -267,8 +301,7 @@ class VmasScenarioEnv(VmasEnv):
     def _make_specs(self, env) -> None:
         super()._make_specs(env)
         flag = Categorical(2, shape=(1,), dtype=torch.bool, device=self.device)
-        self.full_done_spec_unbatched = Composite(done=flag.clone(), terminated=flag.clone(), truncated=flag.clone(),
-                                                  device=self.device)
+        self.full_done_spec_unbatched = Composite(done=flag.clone(), terminated=flag.clone(), truncated=flag.clone(), device=self.device)
 
     def _set_seed(self, seed: int | None) -> None:
         with self._own_random_state():

@@ -25,8 +25,7 @@ from formation.task import Episodes, FormationTask, Measurement
 
 __all__ = ["FormationScenario", "validate_vmas_config", "AGENT_COLOURS"]
 
-AGENT_COLOURS = [(0.22, 0.49, 0.72), (1.0, 0.5, 0.0), (0.3, 0.69, 0.29), (0.97, 0.51, 0.75), (0.6, 0.31, 0.64),
-                 (0.89, 0.1, 0.11), (0.87, 0.87, 0.0)]
+AGENT_COLOURS = [(0.22, 0.49, 0.72), (1.0, 0.5, 0.0), (0.3, 0.69, 0.29), (0.97, 0.51, 0.75), (0.6, 0.31, 0.64), (0.89, 0.1, 0.11), (0.87, 0.87, 0.0)]
 
 
 def validate_vmas_config(config: EnvConfig) -> None:
@@ -35,15 +34,15 @@ def validate_vmas_config(config: EnvConfig) -> None:
 
     known = sorted(vmas_package.scenarios + vmas_package.mpe_scenarios + vmas_package.debug_scenarios)
     if config.scenario != FORMATION_SCENARIO and config.scenario not in known:
-        raise ConfigError(f"env.scenario = {config.scenario!r} is neither 'formation' nor a VMAS scenario; known: "
-                          f"formation, {', '.join(known)}")
+        raise ConfigError(f"env.scenario = {config.scenario!r} is neither 'formation' nor a VMAS scenario; known: formation, {', '.join(known)}")
     if config.scenario != FORMATION_SCENARIO and config.max_steps is None:
-        raise ConfigError(f"env.max_steps = null takes the time limit from the formation, and env.scenario = {config.scenario!r} "
-                          "has none: give env.max_steps a number (env=navigation sets 100)")
+        raise ConfigError(
+            f"env.max_steps = null takes the time limit from the formation, and env.scenario = {config.scenario!r} "
+            "has none: give env.max_steps a number (env=navigation sets 100)"
+        )
     vmas = config.vmas
     if VmasDynamics(vmas.dynamics) is VmasDynamics.kinematic and vmas.substeps != 1:
-        raise ConfigError(f"env.vmas.substeps = {vmas.substeps}: kinematic dynamics set the velocity once per step, use 1 "
-                          "(or env.vmas.dynamics=pid)")
+        raise ConfigError(f"env.vmas.substeps = {vmas.substeps}: kinematic dynamics set the velocity once per step, use 1 (or env.vmas.dynamics=pid)")
     if vmas.substeps < 1:
         raise ConfigError(f"env.vmas.substeps must be >= 1, got {vmas.substeps}")
     if len(vmas.pid_gains) != 3:
@@ -52,8 +51,10 @@ def validate_vmas_config(config: EnvConfig) -> None:
         raise ConfigError(f"need env.vmas.drag in [0, 1] and env.vmas.max_force > 0, got {vmas.drag} and {vmas.max_force}")
     obstacles = config.obstacles
     if obstacles.count and vmas.collisions and obstacles.radius_min != obstacles.radius_max:
-        raise ConfigError(f"env.backend = vmas with colliding obstacles: a VMAS body has one radius in every sub-env, set "
-                          f"env.obstacles.radius_min = radius_max (got {obstacles.radius_min} and {obstacles.radius_max})")
+        raise ConfigError(
+            f"env.backend = vmas with colliding obstacles: a VMAS body has one radius in every sub-env, set "
+            f"env.obstacles.radius_min = radius_max (got {obstacles.radius_min} and {obstacles.radius_max})"
+        )
 
 
 class FormationScenario(BaseScenario):
@@ -78,8 +79,13 @@ class FormationScenario(BaseScenario):
         radius = task.reward_config.d_safe / 2
         for i in range(task.n_agents):
             agent = Agent(
-                name=f"agent_{i}", collide=physics.collisions, shape=Sphere(radius), mass=1.0, u_range=config.v_max,
-                f_range=None if kinematic else physics.max_force, color=AGENT_COLOURS[i % len(AGENT_COLOURS)],
+                name=f"agent_{i}",
+                collide=physics.collisions,
+                shape=Sphere(radius),
+                mass=1.0,
+                u_range=config.v_max,
+                f_range=None if kinematic else physics.max_force,
+                color=AGENT_COLOURS[i % len(AGENT_COLOURS)],
             )
             if not kinematic:
                 agent.controller = VelocityController(agent, world, tuple(physics.pid_gains), "standard")
@@ -87,8 +93,9 @@ class FormationScenario(BaseScenario):
         self._index = {agent.name: i for i, agent in enumerate(world.agents)}
         obstacle_radius = config.obstacles.radius_max
         for j in range(task.n_obstacles):
-            world.add_landmark(Landmark(name=f"obstacle_{j}", collide=physics.collisions, movable=False,
-                                        shape=Sphere(obstacle_radius), color=(0.4, 0.4, 0.4)))
+            world.add_landmark(
+                Landmark(name=f"obstacle_{j}", collide=physics.collisions, movable=False, shape=Sphere(obstacle_radius), color=(0.4, 0.4, 0.4))
+            )
         self.steps = torch.zeros(batch_dim, dtype=torch.long, device=device)
         self.episodes: Episodes | None = None
         self._cache: tuple[Measurement, Tensor] | None = None
@@ -151,8 +158,7 @@ class FormationScenario(BaseScenario):
         agents = self.world.agents
         if agent is agents[0]:
             action = torch.stack([a.action.u for a in agents], dim=1)
-            self._velocity = self.task.velocities(action, self.positions, self.episodes.goal, self.steps, self.team,
-                                                  self.episodes.fail_at)
+            self._velocity = self.task.velocities(action, self.positions, self.episodes.goal, self.steps, self.team, self.episodes.fail_at)
         velocity = self._velocity[:, self._index[agent.name]]
         if self.dynamics is VmasDynamics.kinematic:
             agent.action.u = velocity * agent.mass / self.world.dt  # drag 1 zeroes the old velocity first
@@ -183,8 +189,9 @@ class FormationScenario(BaseScenario):
 
     def extra_render(self, env_index: int = 0):
         """The goal and the formation's slots (fitted like the slot term) for VMAS's renderer."""
-        from formation import reward as R
         from vmas.simulator import rendering
+
+        from formation import reward as R
 
         goal = self.episodes.goal[env_index]
         geoms = []
@@ -196,7 +203,7 @@ class FormationScenario(BaseScenario):
         if team.offsets is not None:
             offsets = team.offsets[env_index] if team.offsets.dim() == 3 else team.offsets
             active = team.active[env_index] if team.active.dim() == 2 else team.active
-            slots = R.slot_targets(self.positions[env_index:env_index + 1], goal[None], offsets, active, True)[0]
+            slots = R.slot_targets(self.positions[env_index : env_index + 1], goal[None], offsets, active, True)[0]
             for slot in slots[active]:
                 ring = rendering.make_circle(self.task.reward_config.d_wp, filled=False)
                 ring.add_attr(rendering.Transform(translation=tuple(slot.tolist())))

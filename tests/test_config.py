@@ -73,8 +73,13 @@ def _default(field):
     return dataclasses.asdict(value) if dataclasses.is_dataclass(value) else _plain(value)
 
 
-@pytest.mark.parametrize("group, schema, name", [*((g, s, n) for g, (s, n) in GROUPS.items()),
-                                                *(("algo", s, s.name) for s in sorted({c.config_class for c in ALGORITHMS.values()}, key=lambda s: s.name))])
+@pytest.mark.parametrize(
+    "group, schema, name",
+    [
+        *((g, s, n) for g, (s, n) in GROUPS.items()),
+        *(("algo", s, s.name) for s in sorted({c.config_class for c in ALGORITHMS.values()}, key=lambda s: s.name)),
+    ],
+)
 def test_the_base_file_of_each_group_holds_the_schema_defaults(group, schema, name):
     defaults = _keys({f.name: _default(f) for f in dataclasses.fields(schema)})
     assert resolved(group, name) == {k: _plain(v) for k, v in defaults.items()}
@@ -86,8 +91,9 @@ def test_the_root_files_hold_the_loop_and_evaluation_defaults(file, section, sch
     defaults = {f.name: _default(f) for f in dataclasses.fields(schema)}
     assert raw[section] == defaults
     if file == "config":
-        assert {k: raw[k] for k in ("seed", "device", "resume")} == {k: _default(f) for f in dataclasses.fields(Config)
-                                                                    for k in [f.name] if k in ("seed", "device", "resume")}
+        assert {k: raw[k] for k in ("seed", "device", "resume")} == {
+            k: _default(f) for f in dataclasses.fields(Config) for k in [f.name] if k in ("seed", "device", "resume")
+        }
 
 
 def test_a_checkpoint_of_before_the_clean_up_loads_unless_it_used_a_removed_switch():
@@ -121,6 +127,6 @@ def test_the_reference_keeps_whole_comments_and_placeholders_when_rendered():
     from formation.config_reference import markdown
 
     html = md.markdown(markdown(), extensions=["tables"])
-    goal_bonus = html[html.index("<code>reward.goal_bonus</code>"):].split("</tr>")[0]
+    goal_bonus = html[html.index("<code>reward.goal_bonus</code>") :].split("</tr>")[0]
     assert goal_bonus.count("</td>") == 4 and "team: r_goal once the whole formation holds" in goal_bonus
     assert "seed_&lt;k&gt;/" in html

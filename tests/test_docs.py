@@ -19,8 +19,9 @@ def test_the_readme_table_is_the_one_generated_from_results():
     results = _results_module()
     text = README.read_text()
     block = text.split(results.BEGIN, 1)[1].split(results.END, 1)[0].strip()
-    assert block == results.table(results.load_results(ROOT / "results"), "README"), \
+    assert block == results.table(results.load_results(ROOT / "results"), "README"), (
         "README's results table differs from results/: run `python experiments/results.py render`"
+    )
 
 
 def test_the_readme_is_short_and_its_links_hold():

@@ -84,8 +84,7 @@ def test_slot_observation_layout_and_any_team_size():
 
 def test_neighbour_radius_hides_the_others_beyond_it():
     world = RewardConfig(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
-    env = FormationEnv(make_formation("v"), reward=world, num_envs=2, seed=0, observation="slot", observed_neighbours=3,
-                       neighbour_radius=3.5)
+    env = FormationEnv(make_formation("v"), reward=world, num_envs=2, seed=0, observation="slot", observed_neighbours=3, neighbour_radius=3.5)
     place(env, [[0.0, 0.0], [3.0, 0.0], [0.0, -4.0]], goal=[1.0, 1.0])
     obs = env.step(zero_action(env))["next", "agents", "observation"][0]
     # agent 2 sees agent 0 at 4 and agent 1 at 5, both beyond 3.5: no one; agent 0 sees agent 1 at 3 only
@@ -95,8 +94,7 @@ def test_neighbour_radius_hides_the_others_beyond_it():
 
 def test_goal_clip_shortens_the_observed_goal_and_keeps_its_direction():
     world = RewardConfig(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
-    plain, clipped = (FormationEnv(make_formation("v"), reward=world, num_envs=2, seed=0, observation="slot", goal_clip=c)
-                      for c in (0.0, 4.0))
+    plain, clipped = (FormationEnv(make_formation("v"), reward=world, num_envs=2, seed=0, observation="slot", goal_clip=c) for c in (0.0, 4.0))
     for env in (plain, clipped):
         place(env, [[0.0, 0.0], [3.0, 0.0], [0.0, -4.0]], goal=[6.0, 8.0])  # agent 0: goal 10 away; agent 1: 8.5
     a, b = (env.step(zero_action(env))["next", "agents", "observation"][0] for env in (plain, clipped))
@@ -109,8 +107,17 @@ def _circle_in_own_axes(agent_frame, goal=(3.0, -2.0)):
     """A circle-8 env (slot observation, world slots, 2 neighbours within 3) whose every agent stands 0.3 out and 0.2
     along from its own slot, the same offset in each agent's own axes; returns (env, that observation)."""
     world = RewardConfig(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
-    env = FormationEnv(make_formation("circle", n_agents=8), reward=world, num_envs=2, seed=0, observation="slot",
-                       observed_neighbours=2, neighbour_radius=3.0, goal_clip=4.0, agent_frame=agent_frame)
+    env = FormationEnv(
+        make_formation("circle", n_agents=8),
+        reward=world,
+        num_envs=2,
+        seed=0,
+        observation="slot",
+        observed_neighbours=2,
+        neighbour_radius=3.0,
+        goal_clip=4.0,
+        agent_frame=agent_frame,
+    )
     offsets = env.task.formation.offsets  # (8, 2), the slots' offsets from the goal
     radial = offsets / offsets.norm(dim=-1, keepdim=True)
     tangential = torch.stack([-radial[:, 1], radial[:, 0]], dim=-1)
@@ -151,8 +158,15 @@ def test_agent_frame_slot_turns_every_observed_vector_and_nothing_else():
     from formation.task import agent_axes, to_agent_frame
 
     world = RewardConfig(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
-    kw = dict(reward=world, num_envs=4, seed=3, observation="slot", observed_neighbours=2, slot_assignment="greedy",
-              obstacles=ObstacleConfig(count=3, observed=2))
+    kw = dict(
+        reward=world,
+        num_envs=4,
+        seed=3,
+        observation="slot",
+        observed_neighbours=2,
+        slot_assignment="greedy",
+        obstacles=ObstacleConfig(count=3, observed=2),
+    )
     plain, own = (FormationEnv(make_formation("x"), agent_frame=frame, **kw) for frame in ("world", "slot"))
     a, b = (env.reset()["agents", "observation"] for env in (plain, own))  # (4, 5, 4 + 3 * 2 + 3 * 2)
     axes = agent_axes(own.team.offsets)
@@ -173,22 +187,28 @@ def test_agent_frame_slot_keeps_world_axes_on_a_slot_at_the_goal():
     torch.testing.assert_close(from_agent_frame(to_agent_frame(v, axes), axes), v)
 
 
-@pytest.mark.parametrize("kw, message", [
-    (dict(observation="relative", agent_frame="slot"), "env.agent_frame = slot .* needs env.observation = slot .got relative."),
-    (dict(observation="slot", agent_frame="slot"), "and reward.slot_frame = world .got fit."),
-])
+@pytest.mark.parametrize(
+    "kw, message",
+    [
+        (dict(observation="relative", agent_frame="slot"), "env.agent_frame = slot .* needs env.observation = slot .got relative."),
+        (dict(observation="slot", agent_frame="slot"), "and reward.slot_frame = world .got fit."),
+    ],
+)
 def test_agent_frame_slot_needs_the_slot_observation_and_world_slots(kw, message):
     with pytest.raises(ConfigError, match=message):
         FormationEnv(make_formation("v"), num_envs=2, **kw)
 
 
-@pytest.mark.parametrize("kw, message", [
-    (dict(observation="slot", observed_neighbours=3, neighbour_radius=-1.0), "env.neighbour_radius must be >= 0"),
-    (dict(observation="slot", goal_clip=-1.0), "env.goal_clip must be >= 0"),
-    (dict(observation="relative", goal_clip=4.0), "env.goal_clip = 4.0 needs env.observation = slot"),
-    (dict(observation="slot", observed_neighbours=0, neighbour_radius=2.0), "env.observed_neighbours is 0"),
-    (dict(observation="relative", observed_neighbours=2, neighbour_radius=2.0), "needs env.observation = slot"),
-])
+@pytest.mark.parametrize(
+    "kw, message",
+    [
+        (dict(observation="slot", observed_neighbours=3, neighbour_radius=-1.0), "env.neighbour_radius must be >= 0"),
+        (dict(observation="slot", goal_clip=-1.0), "env.goal_clip must be >= 0"),
+        (dict(observation="relative", goal_clip=4.0), "env.goal_clip = 4.0 needs env.observation = slot"),
+        (dict(observation="slot", observed_neighbours=0, neighbour_radius=2.0), "env.observed_neighbours is 0"),
+        (dict(observation="relative", observed_neighbours=2, neighbour_radius=2.0), "needs env.observation = slot"),
+    ],
+)
 def test_bad_neighbour_radius_is_named(kw, message):
     with pytest.raises(ConfigError, match=message):
         FormationEnv(make_formation("v"), num_envs=2, **kw)
@@ -228,9 +248,7 @@ def test_reward_in_env_is_the_papers_function():
     expected = formation_reward(pos, goal, f.a_fm, f.a_gfm)
     torch.testing.assert_close(td["next", "agents", "reward"].squeeze(-1), expected)
     info = td["next", "agents", "info"]
-    torch.testing.assert_close(
-        (info["r_goal"] + info["r_formation"] + info["r_collision"]).squeeze(-1), expected
-    )
+    torch.testing.assert_close((info["r_goal"] + info["r_formation"] + info["r_collision"]).squeeze(-1), expected)
 
 
 def test_slot_shaping_adds_c_slot_times_slot_error_to_the_formation_term():
@@ -270,8 +288,7 @@ def test_slot_bonus_pays_each_agent_within_half_the_tolerance_of_its_own_slot():
     positions = goal + plain.formation.offsets + torch.tensor([[0.0, 0.0], [0.2, 0.0], [0.0, 0.3]])
     for env in (plain, bonus):
         place(env, positions, goal=goal)
-    delta = (bonus.step(zero_action(bonus))["next", "agents", "info", "r_goal"]
-             - plain.step(zero_action(plain))["next", "agents", "info", "r_goal"])
+    delta = bonus.step(zero_action(bonus))["next", "agents", "info", "r_goal"] - plain.step(zero_action(plain))["next", "agents", "info", "r_goal"]
     torch.testing.assert_close(delta[0].squeeze(-1), torch.tensor([0.7, 0.7, 0.0]))
 
 
@@ -323,13 +340,16 @@ def test_time_out_is_truncated_not_terminated():
     assert td["truncated"].all() and not td["terminated"].any() and td["done"].all()
 
 
-@pytest.mark.parametrize("name, n, steps", [
-    ("v", 3, 150),  # its farthest trip takes 69 steps: the floor of 150
-    # start grid G = ceil(sqrt(2 N)) of pitch 2 (corner to centre (G - 1) sqrt(2) + jitter 1), goal 8 away, farthest slot
-    # R (a circle's chord 2: R = 1 / sin(pi / N)), at 0.2 a step, + 50
-    ("circle", 100, math.ceil((8 + 14 * math.sqrt(2) + 1 + 1 / math.sin(math.pi / 100)) / 0.2) + 50),  # 354
-    ("line", 30, math.ceil((8 + 7 * math.sqrt(2) + 1 + 29) / 0.2) + 50),  # 290: slots 29 from the line's centre
-])
+@pytest.mark.parametrize(
+    "name, n, steps",
+    [
+        ("v", 3, 150),  # its farthest trip takes 69 steps: the floor of 150
+        # start grid G = ceil(sqrt(2 N)) of pitch 2 (corner to centre (G - 1) sqrt(2) + jitter 1), goal 8 away, farthest slot
+        # R (a circle's chord 2: R = 1 / sin(pi / N)), at 0.2 a step, + 50
+        ("circle", 100, math.ceil((8 + 14 * math.sqrt(2) + 1 + 1 / math.sin(math.pi / 100)) / 0.2) + 50),  # 354
+        ("line", 30, math.ceil((8 + 7 * math.sqrt(2) + 1 + 29) / 0.2) + 50),  # 290: slots 29 from the line's centre
+    ],
+)
 def test_a_null_time_limit_is_the_teams_farthest_trip_at_v_max_plus_settling(name, n, steps):
     env = FormationEnv(make_formation(name, n), max_steps=None, num_envs=2, seed=0)
     assert env.config.max_steps == steps

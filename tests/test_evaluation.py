@@ -1,8 +1,8 @@
 """Metrics on hand-built trajectories, the classical baseline, and evaluate.py end to end."""
 
 import json
-import re
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -92,8 +92,9 @@ def test_two_non_cooperative_agents_meeting_are_no_contact_but_touching_a_cooper
     assert m["collisions"].item() == 2 and m["success"].item() == 0.0  # two pairs, each a contact of agent 0
     # a mixture: each episode its own cooperative agents, (E, N)
     both = torch.cat([hand_rollout(start, meet, done_at=2, reached_at=2), hand_rollout(start, meet, done_at=2, reached_at=2)])
-    m = episode_metrics(both, a_fm.expand(2, 3, 3), torch.tensor([[True, False, False], [True, True, False]]),
-                        a_gfm=None, present=torch.ones(2, 3, dtype=torch.bool))
+    m = episode_metrics(
+        both, a_fm.expand(2, 3, 3), torch.tensor([[True, False, False], [True, True, False]]), a_gfm=None, present=torch.ones(2, 3, dtype=torch.bool)
+    )
     assert m["success"].tolist() == [1.0, 0.0]
 
 
@@ -146,7 +147,11 @@ def test_same_seed_same_metrics():
 
 def run_evaluate(*overrides, check=True):
     proc = subprocess.run(
-        [sys.executable, "evaluate.py", *overrides], cwd=ROOT, capture_output=True, text=True, timeout=300,
+        [sys.executable, "evaluate.py", *overrides],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
         env={"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline", "MPLBACKEND": "Agg"},
     )
     if check and proc.returncode != 0:
@@ -192,7 +197,9 @@ def test_evaluate_end_to_end(tiny_run, tmp_path):
     run_evaluate(f"eval.run={tiny_run}", "eval.episodes=8", "eval.gif=false", "eval.name=again", f"hydra.run.dir={tmp_path}")
     again = json.loads((tiny_run / "eval" / "again" / "metrics.json").read_text())
     assert again["summary"] == metrics["summary"]
-    run_evaluate(f"eval.run={tiny_run}", "eval.episodes=8", "eval.gif=false", "eval.name=noncoop", "eval.noncooperative=[2]", f"hydra.run.dir={tmp_path}")
+    run_evaluate(
+        f"eval.run={tiny_run}", "eval.episodes=8", "eval.gif=false", "eval.name=noncoop", "eval.noncooperative=[2]", f"hydra.run.dir={tmp_path}"
+    )
     noncoop = json.loads((tiny_run / "eval" / "noncoop" / "metrics.json").read_text())
     assert noncoop["config"]["env"]["noncooperative"] == [2]
 
@@ -203,15 +210,24 @@ def test_baselines_without_a_checkpoint(tmp_path):
         assert json.loads((tmp_path / policy / "metrics.json").read_text())["policy"] == policy
 
 
-
 def test_an_evaluation_that_cannot_fit_in_memory_says_so_before_it_starts(tmp_path):
     out = tmp_path / "out"
-    proc = run_evaluate("eval.policy=classical", "formation=circle", "formation.n_agents=100", "eval.episodes=100000000",
-                        "env.max_steps=400", f"hydra.run.dir={out}", check=False)
+    proc = run_evaluate(
+        "eval.policy=classical",
+        "formation=circle",
+        "formation.n_agents=100",
+        "eval.episodes=100000000",
+        "env.max_steps=400",
+        f"hydra.run.dir={out}",
+        check=False,
+    )
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
     line = proc.stderr.strip().splitlines()[-1]
-    assert re.fullmatch(r"error: eval\.episodes = 100000000 of 100 agents for 400 steps need about [\d.]+ GiB and cpu has "
-                        r"[\d.]+ GiB free: evaluate at most about \d+ episodes", line), line
+    assert re.fullmatch(
+        r"error: eval\.episodes = 100000000 of 100 agents for 400 steps need about [\d.]+ GiB and cpu has "
+        r"[\d.]+ GiB free: evaluate at most about \d+ episodes",
+        line,
+    ), line
     assert not (out / "classical").exists()
 
 
@@ -219,7 +235,7 @@ def test_an_evaluation_is_let_through_only_with_headroom_over_its_estimate(monke
     """Measured peaks reach 1.05 times the estimate: free memory of 1.1 times it is refused, 1.3 times it passes."""
     from types import SimpleNamespace
 
-    import formation.evaluation as evaluation
+    import formation.rollout as evaluation
 
     config = SimpleNamespace(eval=SimpleNamespace(episodes=1000), env=SimpleNamespace(max_steps=400))
     estimate = evaluation.rollout_bytes(1000, 100, 400, 16)
@@ -252,8 +268,17 @@ def test_a_slot_policy_evaluates_on_teams_it_never_trained_on(tmp_path):
     from tests.test_train import TINY, run_train
 
     run = tmp_path / "run"
-    run_train(*TINY, "experiment=generalist", "formation.n_agents=5", "run.total_frames=200", "run.eval_episodes=4",
-              "env.noncooperative_prob=0.5", "env.failure_prob=0.5", "run.time_limit_minutes=0", f"hydra.run.dir={run}")
+    run_train(
+        *TINY,
+        "experiment=generalist",
+        "formation.n_agents=5",
+        "run.total_frames=200",
+        "run.eval_episodes=4",
+        "env.noncooperative_prob=0.5",
+        "env.failure_prob=0.5",
+        "run.time_limit_minutes=0",
+        f"hydra.run.dir={run}",
+    )
     for scenario, name in ((["formation=v"], "v3"), (["formation=circle", "formation.n_agents=15"], "circle15")):
         run_evaluate(f"run={run}", *scenario, "episodes=4", "eval.gif=false", f"eval.name={name}", f"hydra.run.dir={tmp_path}")
         summary = json.loads((run / "eval" / name / "metrics.json").read_text())
@@ -264,8 +289,17 @@ def test_a_slot_policy_evaluates_on_teams_it_never_trained_on(tmp_path):
         assert summary["max_steps"] == (150 if name == "v3" else math.ceil(trip / 0.2) + 50) and summary["config"]["env"]["max_steps"] is None
         assert "time limit" in (run / "eval" / name / "report.html").read_text()
     # the paper's Fig. 7 written on the command line replaces the training's random roles
-    run_evaluate(f"run={run}", "formation=diamond", "formation.n_agents=10", "eval.noncooperative=[8,9]", "episodes=4",
-                 "env.max_steps=120", "eval.gif=false", "eval.name=fig7", f"hydra.run.dir={tmp_path}")
+    run_evaluate(
+        f"run={run}",
+        "formation=diamond",
+        "formation.n_agents=10",
+        "eval.noncooperative=[8,9]",
+        "episodes=4",
+        "env.max_steps=120",
+        "eval.gif=false",
+        "eval.name=fig7",
+        f"hydra.run.dir={tmp_path}",
+    )
     fig7 = json.loads((run / "eval" / "fig7" / "metrics.json").read_text())
     env = fig7["config"]["env"]
     assert env["noncooperative"] == [8, 9] and env["noncooperative_prob"] == env["failure_prob"] == 0.0
@@ -283,8 +317,10 @@ def test_scenario_metrics_of_a_hand_built_rollout():
     terminated = torch.tensor([[False, True, False, False], [False, False, False, False]]).unsqueeze(-1)
     truncated = torch.tensor([[False, False, False, False], [False, False, False, True]]).unsqueeze(-1)
     reward = torch.tensor([[1.0, 3.0], [2.0, 2.0], [9.0, 9.0], [9.0, 9.0]]).expand(2, 4, 2).clone().unsqueeze(-1)  # (E, T, N, 1)
-    rollout = TensorDict({"next": {"terminated": terminated, "done": terminated | truncated,
-                                   "agents": TensorDict({"reward": reward}, batch_size=(2, 4, 2))}}, batch_size=(2, 4))
+    rollout = TensorDict(
+        {"next": {"terminated": terminated, "done": terminated | truncated, "agents": TensorDict({"reward": reward}, batch_size=(2, 4, 2))}},
+        batch_size=(2, 4),
+    )
     metrics = scenario_metrics(rollout)
     torch.testing.assert_close(metrics["episode_return"], torch.tensor([2.0 + 2.0, 2.0 + 2.0 + 9.0 + 9.0]))
     torch.testing.assert_close(metrics["episode_length"], torch.tensor([2.0, 4.0]))
@@ -336,15 +372,21 @@ def test_the_classical_controller_flies_the_slots_the_env_assigned(tmp_path):
     assert greedy["goal_reached"]["mean"] >= fixed["goal_reached"]["mean"] - 0.1
 
 
-
 def _mixture_env(num_envs):
     """A mixture of teams with greedy slots and random roles: every key a metric reads."""
     from formation.config import EnvConfig, FormationConfig
     from formation.teams import TeamPool
 
     pool = TeamPool(FormationConfig(name="mixed", n_agents=7, shapes=["v", "x", "circle"], min_agents=3), d_safe=1.0)
-    env_config = EnvConfig(observation="slot", observed_neighbours=2, slot_assignment="greedy", max_steps=30,
-                           noncooperative_prob=0.5, failure_prob=0.5, reassign_on_failure=True)
+    env_config = EnvConfig(
+        observation="slot",
+        observed_neighbours=2,
+        slot_assignment="greedy",
+        max_steps=30,
+        noncooperative_prob=0.5,
+        failure_prob=0.5,
+        reassign_on_failure=True,
+    )
     return FormationEnv(pool, env_config, TEAM, num_envs=num_envs, seed=0)
 
 

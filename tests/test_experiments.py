@@ -21,8 +21,19 @@ def generalist(tmp_path_factory):
     from formation.trainer import Trainer
 
     run = tmp_path_factory.mktemp("generalist")
-    config = compose_config(TINY + ["experiment=generalist", "formation.n_agents=5", "algo.batch_size=32", "run.time_limit_minutes=0",
-                                    "run.total_frames=400", "run.seeds=2", "logger=csv", "run.checkpoint_every_frames=200"])
+    config = compose_config(
+        TINY
+        + [
+            "experiment=generalist",
+            "formation.n_agents=5",
+            "algo.batch_size=32",
+            "run.time_limit_minutes=0",
+            "run.total_frames=400",
+            "run.seeds=2",
+            "logger=csv",
+            "run.checkpoint_every_frames=200",
+        ]
+    )
     Trainer(config, run).train()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         cfg = compose("evaluate", overrides=[f"eval.run={run / 'seed_0'}", "eval.policy=classical", "eval.episodes=4", "eval.gif=false"])
@@ -40,8 +51,22 @@ def run_script(name: str, *argv: str, monkeypatch, capsys) -> str:
 
 
 def test_every_script_has_a_smoke_test():
-    tested = {"comparison_table", "contact_diagnosis", "dip_rate", "draw_formations", "generalist_map", "generalist_scaling",
-              "generalist_table", "holding_diagnosis", "model_card", "results", "scale_suite", "slot_oracle", "team_grid", "tune_classical"}
+    tested = {
+        "comparison_table",
+        "contact_diagnosis",
+        "dip_rate",
+        "draw_formations",
+        "generalist_map",
+        "generalist_scaling",
+        "generalist_table",
+        "holding_diagnosis",
+        "model_card",
+        "results",
+        "scale_suite",
+        "slot_oracle",
+        "team_grid",
+        "tune_classical",
+    }
     assert {p.stem for p in EXPERIMENTS.glob("*.py")} == tested
 
 
@@ -55,8 +80,19 @@ def test_tables_of_a_run(generalist, monkeypatch, capsys):
 def test_results_are_collected_from_run_folders_and_rendered(generalist, monkeypatch, capsys, tmp_path):
     results, readme = tmp_path / "results", tmp_path / "README.md"
     readme.write_text("# x\n<!-- results:begin -->\nstale\n<!-- results:end -->\nafter\n")
-    run_script("results", "collect", f"tiny run={generalist / 'seed_0'}", "--rl", "classical", "--page", "training.md",
-               "--results", str(results), monkeypatch=monkeypatch, capsys=capsys)
+    run_script(
+        "results",
+        "collect",
+        f"tiny run={generalist / 'seed_0'}",
+        "--rl",
+        "classical",
+        "--page",
+        "training.md",
+        "--results",
+        str(results),
+        monkeypatch=monkeypatch,
+        capsys=capsys,
+    )
     record = next(results.glob("tiny_run/*.json"))
     run_script("results", "render", "--results", str(results), "--readme", str(readme), monkeypatch=monkeypatch, capsys=capsys)
     text = readme.read_text()
@@ -67,27 +103,67 @@ def test_results_are_collected_from_run_folders_and_rendered(generalist, monkeyp
 def test_diagnostics_of_a_checkpoint(generalist, monkeypatch, capsys):
     checkpoint = str(generalist / "seed_0" / "checkpoints" / "last.pt")
     team = "formation=v formation.n_agents=3"
-    out = run_script("holding_diagnosis", checkpoint, "--episodes", "4", "--team", team, "--per-slot", "--per-agent",
-                     monkeypatch=monkeypatch, capsys=capsys)
+    out = run_script(
+        "holding_diagnosis", checkpoint, "--episodes", "4", "--team", team, "--per-slot", "--per-agent", monkeypatch=monkeypatch, capsys=capsys
+    )
     assert "oscillating" in out
     out = run_script("contact_diagnosis", checkpoint, "--episodes", "4", "--team", team, monkeypatch=monkeypatch, capsys=capsys)
     assert out.strip()
 
 
 def test_the_generalist_scripts(generalist, monkeypatch, capsys, tmp_path):
-    out = run_script("generalist_map", str(generalist), "--episodes", "2", "--shapes", "v", "circle", "--sizes", "3", "5", "15",
-                     "--out", str(tmp_path / "map.png"), monkeypatch=monkeypatch, capsys=capsys)
+    out = run_script(
+        "generalist_map",
+        str(generalist),
+        "--episodes",
+        "2",
+        "--shapes",
+        "v",
+        "circle",
+        "--sizes",
+        "3",
+        "5",
+        "15",
+        "--out",
+        str(tmp_path / "map.png"),
+        monkeypatch=monkeypatch,
+        capsys=capsys,
+    )
     assert "| circle |" in out and (tmp_path / "map.png").is_file()
-    out = run_script("generalist_scaling", str(generalist), "--specialist", f"v3={generalist}", "--episodes", "2",
-                     "--out", str(tmp_path / "scaling.png"), "--table", str(tmp_path / "scaling.md"), monkeypatch=monkeypatch, capsys=capsys)
+    out = run_script(
+        "generalist_scaling",
+        str(generalist),
+        "--specialist",
+        f"v3={generalist}",
+        "--episodes",
+        "2",
+        "--out",
+        str(tmp_path / "scaling.png"),
+        "--table",
+        str(tmp_path / "scaling.md"),
+        monkeypatch=monkeypatch,
+        capsys=capsys,
+    )
     assert (tmp_path / "scaling.png").is_file() and "| V-3 | 5 |" in (tmp_path / "scaling.md").read_text()
     out = run_script("generalist_table", str(generalist), "--episodes", "2", "--only", "v3", monkeypatch=monkeypatch, capsys=capsys)
     assert "| V-3 |" in out
 
 
 def test_the_scale_suite_evaluates_each_seed_of_a_run(generalist, monkeypatch, capsys, tmp_path):
-    out = run_script("scale_suite", "validation", "--run", str(generalist), "--episodes", "2", "--only", "x-13, agent 3 non-cooperative",
-                     "--out", str(tmp_path), monkeypatch=monkeypatch, capsys=capsys)
+    out = run_script(
+        "scale_suite",
+        "validation",
+        "--run",
+        str(generalist),
+        "--episodes",
+        "2",
+        "--only",
+        "x-13, agent 3 non-cooperative",
+        "--out",
+        str(tmp_path),
+        monkeypatch=monkeypatch,
+        capsys=capsys,
+    )
     row = json.loads((tmp_path / "validation.json").read_text())["rows"]["x-13, agent 3 non-cooperative"]
     assert set(row) == {f"{generalist.name}/seed_0", f"{generalist.name}/seed_1"} and "| x-13, agent 3 non-cooperative |" in out
     assert all(r["infeasible"] == 0.0 for r in row.values()), row  # the centre goes to the intruder
@@ -96,8 +172,9 @@ def test_the_scale_suite_evaluates_each_seed_of_a_run(generalist, monkeypatch, c
 def test_scripts_without_a_run(monkeypatch, capsys, tmp_path):
     run_script("draw_formations", str(tmp_path / "formations.png"), monkeypatch=monkeypatch, capsys=capsys)
     assert (tmp_path / "formations.png").is_file()
-    out = run_script("slot_oracle", "--formation", "v", "--agents", "3", "--episodes", "4", "--max-steps", "20",
-                     monkeypatch=monkeypatch, capsys=capsys)
+    out = run_script(
+        "slot_oracle", "--formation", "v", "--agents", "3", "--episodes", "4", "--max-steps", "20", monkeypatch=monkeypatch, capsys=capsys
+    )
     assert out.strip()
     out = run_script("tune_classical", "v", "--episodes", "4", monkeypatch=monkeypatch, capsys=capsys)
     assert out.count("v: success") == 3
@@ -121,8 +198,9 @@ def test_the_team_grid_reports_what_its_runs_measured(generalist, monkeypatch, c
     (tmp_path / "docs" / "data").mkdir(parents=True)
     (tmp_path / "docs" / "data" / "team_grid.md").write_text("| team | ... |\n|---|\n| v-3 | 9 | stale |\n" + earlier + "\n")
     for command, teams in (("train", ["v-3"]), ("evaluate", ["v-3"]), ("report", ["v-3", "x-5"])):
-        out = run_script("team_grid", command, "--teams", *teams, "--root", str(root), "--docs", str(tmp_path / "docs"),
-                         monkeypatch=monkeypatch, capsys=capsys)
+        out = run_script(
+            "team_grid", command, "--teams", *teams, "--root", str(root), "--docs", str(tmp_path / "docs"), monkeypatch=monkeypatch, capsys=capsys
+        )
     rows = out.strip().splitlines()[2:]
     assert rows[0].startswith("| v-3 | 2 |") and rows[1] == earlier and (tmp_path / "docs" / "img" / "team_grid.png").is_file()
 
@@ -134,8 +212,22 @@ def test_a_model_card_of_a_shipped_policy(generalist, monkeypatch, capsys, tmp_p
 
     monkeypatch.setenv("FORMATION_POLICIES", str(tmp_path))  # evaluate.py policy=tiny, in the script's subprocesses, too
     ship(generalist / "seed_0" / "checkpoints" / "last.pt", "tiny")
-    out = run_script("model_card", "tiny", "--run", str(generalist), "--episodes", "4", "--tested-episodes", "4", "--only", "v-3",
-                     "diamond-10", "v-15", monkeypatch=monkeypatch, capsys=capsys)
+    out = run_script(
+        "model_card",
+        "tiny",
+        "--run",
+        str(generalist),
+        "--episodes",
+        "4",
+        "--tested-episodes",
+        "4",
+        "--only",
+        "v-3",
+        "diamond-10",
+        "v-15",
+        monkeypatch=monkeypatch,
+        capsys=capsys,
+    )
     card = (tmp_path / "tiny" / "card.md").read_text()
     assert "v-3: " in out and "| v-3 | trained |" in card and "| diamond-10 | trained |" in card
     data = json.loads((tmp_path / "tiny" / "card.json").read_text())

@@ -11,12 +11,17 @@ from formation.export import export_actor, onboard_actor
 from formation.models import make_actor
 from tests.test_train import compose_config
 
-
 WORLD_AXES = ["env=paper", "env.observation=relative"]
 
 
-@pytest.mark.parametrize("overrides", [WORLD_AXES, [*WORLD_AXES, "formation=x", "formation.n_agents=5", "env.observed_neighbours=2",
-                                                    "model.activation=tanh"], ["env.agent_frame=world"]])
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        WORLD_AXES,
+        [*WORLD_AXES, "formation=x", "formation.n_agents=5", "env.observed_neighbours=2", "model.activation=tanh"],
+        ["env.agent_frame=world"],
+    ],
+)
 def test_exported_actors_give_the_eager_actions(tmp_path, overrides):
     config = compose_config(overrides)
     env = make_env(config, num_envs=1)

@@ -23,8 +23,14 @@ def test_the_generalist_ships():
 
 
 def evaluate(*args, check=True):
-    proc = subprocess.run([sys.executable, "evaluate.py", *args], cwd=ROOT, capture_output=True, text=True, timeout=300,
-                          env={"PATH": "", "WANDB_MODE": "offline", "MPLBACKEND": "Agg"})
+    proc = subprocess.run(
+        [sys.executable, "evaluate.py", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={"PATH": "", "WANDB_MODE": "offline", "MPLBACKEND": "Agg"},
+    )
     if check and proc.returncode:
         raise AssertionError(proc.stderr[-2000:])
     return proc
@@ -54,8 +60,8 @@ def test_evaluate_runs_a_shipped_policy_by_name(tmp_path):
     assert (tmp_path / "generalist" / "report.html").is_file()
     proc = evaluate("policy=generalst", f"hydra.run.dir={tmp_path / 'typo'}", check=False)
     assert proc.returncode == 1 and proc.stderr.strip().splitlines()[-1] == (
-        "error: eval.policy = 'generalst'; known: rl, classical, random and the shipped policies (policies/<name>/policy.pt): "
-        + ", ".join(SHIPPED))
+        "error: eval.policy = 'generalst'; known: rl, classical, random and the shipped policies (policies/<name>/policy.pt): " + ", ".join(SHIPPED)
+    )
 
 
 def test_evaluating_a_shipped_checkpoint_writes_nothing_into_the_source_tree(tmp_path):

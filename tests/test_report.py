@@ -58,7 +58,7 @@ def test_the_report_plays_in_a_headless_browser(report, tmp_path):
         browser.close()
     assert errors == []
     raw = Image.open(tmp_path / "player.png").convert("RGB").tobytes()
-    pixels = Counter(raw[i:i + 3] for i in range(0, len(raw), 3))
+    pixels = Counter(raw[i : i + 3] for i in range(0, len(raw), 3))
     blue, orange = pixels[bytes((0x1F, 0x77, 0xB4))], pixels[bytes((0xFF, 0x7F, 0x0E))]  # cooperative agents, the scripted one
     assert blue > 50 and orange > 20
 

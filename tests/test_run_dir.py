@@ -16,8 +16,7 @@ ENV = {"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline"}
 
 
 def start_train(*overrides):
-    return subprocess.Popen([sys.executable, "train.py", *overrides], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, env=ENV)
+    return subprocess.Popen([sys.executable, "train.py", *overrides], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ENV)
 
 
 def wait_for(path, timeout=120):
@@ -45,8 +44,16 @@ def test_a_second_run_in_the_same_directory_is_refused(tmp_path):
 
 def test_a_dead_owners_lock_is_taken_over(tmp_path):
     # a process that locked the directory and was killed: the kernel dropped its lock
-    holder = subprocess.Popen([sys.executable, "-c", f"from formation.rundir import claim_run_dir; claim_run_dir({str(tmp_path)!r}); "
-                               "import time; print('locked', flush=True); time.sleep(60)"], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            f"from formation.rundir import claim_run_dir; claim_run_dir({str(tmp_path)!r}); import time; print('locked', flush=True); time.sleep(60)",
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     assert holder.stdout.readline().strip() == "locked"
     with pytest.raises(RunDirError, match=f"is in use by process {holder.pid}"):
         claim_run_dir(tmp_path)

@@ -13,16 +13,26 @@ from formation.models import SeedStackedMLP, _linear_names, make_critic
 from tests.test_train import PPO_TINY, ROOT, TINY, compose_config, run_train
 
 
-@pytest.mark.parametrize("centralized, share, norm", [(False, True, False), (True, False, False), (False, False, False),
-                                                      (False, True, True), (True, False, True)],
-                         ids=["shared", "per-agent-centralized", "per-agent-local", "shared-layernorm", "per-agent-centralized-layernorm"])
+@pytest.mark.parametrize(
+    "centralized, share, norm",
+    [(False, True, False), (True, False, False), (False, False, False), (False, True, True), (True, False, True)],
+    ids=["shared", "per-agent-centralized", "per-agent-local", "shared-layernorm", "per-agent-centralized-layernorm"],
+)
 def test_a_stacked_network_is_k_independent_networks(centralized, share, norm):
     torch.manual_seed(0)
     norm_kwargs = dict(norm_class=torch.nn.LayerNorm, norm_kwargs=[{"normalized_shape": 16}] * 2) if norm else {}
 
     def plain():
-        return MultiAgentMLP(n_agent_inputs=6, n_agent_outputs=2, n_agents=3, centralized=centralized, share_params=share,
-                             num_cells=[16, 16], activation_class=torch.nn.Tanh, **norm_kwargs)
+        return MultiAgentMLP(
+            n_agent_inputs=6,
+            n_agent_outputs=2,
+            n_agents=3,
+            centralized=centralized,
+            share_params=share,
+            num_cells=[16, 16],
+            activation_class=torch.nn.Tanh,
+            **norm_kwargs,
+        )
 
     singles = [plain() for _ in range(3)]
     if norm:  # LayerNorm's affine away from its initial 1 and 0, so that the copy is tested
@@ -45,12 +55,13 @@ def _layer_map(mlp: MultiAgentMLP) -> dict[str, tuple[str, str, int]]:
     """A plain network's layer name -> the stacked network's ``(weights, biases, index)``: linear layers
     in ``weights`` / ``biases``, LayerNorms in ``norm_weights`` / ``norm_biases``."""
     norms = [name for name, module in mlp._empty_net.named_modules() if isinstance(module, torch.nn.LayerNorm)]
-    return {**{name: ("weights", "biases", i) for i, name in enumerate(_linear_names(mlp))},
-            **{name: ("norm_weights", "norm_biases", i) for i, name in enumerate(norms)}}
+    return {
+        **{name: ("weights", "biases", i) for i, name in enumerate(_linear_names(mlp))},
+        **{name: ("norm_weights", "norm_biases", i) for i, name in enumerate(norms)},
+    }
 
 
-def _member_slices(stacked: TensorDict, k: int, single: TensorDict, names: dict | list[str], grad: bool = False,
-                   n_seeds: int = 2) -> dict:
+def _member_slices(stacked: TensorDict, k: int, single: TensorDict, names: dict | list[str], grad: bool = False, n_seeds: int = 2) -> dict:
     """Seed k's slices of a loss's parameter TensorDict of stacked networks (or of their gradients),
     keyed as in one of plain networks: plain ``(..., "params", "<layer>", "weight")`` <-> stacked
     ``(..., "weights", "<index>")`` (``names``: the linear layers' names, or a ``_layer_map``), whose seed
@@ -84,8 +95,11 @@ def _copy_member_params(stacked: TensorDict, k: int, single: TensorDict, names: 
         single.get(key).data.copy_(value)
 
 
-@pytest.mark.parametrize("extra", [[], ["algo.critic=centralized"], ["algo.max_grad_norm=0.05"], ["model.critic_norm=true"]],
-                         ids=["local", "centralized", "clipped", "critic-layernorm"])
+@pytest.mark.parametrize(
+    "extra",
+    [[], ["algo.critic=centralized"], ["algo.max_grad_norm=0.05"], ["model.critic_norm=true"]],
+    ids=["local", "centralized", "clipped", "critic-layernorm"],
+)
 def test_one_update_of_k_seeds_equals_k_independent_updates(tmp_path, extra):
     """Same parameters, same data: one stacked TD3 update (critic, actor, targets) moves each seed's
     networks exactly as that seed's own update would (loss scaling, per-seed Adam; per-agent
@@ -191,9 +205,14 @@ def test_a_seeds_run_keeps_each_member_and_evaluates_each(tmp_path):
     first, second = (load_checkpoint(tmp_path / f"seed_{k}" / "checkpoints" / "last.pt")["actor"] for k in range(2))
     assert not torch.equal(first["module.0.module.params.0.weight"], second["module.0.module.params.0.weight"])
 
-    proc = subprocess.run([sys.executable, "evaluate.py", f"eval.run={tmp_path}", "eval.episodes=8", "eval.gif=false",
-                           f"hydra.run.dir={tmp_path}/eval_hydra"], cwd=ROOT, capture_output=True, text=True, timeout=300,
-                          env={"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline"})
+    proc = subprocess.run(
+        [sys.executable, "evaluate.py", f"eval.run={tmp_path}", "eval.episodes=8", "eval.gif=false", f"hydra.run.dir={tmp_path}/eval_hydra"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline"},
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     grouped = (tmp_path / "eval" / "rl" / "comparison.md").read_text().split("Over seeds")[1]
     assert [line.split("|")[2].strip() for line in grouped.splitlines() if line.startswith("| ") and "configuration" not in line] == ["2"]

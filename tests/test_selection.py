@@ -5,8 +5,8 @@ import copy
 import torch
 from tensordict import TensorDict
 
-from formation.checkpoint import load_checkpoint
 from formation.callbacks import Callback
+from formation.checkpoint import load_checkpoint
 from formation.selection import PolicySelection, selection_seed
 from tests.test_train import TINY, compose_config
 
@@ -110,7 +110,9 @@ def test_a_resume_may_start_or_stop_selecting(tmp_path):
     deployed; resumed without it from one that did, the learner gets its own deployed actor back, not the kept one."""
     from formation.trainer import Trainer
 
-    plain, selecting = (compose_config(TINY + ["logger=none", "algo.deploy=online"] + extra) for extra in (["run.select_episodes=0"], ["run.select_episodes=4"]))
+    plain, selecting = (
+        compose_config(TINY + ["logger=none", "algo.deploy=online"] + extra) for extra in (["run.select_episodes=0"], ["run.select_episodes=4"])
+    )
     before = Trainer(plain, tmp_path / "a")
     with torch.no_grad():
         for p in before.algorithm.actor.parameters():

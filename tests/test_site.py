@@ -83,8 +83,7 @@ def test_no_page_shows_a_list_marker_inside_a_paragraph(site):
     """A list that Python-Markdown did not see as one (no blank line before it, a nested list indented by two)
     renders as one paragraph with literal ``*`` and ``-``."""
     marker = re.compile(r"^\s*([*-]|\d+\.)\s+\S")
-    found = [f"{name}: {line.strip()[:70]}" for name, page in _pages(site) for p in page.paragraphs
-             for line in p.splitlines() if marker.match(line)]
+    found = [f"{name}: {line.strip()[:70]}" for name, page in _pages(site) for p in page.paragraphs for line in p.splitlines() if marker.match(line)]
     assert not found, "\n".join(found)
 
 
@@ -149,8 +148,14 @@ def test_the_landing_page_snippets_run_and_the_readme_has_them():
     assert len(blocks) == 2 and all(block in readme for block in blocks)
     outputs = []
     for block in blocks:
-        proc = subprocess.run([sys.executable, "-c", block], cwd=ROOT, capture_output=True, text=True, timeout=300,
-                              env={"PATH": "", "OMP_NUM_THREADS": "1", "RL_WARNINGS": "False"})
+        proc = subprocess.run(
+            [sys.executable, "-c", block],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=300,
+            env={"PATH": "", "OMP_NUM_THREADS": "1", "RL_WARNINGS": "False"},
+        )
         assert proc.returncode == 0, proc.stderr[-2000:]
         outputs.append(proc.stdout)
     flown = re.fullmatch(r"success (\d\.\d\d), contacts per episode (\d\.\d{3})\n", outputs[0])
@@ -196,14 +201,24 @@ def test_every_api_page_opens_with_an_example_that_runs(tmp_path):
         assert blocks, f"{page.name} has no example"
         examples.append(tmp_path / f"{page.stem}.py")
         examples[-1].write_text(blocks[0])
-    proc = subprocess.run([sys.executable, "-c", _RUN_EACH, *map(str, examples)], cwd=ROOT, capture_output=True, text=True,
-                          timeout=600, env={"PATH": "", "OMP_NUM_THREADS": "1", "RL_WARNINGS": "False"})
+    proc = subprocess.run(
+        [sys.executable, "-c", _RUN_EACH, *map(str, examples)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env={"PATH": "", "OMP_NUM_THREADS": "1", "RL_WARNINGS": "False"},
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
 
 
 def test_the_api_reference_covers_every_module_of_the_package():
-    entries = [line.removeprefix("::: ").strip() for page in (ROOT / "docs" / "reference" / "api").glob("*.md")
-               for line in page.read_text().splitlines() if line.startswith("::: ")]
+    entries = [
+        line.removeprefix("::: ").strip()
+        for page in (ROOT / "docs" / "reference" / "api").glob("*.md")
+        for line in page.read_text().splitlines()
+        if line.startswith("::: ")
+    ]
     files = [p.relative_to(ROOT).with_suffix("") for p in (ROOT / "formation").rglob("*.py") if not p.name.startswith("_")]
     modules = [".".join(f.parts) for f in files]
     missing = [m for m in modules if not any(e == m or e.startswith(m + ".") for e in entries)]  # the module or a class of it
@@ -227,8 +242,9 @@ def test_the_tables_of_the_user_pages_fit_a_1280_px_screen(site):
             if name.startswith(NOTEBOOK) or name == ".":
                 continue
             page.goto((site / name / "index.html").as_uri())
-            over = page.evaluate("() => [...document.querySelectorAll('article .md-typeset__scrollwrap')]"
-                                 ".filter(w => w.scrollWidth > w.clientWidth + 1).length")
+            over = page.evaluate(
+                "() => [...document.querySelectorAll('article .md-typeset__scrollwrap')].filter(w => w.scrollWidth > w.clientWidth + 1).length"
+            )
             if over:
                 wide[name] = over
         browser.close()

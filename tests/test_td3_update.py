@@ -86,7 +86,7 @@ def test_whole_updates_leave_the_parameters_td3loss_and_softupdate_leave(tmp_pat
         mine, reference = getattr(ours.loss, name), getattr(theirs.loss, name)
         for key, value in mine.items(True, True):
             assert torch.isfinite(value).all(), f"{name} {key}"
-            torch.testing.assert_close(value.data, reference.get(key).data, rtol=1e-4, atol=1e-6, msg=lambda m: f"{name} {key}: {m}")
+            torch.testing.assert_close(value.data, reference.get(key).data, rtol=1e-4, atol=1e-6, msg=lambda m: f"{name} {key}: {m}")  # noqa: B023 (called at once)
     moved = TensorDict.from_module(filled_trainer(tmp_path / "c", extra)[1]._actor).data
     assert any((moved.get(k) != v).any() for k, v in TensorDict.from_module(ours._actor).data.items(True, True)), "nothing was learnt"
 
@@ -118,4 +118,4 @@ def test_the_compiled_update_is_the_eager_one(tmp_path, monkeypatch):
     for name in ("actor_network_params", "qvalue_network_params", "target_actor_network_params", "target_qvalue_network_params"):
         mine, reference = getattr(compiled.loss, name), getattr(eager.loss, name)
         for key, value in mine.items(True, True):
-            torch.testing.assert_close(value.data, reference.get(key).data, rtol=1e-4, atol=1e-5, msg=lambda m: f"{name} {key}: {m}")
+            torch.testing.assert_close(value.data, reference.get(key).data, rtol=1e-4, atol=1e-5, msg=lambda m: f"{name} {key}: {m}")  # noqa: B023 (called at once)

@@ -2,7 +2,6 @@
 mixture is the same task as that team alone."""
 
 import dataclasses
-
 import math
 
 import pytest
@@ -53,12 +52,15 @@ def test_pool_draws_shapes_uniformly_then_sizes():
     assert abs(share[0] / share.sum() - 0.5) < 0.03
 
 
-@pytest.mark.parametrize("config, message", [
-    (dict(shapes=["v", "hexagon"]), "unknown \\['hexagon'\\]"),
-    (dict(shapes=["x"], n_agents=4), "'x' takes N = 4k \\+ 1"),
-    (dict(shapes=[], n_agents=12), "needs formation.n_agents"),
-    (dict(min_agents=1), "min_agents"),
-])
+@pytest.mark.parametrize(
+    "config, message",
+    [
+        (dict(shapes=["v", "hexagon"]), "unknown \\['hexagon'\\]"),
+        (dict(shapes=["x"], n_agents=4), "'x' takes N = 4k \\+ 1"),
+        (dict(shapes=[], n_agents=12), "needs formation.n_agents"),
+        (dict(min_agents=1), "min_agents"),
+    ],
+)
 def test_bad_mixtures_are_named(config, message):
     base = dict(shapes=SHAPES, n_agents=12, min_agents=3)
     with pytest.raises(ConfigError, match=message):
@@ -133,7 +135,7 @@ def sequential_greedy(cost):
 def test_greedy_assignment_in_rounds_hands_out_the_slots_the_one_pair_at_a_time_definition_does(integers):
     gen = torch.Generator().manual_seed(1)
     for n in (2, 7, 30, 90):
-        draw = (lambda: torch.randint(0, 4, (16, n, 2), generator=gen).float()) if integers else (lambda: torch.randn(16, n, 2, generator=gen))
+        draw = (lambda: torch.randint(0, 4, (16, n, 2), generator=gen).float()) if integers else (lambda: torch.randn(16, n, 2, generator=gen))  # noqa: B023 (called at once)
         starts, slots, active = draw(), draw(), torch.rand(16, n, generator=gen) > 0.2
         rounds = greedy_assignment(starts, slots, active)
         cost = torch.cdist(starts, slots).masked_fill(~(active.unsqueeze(-1) & active.unsqueeze(-2)), math.inf)
@@ -159,7 +161,6 @@ def test_swap_refinement_of_a_large_team_swaps_many_pairs_a_round_and_ends_pair_
     theirs = cost.gather(2, swapped.unsqueeze(1).expand(4, n, n))  # (E, i, j): agent i on j's slot
     gain = own.unsqueeze(-1) + own.unsqueeze(-2) - theirs - theirs.transpose(1, 2)
     assert gain.max() <= 1e-3 * after.max()  # no swap of two agents lowers the sum
-
 
 
 def test_swap_refinement_of_a_1000_agent_circle_ends():
@@ -254,8 +255,7 @@ def test_assigned_slots_shorten_the_flight_and_metrics_follow_them():
     """V-5 with greedy assignment: the summed start-to-slot distance falls, and an episode placed on its
     assigned slots counts as the formation (the metrics read each episode's assignment)."""
     fixed = FormationEnv(make_formation("v", 5), SLOT_OBS, TEAM_SLOT, num_envs=256, seed=0)
-    greedy = FormationEnv(make_formation("v", 5), dataclasses.replace(SLOT_OBS, slot_assignment="greedy"), TEAM_SLOT,
-                          num_envs=256, seed=0)
+    greedy = FormationEnv(make_formation("v", 5), dataclasses.replace(SLOT_OBS, slot_assignment="greedy"), TEAM_SLOT, num_envs=256, seed=0)
     check_env_specs(greedy)
     fixed.set_seed(0)
     greedy.set_seed(0)
@@ -269,14 +269,14 @@ def test_assigned_slots_shorten_the_flight_and_metrics_follow_them():
     greedy._positions = b["goal"].unsqueeze(1) + team.offsets  # every agent on its assigned slot
     out = greedy.step(TensorDict({("agents", "action"): torch.zeros(256, 5, 2)}, [256]))
     assert out["next", "formation_reached"].all()
-    swap = FormationEnv(make_formation("v", 5), dataclasses.replace(SLOT_OBS, slot_assignment="swap"), TEAM_SLOT,
-                        num_envs=256, seed=0)
+    swap = FormationEnv(make_formation("v", 5), dataclasses.replace(SLOT_OBS, slot_assignment="swap"), TEAM_SLOT, num_envs=256, seed=0)
     check_env_specs(swap)
     swap.set_seed(0)
     c = swap.reset()
     torch.testing.assert_close(c["agents", "position"], b["agents", "position"])
-    assert (squared_cost(c["agents", "position"], slots, c["agents", "slot"])
-            <= squared_cost(b["agents", "position"], slots, b["agents", "slot"]) + 1e-4).all()
+    assert (
+        squared_cost(c["agents", "position"], slots, c["agents", "slot"]) <= squared_cost(b["agents", "position"], slots, b["agents", "slot"]) + 1e-4
+    ).all()
 
 
 def test_random_roles_one_scripted_and_one_failing_agent_per_episode():
@@ -330,7 +330,12 @@ def test_intruders_parked_inside_a_grid_leave_no_infeasible_slot_in_an_evaluatio
     """Swap slots with agent 0 non-cooperative on grid-9: every episode's centre slot is agent 0's (0 infeasible);
     on fixed slots agent 4 holds it in every episode (1 infeasible, which the metrics report)."""
     for assignment, expected in (("swap", 0.0), ("fixed", 1.0)):
-        env = FormationEnv(make_formation("grid", 9), dataclasses.replace(SLOT_OBS, slot_assignment=assignment, noncooperative=[0],
-                                                                          max_steps=5), TEAM_SLOT, num_envs=8, seed=0)
+        env = FormationEnv(
+            make_formation("grid", 9),
+            dataclasses.replace(SLOT_OBS, slot_assignment=assignment, noncooperative=[0], max_steps=5),
+            TEAM_SLOT,
+            num_envs=8,
+            seed=0,
+        )
         metrics = task_metrics(run_episodes(env, None, seed=1), env.task)
         assert metrics["infeasible_slots"].tolist() == [expected] * 8, assignment

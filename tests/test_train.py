@@ -38,7 +38,11 @@ def compose_config(overrides):
 def run_train(*overrides, check=True):
     proc = subprocess.run(
         [sys.executable, "train.py", *overrides],
-        cwd=ROOT, capture_output=True, text=True, timeout=300, env={"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline"},
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline"},
     )
     if check and proc.returncode != 0:
         raise AssertionError(proc.stdout[-3000:] + proc.stderr[-3000:])
@@ -54,8 +58,15 @@ def tiny_for(overrides):
     return PPO_TINY if any(o in ("algo=mappo", "algo=ippo") for o in overrides) else TINY
 
 
-@pytest.mark.parametrize("algo, critic, loss", [("td3", "local", "loss_qvalue"), ("td3", "centralized", "loss_qvalue"),
-                                                ("mappo", "centralized", "loss_critic"), ("ippo", "local", "loss_critic")])
+@pytest.mark.parametrize(
+    "algo, critic, loss",
+    [
+        ("td3", "local", "loss_qvalue"),
+        ("td3", "centralized", "loss_qvalue"),
+        ("mappo", "centralized", "loss_critic"),
+        ("ippo", "local", "loss_critic"),
+    ],
+)
 def test_smoke_run_writes_checkpoints_and_logs(tmp_path, algo, critic, loss):
     overrides = [f"algo={algo if algo != 'td3' else 'td3_fast'}"]
     run_train(*tiny_for(overrides), *overrides, "run.total_frames=400", f"algo.critic={critic}", f"hydra.run.dir={tmp_path}")
@@ -75,11 +86,18 @@ def test_other_loggers_write_inside_the_run_directory(tmp_path, logger, marker):
     assert any(marker in str(p) for p in (tmp_path / "logs").rglob("*")), list((tmp_path / "logs").rglob("*"))
 
 
-@pytest.mark.parametrize("seeds, team", [(1, ["env.obs_noise=0.05"]), (2, []), (1, ["experiment=generalist", "formation.n_agents=5", "algo.batch_size=32",
-                                                                 "run.time_limit_minutes=0", "env.noncooperative_prob=0.5"]),
-                                        (1, ["env=vmas", "env.vmas.dynamics=pid", "env.obs_noise=0.05"]), (1, ["algo=mappo"]),
-                                        (2, ["algo=mappo"])],
-                         ids=["one-seed", "two-seeds", "mixture", "vmas-pid-noise", "mappo", "mappo-two-seeds"])
+@pytest.mark.parametrize(
+    "seeds, team",
+    [
+        (1, ["env.obs_noise=0.05"]),
+        (2, []),
+        (1, ["experiment=generalist", "formation.n_agents=5", "algo.batch_size=32", "run.time_limit_minutes=0", "env.noncooperative_prob=0.5"]),
+        (1, ["env=vmas", "env.vmas.dynamics=pid", "env.obs_noise=0.05"]),
+        (1, ["algo=mappo"]),
+        (2, ["algo=mappo"]),
+    ],
+    ids=["one-seed", "two-seeds", "mixture", "vmas-pid-noise", "mappo", "mappo-two-seeds"],
+)
 def test_resumed_run_continues_exactly_where_it_stopped(tmp_path, seeds, team):
     from formation.trainer import Trainer
 
@@ -98,7 +116,7 @@ def test_resumed_run_continues_exactly_where_it_stopped(tmp_path, seeds, team):
     second.train()
     assert second.frames == straight.frames == 800
     assert second.updates == straight.updates
-    assert second.loss_history == straight.loss_history[len(first.loss_history):]
+    assert second.loss_history == straight.loss_history[len(first.loss_history) :]
     assert len(second.loss_history) > 0
     assert second.best == straight.best and len(second.best) == seeds
     if not ppo:
@@ -114,7 +132,10 @@ def test_resume_through_the_command_line(tmp_path):
     # a resume whose networks would not fit the checkpoint: one line, before any work
     proc = run_train(f"resume={tmp_path}", "formation.n_agents=5", f"hydra.run.dir={tmp_path}/ignored", check=False)
     assert proc.returncode != 0 and "Traceback" not in proc.stderr
-    assert "the checkpoint was trained with another configuration" in proc.stderr and "formation.n_agents: 3 in the checkpoint, 5 requested" in proc.stderr
+    assert (
+        "the checkpoint was trained with another configuration" in proc.stderr
+        and "formation.n_agents: 3 in the checkpoint, 5 requested" in proc.stderr
+    )
     # last.pt holds the filled part of the replay buffer, not the whole preallocated storage
     buffer = load_checkpoint(tmp_path / "checkpoints" / "last.pt")["algorithm"]["buffer"]["data"]
     assert buffer["agents"]["observation"].untyped_storage().nbytes() == buffer["agents"]["observation"].nbytes
@@ -150,9 +171,14 @@ def test_a_sweep_evaluates_as_a_table_of_what_was_swept(tmp_path):
     members = [load_checkpoint(j / f"seed_{k}" / "checkpoints" / "last.pt")["config"] for j in jobs for k in (0, 1)]
     assert sorted((c["seed"], c["formation"]["name"]) for c in members) == [(0, "line"), (0, "v"), (1, "line"), (1, "v")]
 
-    proc = subprocess.run([sys.executable, "evaluate.py", f"run={tmp_path}", "episodes=4", "eval.gif=false",
-                           f"hydra.run.dir={tmp_path}/eval_hydra"], cwd=ROOT, capture_output=True, text=True, timeout=300,
-                          env={"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline"})
+    proc = subprocess.run(
+        [sys.executable, "evaluate.py", f"run={tmp_path}", "episodes=4", "eval.gif=false", f"hydra.run.dir={tmp_path}/eval_hydra"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline"},
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     table = (tmp_path / "eval" / "rl" / "comparison.md").read_text()
     grouped = table.split("Over seeds")[1]
@@ -168,10 +194,22 @@ def test_a_sweep_evaluates_as_a_table_of_what_was_swept(tmp_path):
 
 # The learning tests' task: easy enough to learn in a minute, hard enough that a random policy fails.
 EASY_TASK = [
-    "formation=line", "formation.n_agents=2", "env.goal_distance_min=1", "env.goal_distance_max=2",
-    "env.max_steps=40", "env.num_envs=32", "run.total_frames=160000", "run.eval_every_frames=20000",
-    "run.eval_episodes=100", "algo.warmup_frames=2000", "algo.exploration_anneal_frames=60000",
-    "reward.c_slot=-1", "run.threads=1", "logger=none", "run.progress=false", "run.save_buffer=false",
+    "formation=line",
+    "formation.n_agents=2",
+    "env.goal_distance_min=1",
+    "env.goal_distance_max=2",
+    "env.max_steps=40",
+    "env.num_envs=32",
+    "run.total_frames=160000",
+    "run.eval_every_frames=20000",
+    "run.eval_episodes=100",
+    "algo.warmup_frames=2000",
+    "algo.exploration_anneal_frames=60000",
+    "reward.c_slot=-1",
+    "run.threads=1",
+    "logger=none",
+    "run.progress=false",
+    "run.save_buffer=false",
 ]
 
 
@@ -241,6 +279,7 @@ def test_the_deployed_actor_is_the_polyak_average(tmp_path, seeds):
     as the loss's target actor, not as the online one; the online actor is saved beside it for resumes."""
     import torch
     from tensordict import TensorDict
+
     from formation.models import make_actor
     from formation.trainer import Trainer
 
@@ -297,7 +336,10 @@ def test_sigterm_writes_a_last_checkpoint(tmp_path):
 
     proc = subprocess.Popen(
         [sys.executable, "train.py", *TINY, "run.total_frames=10000000", "logger=none", f"hydra.run.dir={tmp_path}"],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
         env={"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline"},
     )
     deadline = time.time() + 120
@@ -316,9 +358,22 @@ def test_experiment_presets_win_over_the_root_config():
     assert (paper.reward.name, paper.reward.c_g, paper.reward.goal_bonus.value, paper.reward.termination.value) == ("paper", -0.1, "ring", "ring")
     algo = paper.algo  # Table 1
     assert (algo.batch_size, algo.gamma, algo.lr_actor, algo.lr_critic, algo.polyak, algo.buffer_size, algo.exploration_noise, algo.noise_clip) == (
-        1000, 0.99, 1e-4, 1e-3, 0.995, 1_000_000, 0.1, 0.5)
+        1000,
+        0.99,
+        1e-4,
+        1e-3,
+        0.995,
+        1_000_000,
+        0.1,
+        0.5,
+    )
     assert paper.env.observation.value == "paper"
-    assert (paper.env.slot_assignment.value, paper.env.agent_frame.value, paper.env.max_steps, paper.run.select_episodes) == ("fixed", "world", 100, 0)
+    assert (paper.env.slot_assignment.value, paper.env.agent_frame.value, paper.env.max_steps, paper.run.select_episodes) == (
+        "fixed",
+        "world",
+        100,
+        0,
+    )
     generalist = compose_config(["experiment=generalist"])
     assert (generalist.formation.name, generalist.algo.batch_size, generalist.run.total_frames) == ("mixed", 512, 1_400_000)
     defaults = compose_config([])
@@ -329,7 +384,12 @@ def test_experiment_presets_win_over_the_root_config():
     assert (crowds.formation.n_agents, crowds.env.max_steps, crowds.env.observed_neighbours, crowds.run.total_frames) == (30, None, 6, 1_400_000)
     assert crowds.reward == generalist.reward and crowds.env.train_slot_assignment.value == "greedy"
     # the shipped generalist's collection (24 envs x 10 steps x 2 updates), trained to its whole budget
-    assert (generalist.env.num_envs, generalist.run.steps_per_batch, generalist.algo.updates_per_step, generalist.run.stop_success) == (24, 10, 2.0, 0)
+    assert (generalist.env.num_envs, generalist.run.steps_per_batch, generalist.algo.updates_per_step, generalist.run.stop_success) == (
+        24,
+        10,
+        2.0,
+        0,
+    )
 
 
 @pytest.mark.parametrize("team", ["formation=v formation.n_agents=3", "formation=x formation.n_agents=5", "formation=circle formation.n_agents=12"])
@@ -350,12 +410,18 @@ def test_a_run_cut_by_its_time_limit_before_its_frame_budget_says_so(tmp_path):
     assert "of run.total_frames = 10000000 frames" in proc.stdout and (tmp_path / "checkpoints" / "last.pt").is_file()
 
 
-@pytest.mark.parametrize("argv, line", [
-    (["formation=hexagon"], "error: formation=hexagon: conf/formation/ has no such option; known: circle, custom, diamond, grid, line, mixed, random, v, x"),
-    (["-m", "formation=v,hex"], "error: formation=hex: conf/formation/ has no such option"),
-    (["formation=x", "formation.n_agents=6"], "error: formation 'x' cannot take n_agents = 6; it takes N = 4k + 1 >= 5 (paper: 5)"),
-    (["env.observation=relative"], "error: env.neighbour_radius = 1.8 needs env.observation = slot"),
-])
+@pytest.mark.parametrize(
+    "argv, line",
+    [
+        (
+            ["formation=hexagon"],
+            "error: formation=hexagon: conf/formation/ has no such option; known: circle, custom, diamond, grid, line, mixed, random, v, x",
+        ),
+        (["-m", "formation=v,hex"], "error: formation=hex: conf/formation/ has no such option"),
+        (["formation=x", "formation.n_agents=6"], "error: formation 'x' cannot take n_agents = 6; it takes N = 4k + 1 >= 5 (paper: 5)"),
+        (["env.observation=relative"], "error: env.neighbour_radius = 1.8 needs env.observation = slot"),
+    ],
+)
 def test_a_team_or_option_that_cannot_be_flown_stops_in_one_line_and_writes_nothing(tmp_path, argv, line):
     proc = run_train(*argv, f"hydra.run.dir={tmp_path / 'run'}", f"hydra.sweep.dir={tmp_path / 'sweep'}", check=False)
     assert proc.returncode == 1 and proc.stderr.strip().splitlines()[-1].startswith(line), proc.stderr[-2000:]
@@ -396,10 +462,18 @@ def test_every_experiment_preset_builds_its_env(preset):
         ("device=cuda:x", "device = 'cuda:x' is not a device"),
         ("seed=-1", "seed = -1 must lie in 0 .. 2^63 - 1"),
         ("eval.use=worst", "eval.use = 'worst'; known: last, best"),
-        ("formation=custom formation.n_agents=null formation.points=[[0,a],[2,0]]", "formation.points = [[0, 'a'], [2, 0]] must be a list of lists of numbers"),
-        ("formation=custom formation.n_agents=null formation.points=[[0,0],[2]]", "formation.points = [[0, 0], [2]]: row 1 has 1 numbers, every row needs 2"),
-        ("formation=custom formation.n_agents=null formation.points=null formation.a_fm=[[0,2],[2]] formation.a_gfm=[0,2]",
-         "formation.a_fm = [[0, 2], [2]]: row 1 has 1 numbers, every row needs 2"),
+        (
+            "formation=custom formation.n_agents=null formation.points=[[0,a],[2,0]]",
+            "formation.points = [[0, 'a'], [2, 0]] must be a list of lists of numbers",
+        ),
+        (
+            "formation=custom formation.n_agents=null formation.points=[[0,0],[2]]",
+            "formation.points = [[0, 0], [2]]: row 1 has 1 numbers, every row needs 2",
+        ),
+        (
+            "formation=custom formation.n_agents=null formation.points=null formation.a_fm=[[0,2],[2]] formation.a_gfm=[0,2]",
+            "formation.a_fm = [[0, 2], [2]]: row 1 has 1 numbers, every row needs 2",
+        ),
         ("run.select_tolerance=2", "run.select_tolerance = 2.0 must lie in [0, 1)"),
         ("env.noncooperative_prob=1.5", "env.noncooperative_prob and env.failure_prob are probabilities in [0, 1], got 1.5"),
         ("env.failure_prob=0.5 env.failed_agents=[1]", "env.failure_prob = 0.5 draws its own failures"),
@@ -446,8 +520,7 @@ def test_the_generalist_trains_on_greedy_slots_and_is_evaluated_on_swap_slots(tm
     from formation.config import SlotAssignment
     from formation.trainer import Trainer
 
-    trainer = Trainer(compose_config(TINY + ["experiment=generalist", "formation.n_agents=5", "logger=none", "run.time_limit_minutes=0"]),
-                      tmp_path)
+    trainer = Trainer(compose_config(TINY + ["experiment=generalist", "formation.n_agents=5", "logger=none", "run.time_limit_minutes=0"]), tmp_path)
     assert trainer.env.base_env.task.episodes.slot_assignment is SlotAssignment.greedy
     assert trainer.eval_env.task.episodes.slot_assignment is SlotAssignment.swap
     assert trainer.eval_env.config.slot_assignment is SlotAssignment.swap

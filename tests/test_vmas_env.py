@@ -26,12 +26,16 @@ def actions(env, values):
     return TensorDict({("agents", "action"): values}, env.batch_size)
 
 
-@pytest.mark.parametrize("extra", [
-    {},
-    {"observation": "slot", "observed_neighbours": 2, "slot_assignment": "greedy", "noncooperative_prob": 0.5, "failure_prob": 0.5},
-    {"obstacles": ObstacleConfig(count=3, observed=2, radius_min=0.5, radius_max=0.5, penalty=-10.0), "obs_noise": 0.1},
-    {"vmas": VmasConfig(dynamics="pid", substeps=2)},
-], ids=["v3", "slot-greedy-roles", "obstacles-noise", "pid"])
+@pytest.mark.parametrize(
+    "extra",
+    [
+        {},
+        {"observation": "slot", "observed_neighbours": 2, "slot_assignment": "greedy", "noncooperative_prob": 0.5, "failure_prob": 0.5},
+        {"obstacles": ObstacleConfig(count=3, observed=2, radius_min=0.5, radius_max=0.5, penalty=-10.0), "obs_noise": 0.1},
+        {"vmas": VmasConfig(dynamics="pid", substeps=2)},
+    ],
+    ids=["v3", "slot-greedy-roles", "obstacles-noise", "pid"],
+)
 def test_check_env_specs_and_the_native_keys(extra):
     env = vmas_env(num_envs=4, **extra)
     check_env_specs(env, seed=0)
@@ -150,11 +154,14 @@ def test_a_mixture_of_teams_runs_under_vmas():
     assert (out["next", "agents", "reward"].squeeze(-1)[:, 0][absent] == 0).all()
 
 
-@pytest.mark.parametrize("physics, obstacles, message", [
-    (VmasConfig(substeps=2), ObstacleConfig(), "env.vmas.substeps = 2"),
-    (VmasConfig(), ObstacleConfig(count=2, radius_min=0.3, radius_max=0.8), "radius_min = radius_max"),
-    (VmasConfig(dynamics="pid", pid_gains=[1.0]), ObstacleConfig(), "env.vmas.pid_gains = [1.0]"),
-])
+@pytest.mark.parametrize(
+    "physics, obstacles, message",
+    [
+        (VmasConfig(substeps=2), ObstacleConfig(), "env.vmas.substeps = 2"),
+        (VmasConfig(), ObstacleConfig(count=2, radius_min=0.3, radius_max=0.8), "radius_min = radius_max"),
+        (VmasConfig(dynamics="pid", pid_gains=[1.0]), ObstacleConfig(), "env.vmas.pid_gains = [1.0]"),
+    ],
+)
 def test_bad_vmas_configs_raise_clear_errors(physics, obstacles, message):
     with pytest.raises(ConfigError, match=message.replace("[", r"\[").replace("]", r"\]")):
         vmas_env(vmas=physics, obstacles=obstacles)
@@ -213,6 +220,8 @@ def test_a_vmas_scenario_draws_on_its_own_random_state():
 def test_a_vmas_scenario_with_agent_groups_is_refused_by_name():
     from formation.vmas_env import VmasScenarioEnv
 
-    with pytest.raises(ConfigError, match="env.scenario = 'simple_tag': its agents form the groups"), \
-            pytest.warns(UserWarning, match="passed but not used by the scenario"):  # VMAS: simple_tag has no n_agents
+    with (
+        pytest.raises(ConfigError, match="env.scenario = 'simple_tag': its agents form the groups"),
+        pytest.warns(UserWarning, match="passed but not used by the scenario"),
+    ):  # VMAS: simple_tag has no n_agents
         VmasScenarioEnv(EnvConfig(backend="vmas", scenario="simple_tag", num_envs=2), n_agents=3)

@@ -39,11 +39,10 @@ from benchmarl.environments import VmasTask  # noqa: E402
 from benchmarl.environments.common import TaskClass  # noqa: E402
 from benchmarl.experiment import Experiment, ExperimentConfig  # noqa: E402
 from benchmarl.models.mlp import MlpConfig  # noqa: E402
+from table import cpu_name  # noqa: E402
 from torchrl.data import Composite  # noqa: E402
 from torchrl.envs import RewardScaling, RewardSum, TransformedEnv  # noqa: E402
 from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E402
-
-from table import cpu_name  # noqa: E402
 
 ALGORITHMS = {"mappo": MappoConfig, "ippo": IppoConfig, "maddpg": MaddpgConfig, "iddpg": IddpgConfig}
 ON_POLICY = ("mappo", "ippo")
@@ -180,8 +179,10 @@ def evaluate(args, task, policy) -> dict[str, float]:
         metrics = {name: float(values.nanmean()) for name, values in task_metrics(rollout, env.task).items()}
         note = "the policy outputs NaN (its losses went NaN in training)" if rollout["agents", "action"].isnan().any() else ""
         return {"episodes": cfg.eval.episodes, "eval_return": metrics.pop("episode_return"), **metrics, "note": note}
-    env = TransformedEnv(task.get_env_fun(EVAL_EPISODES_NAVIGATION, True, EVAL_SEED_NAVIGATION, "cpu")(),
-                         RewardSum(in_keys=[("agents", "reward")], out_keys=[("agents", "episode_reward")]))
+    env = TransformedEnv(
+        task.get_env_fun(EVAL_EPISODES_NAVIGATION, True, EVAL_SEED_NAVIGATION, "cpu")(),
+        RewardSum(in_keys=[("agents", "reward")], out_keys=[("agents", "episode_reward")]),
+    )
     env.set_seed(EVAL_SEED_NAVIGATION)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         rollout = env.rollout(task.max_steps(env), policy, break_when_any_done=False)
@@ -208,10 +209,18 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--formation-overrides", nargs="*", default=[], help="our Hydra overrides (default: make train's config)")
-    parser.add_argument("--scale-min", type=float, default=None,
-                        help="mappo / ippo: a floor on the policy's scale (BenchMARL's biased_softplus keeps 0.01 by default)")
-    parser.add_argument("--entropy-coef", type=float, default=None,
-                        help="mappo / ippo: an entropy bonus (BenchMARL's default 0.0); keeps the policy from saturating its tanh")
+    parser.add_argument(
+        "--scale-min",
+        type=float,
+        default=None,
+        help="mappo / ippo: a floor on the policy's scale (BenchMARL's biased_softplus keeps 0.01 by default)",
+    )
+    parser.add_argument(
+        "--entropy-coef",
+        type=float,
+        default=None,
+        help="mappo / ippo: an entropy bonus (BenchMARL's default 0.0); keeps the policy from saturating its tanh",
+    )
     args = parser.parse_args()
     if args.settings in TUNED and (args.algorithm not in ON_POLICY or args.task != "formation"):
         parser.error(f"--settings {args.settings} exists for mappo / ippo on the formation task only")
@@ -232,16 +241,24 @@ def main() -> None:
     if args.entropy_coef is not None:
         algorithm.entropy_coef = args.entropy_coef
     config = experiment_config(args, args.out)
-    experiment = Experiment(task=task, algorithm_config=algorithm, model_config=model_config(args),
-                            critic_model_config=model_config(args), seed=args.seed, config=config)
+    experiment = Experiment(
+        task=task, algorithm_config=algorithm, model_config=model_config(args), critic_model_config=model_config(args), seed=args.seed, config=config
+    )
     start = time.perf_counter()
     experiment.run()
     wall = time.perf_counter() - start
     result = {
-        "side": "benchmarl", "task": args.task, "algorithm": args.algorithm, "seed": args.seed,
+        "side": "benchmarl",
+        "task": args.task,
+        "algorithm": args.algorithm,
+        "seed": args.seed,
         "settings": settings_label(args),
-        "frames": experiment.total_frames, "wall_s": wall, "frames_per_s": experiment.total_frames / wall,
-        "threads": args.threads, "cpu": cpu_name(), **evaluate(args, task, experiment.policy),
+        "frames": experiment.total_frames,
+        "wall_s": wall,
+        "frames_per_s": experiment.total_frames / wall,
+        "threads": args.threads,
+        "cpu": cpu_name(),
+        **evaluate(args, task, experiment.policy),
     }
     (args.out / "result.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result))

@@ -17,8 +17,20 @@ import math
 import platform
 from pathlib import Path
 
-COLUMNS = ("task", "side", "algorithm", "settings", "seed", "frames (M)", "wall (min)", "frames/s", "final eval return",
-           "strict success", "collisions / episode", "note")
+COLUMNS = (
+    "task",
+    "side",
+    "algorithm",
+    "settings",
+    "seed",
+    "frames (M)",
+    "wall (min)",
+    "frames/s",
+    "final eval return",
+    "strict success",
+    "collisions / episode",
+    "note",
+)
 
 
 def our_result(run: Path, algorithm: str, seed: int) -> dict:
@@ -32,9 +44,21 @@ def our_result(run: Path, algorithm: str, seed: int) -> dict:
     scenario = saved["config"]["env"].get("scenario", "formation")
     wall = counters["minutes"] * 60
     means = {name: values["mean"] for name, values in summary.items()}
-    result = {"side": "ours", "task": scenario, "algorithm": algorithm, "settings": "ours", "seed": seed,
-              "frames": counters["frames"], "wall_s": wall, "frames_per_s": counters["frames"] / wall, "threads": 1,
-              "cpu": cpu_name(), "episodes": summary["episode_return"]["n"], "eval_return": means.pop("episode_return"), **means}
+    result = {
+        "side": "ours",
+        "task": scenario,
+        "algorithm": algorithm,
+        "settings": "ours",
+        "seed": seed,
+        "frames": counters["frames"],
+        "wall_s": wall,
+        "frames_per_s": counters["frames"] / wall,
+        "threads": 1,
+        "cpu": cpu_name(),
+        "episodes": summary["episode_return"]["n"],
+        "eval_return": means.pop("episode_return"),
+        **means,
+    }
     (run / "result.json").write_text(json.dumps(result, indent=2))
     return result
 
@@ -61,8 +85,20 @@ def table(root: Path) -> str:
     results.sort(key=lambda r: (order.get(r["task"], 2), -round(r["frames"], -5), r["side"] != "ours", r["algorithm"], r["settings"], r["seed"]))
     rows = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * 5 + "---:|" * (len(COLUMNS) - 6) + "---|"]
     for r in results:
-        cells = [r["task"], r["side"], r["algorithm"], r["settings"], r["seed"], round(r["frames"] / 1e6, 2), r["wall_s"] / 60,
-                 r["frames_per_s"], r["eval_return"], r.get("success", float("nan")), r.get("collisions", float("nan")), r.get("note", "")]
+        cells = [
+            r["task"],
+            r["side"],
+            r["algorithm"],
+            r["settings"],
+            r["seed"],
+            round(r["frames"] / 1e6, 2),
+            r["wall_s"] / 60,
+            r["frames_per_s"],
+            r["eval_return"],
+            r.get("success", float("nan")),
+            r.get("collisions", float("nan")),
+            r.get("note", ""),
+        ]
         rows.append("| " + " | ".join(_cell(c) for c in cells) + " |")
     cpus = sorted({r.get("cpu", "?") for r in results})
     return "\n".join(rows) + f"\n\nCPU: {', '.join(cpus)}; one thread per run.\n"

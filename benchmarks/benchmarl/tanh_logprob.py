@@ -22,8 +22,10 @@ def probe(loc: float, scale: float, v_max: float = 2.0) -> tuple[float, float, f
     action = TanhNormal(location, torch.tensor([scale]), low=-v_max, high=v_max).sample()
     log_prob = TanhNormal(location, torch.tensor([scale]), low=-v_max, high=v_max).log_prob(action)
     log_prob.backward()
-    ratios = [torch.exp(TanhNormal(location.detach() + step, torch.tensor([scale]), low=-v_max, high=v_max).log_prob(action)
-                        - log_prob).item() for step in (0.01, 0.05)]
+    ratios = [
+        torch.exp(TanhNormal(location.detach() + step, torch.tensor([scale]), low=-v_max, high=v_max).log_prob(action) - log_prob).item()
+        for step in (0.01, 0.05)
+    ]
     return action.item(), log_prob.item(), location.grad.item(), *ratios
 
 

@@ -75,7 +75,7 @@ class Algorithm(ABC):
         """Batched env steps per collected batch (``run.steps_per_batch``; on-policy methods: their rollout length)."""
         return config.run.steps_per_batch
 
-    @staticmethod
+    @staticmethod  # noqa: B027 (an optional hook: most algorithms have nothing to check)
     def validate(config: Config) -> None:
         """Raise ``ConfigError`` for ``config.algo`` values that the types cannot reject."""
 
@@ -96,8 +96,7 @@ class Algorithm(ABC):
         if self.config.run.seeds == 1:
             return actor
         env = self.env
-        return member_actor(actor, k, env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"],
-                            self.config.model, self.device)
+        return member_actor(actor, k, env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"], self.config.model, self.device)
 
     def collector_kwargs(self, frames_done: int) -> dict[str, Any]:
         """Extra ``torchrl.collectors.Collector`` arguments (e.g. random warm-up frames)."""

@@ -21,8 +21,8 @@ Adam over the stacked parameters.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional
 
@@ -123,25 +123,48 @@ class PPO(Algorithm):
             log_prob_key=LOG_PROB_KEY,
         )
         centralized = CriticKind(algo.critic) is CriticKind.centralized
-        value_net = make_mlp(obs_dim, 1, n, config.model.critic_cells, config.model.activation, centralized=centralized,
-                             share=not centralized, device=device, n_seeds=k, norm=config.model.critic_norm)
+        value_net = make_mlp(
+            obs_dim,
+            1,
+            n,
+            config.model.critic_cells,
+            config.model.activation,
+            centralized=centralized,
+            share=not centralized,
+            device=device,
+            n_seeds=k,
+            norm=config.model.critic_norm,
+        )
         self.value = ValueOperator(value_net, in_keys=[("agents", "observation")], out_keys=[("agents", "state_value")])
 
         self.loss = ClipPPOLoss(
-            self._policy, self.value, clip_epsilon=algo.clip_epsilon, entropy_bonus=algo.entropy_coeff > 0,
-            entropy_coeff=algo.entropy_coeff or None, critic_coeff=algo.critic_coeff, loss_critic_type="smooth_l1",
+            self._policy,
+            self.value,
+            clip_epsilon=algo.clip_epsilon,
+            entropy_bonus=algo.entropy_coeff > 0,
+            entropy_coeff=algo.entropy_coeff or None,
+            critic_coeff=algo.critic_coeff,
+            loss_critic_type="smooth_l1",
             normalize_advantage=algo.normalize_advantage and k == 1,  # K seeds: per seed, in `_minibatches`
         )
-        self.loss.set_keys(reward=("agents", "reward"), action=("agents", "action"), sample_log_prob=LOG_PROB_KEY,
-                           value=("agents", "state_value"), done=("agents", "done"), terminated=("agents", "terminated"),
-                           advantage=("agents", "advantage"), value_target=("agents", "value_target"))
+        self.loss.set_keys(
+            reward=("agents", "reward"),
+            action=("agents", "action"),
+            sample_log_prob=LOG_PROB_KEY,
+            value=("agents", "state_value"),
+            done=("agents", "done"),
+            terminated=("agents", "terminated"),
+            advantage=("agents", "advantage"),
+            value_target=("agents", "value_target"),
+        )
         self.loss.make_value_estimator(ValueEstimators.GAE, gamma=algo.gamma, lmbda=algo.gae_lambda)
         self.optim = torch.optim.Adam(self.loss.parameters(), lr=algo.lr)
 
         items = frames_per_batch  # one item per sub-env step, N agent transitions each (per seed: K seeds' columns)
         self.minibatch_items = max(1, min(items, math.ceil(algo.minibatch_size / n)))
-        self.buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(items, device=device),
-                                             sampler=SamplerWithoutReplacement(), batch_size=self.minibatch_items)
+        self.buffer = TensorDictReplayBuffer(
+            storage=LazyTensorStorage(items, device=device), sampler=SamplerWithoutReplacement(), batch_size=self.minibatch_items
+        )
         self.params = list(self.loss.parameters())
         self.updates = 0
 
@@ -153,19 +176,25 @@ class PPO(Algorithm):
     def validate(config: Config) -> None:
         algo = config.algo
         checks = [
-            (0 < algo.gamma <= 1 and 0 <= algo.gae_lambda <= 1, f"need algo.gamma in (0, 1] and algo.gae_lambda in [0, 1], got "
-                                                                f"{algo.gamma} and {algo.gae_lambda}"),
+            (
+                0 < algo.gamma <= 1 and 0 <= algo.gae_lambda <= 1,
+                f"need algo.gamma in (0, 1] and algo.gae_lambda in [0, 1], got {algo.gamma} and {algo.gae_lambda}",
+            ),
             (algo.lr > 0, f"algo.lr = {algo.lr} must be > 0"),
             (algo.rollout_steps >= 1, f"algo.rollout_steps = {algo.rollout_steps} must be >= 1"),
             (algo.epochs >= 1, f"algo.epochs = {algo.epochs} must be >= 1"),
             (algo.minibatch_size >= 1, f"algo.minibatch_size = {algo.minibatch_size} must be >= 1"),
             (algo.clip_epsilon > 0, f"algo.clip_epsilon = {algo.clip_epsilon} must be > 0"),
-            (algo.entropy_coeff >= 0 and algo.critic_coeff > 0,
-             f"need algo.entropy_coeff >= 0 and algo.critic_coeff > 0, got {algo.entropy_coeff} and {algo.critic_coeff}"),
+            (
+                algo.entropy_coeff >= 0 and algo.critic_coeff > 0,
+                f"need algo.entropy_coeff >= 0 and algo.critic_coeff > 0, got {algo.entropy_coeff} and {algo.critic_coeff}",
+            ),
             (algo.max_grad_norm is None or algo.max_grad_norm > 0, f"algo.max_grad_norm = {algo.max_grad_norm} must be > 0 (or null)"),
             (algo.reward_scale > 0, f"algo.reward_scale = {algo.reward_scale} must be > 0"),
-            (algo.name != "ippo" or CriticKind(algo.critic) is CriticKind.local,
-             f"algo.name = ippo has a local critic (independent learners); algo.critic = {CriticKind(algo.critic).value} is algo=mappo"),
+            (
+                algo.name != "ippo" or CriticKind(algo.critic) is CriticKind.local,
+                f"algo.name = ippo has a local critic (independent learners); algo.critic = {CriticKind(algo.critic).value} is algo=mappo",
+            ),
         ]
         require(*checks)
 
@@ -188,8 +217,7 @@ class PPO(Algorithm):
         if algo.reward_scale != 1.0:
             batch.set(("next", "agents", "reward"), batch.get(("next", "agents", "reward")) * algo.reward_scale)
         with torch.no_grad():
-            self.loss.value_estimator(batch, params=self.loss.critic_network_params,
-                                      target_params=self.loss.target_critic_network_params)
+            self.loss.value_estimator(batch, params=self.loss.critic_network_params, target_params=self.loss.target_critic_network_params)
         self.buffer.empty()
         data = batch.select(*MINIBATCH_KEYS)  # what the loss reads once GAE is done, nothing else
         self.buffer.extend(data.reshape(-1) if self.n_seeds == 1 else data.reshape(self.n_seeds, -1).transpose(0, 1))
@@ -226,7 +254,7 @@ class PPO(Algorithm):
         order = torch.rand(k, len(self.buffer), device=self.device).argsort(dim=1)
         seeds = torch.arange(k, device=self.device).unsqueeze(-1).expand(k, size)
         for j in range(per_epoch):
-            minibatch = self.buffer.storage.get((order[:, j * size:(j + 1) * size], seeds)).reshape(-1)
+            minibatch = self.buffer.storage.get((order[:, j * size : (j + 1) * size], seeds)).reshape(-1)
             if self.config.algo.normalize_advantage:  # ClipPPOLoss's rule (mean, std over all elements), per seed
                 advantage = minibatch.get(("agents", "advantage"))
                 blocks = advantage.reshape(k, -1)
@@ -235,13 +263,20 @@ class PPO(Algorithm):
             yield minibatch
 
     def log_values(self) -> dict[str, float]:
-        return {"train/action_scale": self.scale.state_independent_scale.exp().mean().item(), "train/lr_actor": self.optim.param_groups[0]["lr"],
-                "train/updates": float(self.updates)}
+        return {
+            "train/action_scale": self.scale.state_independent_scale.exp().mean().item(),
+            "train/lr_actor": self.optim.param_groups[0]["lr"],
+            "train/updates": float(self.updates),
+        }
 
     def state_dict(self, with_buffer: bool = False) -> dict[str, Any]:
         # nothing carries over between on-policy batches: no buffer to save
-        return {"actor": self._actor.state_dict(), "loss": self.loss.state_dict(), "optim": self.optim.state_dict(),
-                "counters": {"updates": self.updates}}
+        return {
+            "actor": self._actor.state_dict(),
+            "loss": self.loss.state_dict(),
+            "optim": self.optim.state_dict(),
+            "counters": {"updates": self.updates},
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self._actor.load_state_dict(state["actor"])

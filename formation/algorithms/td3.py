@@ -136,9 +136,15 @@ class TD3(Algorithm):
         if TD3Update.supports(CriticKind(algo.critic).value, config.model.critic_norm):
             clip = algo.max_grad_norm
             self.fast = TD3Update(
-                self.loss, n_seeds=self.n_seeds, gamma=algo.gamma, reward_scale=algo.reward_scale,
-                activation=config.model.activation, loss_function=algo.loss_function, polyak=algo.polyak,
-                optim_actor=self.optim_actor, optim_critic=self.optim_critic,
+                self.loss,
+                n_seeds=self.n_seeds,
+                gamma=algo.gamma,
+                reward_scale=algo.reward_scale,
+                activation=config.model.activation,
+                loss_function=algo.loss_function,
+                polyak=algo.polyak,
+                optim_actor=self.optim_actor,
+                optim_critic=self.optim_critic,
                 clip=(lambda: clip_grad_norm_per_seed_(self.critic_params, clip, self.n_seeds, 1)) if clip else None,
                 clip_actor=(lambda: clip_grad_norm_per_seed_(self.actor_params, clip, self.n_seeds)) if clip else None,
             )
@@ -157,17 +163,23 @@ class TD3(Algorithm):
             (algo.policy_delay >= 1, f"algo.policy_delay = {algo.policy_delay} must be >= 1"),
             (algo.updates_per_step >= 0, f"algo.updates_per_step = {algo.updates_per_step} must be >= 0"),
             (algo.lr_actor > 0 and algo.lr_critic > 0, "algo.lr_actor and algo.lr_critic must be > 0"),
-            (algo.exploration_noise >= 0 and algo.exploration_noise_end >= 0,
-             f"algo.exploration_noise = {algo.exploration_noise} and algo.exploration_noise_end = {algo.exploration_noise_end} must be >= 0"),
+            (
+                algo.exploration_noise >= 0 and algo.exploration_noise_end >= 0,
+                f"algo.exploration_noise = {algo.exploration_noise} and algo.exploration_noise_end = {algo.exploration_noise_end} must be >= 0",
+            ),
             (algo.exploration_anneal_frames >= 0, f"algo.exploration_anneal_frames = {algo.exploration_anneal_frames} must be >= 0"),
-            (algo.policy_noise >= 0 and algo.noise_clip >= 0,
-             f"algo.policy_noise = {algo.policy_noise} and algo.noise_clip = {algo.noise_clip} must be >= 0"),
+            (
+                algo.policy_noise >= 0 and algo.noise_clip >= 0,
+                f"algo.policy_noise = {algo.policy_noise} and algo.noise_clip = {algo.noise_clip} must be >= 0",
+            ),
             (algo.warmup_frames >= 0, f"algo.warmup_frames = {algo.warmup_frames} must be >= 0"),
             (algo.reward_scale > 0, f"algo.reward_scale = {algo.reward_scale} must be > 0"),
             (algo.max_grad_norm is None or algo.max_grad_norm > 0, f"algo.max_grad_norm = {algo.max_grad_norm} must be > 0 (or null: no clipping)"),
-            (not algo.compile or TD3Update.supports(CriticKind(algo.critic).value, config.model.critic_norm),
-             f"algo.compile = true compiles the batched update, which takes algo.critic = local and model.critic_norm = false "
-             f"(here {CriticKind(algo.critic).value}, {config.model.critic_norm})"),
+            (
+                not algo.compile or TD3Update.supports(CriticKind(algo.critic).value, config.model.critic_norm),
+                f"algo.compile = true compiles the batched update, which takes algo.critic = local and model.critic_norm = false "
+                f"(here {CriticKind(algo.critic).value}, {config.model.critic_norm})",
+            ),
         ]
         require(*checks)
 

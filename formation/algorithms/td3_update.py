@@ -79,9 +79,21 @@ class TD3Update:
     critic parameters.
     """
 
-    def __init__(self, loss: TD3Loss, *, n_seeds: int, gamma: float, reward_scale: float, activation: str,
-                 loss_function: str, optim_actor: torch.optim.Optimizer, optim_critic: torch.optim.Optimizer,
-                 polyak: float, clip: Callable[[], None] | None = None, clip_actor: Callable[[], None] | None = None) -> None:
+    def __init__(
+        self,
+        loss: TD3Loss,
+        *,
+        n_seeds: int,
+        gamma: float,
+        reward_scale: float,
+        activation: str,
+        loss_function: str,
+        optim_actor: torch.optim.Optimizer,
+        optim_critic: torch.optim.Optimizer,
+        polyak: float,
+        clip: Callable[[], None] | None = None,
+        clip_actor: Callable[[], None] | None = None,
+    ) -> None:
         self.loss, self.k = loss, n_seeds
         self.gamma, self.reward_scale = gamma, reward_scale
         self.activation, self.distance = ACTIVATIONS[activation], DISTANCES[loss_function]
@@ -98,9 +110,12 @@ class TD3Update:
         key = "_".join(tanh.out_keys[0]) if isinstance(tanh.out_keys[0], tuple) else tanh.out_keys[0]
         self.action_low, self.action_high = getattr(tanh, f"{key}_low"), getattr(tanh, f"{key}_high")
         # SoftUpdate's pairs: every parameter (not the action bounds) with its target
-        pairs = [(s, t) for name in ("actor_network_params", "qvalue_network_params")
-                 for s, t in zip(getattr(loss, name).values(True, True), getattr(loss, "target_" + name).values(True, True))
-                 if isinstance(s, torch.nn.Parameter)]
+        pairs = [
+            (s, t)
+            for name in ("actor_network_params", "qvalue_network_params")
+            for s, t in zip(getattr(loss, name).values(True, True), getattr(loss, "target_" + name).values(True, True))
+            if isinstance(s, torch.nn.Parameter)
+        ]
         self.sources = [s.data for s, _ in pairs]
         self.targets = [t.data for _, t in pairs]
         self.tau = 1.0 - polyak

@@ -16,6 +16,17 @@ from formation.task.from_config import ANY_TEAM_KEYS, TASK_KEYS, make_formation_
 from formation.task.observers import observation_dim
 
 __all__ = [
-    "FormationTask", "TaskView", "Episodes", "Measurement", "INFO_KEYS", "TASK_KEYS", "ANY_TEAM_KEYS", "observation_dim",
-    "validate_task_config", "make_formation_from_config", "agent_axes", "to_agent_frame", "from_agent_frame",
+    "FormationTask",
+    "TaskView",
+    "Episodes",
+    "Measurement",
+    "INFO_KEYS",
+    "TASK_KEYS",
+    "ANY_TEAM_KEYS",
+    "observation_dim",
+    "validate_task_config",
+    "make_formation_from_config",
+    "agent_axes",
+    "to_agent_frame",
+    "from_agent_frame",
 ]

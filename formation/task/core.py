@@ -54,8 +54,10 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
     """Every component's checks of the values that the types cannot reject: ranges, agent indices, combinations."""
     mixed = isinstance(formation, TeamPool)
     offsets = formation.teams.offsets if mixed else formation.offsets
-    require((config.num_envs >= 1, f"env.num_envs must be >= 1, got {config.num_envs}"),
-            (config.max_steps is None or config.max_steps >= 1, f"env.max_steps must be >= 1 (null: from the team), got {config.max_steps}"))
+    require(
+        (config.num_envs >= 1, f"env.num_envs must be >= 1, got {config.num_envs}"),
+        (config.max_steps is None or config.max_steps >= 1, f"env.max_steps must be >= 1 (null: from the team), got {config.max_steps}"),
+    )
     Dynamics.check(config, formation)
     EpisodeSampler.check(config, reward, formation)
     Observer.check(config, reward, formation)
@@ -129,8 +131,9 @@ class FormationTask:
         """``(E, N, 2)`` the slots an assignment is computed for (``EpisodeSampler.start_slots``)."""
         return self.episodes.start_slots(starts, goal, team)
 
-    def failure_slots(self, positions: Tensor, goal: Tensor, steps: Tensor, team_index: Tensor | None, slot_of: Tensor,
-                      roles: Tensor | None, fail_at: Tensor | None) -> Tensor:
+    def failure_slots(
+        self, positions: Tensor, goal: Tensor, steps: Tensor, team_index: Tensor | None, slot_of: Tensor, roles: Tensor | None, fail_at: Tensor | None
+    ) -> Tensor:
         """``(E, N)`` the slots after this step's failures (``EpisodeSampler.failure_slots``)."""
         return self.episodes.failure_slots(positions, goal, steps, team_index, slot_of, roles, fail_at)
 
@@ -140,8 +143,9 @@ class FormationTask:
         return self.episodes.parking
 
     # ------------------------------------------------------------------------------ one step
-    def velocities(self, action: Tensor, positions: Tensor, goal: Tensor, steps: Tensor, team: Team | None = None,
-                   fail_at: Tensor | None = None) -> Tensor:
+    def velocities(
+        self, action: Tensor, positions: Tensor, goal: Tensor, steps: Tensor, team: Team | None = None, fail_at: Tensor | None = None
+    ) -> Tensor:
         """``(E, N, 2)`` the velocities flown (``Dynamics.velocities``); ``team``: the episodes' (default: the run's one)."""
         return self.dynamics.velocities(action, positions, goal, steps, self.team if team is None else team, fail_at)
 
@@ -151,8 +155,16 @@ class FormationTask:
         ``team`` the episodes' (default: the run's one team). Absent agents get reward 0."""
         team = self.team if team is None else team
         rewarder = self.rewarder
-        errors = measure_errors(positions, goal, pair_dist, team, d_wp=self.reward_config.d_wp, d_safe=self.reward_config.d_safe,
-                                with_slots=rewarder.needs_slot_errors, fit_slots=rewarder.slot_frame is SlotFrame.fit)
+        errors = measure_errors(
+            positions,
+            goal,
+            pair_dist,
+            team,
+            d_wp=self.reward_config.d_wp,
+            d_safe=self.reward_config.d_safe,
+            with_slots=rewarder.needs_slot_errors,
+            fit_slots=rewarder.slot_frame is SlotFrame.fit,
+        )
         reward, terms, r_obstacle = rewarder.reward(errors, pair_dist, positions, obstacles, team)
         info = {
             "goal_error": errors.ring_error,
@@ -165,17 +177,18 @@ class FormationTask:
         }
         return Measurement(info, reward, errors.rings, errors.formation, rewarder.terminated(errors))
 
-    def observe(self, positions: Tensor, goal: Tensor, obstacles: Tensor, rng: torch.Generator,
-                pair_dist: Tensor | None = None, team: Team | None = None) -> Tensor:
+    def observe(
+        self, positions: Tensor, goal: Tensor, obstacles: Tensor, rng: torch.Generator, pair_dist: Tensor | None = None, team: Team | None = None
+    ) -> Tensor:
         """``(E, N, obs_dim)`` observation of every agent (``Observer.observe``); ``team``: the episodes' (default: the run's one)."""
         return self.observer.observe(positions, goal, obstacles, rng, pair_dist, self.team if team is None else team)
 
-    def measure_and_observe(self, positions: Tensor, goal: Tensor, obstacles: Tensor, rng: torch.Generator,
-                            team: Team | None = None) -> tuple[Measurement, Tensor]:
+    def measure_and_observe(
+        self, positions: Tensor, goal: Tensor, obstacles: Tensor, rng: torch.Generator, team: Team | None = None
+    ) -> tuple[Measurement, Tensor]:
         """Everything a step computes from the new state: its ``Measurement`` and the observation ``(E, N, obs_dim)``."""
         pair_dist = R.pairwise_distances(positions)  # (E, N, N), shared by the reward and the observation
-        return (self.measure(positions, goal, obstacles, pair_dist, team),
-                self.observe(positions, goal, obstacles, rng, pair_dist, team))
+        return (self.measure(positions, goal, obstacles, pair_dist, team), self.observe(positions, goal, obstacles, rng, pair_dist, team))
 
 
 class TaskView:

@@ -36,12 +36,16 @@ class Dynamics:
         for key in ("noncooperative", "failed_agents"):
             indices = list(getattr(config, key))
             bad = [i for i in indices if not 0 <= i < n_agents]
-            require((not bad, f"env.{key} = {indices} names agents {bad} outside 0..{n_agents - 1}"),
-                    (len(set(indices)) == len(indices), f"env.{key} = {indices} repeats an agent"))
+            require(
+                (not bad, f"env.{key} = {indices} names agents {bad} outside 0..{n_agents - 1}"),
+                (len(set(indices)) == len(indices), f"env.{key} = {indices} repeats an agent"),
+            )
         require(
-            (not (mixed and (config.noncooperative or config.failed_agents)),
-             "formation.name = mixed draws its teams per episode: env.noncooperative / env.failed_agents name agents of one "
-             "team (evaluate them on a fixed formation, e.g. formation=x)"),
+            (
+                not (mixed and (config.noncooperative or config.failed_agents)),
+                "formation.name = mixed draws its teams per episode: env.noncooperative / env.failed_agents name agents of one "
+                "team (evaluate them on a fixed formation, e.g. formation=x)",
+            ),
             (len(set(config.noncooperative) | set(config.failed_agents)) < n_agents, "at least one agent must be cooperative and never fail"),
         )
 
@@ -49,8 +53,7 @@ class Dynamics:
         self.config, self.mixed = config, mixed
         self.own_axes = AgentFrame(config.agent_frame) is AgentFrame.slot
 
-    def velocities(self, action: Tensor, positions: Tensor, goal: Tensor, steps: Tensor, team: Team,
-                   fail_at: Tensor | None = None) -> Tensor:
+    def velocities(self, action: Tensor, positions: Tensor, goal: Tensor, steps: Tensor, team: Team, fail_at: Tensor | None = None) -> Tensor:
         """``(E, N, 2)`` the velocities flown: ``action`` ``(E, N, 2)`` clipped to v_max, replaced by the
         script for non-cooperative agents, zero for failed agents from ``env.fail_step`` on (``steps`` ``(E,)``;
         random roles: from ``fail_at`` ``(E,)``) and for absent ones."""

@@ -15,8 +15,16 @@ from torch import Tensor
 
 from formation.config import EnvConfig, RewardConfig, SlotAssignment, SlotFrame, require
 from formation.shapes import Formation
-from formation.teams import (MIXED, Team, TeamPool, failure_reassignment, greedy_assignment, parked_slots_to_intruders, random_roles,
-                             swap_refined_assignment)
+from formation.teams import (
+    MIXED,
+    Team,
+    TeamPool,
+    failure_reassignment,
+    greedy_assignment,
+    parked_slots_to_intruders,
+    random_roles,
+    swap_refined_assignment,
+)
 
 __all__ = ["Episodes", "EpisodeSampler", "time_limit", "with_time_limit"]
 
@@ -95,29 +103,44 @@ class EpisodeSampler:
         grid = start_grid_side(config, n_agents)
         obstacles = config.obstacles
         require(
-            (0 <= config.goal_distance_min <= config.goal_distance_max,
-             f"need 0 <= env.goal_distance_min <= env.goal_distance_max, got {config.goal_distance_min} and {config.goal_distance_max}"),
-            (not assigned or offsets is not None,
-             f"env.slot_assignment = {config.slot_assignment} needs slot offsets, and formation {name!r} was given only by its matrices"),
+            (
+                0 <= config.goal_distance_min <= config.goal_distance_max,
+                f"need 0 <= env.goal_distance_min <= env.goal_distance_max, got {config.goal_distance_min} and {config.goal_distance_max}",
+            ),
+            (
+                not assigned or offsets is not None,
+                f"env.slot_assignment = {config.slot_assignment} needs slot offsets, and formation {name!r} was given only by its matrices",
+            ),
             (config.start_grid >= 0, f"env.start_grid must be >= 0 (0 = automatic), got {config.start_grid}"),
-            (0 <= config.noncooperative_prob <= 1 and 0 <= config.failure_prob <= 1,
-             f"env.noncooperative_prob and env.failure_prob are probabilities in [0, 1], got {config.noncooperative_prob} and "
-             f"{config.failure_prob}"),
-            (not (config.failure_prob and config.failed_agents),
-             f"env.failure_prob = {config.failure_prob} draws its own failures: use it without env.failed_agents = {list(config.failed_agents)}"),
-            (not config.reassign_on_failure or assigned,
-             "env.reassign_on_failure assigns the slots again when an agent stops: it needs env.slot_assignment = greedy or swap"),
-            (config.train_slot_assignment is None or assigned == (SlotAssignment(config.train_slot_assignment) is not SlotAssignment.fixed),
-             f"env.train_slot_assignment = {config.train_slot_assignment} and env.slot_assignment = {config.slot_assignment}: both "
-             "assign slots (greedy, swap) or neither does (fixed), so that training and evaluation envs have the same specs"),
+            (
+                0 <= config.noncooperative_prob <= 1 and 0 <= config.failure_prob <= 1,
+                f"env.noncooperative_prob and env.failure_prob are probabilities in [0, 1], got {config.noncooperative_prob} and "
+                f"{config.failure_prob}",
+            ),
+            (
+                not (config.failure_prob and config.failed_agents),
+                f"env.failure_prob = {config.failure_prob} draws its own failures: use it without env.failed_agents = {list(config.failed_agents)}",
+            ),
+            (
+                not config.reassign_on_failure or assigned,
+                "env.reassign_on_failure assigns the slots again when an agent stops: it needs env.slot_assignment = greedy or swap",
+            ),
+            (
+                config.train_slot_assignment is None or assigned == (SlotAssignment(config.train_slot_assignment) is not SlotAssignment.fixed),
+                f"env.train_slot_assignment = {config.train_slot_assignment} and env.slot_assignment = {config.slot_assignment}: both "
+                "assign slots (greedy, swap) or neither does (fixed), so that training and evaluation envs have the same specs",
+            ),
             (grid * grid >= n_agents, f"env.start_grid = {grid} has {grid * grid} start cells for {n_agents} agents"),
             (obstacles.count >= 0, f"env.obstacles.count must be >= 0, got {obstacles.count}"),
-            (0 < obstacles.radius_min <= obstacles.radius_max,
-             f"need 0 < env.obstacles.radius_min <= radius_max, got {obstacles.radius_min} and {obstacles.radius_max}"),
+            (
+                0 < obstacles.radius_min <= obstacles.radius_max,
+                f"need 0 < env.obstacles.radius_min <= radius_max, got {obstacles.radius_min} and {obstacles.radius_max}",
+            ),
         )
 
-    def __init__(self, config: EnvConfig, reward: RewardConfig, formation: Formation, pool: TeamPool | None, team: Team,
-                 device: torch.device) -> None:
+    def __init__(
+        self, config: EnvConfig, reward: RewardConfig, formation: Formation, pool: TeamPool | None, team: Team, device: torch.device
+    ) -> None:
         self.config, self.device = config, device
         self.formation, self.pool, self.team = formation, pool, team
         self.n_agents, self.n_obstacles = formation.n_agents, config.obstacles.count
@@ -175,8 +198,9 @@ class EpisodeSampler:
         ox, oy = offsets[..., 0], offsets[..., 1]
         return goal.unsqueeze(1) + torch.stack([cos * ox - sin * oy, sin * ox + cos * oy], dim=-1)
 
-    def failure_slots(self, positions: Tensor, goal: Tensor, steps: Tensor, team_index: Tensor | None, slot_of: Tensor,
-                      roles: Tensor | None, fail_at: Tensor | None) -> Tensor:
+    def failure_slots(
+        self, positions: Tensor, goal: Tensor, steps: Tensor, team_index: Tensor | None, slot_of: Tensor, roles: Tensor | None, fail_at: Tensor | None
+    ) -> Tensor:
         """``(E, N)`` the slots of ``env.reassign_on_failure``: ``slot_of`` ``(E, N)``, assigned again
         (:func:`formation.teams.failure_reassignment`, from ``positions`` ``(E, N, 2)``) in the episodes whose
         failing agents stop at this step, ``steps`` ``(E,)`` (``fail_at`` ``(E,)``, or ``env.fail_step``)."""
@@ -224,8 +248,9 @@ class EpisodeSampler:
     @property
     def parking(self) -> Tensor:
         """``(N, 2)`` where absent agents stand: far away, 10 apart (no contacts among them)."""
-        return torch.stack([_FAR_AWAY + 10.0 * torch.arange(self.n_agents, device=self.device),
-                            torch.full((self.n_agents,), _FAR_AWAY, device=self.device)], dim=-1)
+        return torch.stack(
+            [_FAR_AWAY + 10.0 * torch.arange(self.n_agents, device=self.device), torch.full((self.n_agents,), _FAR_AWAY, device=self.device)], dim=-1
+        )
 
     def sample_obstacles(self, rng: torch.Generator, starts: Tensor, goal: Tensor, tries: int = 16) -> Tensor:
         """``(E, M, 3)`` obstacles ``(x, y, radius)`` in a disk around the start-goal midpoint.

@@ -9,12 +9,31 @@ from formation.teams import MIXED, TeamPool
 __all__ = ["TASK_KEYS", "ANY_TEAM_KEYS", "make_formation_from_config"]
 
 # Config keys that fix the meaning of an agent's observation: a checkpoint runs only where they agree.
-TASK_KEYS = ("formation.name", "formation.n_agents", "env.observation", "env.observed_neighbours", "env.obstacles.observed",
-             "env.goal_clip", "env.neighbour_radius", "env.agent_frame", "env.scenario", "env.scenario_kwargs")
+TASK_KEYS = (
+    "formation.name",
+    "formation.n_agents",
+    "env.observation",
+    "env.observed_neighbours",
+    "env.obstacles.observed",
+    "env.goal_clip",
+    "env.neighbour_radius",
+    "env.agent_frame",
+    "env.scenario",
+    "env.scenario_kwargs",
+)
 # ... of which these alone with ``env.observation: slot``, whose observation does not depend on the team
 # (the observed slot does depend on how slots are oriented)
-ANY_TEAM_KEYS = ("env.observation", "env.observed_neighbours", "env.obstacles.observed", "env.goal_clip",
-                 "env.neighbour_radius", "env.agent_frame", "reward.slot_frame", "env.scenario", "env.scenario_kwargs")
+ANY_TEAM_KEYS = (
+    "env.observation",
+    "env.observed_neighbours",
+    "env.obstacles.observed",
+    "env.goal_clip",
+    "env.neighbour_radius",
+    "env.agent_frame",
+    "reward.slot_frame",
+    "env.scenario",
+    "env.scenario_kwargs",
+)
 
 
 def _number_rows(value, key: str, width: int | None = None) -> list[list[float]] | None:
@@ -39,6 +58,12 @@ def make_formation_from_config(config) -> Formation | TeamPool:
     if f.name == MIXED:
         return TeamPool(f, config.reward.d_safe)
     return make_formation(
-        f.name, f.n_agents, f.spacing, points=_number_rows(f.points, "formation.points", width=2),
-        a_fm=_number_rows(f.a_fm, "formation.a_fm"), a_gfm=f.a_gfm, edges=f.edges, d_safe=config.reward.d_safe,
+        f.name,
+        f.n_agents,
+        f.spacing,
+        points=_number_rows(f.points, "formation.points", width=2),
+        a_fm=_number_rows(f.a_fm, "formation.a_fm"),
+        a_gfm=f.a_gfm,
+        edges=f.edges,
+        d_safe=config.reward.d_safe,
     )

@@ -29,8 +29,9 @@ class Errors(NamedTuple):
     formation: Tensor
 
 
-def measure_errors(positions: Tensor, goal: Tensor, pair_dist: Tensor, team: Team, *, d_wp: float, d_safe: float,
-                   with_slots: bool = False, fit_slots: bool = True) -> Errors:
+def measure_errors(
+    positions: Tensor, goal: Tensor, pair_dist: Tensor, team: Team, *, d_wp: float, d_safe: float, with_slots: bool = False, fit_slots: bool = True
+) -> Errors:
     """The ``Errors`` of ``positions`` ``(E, N, 2)`` for ``goal`` ``(E, 2)``, ``pair_dist`` ``(E, N, N)`` its pairwise
     distances; ``with_slots``: also each agent's slot error, slots rotated about the goal to fit (``fit_slots``)
     or at goal + offset."""
@@ -40,8 +41,7 @@ def measure_errors(positions: Tensor, goal: Tensor, pair_dist: Tensor, team: Tea
     rings = R.rings_reached_from_errors(ring_error, active, d_wp)
     formation = R.formation_reached_from_errors(edge_error, ring_error, active, d_wp, edges)
     slot_error = R.slot_errors(positions, goal, team.offsets, active, fit_slots) if with_slots else None
-    return Errors(ring_error, edge_error, R.edge_error_sums(edge_error, edges), R.collision_counts(pair_dist, d_safe),
-                  slot_error, rings, formation)
+    return Errors(ring_error, edge_error, R.edge_error_sums(edge_error, edges), R.collision_counts(pair_dist, d_safe), slot_error, rings, formation)
 
 
 def obstacle_distances(positions: Tensor, obstacles: Tensor) -> Tensor:

@@ -48,6 +48,7 @@ def _drop_diagonal(pairs: Tensor) -> Tensor:
 #: what a check of a slot-only key adds: the defaults are the slot recipe; env=paper turns every slot key off
 HINT = " (env=paper: the paper's task, every slot key off)"
 
+
 class Observer:
     """``observe``: every agent's observation; see the module docstring."""
 
@@ -66,30 +67,42 @@ class Observer:
         if mode is ObservationMode.slot:  # fewer others than k: entries marked absent
             require(
                 (config.observed_neighbours >= 0, f"env.observed_neighbours must be >= 0, got {config.observed_neighbours}"),
-                (not config.neighbour_radius or config.observed_neighbours,
-                 f"env.neighbour_radius = {config.neighbour_radius} limits the observed neighbours, and env.observed_neighbours is 0"),
-                (offsets is not None,
-                 f"env.observation = slot needs slot offsets, and formation {name!r} was given only by its "
-                 "matrices: give formation.points, or use env=paper (the paper's task, which needs none)"),
+                (
+                    not config.neighbour_radius or config.observed_neighbours,
+                    f"env.neighbour_radius = {config.neighbour_radius} limits the observed neighbours, and env.observed_neighbours is 0",
+                ),
+                (
+                    offsets is not None,
+                    f"env.observation = slot needs slot offsets, and formation {name!r} was given only by its "
+                    "matrices: give formation.points, or use env=paper (the paper's task, which needs none)",
+                ),
             )
         else:
             require(
                 (not mixed, f"formation.name = mixed (teams of several sizes) needs env.observation = slot, got {mode.value}"),
-                (not config.neighbour_radius,
-                 f"env.neighbour_radius = {config.neighbour_radius} needs env.observation = slot (whose neighbours carry present flags), "
-                 f"got {mode.value}{HINT}"),
+                (
+                    not config.neighbour_radius,
+                    f"env.neighbour_radius = {config.neighbour_radius} needs env.observation = slot (whose neighbours carry present flags), "
+                    f"got {mode.value}{HINT}",
+                ),
                 (not config.goal_clip, f"env.goal_clip = {config.goal_clip} needs env.observation = slot, got {mode.value}{HINT}"),
-                (0 <= config.observed_neighbours <= n_agents - 1,
-                 f"env.observed_neighbours = {config.observed_neighbours} must lie in 0..{n_agents - 1} (the other agents){HINT}"),
+                (
+                    0 <= config.observed_neighbours <= n_agents - 1,
+                    f"env.observed_neighbours = {config.observed_neighbours} must lie in 0..{n_agents - 1} (the other agents){HINT}",
+                ),
             )
         require(
-            (AgentFrame(config.agent_frame) is AgentFrame.world
-             or (mode is ObservationMode.slot and SlotFrame(reward.slot_frame) is SlotFrame.world),
-             f"env.agent_frame = {AgentFrame(config.agent_frame).value} turns each agent's axes towards its slot: it needs "
-             f"env.observation = slot (got {mode.value}) and reward.slot_frame = world "
-             f"(got {SlotFrame(reward.slot_frame).value}){HINT if mode is not ObservationMode.slot else ''}"),
-            (0 <= config.obstacles.observed <= config.obstacles.count,
-             f"env.obstacles.observed = {config.obstacles.observed} must lie in 0..obstacles.count = {config.obstacles.count}"),
+            (
+                AgentFrame(config.agent_frame) is AgentFrame.world
+                or (mode is ObservationMode.slot and SlotFrame(reward.slot_frame) is SlotFrame.world),
+                f"env.agent_frame = {AgentFrame(config.agent_frame).value} turns each agent's axes towards its slot: it needs "
+                f"env.observation = slot (got {mode.value}) and reward.slot_frame = world "
+                f"(got {SlotFrame(reward.slot_frame).value}){HINT if mode is not ObservationMode.slot else ''}",
+            ),
+            (
+                0 <= config.obstacles.observed <= config.obstacles.count,
+                f"env.obstacles.observed = {config.obstacles.observed} must lie in 0..obstacles.count = {config.obstacles.count}",
+            ),
         )
 
     def __init__(self, config: EnvConfig, reward: RewardConfig, n_agents: int, mixed: bool, device: torch.device) -> None:
@@ -106,8 +119,7 @@ class Observer:
     def obs_dim(self) -> int:
         return observation_dim(self.n_agents, self.mode, self.config.obstacles.observed, self.config.observed_neighbours)
 
-    def observe(self, positions: Tensor, goal: Tensor, obstacles: Tensor, rng: torch.Generator, pair_dist: Tensor | None,
-                team: Team) -> Tensor:
+    def observe(self, positions: Tensor, goal: Tensor, obstacles: Tensor, rng: torch.Generator, pair_dist: Tensor | None, team: Team) -> Tensor:
         """``(E, N, obs_dim)`` observation of every agent at ``positions`` ``(E, N, 2)``, ``goal`` ``(E, 2)``,
         ``obstacles`` ``(E, M, 3)``; ``pair_dist`` ``(E, N, N)``: the state's pairwise distances, if already computed."""
         e, n = positions.shape[:2]
@@ -124,8 +136,9 @@ class Observer:
         parts.append(self._one_hot.expand(e, n, n))
         return self._with_obstacles_and_noise(parts, positions, obstacles, rng)
 
-    def _observe_slots(self, positions: Tensor, goal_b: Tensor, obstacles: Tensor, rng: torch.Generator,
-                       pair_dist: Tensor | None, team: Team) -> Tensor:
+    def _observe_slots(
+        self, positions: Tensor, goal_b: Tensor, obstacles: Tensor, rng: torch.Generator, pair_dist: Tensor | None, team: Team
+    ) -> Tensor:
         """``slot`` mode, ``(E, N, 4 + 3k + 3m)``: [g - p_i, s_i - p_i, the k nearest others - p_i (nearest
         first), k present flags, obstacles]. No agent index and no index-ordered block, so one policy runs
         on any team: the slot s_i (``reward.slot_frame``, as in the slot term) carries agent i's role.
@@ -158,8 +171,9 @@ class Observer:
         observed = self._with_obstacles_and_noise(parts, positions, obstacles, rng, axes)
         return observed * team.present.unsqueeze(-1) if self.mixed else observed
 
-    def _with_obstacles_and_noise(self, parts: list[Tensor], positions: Tensor, obstacles: Tensor, rng: torch.Generator,
-                                  axes: Tensor | None = None) -> Tensor:
+    def _with_obstacles_and_noise(
+        self, parts: list[Tensor], positions: Tensor, obstacles: Tensor, rng: torch.Generator, axes: Tensor | None = None
+    ) -> Tensor:
         """``parts`` (each ``(E, N, D_j)``) + the k nearest obstacles, concatenated; obs_noise on the positions.
         ``axes`` ``(E, N, 2)``: the obstacles in each agent's own axes (:func:`agent_axes`)."""
         e, n = positions.shape[:2]

@@ -30,15 +30,21 @@ class Rewarder:
         """Reject the values of ``reward.*`` that the types cannot; ``has_offsets``: the formation ``name`` has slots."""
         require(
             (reward.d_wp > 0 and reward.d_safe >= 0, f"reward.d_wp must be > 0 and reward.d_safe >= 0, got {reward.d_wp}, {reward.d_safe}"),
-            (not reward.c_near or reward.d_near > reward.d_safe,
-             f"reward.d_near = {reward.d_near} must exceed reward.d_safe = {reward.d_safe} when reward.c_near != 0"),
+            (
+                not reward.c_near or reward.d_near > reward.d_safe,
+                f"reward.d_near = {reward.d_near} must exceed reward.d_safe = {reward.d_safe} when reward.c_near != 0",
+            ),
             (math.isfinite(reward.slot_bonus) and reward.slot_bonus >= 0, f"reward.slot_bonus = {reward.slot_bonus}: need a bonus >= 0 (0 = off)"),
         )
         for key in ("c_slot", "slot_bonus"):  # the terms measured from each agent's slot
             value = getattr(reward, key)
-            require((not (value and not has_offsets),
-                     f"reward.{key} = {value} needs slot offsets, and formation {name!r} "
-                     f"was given only by its matrices: set reward.{key}=0 or give formation.points"))
+            require(
+                (
+                    not (value and not has_offsets),
+                    f"reward.{key} = {value} needs slot offsets, and formation {name!r} "
+                    f"was given only by its matrices: set reward.{key}=0 or give formation.points",
+                )
+            )
 
     def __init__(self, reward: RewardConfig, env: EnvConfig, mixed: bool) -> None:
         self.config, self.mixed = reward, mixed
@@ -53,14 +59,20 @@ class Rewarder:
     def needs_slot_errors(self) -> bool:
         return bool(self.config.c_slot or self.config.slot_bonus)
 
-    def reward(self, errors: Errors, pair_dist: Tensor, positions: Tensor, obstacles: Tensor, team: Team
-               ) -> tuple[Tensor, R.RewardTerms, Tensor]:
+    def reward(self, errors: Errors, pair_dist: Tensor, positions: Tensor, obstacles: Tensor, team: Team) -> tuple[Tensor, R.RewardTerms, Tensor]:
         """``(E, N)`` each agent's reward, its terms (goal, formation, collision) and the obstacle penalty ``(E, N)``.
         ``pair_dist`` ``(E, N, N)``, ``positions`` ``(E, N, 2)``, ``obstacles`` ``(E, M, 3)``; absent agents get 0."""
         rc = self.config
         terms = R.reward_terms_from_sums(
-            errors.ring_error, errors.edge_error_sum, errors.collisions, r_goal=rc.r_goal, r_collision=rc.r_collision, d_wp=rc.d_wp,
-            c_f=rc.c_f, c_g=rc.c_g, team_done=errors.formation if self.goal_bonus is GoalBonus.team else None,
+            errors.ring_error,
+            errors.edge_error_sum,
+            errors.collisions,
+            r_goal=rc.r_goal,
+            r_collision=rc.r_collision,
+            d_wp=rc.d_wp,
+            c_f=rc.c_f,
+            c_g=rc.c_g,
+            team_done=errors.formation if self.goal_bonus is GoalBonus.team else None,
             team_size=team.size.unsqueeze(-1) if self.mixed else None,
         )
         if rc.c_slot:
