@@ -65,6 +65,10 @@ SUITES = {
 }
 
 
+#: every row flies the scenario it writes: no random roles from a run that trained with them
+NO_RANDOM_ROLES = ("env.noncooperative_prob=0", "env.failure_prob=0")
+
+
 def evaluate(source: str, overrides: str, episodes: int) -> dict:
     """One row for one policy (``policy=<name>`` or ``eval.checkpoint=<path>``), in its own process."""
     with tempfile.TemporaryDirectory() as out:
@@ -73,6 +77,7 @@ def evaluate(source: str, overrides: str, episodes: int) -> dict:
             "evaluate.py",
             source,
             *overrides.split(),
+            *NO_RANDOM_ROLES,  # the row's own scenario, whatever random roles a run trained with
             f"episodes={episodes}",
             "eval.gif=false",
             "eval.name=suite",
@@ -112,14 +117,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("suite", choices=sorted(SUITES))
     parser.add_argument("--policy", nargs="*", default=[], help="shipped policies by name (policies/<name>)")
-    parser.add_argument("--run", nargs="*", default=[], type=Path, help="training runs: each seed's last.pt")
+    parser.add_argument("--run", nargs="*", default=[], type=Path, help="training runs: each seed's last.pt (a one-seed run: its own)")
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--only", nargs="*", help="labels of the rows to run")
     parser.add_argument("--out", type=Path, default=ROOT / "outputs" / "scale_suite")
     args = parser.parse_args()
     sources = {name: f"policy={name}" for name in args.policy}
-    for run in args.run:
-        sources |= {f"{run.name}/{m.name}": f"eval.checkpoint={m / 'checkpoints' / 'last.pt'}" for m in sorted(run.glob("seed_*"))}
+    for run in args.run:  # each seed_<k>/ of a run.seeds run, or a one-seed run itself
+        members = sorted(run.glob("seed_*")) or [run]
+        sources |= {f"{run.name}/{m.name}" if m != run else run.name: f"eval.checkpoint={m / 'checkpoints' / 'last.pt'}" for m in members}
     rows = [(label, o) for label, o in SUITES[args.suite] if args.only is None or label in args.only]
     args.out.mkdir(parents=True, exist_ok=True)
     results = {}
