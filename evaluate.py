@@ -13,7 +13,7 @@ python evaluate.py eval.run=<run of run.seeds=K>                        # every 
 import os
 import sys
 
-from formation.interrupts import stop_at_once_on_signals
+from formation.runs.interrupts import stop_at_once_on_signals
 
 # each file an evaluation writes is written whole: what is there after an interrupt is complete
 stop_at_once_on_signals("during evaluation: stopped; the results written so far are complete")
@@ -23,16 +23,16 @@ os.environ.setdefault("WANDB_MODE", "offline")
 import hydra
 from omegaconf import DictConfig
 
-from formation.cli import expand_short_keys  # run=, checkpoint=, policy=, episodes= for eval.*
-from formation.config_store import refuse_unknown_choices, register_configs
-from formation.rundir import refuse_a_file_as_output_dir
+from formation.cli.entry import expand_short_keys  # run=, checkpoint=, policy=, episodes= for eval.*
+from formation.cli.store import refuse_unknown_choices, register_configs
+from formation.runs.rundir import refuse_a_file_as_output_dir
 
 register_configs()
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="evaluate")
 def main(cfg: DictConfig) -> None:
-    from formation.evaluation import evaluate_from_config
+    from formation.evaluation.evaluate import evaluate_from_config
 
     for out_dir, table in evaluate_from_config(cfg):
         print(table)

@@ -77,12 +77,12 @@ nav:
       - Code layout: reference/layout.md
       - API:
           - reference/api/index.md
-          - Environments: reference/api/envs.md
-          - The task core: reference/api/task.md
-          - Formations, teams, rewards: reference/api/formations.md
-          - Algorithms and networks: reference/api/algorithms.md
-          - Training: reference/api/training.md
-          - Evaluation: reference/api/evaluation.md
-          - Policies, export, checkpoints: reference/api/deploy.md
           - Configuration: reference/api/config.md
+          - The task: reference/api/task.md
+          - Environments: reference/api/envs.md
+          - Algorithms and networks: reference/api/algorithms.md
+          - Run files: reference/api/runs.md
+          - Deployment: reference/api/deploy.md
+          - Evaluation: reference/api/evaluation.md
+          - Training: reference/api/training.md
   - Changelog: changelog.md

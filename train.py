@@ -14,7 +14,7 @@ when SIGINT (130) or SIGTERM (143) stopped it (``last.pt`` written, or, during s
 import os
 import sys
 
-from formation.interrupts import stop_at_once_on_signals
+from formation.runs.interrupts import stop_at_once_on_signals
 
 stop_at_once_on_signals("during start-up: stopped before training, no checkpoint written")
 
@@ -23,10 +23,10 @@ os.environ.setdefault("WANDB_MODE", "offline")  # nothing needs the internet unl
 import hydra  # noqa: E402
 from omegaconf import DictConfig  # noqa: E402
 
-from formation.cli import prepare_run  # noqa: E402
-from formation.config import ConfigError  # noqa: E402
-from formation.config_store import refuse_unknown_choices, register_configs  # noqa: E402
-from formation.rundir import discard_if_unused, refuse_a_file_as_output_dir, release_run_dir  # noqa: E402
+from formation.cli.entry import prepare_run  # noqa: E402
+from formation.cli.store import refuse_unknown_choices, register_configs  # noqa: E402
+from formation.config.schema import ConfigError  # noqa: E402
+from formation.runs.rundir import discard_if_unused, refuse_a_file_as_output_dir, release_run_dir  # noqa: E402
 
 register_configs()
 
@@ -35,7 +35,7 @@ register_configs()
 def main(cfg: DictConfig) -> float:
     config, run_dir, resume_state = prepare_run(cfg)
     try:
-        from formation.trainer import Trainer
+        from formation.training.trainer import Trainer
 
         trainer = Trainer(config, run_dir, resume_state)
     except BaseException as err:

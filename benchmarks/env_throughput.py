@@ -20,10 +20,10 @@ from torchrl.collectors import Collector
 from torchrl.envs.libs.vmas import VmasEnv
 from torchrl.envs.utils import RandomPolicy
 
-from formation.config import EnvConfig, RewardConfig
-from formation.env import FormationEnv
-from formation.shapes import make_formation
-from formation.vmas_env import FormationVmasEnv
+from formation.config.schema import EnvConfig, RewardConfig
+from formation.envs.native import FormationEnv
+from formation.envs.vmas_env import FormationVmasEnv
+from formation.task.shapes import make_formation
 
 warnings.filterwarnings("ignore")
 

@@ -4,7 +4,7 @@
                                                      [--policy classical] [--run <run dir>]
 
 Each cell is one ``evaluate.py`` process (a circle of N agents, E episodes of ``--steps`` steps, no GIF),
-its peak resident memory read from the kernel (``os.wait4``) beside what ``formation.rollout.rollout_bytes``
+its peak resident memory read from the kernel (``os.wait4``) beside what ``formation.evaluation.rollout.rollout_bytes``
 (the estimate an evaluation refuses by) predicted. Prints a Markdown table; ``--run`` evaluates a run's
 policy instead of the classical controller.
 """
@@ -43,7 +43,7 @@ def main() -> None:
     parser.add_argument("--run", default=None, help="a run directory: evaluate its policy")
     args = parser.parse_args()
 
-    from formation.rollout import rollout_bytes
+    from formation.evaluation.rollout import rollout_bytes
 
     print("| N | episodes | steps | peak RSS (GiB) | estimate (GiB) | wall (s) |\n|---:|---:|---:|---:|---:|---:|")
     for n in args.agents:

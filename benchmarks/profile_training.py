@@ -77,8 +77,8 @@ def profile(frames: int, overrides: list[str]) -> dict:
     import torch
     from hydra import compose, initialize_config_dir
 
-    from formation.config_store import as_config, register_configs
-    from formation.trainer import Trainer
+    from formation.cli.store import as_config, register_configs
+    from formation.training.trainer import Trainer
 
     register_configs()
     conf = Path(__import__("formation").__file__).resolve().parents[1] / "conf"

@@ -34,10 +34,10 @@ def measure(n: int, e: int, steps: int, compile_step: bool) -> dict[str, float]:
     """One N in this process: seconds of the reset, median seconds of an env step and of the policy, peak RSS GiB."""
     from omegaconf import OmegaConf
 
-    from formation.cli import load_config
-    from formation.env import make_env
-    from formation.models import load_policy, make_actor
-    from formation.policies import load_shipped
+    from formation.algorithms.networks import load_policy, make_actor
+    from formation.cli.entry import load_config
+    from formation.deploy.policies import load_shipped
+    from formation.envs.native import make_env
 
     shipped = load_shipped("generalist")
     config = OmegaConf.to_container(OmegaConf.create(shipped["config"]))

@@ -29,9 +29,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def train_minutes(overrides: list[str]) -> float:
     """Wall minutes of one training run of ``conf/config.yaml`` + ``overrides``."""
-    from formation.cli import load_config
-    from formation.config_store import register_configs
-    from formation.trainer import Trainer
+    from formation.cli.entry import load_config
+    from formation.cli.store import register_configs
+    from formation.training.trainer import Trainer
 
     register_configs()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):

@@ -42,8 +42,8 @@ def matmul_gflops(n: int = 1024, reps: int = 10) -> float:
 
 def measure(overrides: list[str], repeats: int = 5, updates_per_repeat: int = 50) -> dict:
     """Collection frames/s, updates/s, FLOPs per update and the same-run matmul rate (medians)."""
-    from formation.config_store import as_config, register_configs
-    from formation.trainer import Trainer
+    from formation.cli.store import as_config, register_configs
+    from formation.training.trainer import Trainer
 
     register_configs()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):

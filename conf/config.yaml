@@ -1,4 +1,4 @@
-# Root config of train.py / evaluate.py. Schema: formation.config.Config (typed: a wrong key or type
+# Root config of train.py / evaluate.py. Schema: formation.config.schema.Config (typed: a wrong key or type
 # is rejected before any work starts). Every group below has a commented YAML in conf/<group>/.
 defaults:
   - base_config

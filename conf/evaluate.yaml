@@ -9,7 +9,7 @@ eval:
   run: null               # outputs/<date>/<time> (or a multirun sweep directory: each run in it)
   checkpoint: null        # or one checkpoint file
   use: last               # which checkpoint of a run: last (what it ended with: the product) | best (its best training evaluation)
-  policy: rl              # rl (the checkpoint) | classical (formation/baselines.py) | random
+  policy: rl              # rl (the checkpoint) | classical (formation/evaluation/baselines.py) | random
   episodes: 1000          # seeded episodes, batched in one env
   seed: 2024              # scenario seed: the same seed gives the same episodes and metrics
   name: null              # results in <run>/eval/<name>/ (default: the policy; rl-best for use=best)

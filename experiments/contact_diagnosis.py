@@ -23,10 +23,10 @@ import torch
 from generalist_scaling import team_config  # noqa: E402  (this folder)
 from holding_diagnosis import play  # noqa: E402
 
-from formation.checkpoint import load_checkpoint
-from formation.config import SlotFrame
-from formation.config_store import register_configs
-from formation.reward import pairwise_distances, slot_errors
+from formation.cli.store import register_configs
+from formation.config.schema import SlotFrame
+from formation.runs.checkpoint import load_checkpoint
+from formation.task.reward import pairwise_distances, slot_errors
 
 CLASSES = ("start", "scripted", "settled", "en route")
 

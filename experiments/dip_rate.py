@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from formation.curves import read_scalar, seed_groups  # noqa: E402
+from formation.evaluation.curves import read_scalar, seed_groups  # noqa: E402
 
 
 def dip_events(frames: list[float], success: list[float], ratio: float, learned: float) -> tuple[list[float], float]:

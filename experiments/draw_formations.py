@@ -11,8 +11,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from formation.plots import plot_formation  # noqa: E402
-from formation.shapes import BUILTIN_SHAPES, make_formation  # noqa: E402
+from formation.evaluation.plots import plot_formation  # noqa: E402
+from formation.task.shapes import BUILTIN_SHAPES, make_formation  # noqa: E402
 
 SHAPES = [(name, None) for name in BUILTIN_SHAPES] + [("v", 7), ("x", 9)]
 

@@ -19,9 +19,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
 from generalist_scaling import members, team_player  # noqa: E402  (this folder)
 
-from formation.checkpoint import load_checkpoint  # noqa: E402
-from formation.config_store import register_configs  # noqa: E402
-from formation.shapes import BUILTIN_SHAPES  # noqa: E402
+from formation.cli.store import register_configs  # noqa: E402
+from formation.runs.checkpoint import load_checkpoint  # noqa: E402
+from formation.task.shapes import BUILTIN_SHAPES  # noqa: E402
 
 SHAPES = ("v", "x", "diamond", "line", "circle", "grid")
 SIZES = (*range(3, 13), 15, 20)

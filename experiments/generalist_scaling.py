@@ -31,15 +31,15 @@ from generalist_table import SCENARIOS  # noqa: E402  (this folder)
 from hydra import compose, initialize_config_dir  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
-from formation.checkpoint import load_checkpoint  # noqa: E402
-from formation.cli import load_config  # noqa: E402
-from formation.config import ObservationMode  # noqa: E402
-from formation.config_store import register_configs  # noqa: E402
-from formation.curves import read_scalar, time_to_threshold  # noqa: E402
-from formation.env import make_env  # noqa: E402
-from formation.evaluation import run_episodes  # noqa: E402
-from formation.metrics import iqm, summarize, task_metrics  # noqa: E402
-from formation.models import load_policy, make_actor  # noqa: E402
+from formation.algorithms.networks import load_policy, make_actor  # noqa: E402
+from formation.cli.entry import load_config  # noqa: E402
+from formation.cli.store import register_configs  # noqa: E402
+from formation.config.schema import ObservationMode  # noqa: E402
+from formation.envs.native import make_env  # noqa: E402
+from formation.evaluation.curves import read_scalar, time_to_threshold  # noqa: E402
+from formation.evaluation.evaluate import run_episodes  # noqa: E402
+from formation.evaluation.metrics import iqm, summarize, task_metrics  # noqa: E402
+from formation.runs.checkpoint import load_checkpoint  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

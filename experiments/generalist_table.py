@@ -22,7 +22,7 @@ from pathlib import Path
 
 import torch
 
-from formation.metrics import iqm_ci
+from formation.evaluation.metrics import iqm_ci
 
 ROOT = Path(__file__).resolve().parents[1]
 

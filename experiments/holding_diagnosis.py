@@ -36,14 +36,14 @@ import torch
 from generalist_scaling import team_config  # noqa: E402  (this folder)
 from omegaconf import OmegaConf
 
-from formation.checkpoint import load_checkpoint
-from formation.cli import load_config
-from formation.config import SlotFrame
-from formation.config_store import register_configs
-from formation.env import make_env
-from formation.evaluation import run_episodes
-from formation.models import load_policy, make_actor
-from formation.reward import goal_distances, pairwise_distances, slot_errors
+from formation.algorithms.networks import load_policy, make_actor
+from formation.cli.entry import load_config
+from formation.cli.store import register_configs
+from formation.config.schema import SlotFrame
+from formation.envs.native import make_env
+from formation.evaluation.evaluate import run_episodes
+from formation.runs.checkpoint import load_checkpoint
+from formation.task.reward import goal_distances, pairwise_distances, slot_errors
 
 
 def play(state: dict, config, episodes: int):

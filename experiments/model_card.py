@@ -1,6 +1,6 @@
 """The model card of a shipped policy: its scenarios evaluated, ``policies/<name>/card.json`` and ``card.md`` written.
 
-    .venv/bin/python -m formation.policies outputs/generalist/seed_0/checkpoints/last.pt --name generalist
+    .venv/bin/python -m formation.deploy.policies outputs/generalist/seed_0/checkpoints/last.pt --name generalist
     .venv/bin/python experiments/model_card.py generalist --run outputs/generalist [--episodes 1000]
 
 The scenarios that issue 37 sets a bar on (``TARGETS``: unseen sizes up to 50, unseen shapes, Fig. 7, >= 90 %) are
@@ -27,10 +27,10 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import torch  # noqa: E402
 from evaluation_memory import peak_rss  # noqa: E402  (benchmarks/: the peak memory of a child process)
 
-from formation.checkpoint import load_checkpoint, run_dir_of  # noqa: E402
-from formation.metrics import iqm  # noqa: E402
-from formation.policies import policies_root  # noqa: E402
-from formation.provenance import cpu_name, git_commit  # noqa: E402
+from formation.deploy.policies import policies_root  # noqa: E402
+from formation.evaluation.metrics import iqm  # noqa: E402
+from formation.runs.checkpoint import load_checkpoint, run_dir_of  # noqa: E402
+from formation.runs.provenance import cpu_name, git_commit  # noqa: E402
 
 HEXAGON = "formation=custom formation.n_agents=null formation.points=[[0,0],[2,0],[1,1.732],[-1,1.732],[-2,0],[-1,-1.732],[1,-1.732]]"
 SQUARE_RING = "formation=custom formation.n_agents=null formation.points=[[-2,-2],[0,-2],[2,-2],[2,0],[2,2],[0,2],[-2,2],[-2,0]]"

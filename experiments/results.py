@@ -26,8 +26,8 @@ import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from formation.checkpoint import load_checkpoint  # noqa: E402
-from formation.metrics import iqm_ci  # noqa: E402
+from formation.evaluation.metrics import iqm_ci  # noqa: E402
+from formation.runs.checkpoint import load_checkpoint  # noqa: E402
 
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 

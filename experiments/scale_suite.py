@@ -26,7 +26,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 from evaluation_memory import peak_rss  # noqa: E402  (benchmarks/: the peak memory of a child process)
 
-from formation.checkpoint import run_dir_of  # noqa: E402
+from formation.runs.checkpoint import run_dir_of  # noqa: E402
 
 #: suite -> [(label, overrides)]
 SUITES = {

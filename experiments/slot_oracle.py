@@ -12,12 +12,12 @@ import argparse
 import torch
 from tensordict.nn import TensorDictModule
 
-from formation.config import RewardConfig
-from formation.env import FormationEnv
-from formation.evaluation import run_episodes
-from formation.metrics import task_metrics
-from formation.reward import slot_targets
-from formation.shapes import make_formation
+from formation.config.schema import RewardConfig
+from formation.envs.native import FormationEnv
+from formation.evaluation.evaluate import run_episodes
+from formation.evaluation.metrics import task_metrics
+from formation.task.reward import slot_targets
+from formation.task.shapes import make_formation
 
 
 def main() -> None:

@@ -28,8 +28,8 @@ import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from formation.checkpoint import load_checkpoint  # noqa: E402
-from formation.metrics import iqm  # noqa: E402
+from formation.evaluation.metrics import iqm  # noqa: E402
+from formation.runs.checkpoint import load_checkpoint  # noqa: E402
 
 #: the grid of issue 37: every built-in shape, 3 to 12 agents
 TEAMS = ("v-3", "x-5", "line-6", "v-7", "circle-8", "grid-9", "diamond-10", "circle-12")

@@ -13,11 +13,11 @@ from pathlib import Path
 
 from hydra import compose, initialize_config_dir
 
-from formation.baselines import ClassicalGains, make_classical_policy
-from formation.config_store import as_config, register_configs
-from formation.env import make_env
-from formation.evaluation import run_episodes
-from formation.metrics import task_metrics
+from formation.cli.store import as_config, register_configs
+from formation.envs.native import make_env
+from formation.evaluation.baselines import ClassicalGains, make_classical_policy
+from formation.evaluation.evaluate import run_episodes
+from formation.evaluation.metrics import task_metrics
 
 warnings.filterwarnings("ignore")
 GRID = dict(k_f=[0.01, 0.03, 0.1], k_g=[0.03, 0.1, 0.3], k_r=[3.0, 10.0, 30.0], r_rep=[1.2, 1.5, 2.0])

@@ -5,7 +5,9 @@ import os
 import pytest
 import torch
 
-from formation.checkpoint import CheckpointError, config_mismatches, find_checkpoint, load_checkpoint, save_checkpoint
+from formation.cli.store import default_config
+from formation.config.schema import to_dict
+from formation.runs.checkpoint import CheckpointError, config_mismatches, find_checkpoint, load_checkpoint, save_checkpoint
 
 
 def test_roundtrip_and_atomic_replace(tmp_path):
@@ -78,17 +80,20 @@ def test_find_checkpoint_prefers_best_then_last(tmp_path):
         find_checkpoint(tmp_path / "checkpoints" / "..", prefer=("missing.pt",))
 
 
+SCHEMA_DEFAULTS = to_dict(default_config())
+
+
 def test_config_mismatches_name_the_keys():
     saved = {"formation": {"name": "v", "n_agents": 3}, "model": {"actor_cells": [128, 128]}, "seed": 0}
     current = {"formation": {"name": "v", "n_agents": 5}, "model": {"actor_cells": [128, 128]}, "seed": 1}
-    diffs = config_mismatches(saved, current, ("formation", "model"))
+    diffs = config_mismatches(saved, current, ("formation", "model"), SCHEMA_DEFAULTS)
     assert diffs == ["formation.n_agents: 3 in the checkpoint, 5 requested"]
 
 
 def test_a_key_newer_than_the_checkpoint_is_compared_at_its_default():
     saved = {"env": {"observation": "relative"}}  # written before env.observed_neighbours existed
-    assert config_mismatches(saved, {"env": {"observation": "relative", "observed_neighbours": 0}}, ("env",)) == []
-    diffs = config_mismatches(saved, {"env": {"observation": "relative", "observed_neighbours": 4}}, ("env",))
+    assert config_mismatches(saved, {"env": {"observation": "relative", "observed_neighbours": 0}}, ("env",), SCHEMA_DEFAULTS) == []
+    diffs = config_mismatches(saved, {"env": {"observation": "relative", "observed_neighbours": 4}}, ("env",), SCHEMA_DEFAULTS)
     assert diffs == ["env.observed_neighbours: 0 in the checkpoint, 4 requested"]
 
 
@@ -97,8 +102,8 @@ def test_a_checkpoint_that_saved_a_removed_switch_loads_through_every_path(tmp_p
     checkpoint's config as a DictConfig, so load_checkpoint itself drops it."""
     from omegaconf import OmegaConf
 
-    from formation.config import to_dict
-    from formation.config_store import as_config, default_config
+    from formation.cli.store import as_config, default_config
+    from formation.config.schema import to_dict
 
     config = to_dict(default_config())
     config["run"]["minutes_per_agent"] = 1.5

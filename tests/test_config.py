@@ -7,7 +7,7 @@ import pytest
 import yaml
 
 from formation.algorithms import ALGORITHMS
-from formation.config import Config, EnvConfig, EvalConfig, FormationConfig, LoggerConfig, ModelConfig, RewardConfig, RunConfig, to_dict
+from formation.config.schema import Config, EnvConfig, EvalConfig, FormationConfig, LoggerConfig, ModelConfig, RewardConfig, RunConfig, to_dict
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
@@ -97,8 +97,8 @@ def test_the_root_files_hold_the_loop_and_evaluation_defaults(file, section, sch
 
 
 def test_a_checkpoint_of_before_the_clean_up_loads_unless_it_used_a_removed_switch():
-    from formation.config import ConfigError
-    from formation.config_store import REMOVED_IN, as_config, default_config
+    from formation.cli.store import REMOVED_IN, as_config, default_config
+    from formation.config.schema import ConfigError
 
     saved = to_dict(default_config())
     saved["reward"].update(margin=0.0, slot_bonus_narrow_at=0.8)  # as every checkpoint of 7ff5df1 holds them
@@ -110,7 +110,7 @@ def test_a_checkpoint_of_before_the_clean_up_loads_unless_it_used_a_removed_swit
 
 
 def test_the_generated_reference_names_every_key_with_its_comment():
-    from formation.config_reference import markdown
+    from formation.reference.config import markdown
 
     page = markdown()
     rows = [line for line in page.splitlines() if line.startswith("| `")]
@@ -124,7 +124,7 @@ def test_the_reference_keeps_whole_comments_and_placeholders_when_rendered():
     """A ``|`` in a comment ends no cell (also in rows with enum choices), and ``<k>`` is shown, not taken for a tag."""
     import markdown as md
 
-    from formation.config_reference import markdown
+    from formation.reference.config import markdown
 
     html = md.markdown(markdown(), extensions=["tables"])
     goal_bonus = html[html.index("<code>reward.goal_bonus</code>") :].split("</tr>")[0]

@@ -9,10 +9,10 @@ from hypothesis import strategies as st
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
-from formation.config import ConfigError, ObstacleConfig, RewardConfig
-from formation.env import FormationEnv, observation_dim
-from formation.reward import formation_reward, slot_errors
-from formation.shapes import BUILTIN_SHAPES, make_formation
+from formation.config.schema import ConfigError, ObstacleConfig, RewardConfig
+from formation.envs.native import FormationEnv, observation_dim
+from formation.task.reward import formation_reward, slot_errors
+from formation.task.shapes import BUILTIN_SHAPES, make_formation
 
 TEAM = RewardConfig(name="team", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation")
 

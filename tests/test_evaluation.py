@@ -11,11 +11,11 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from formation.baselines import make_classical_policy
-from formation.config import RewardConfig
-from formation.env import FormationEnv
-from formation.evaluation import episode_metrics, first_episode_mask, run_episodes, summarize
-from formation.shapes import make_formation
+from formation.config.schema import RewardConfig
+from formation.envs.native import FormationEnv
+from formation.evaluation.baselines import make_classical_policy
+from formation.evaluation.evaluate import episode_metrics, first_episode_mask, run_episodes, summarize
+from formation.task.shapes import make_formation
 
 ROOT = Path(__file__).resolve().parents[1]
 TEAM = RewardConfig(name="team", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation")
@@ -170,8 +170,8 @@ def tiny_run(tmp_path_factory):
 
 @pytest.mark.parametrize("override", ["algo=mappo", "run.eval_episodes=3", "model.actor_cells=[8]", "seed=3"])
 def test_training_settings_are_refused_by_an_evaluation(override):
-    from formation.config import ConfigError
-    from formation.evaluation import refuse_training_overrides
+    from formation.config.schema import ConfigError
+    from formation.evaluation.evaluate import refuse_training_overrides
 
     refuse_training_overrides(["formation=x", "env.obs_noise=0.1", "eval.episodes=4", "device=cpu", "+reward.d_near=2"])  # they apply
     with pytest.raises(ConfigError, match=rf"^{re.escape(override)}: training settings do not apply to an evaluation"):
@@ -235,7 +235,7 @@ def test_an_evaluation_is_let_through_only_with_headroom_over_its_estimate(monke
     """Measured peaks reach 1.05 times the estimate: free memory of 1.1 times it is refused, 1.3 times it passes."""
     from types import SimpleNamespace
 
-    import formation.rollout as evaluation
+    import formation.evaluation.rollout as evaluation
 
     config = SimpleNamespace(eval=SimpleNamespace(episodes=1000), env=SimpleNamespace(max_steps=400))
     estimate = evaluation.rollout_bytes(1000, 100, 400, 16)
@@ -312,7 +312,7 @@ def test_a_slot_policy_evaluates_on_teams_it_never_trained_on(tmp_path):
 
 def test_scenario_metrics_of_a_hand_built_rollout():
     """Episode 0 ends by the scenario itself at step 2 (then a second episode starts), episode 1 runs to the time limit."""
-    from formation.metrics import scenario_metrics
+    from formation.evaluation.metrics import scenario_metrics
 
     terminated = torch.tensor([[False, True, False, False], [False, False, False, False]]).unsqueeze(-1)
     truncated = torch.tensor([[False, False, False, False], [False, False, False, True]]).unsqueeze(-1)
@@ -349,7 +349,7 @@ def test_a_vmas_scenario_of_its_own_trains_and_evaluates(tmp_path):
 def test_the_classical_controller_commands_world_velocities_whatever_the_agent_frame(tmp_path):
     """With env.agent_frame=slot the policy acts in its own axes; the classical baseline on that config still
     flies in world axes: the same episodes, the same metrics as on the world-frame config."""
-    from formation.evaluation import evaluate_policy
+    from formation.evaluation.evaluate import evaluate_policy
     from tests.test_train import compose_config
 
     base = ["formation=v", "env.observation=slot", "reward.slot_frame=world", "eval.episodes=16", "eval.gif=false"]
@@ -362,7 +362,7 @@ def test_the_classical_controller_flies_the_slots_the_env_assigned(tmp_path):
     """env.slot_assignment = greedy gives agent i slot slot_i each episode and scores it there; the classical
     baseline takes slot_i's rows of A_FM and A_GFM, so it reaches those rings as with fixed slots (it used the
     paper's indices: 0 % of the rings on the diamond preset)."""
-    from formation.evaluation import evaluate_policy
+    from formation.evaluation.evaluate import evaluate_policy
     from tests.test_train import compose_config
 
     base = ["formation=x", "formation.n_agents=5", "env.observation=slot", "reward.slot_frame=world", "eval.episodes=32", "eval.gif=false"]
@@ -374,8 +374,8 @@ def test_the_classical_controller_flies_the_slots_the_env_assigned(tmp_path):
 
 def _mixture_env(num_envs):
     """A mixture of teams with greedy slots and random roles: every key a metric reads."""
-    from formation.config import EnvConfig, FormationConfig
-    from formation.teams import TeamPool
+    from formation.config.schema import EnvConfig, FormationConfig
+    from formation.task.teams import TeamPool
 
     pool = TeamPool(FormationConfig(name="mixed", n_agents=7, shapes=["v", "x", "circle"], min_agents=3), d_safe=1.0)
     env_config = EnvConfig(
@@ -392,8 +392,8 @@ def _mixture_env(num_envs):
 
 def test_the_kept_rollout_is_env_rollout_without_the_observations():
     """run_episodes keeps only ROLLOUT_KEYS, step by step, and its steps are those of env.rollout."""
-    from formation.evaluation import ROLLOUT_KEYS
-    from formation.metrics import task_metrics
+    from formation.evaluation.evaluate import ROLLOUT_KEYS
+    from formation.evaluation.metrics import task_metrics
 
     env = _mixture_env(num_envs=8)
     torch.manual_seed(0)  # random actions draw from torch's generator
@@ -415,7 +415,7 @@ def test_the_kept_rollout_is_env_rollout_without_the_observations():
 def test_metrics_in_chunks_equal_metrics_at_once():
     """Chunks of episodes and of steps change no metric of a mixture with slots and random roles: contacts that span
     two chunks of steps are counted once (a 1,000-agent rollout is measured a few steps at a time)."""
-    from formation.metrics import task_metrics
+    from formation.evaluation.metrics import task_metrics
 
     env = _mixture_env(num_envs=12)
     rollout = run_episodes(env, None, seed=4)
@@ -431,7 +431,7 @@ def test_metrics_in_chunks_equal_metrics_at_once():
 def test_compiled_metrics_are_the_eager_ones():
     """``env.compile``'s metrics (the pairwise maths through torch.compile, steps padded to whole chunks of 7) count
     the same contacts and successes as the eager ones, and the same errors and distances to float rounding."""
-    from formation.metrics import task_metrics
+    from formation.evaluation.metrics import task_metrics
 
     env = _mixture_env(num_envs=6)
     rollout = run_episodes(env, None, seed=4)

@@ -17,8 +17,8 @@ EXPERIMENTS = ROOT / "experiments"
 def generalist(tmp_path_factory):
     """A two-seed generalist (teams of 3-5) trained for 400 frames, with periodic checkpoints, csv logs and a
     classical evaluation of seed 0 (what comparison_table.py reads)."""
-    from formation.evaluation import evaluate_from_config
-    from formation.trainer import Trainer
+    from formation.evaluation.evaluate import evaluate_from_config
+    from formation.training.trainer import Trainer
 
     run = tmp_path_factory.mktemp("generalist")
     config = compose_config(
@@ -208,7 +208,7 @@ def test_the_team_grid_reports_what_its_runs_measured(generalist, monkeypatch, c
 def test_a_model_card_of_a_shipped_policy(generalist, monkeypatch, capsys, tmp_path):
     """Ship the tiny generalist's seed 0 into a policies folder of its own and write its card on three scenarios of 4
     episodes; the one with a bar (v-15) on both seeds of its run, the shipped seed's from its own row."""
-    from formation.policies import ship
+    from formation.deploy.policies import ship
 
     monkeypatch.setenv("FORMATION_POLICIES", str(tmp_path))  # evaluate.py policy=tiny, in the script's subprocesses, too
     ship(generalist / "seed_0" / "checkpoints" / "last.pt", "tiny")

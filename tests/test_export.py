@@ -4,11 +4,11 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from formation.checkpoint import save_checkpoint
-from formation.config import to_dict
-from formation.env import make_env
-from formation.export import export_actor, onboard_actor
-from formation.models import make_actor
+from formation.algorithms.networks import make_actor
+from formation.config.schema import to_dict
+from formation.deploy.export import export_actor, onboard_actor
+from formation.envs.native import make_env
+from formation.runs.checkpoint import save_checkpoint
 from tests.test_train import compose_config
 
 WORLD_AXES = ["env=paper", "env.observation=relative"]

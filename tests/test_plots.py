@@ -2,7 +2,7 @@
 
 import math
 
-from formation.curves import group_colors, main, plot_learning_curves, time_to_threshold
+from formation.evaluation.curves import group_colors, main, plot_learning_curves, time_to_threshold
 
 
 def fake_run(root, name, n_agents, success):
@@ -31,7 +31,7 @@ def test_time_to_threshold_and_figures(tmp_path):
 
 
 def test_seed_table_reports_frames_and_minutes_to_each_threshold(tmp_path):
-    from formation.curves import seed_table
+    from formation.evaluation.curves import seed_table
 
     runs = [fake_run(tmp_path, f"s{i}", 3, curve) for i, curve in enumerate([[0.5, 0.92, 0.96, 0.96], [0.2, 0.5, 0.91, 0.97]])]
     row = seed_table({"two": runs}).splitlines()[2].split(" | ")
@@ -49,7 +49,7 @@ def test_every_group_gets_its_own_colour():
 
 
 def test_seed_table_cut_at_a_frame_count_reads_the_run_as_if_it_had_stopped_there(tmp_path):
-    from formation.curves import seed_table
+    from formation.evaluation.curves import seed_table
 
     # a dip at 5000 frames: inside the last quarter of the cut run (4000-6000 of 6000 frames), and
     # before the last quarter of the whole run (6000-8000 of 8000 frames)

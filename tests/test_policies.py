@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from formation.policies import POLICIES, load_shipped, shipped_names
+from formation.deploy.policies import POLICIES, load_shipped, shipped_names
 from tests.test_train import ROOT
 
 SHIPPED = shipped_names()
@@ -73,7 +73,7 @@ def test_evaluating_a_shipped_checkpoint_writes_nothing_into_the_source_tree(tmp
 
 @pytest.mark.parametrize("name", ["../../escape", "a/b", ".hidden", "..", ""])
 def test_a_policy_name_is_a_plain_name(name, tmp_path):
-    from formation.policies import main
+    from formation.deploy.policies import main
 
     with pytest.raises(SystemExit) as stop:
         main([str(ROOT / "policies" / "generalist" / "policy.pt"), "--name", name])

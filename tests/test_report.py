@@ -14,8 +14,8 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     """An evaluation of a tiny V-3 run, agent 2 non-cooperative, 12 episodes."""
-    from formation.evaluation import evaluate_policy
-    from formation.trainer import Trainer
+    from formation.evaluation.evaluate import evaluate_policy
+    from formation.training.trainer import Trainer
 
     run = tmp_path_factory.mktemp("run")
     config = compose_config(TINY + ["logger=none", "run.total_frames=200", "eval.episodes=12", "env.noncooperative=[2]"])
@@ -67,7 +67,7 @@ def test_the_report_plays_in_a_headless_browser(report, tmp_path):
 def classical_report(tmp_path_factory):
     """The classical controller on X-5, 12 episodes: it keeps distances only, so it flies the formation turned or
     mirrored, in an orientation of its own."""
-    from formation.evaluation import evaluate_policy
+    from formation.evaluation.evaluate import evaluate_policy
 
     config = compose_config(["formation=x", "formation.n_agents=5", "eval.episodes=12", "eval.gif=false"])
     out, _, summary = evaluate_policy(config, "classical", out_dir=tmp_path_factory.mktemp("classical") / "classical")

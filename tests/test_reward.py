@@ -7,7 +7,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from formation.reward import (
+from formation.task.reward import (
     formation_reached,
     formation_reward,
     formation_reward_terms,

@@ -8,8 +8,8 @@ import time
 
 import pytest
 
-from formation.checkpoint import load_checkpoint
-from formation.rundir import RunDirError, claim_run_dir, release_run_dir
+from formation.runs.checkpoint import load_checkpoint
+from formation.runs.rundir import RunDirError, claim_run_dir, release_run_dir
 from tests.test_train import ROOT, TINY, run_train
 
 ENV = {"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline"}
@@ -48,7 +48,8 @@ def test_a_dead_owners_lock_is_taken_over(tmp_path):
         [
             sys.executable,
             "-c",
-            f"from formation.rundir import claim_run_dir; claim_run_dir({str(tmp_path)!r}); import time; print('locked', flush=True); time.sleep(60)",
+            f"from formation.runs.rundir import claim_run_dir; claim_run_dir({str(tmp_path)!r}); "
+            "import time; print('locked', flush=True); time.sleep(60)",
         ],
         cwd=ROOT,
         stdout=subprocess.PIPE,

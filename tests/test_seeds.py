@@ -8,8 +8,8 @@ import torch
 from tensordict import TensorDict
 from torchrl.modules import MultiAgentMLP
 
-from formation.checkpoint import load_checkpoint
-from formation.models import SeedStackedMLP, _linear_names, make_critic
+from formation.algorithms.networks import SeedStackedMLP, _linear_names, make_critic
+from formation.runs.checkpoint import load_checkpoint
 from tests.test_train import PPO_TINY, ROOT, TINY, compose_config, run_train
 
 
@@ -105,7 +105,7 @@ def test_one_update_of_k_seeds_equals_k_independent_updates(tmp_path, extra):
     networks exactly as that seed's own update would (loss scaling, per-seed Adam; per-agent
     centralized critics; the gradient clipped per seed)."""
     from formation.algorithms.td3 import TD3
-    from formation.env import make_env
+    from formation.envs.native import make_env
 
     common = TINY + ["algo.policy_noise=0", "algo.policy_delay=1", "logger=none", *extra]
     stacked_cfg, single_cfg = compose_config(common + ["run.seeds=2"]), compose_config(common)
@@ -152,7 +152,7 @@ def test_one_ppo_update_of_k_seeds_equals_k_independent_updates(tmp_path, algo, 
     minibatch per seed, the gradient clipped per seed, Adam) moves each seed's policy, scale and value
     (centralized, per-agent networks for MAPPO; local for IPPO) exactly as that seed's own update."""
     from formation.algorithms.ppo import PPO
-    from formation.env import make_env
+    from formation.envs.native import make_env
 
     # one minibatch of the whole batch per seed: the draw order cannot matter
     common = PPO_TINY + [f"algo={algo}", "logger=none", "algo.epochs=1", "algo.minibatch_size=100000", f"algo.max_grad_norm={max_grad_norm}"]
@@ -226,17 +226,17 @@ def test_a_seeds_run_keeps_each_member_and_evaluates_each(tmp_path):
 def test_members_evaluate_as_the_run_evaluated_them(tmp_path):
     """A member's exported last.pt, evaluated alone on the training evaluation's scenarios, scores
     what the stacked run's final evaluation gave that seed."""
-    from formation.evaluation import run_episodes
-    from formation.metrics import task_metrics
-    from formation.models import make_actor
-    from formation.trainer import Trainer
+    from formation.algorithms.networks import make_actor
+    from formation.evaluation.evaluate import run_episodes
+    from formation.evaluation.metrics import task_metrics
+    from formation.training.trainer import Trainer
 
     config = compose_config(TINY + ["run.seeds=3", "run.total_frames=400", "run.eval_episodes=16", "logger=csv"])
     trainer = Trainer(config, tmp_path)
     trainer.train()
     final = trainer.evaluate_seeds()
     single = compose_config(TINY + ["run.eval_episodes=16"])
-    from formation.env import make_env
+    from formation.envs.native import make_env
 
     env = make_env(single, num_envs=16, seed=single.run.eval_seed)
     for k in range(3):

@@ -1,13 +1,13 @@
-"""run.select_episodes: the run deploys the policy kept by a paired test on fresh scenarios (formation.selection)."""
+"""run.select_episodes: the run deploys the policy kept by a paired test on fresh scenarios (formation.training.selection)."""
 
 import copy
 
 import torch
 from tensordict import TensorDict
 
-from formation.callbacks import Callback
-from formation.checkpoint import load_checkpoint
-from formation.selection import PolicySelection, selection_seed
+from formation.runs.checkpoint import load_checkpoint
+from formation.training.callbacks import Callback
+from formation.training.selection import PolicySelection, selection_seed
 from tests.test_train import TINY, compose_config
 
 
@@ -31,7 +31,7 @@ def _with(module, params: TensorDict):
 def test_the_kept_policy_follows_each_seed_unless_its_candidate_is_worse(tmp_path):
     """Per seed: a candidate within the tolerance replaces the kept policy, a worse one does not; evaluation,
     the member checkpoints and a resume all use the kept policy."""
-    from formation.trainer import Trainer
+    from formation.training.trainer import Trainer
 
     config = compose_config(TINY + ["run.seeds=2", "run.select_episodes=4", "run.select_tolerance=0.05", "logger=none"])
     trainer = Trainer(config, tmp_path)
@@ -58,8 +58,8 @@ def test_the_kept_policy_follows_each_seed_unless_its_candidate_is_worse(tmp_pat
     assert all(torch.equal(v, old[k]) for k, v in saved.items())
     assert not all(torch.equal(v, new[k]) for k, v in saved.items())
 
-    from formation.evaluation import run_episodes
-    from formation.metrics import task_metrics
+    from formation.evaluation.evaluate import run_episodes
+    from formation.evaluation.metrics import task_metrics
 
     def returns(actor):  # (K,) each seed's mean return on the evaluation scenarios
         rollout = run_episodes(trainer.eval_env, actor, seed=config.run.eval_seed)
@@ -79,7 +79,7 @@ def test_selection_changes_what_is_deployed_but_never_the_learning(tmp_path):
     """The same run with and without run.select_episodes: the online actor and the critics end equal (the test's
     rollouts and every checkpoint fork the RNG); last.pt's actor is the kept policy, the learner's own in its algorithm state; the
     paired test's scores are logged."""
-    from formation.trainer import Trainer
+    from formation.training.trainer import Trainer
 
     base = TINY + ["run.seeds=2", "run.total_frames=600", "logger=csv"]
     torch.manual_seed(0)
@@ -108,7 +108,7 @@ def test_each_assessment_has_new_scenarios_and_never_the_evaluations():
 def test_a_resume_may_start_or_stop_selecting(tmp_path):
     """Resumed with run.select_episodes from a run that did not select, the kept policy starts as the policy the run
     deployed; resumed without it from one that did, the learner gets its own deployed actor back, not the kept one."""
-    from formation.trainer import Trainer
+    from formation.training.trainer import Trainer
 
     plain, selecting = (
         compose_config(TINY + ["logger=none", "algo.deploy=online"] + extra) for extra in (["run.select_episodes=0"], ["run.select_episodes=4"])
@@ -157,7 +157,7 @@ class Counting(Callback):
 def test_a_callback_plugs_into_the_loop_and_its_state_resumes(tmp_path):
     """Trainer(callbacks=[...]): every hook is called (setup once, each batch, each evaluation, its metrics beside the
     evaluation's), its state rides in last.pt, and a resume hands it back; the run itself is unchanged."""
-    from formation.trainer import Trainer
+    from formation.training.trainer import Trainer
 
     config = compose_config(TINY + ["logger=none", "run.total_frames=400"])
     counting = Counting()

@@ -6,7 +6,7 @@ import re
 import pytest
 import torch
 
-from formation.shapes import BUILTIN_SHAPES, FormationError, make_formation
+from formation.task.shapes import BUILTIN_SHAPES, FormationError, make_formation
 
 S2 = math.sqrt(2)
 

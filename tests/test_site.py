@@ -94,7 +94,7 @@ def _letters(text: str) -> str:
 def test_every_configuration_key_renders_its_comment_whole(site):
     """Each row of the configuration reference shows its key's whole comment: a ``|`` or a ``<k>`` in it would
     end the cell early or vanish as a tag."""
-    from formation.config_reference import reference_sections
+    from formation.reference.config import reference_sections
 
     page = _Page()
     page.feed((site / "reference" / "config" / "index.html").read_text())
@@ -165,8 +165,8 @@ def test_the_landing_page_snippets_run_and_the_readme_has_them():
 
 
 def test_the_catalogue_lists_every_option_of_every_group_and_every_shipped_policy(site):
-    from formation.catalogue import CONF, GROUPS
-    from formation.policies import shipped_names
+    from formation.deploy.policies import shipped_names
+    from formation.reference.catalogue import CONF, GROUPS
 
     page = _Page()
     page.feed((site / "reference" / "catalogue" / "index.html").read_text())

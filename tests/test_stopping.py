@@ -1,13 +1,13 @@
-"""A run stops when it has learned (formation.stopping): every seed's deployed policy held the target, on the
+"""A run stops when it has learned (formation.training.stopping): every seed's deployed policy held the target, on the
 evaluation and in the paired test, for run.stop_evaluations evaluations in a row; the frame budget stays the cap."""
 
 from types import SimpleNamespace
 
 import pytest
 
-from formation.checkpoint import load_checkpoint
-from formation.stopping import StopWhenLearned, deployed_paired_score
-from formation.trainer import Trainer, callbacks_from_config
+from formation.runs.checkpoint import load_checkpoint
+from formation.training.stopping import StopWhenLearned, deployed_paired_score
+from formation.training.trainer import Trainer, callbacks_from_config
 from tests.test_train import TINY, compose_config
 
 

@@ -76,7 +76,7 @@ def test_no_import_circle():
 
 @pytest.mark.parametrize("name", sorted(GOLDEN_LOSSES))
 def test_losses_are_those_of_before_the_split(tmp_path, name):
-    from formation.trainer import Trainer
+    from formation.training.trainer import Trainer
 
     trainer = Trainer(compose_config(TINY + ["logger=none", "run.total_frames=240", *GOLDEN_OVERRIDES[name]]), tmp_path)
     trainer.train()
@@ -89,14 +89,40 @@ def test_losses_are_those_of_before_the_split(tmp_path, name):
 def test_algorithms_are_chosen_by_name_from_one_registry():
     from formation.algorithms import ALGORITHMS, PPO, TD3
     from formation.algorithms.td3 import TD3Config
-    from formation.config import ConfigError
-    from formation.config_store import as_config
+    from formation.cli.store import as_config
+    from formation.config.schema import ConfigError
 
     config = compose_config(["algo=td3"])
     assert isinstance(config.algo, TD3Config) and ALGORITHMS[config.algo.name] is TD3 and TD3.config_class is TD3Config
     assert ALGORITHMS["ippo"] is ALGORITHMS["mappo"] is PPO
     with pytest.raises(ConfigError, match="algo.name = 'sac'; known: td3"):
         as_config({"algo": {"name": "sac"}})
+
+
+#: the package's folders from the bottom up: a module imports from its own folder or from those below it only
+LAYERS = ("config", "task", "envs", "algorithms", "runs", "cli", "deploy", "evaluation", "training", "reference")
+
+
+def test_the_folders_are_layers_and_imports_point_down():
+    """Every module lives in one of the layers' folders, and no module imports from a folder above its own
+    (function-level imports included)."""
+    loose = [p.name for p in PACKAGE.glob("*.py") if p.name != "__init__.py"]
+    assert not loose, f"modules outside the layers' folders: {loose}"
+    assert sorted(p.name for p in PACKAGE.iterdir() if p.is_dir() and p.name != "__pycache__") == sorted(LAYERS)
+    upward = []
+    for path in PACKAGE.rglob("*/*.py"):
+        own = LAYERS.index(path.relative_to(PACKAGE).parts[0])
+        for name in _imports(path):
+            parts = name.split(".")
+            if len(parts) > 1 and parts[1] in LAYERS and LAYERS.index(parts[1]) > own:
+                upward.append(f"{path.relative_to(PACKAGE)} imports {name}")
+    assert not upward, "\n".join(upward)
+
+
+def test_the_training_loop_imports_only_the_rollout_and_the_metrics_of_evaluation():
+    """Training plays episodes and scores them; the evaluation's pictures, report and command line stay out of it."""
+    used = {name for path in (PACKAGE / "training").glob("*.py") for name in _imports(path) if name.startswith("formation.evaluation.")}
+    assert {".".join(n.split(".")[:3]) for n in used} <= {"formation.evaluation.rollout", "formation.evaluation.metrics"}, used
 
 
 def test_every_module_is_one_job_under_400_lines():
@@ -109,7 +135,7 @@ def test_no_layer_reaches_into_another():
     they do not own."""
     import re
 
-    for name in ("trainer.py", "callbacks.py", "selection.py"):
+    for name in ("training/trainer.py", "training/callbacks.py", "training/selection.py"):
         source = (PACKAGE / name).read_text()
         reaching = [m for m in re.findall(r"\b(?!self\b)\w+\.(_[a-z]\w*)", source) if not m.startswith("__")]
         assert not reaching, f"{name} reaches into {reaching}"

@@ -6,7 +6,7 @@ import torch
 from tensordict import TensorDict
 
 from formation.algorithms.td3 import UPDATE_KEYS
-from formation.trainer import Trainer
+from formation.training.trainer import Trainer
 from tests.test_train import TINY, compose_config
 
 CASES = {

@@ -9,12 +9,12 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
-from formation.config import ConfigError, EnvConfig, FormationConfig, RewardConfig
-from formation.env import FormationEnv
-from formation.evaluation import run_episodes
-from formation.metrics import task_metrics
-from formation.shapes import make_formation
-from formation.teams import TeamPool, failure_reassignment, greedy_assignment, swap_refined_assignment
+from formation.config.schema import ConfigError, EnvConfig, FormationConfig, RewardConfig
+from formation.envs.native import FormationEnv
+from formation.evaluation.evaluate import run_episodes
+from formation.evaluation.metrics import task_metrics
+from formation.task.shapes import make_formation
+from formation.task.teams import TeamPool, failure_reassignment, greedy_assignment, swap_refined_assignment
 
 TEAM_SLOT = RewardConfig(name="team_slot", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation", c_slot=-1.0)
 SLOT_OBS = EnvConfig(observation="slot", observed_neighbours=4)
@@ -145,7 +145,7 @@ def test_greedy_assignment_in_rounds_hands_out_the_slots_the_one_pair_at_a_time_
 def test_swap_refinement_of_a_large_team_swaps_many_pairs_a_round_and_ends_pair_stable():
     """Beyond SEQUENTIAL_SWAPS_UP_TO agents the rounds swap every mutual best pair: still a permutation that
     no pair swap improves, cheaper than greedy's."""
-    from formation.teams import SEQUENTIAL_SWAPS_UP_TO
+    from formation.task.teams import SEQUENTIAL_SWAPS_UP_TO
 
     gen = torch.Generator().manual_seed(2)
     n = SEQUENTIAL_SWAPS_UP_TO + 16
@@ -305,7 +305,7 @@ def test_random_roles_one_scripted_and_one_failing_agent_per_episode():
 def test_a_slot_where_the_intruders_park_goes_to_an_intruder():
     """A non-cooperative agent flies to the goal and parks there: the grid's centre slot (on the goal) goes to it,
     not to a cooperative agent that could never take it; the others keep a full assignment (a permutation)."""
-    from formation.teams import parked_slots_to_intruders
+    from formation.task.teams import parked_slots_to_intruders
 
     grid = make_formation("grid", 9)
     centre = int(grid.a_gfm.argmin())
@@ -319,7 +319,7 @@ def test_a_slot_where_the_intruders_park_goes_to_an_intruder():
     assert fixed[0, 4] == 0 and fixed[1, 5] == slot_of[1, 8]  # the two swapped their slots
     assert all(sorted(row.tolist()) == list(range(9)) for row in fixed)
     # the metric: with the swap no slot is infeasible; on fixed slots (no swap) the centre's holder is counted
-    from formation.metrics import infeasible_slots
+    from formation.evaluation.metrics import infeasible_slots
 
     a_gfm_of = lambda s: grid.a_gfm[s]  # noqa: E731  (each agent's slot's A_GFM)
     assert infeasible_slots(a_gfm_of(fixed), active, intruders, 1.0).tolist() == [0.0, 0.0, 0.0]

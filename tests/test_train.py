@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 from hydra import compose, initialize_config_dir
 
-from formation.checkpoint import load_checkpoint
-from formation.config_store import as_config, register_configs
-from formation.shapes import FormationError
+from formation.cli.store import as_config, register_configs
+from formation.runs.checkpoint import load_checkpoint
+from formation.task.shapes import FormationError
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = [
@@ -99,7 +99,7 @@ def test_other_loggers_write_inside_the_run_directory(tmp_path, logger, marker):
     ids=["one-seed", "two-seeds", "mixture", "vmas-pid-noise", "mappo", "mappo-two-seeds"],
 )
 def test_resumed_run_continues_exactly_where_it_stopped(tmp_path, seeds, team):
-    from formation.trainer import Trainer
+    from formation.training.trainer import Trainer
 
     # with the exploration noise annealing (td3_fast), so its schedule must resume too; run.seeds = 2: the
     # stacked state (networks, per-seed buffer columns, bests) resumes as exactly; a mixture: each sub-env's
@@ -223,8 +223,8 @@ def test_short_training_really_learns(tmp_path):
     (0.3.x) the run trained all 160k frames: seeds 0-4 stacked, 1.0 each. Hence the 160k budget stays as
     the cap, the stop must come by 120k, and a 0.9 bar for every member: room for another CPU's rounding.
     If learning breaks, the run trains to the cap and both assertions fail."""
-    from formation.evaluation import episode_metrics, run_episodes
-    from formation.trainer import Trainer
+    from formation.evaluation.evaluate import episode_metrics, run_episodes
+    from formation.training.trainer import Trainer
 
     trainer = Trainer(compose_config(EASY_TASK + ["seed=0", "run.seeds=3"]), tmp_path)
     result = trainer.train()
@@ -243,7 +243,7 @@ def test_short_mappo_training_really_learns(tmp_path):
     frames, 0.90-1.0 at 40k, 1.0 from 60k on; stacked, seeds 0-4 (AMD EPYC): 0.83-0.99 at 40k,
     all 1.0 at 100k; with today's default reward=hold_slot: 1.0 / 1.0 / 0.97 / 1.0 / 1.0 at 100k, and 0.99 / 1.0 / 0.99 / 1.0 / 1.0
     once the member checkpoints stopped drawing from the run's RNG. Hence 100k."""
-    from formation.trainer import Trainer
+    from formation.training.trainer import Trainer
 
     task = [o for o in EASY_TASK if not o.startswith(("algo.", "run.total_frames"))]
     trainer = Trainer(compose_config(task + ["algo=mappo", "run.total_frames=100000", "seed=0", "run.seeds=2"]), tmp_path)
@@ -255,9 +255,9 @@ def test_short_mappo_training_really_learns(tmp_path):
 def test_the_last_words_describe_the_saved_policy(tmp_path):
     """A run that stops between two evaluations evaluates before it stops: the figures it returns
     and logs last are those of last.pt."""
-    from formation.evaluation import episode_metrics, run_episodes
-    from formation.models import make_actor
-    from formation.trainer import Trainer
+    from formation.algorithms.networks import make_actor
+    from formation.evaluation.evaluate import episode_metrics, run_episodes
+    from formation.training.trainer import Trainer
 
     config = compose_config(TINY + ["run.total_frames=440", "run.eval_every_frames=200", "run.eval_episodes=16"])
     trainer = Trainer(config, tmp_path)
@@ -280,8 +280,8 @@ def test_the_deployed_actor_is_the_polyak_average(tmp_path, seeds):
     import torch
     from tensordict import TensorDict
 
-    from formation.models import make_actor
-    from formation.trainer import Trainer
+    from formation.algorithms.networks import make_actor
+    from formation.training.trainer import Trainer
 
     config = compose_config(TINY + ["run.total_frames=400", f"run.seeds={seeds}"])
     assert config.algo.deploy == "target" and config.algo.polyak == 0.995
@@ -312,7 +312,7 @@ def test_each_seed_keeps_its_periodic_checkpoints_without_changing_the_run(tmp_p
     """run.seeds = 2: every periodic checkpoint is also written per seed (seed_<k>/checkpoints/frames_<F>.pt,
     a one-seed checkpoint evaluate.py takes), pruned with the stacked ones, and writing them leaves the
     trajectory as it was (the member actor is built under a forked RNG)."""
-    from formation.trainer import Trainer
+    from formation.training.trainer import Trainer
 
     common = TINY + ["logger=none", "run.total_frames=600", "run.seeds=2", "run.keep_checkpoints=2"]
     rare = Trainer(compose_config(common + ["run.checkpoint_every_frames=100000"]), tmp_path / "rare")
@@ -396,7 +396,7 @@ def test_experiment_presets_win_over_the_root_config():
 def test_the_defaults_fly_any_team_on_one_frame_budget(team):
     """Nothing but the team on the line: the slot recipe (any N, own axes, swap slots, the paired test), 500 k frames per
     seed whatever the team (a seed's result does not depend on the machine's load), 60 minutes as a safety net."""
-    from formation.cli import load_config
+    from formation.cli.entry import load_config
 
     config = load_config(compose_config(team.split()))
     assert (config.env.observation.value, config.env.agent_frame.value, config.env.slot_assignment.value) == ("slot", "slot", "swap")
@@ -430,8 +430,8 @@ def test_a_team_or_option_that_cannot_be_flown_stops_in_one_line_and_writes_noth
 
 @pytest.mark.parametrize("preset", sorted(p.stem for p in (ROOT / "conf" / "experiment").glob("*.yaml")))
 def test_every_experiment_preset_builds_its_env(preset):
-    from formation.cli import validate
-    from formation.env import make_env
+    from formation.cli.entry import validate
+    from formation.envs.native import make_env
 
     config = compose_config([f"experiment={preset}"])
     validate(config)
@@ -495,8 +495,8 @@ def test_every_experiment_preset_builds_its_env(preset):
 )
 def test_bad_values_are_named(override, message):
     """In-process, the same path as train.py's: one ConfigError (a shape's own FormationError) naming the key and the value."""
-    from formation.cli import load_config
-    from formation.config import ConfigError
+    from formation.cli.entry import load_config
+    from formation.config.schema import ConfigError
 
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         cfg = compose("evaluate", overrides=override.split())
@@ -506,7 +506,7 @@ def test_bad_values_are_named(override, message):
 
 
 def test_integer_points_and_the_list_of_formations(tmp_path):
-    from formation.cli import load_config
+    from formation.cli.entry import load_config
     from formation.task import make_formation_from_config
 
     config = load_config(compose_config(["formation=custom", "formation.n_agents=null", "formation.points=[[0,0],[2,0],[1,2]]"]))
@@ -517,8 +517,8 @@ def test_integer_points_and_the_list_of_formations(tmp_path):
 
 
 def test_the_generalist_trains_on_greedy_slots_and_is_evaluated_on_swap_slots(tmp_path):
-    from formation.config import SlotAssignment
-    from formation.trainer import Trainer
+    from formation.config.schema import SlotAssignment
+    from formation.training.trainer import Trainer
 
     trainer = Trainer(compose_config(TINY + ["experiment=generalist", "formation.n_agents=5", "logger=none", "run.time_limit_minutes=0"]), tmp_path)
     assert trainer.env.base_env.task.episodes.slot_assignment is SlotAssignment.greedy

@@ -7,11 +7,11 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
-from formation.config import ConfigError, EnvConfig, ObstacleConfig, RewardConfig, VmasConfig
-from formation.env import FormationEnv
-from formation.shapes import make_formation
-from formation.teams import TeamPool
-from formation.vmas_env import FormationVmasEnv
+from formation.config.schema import ConfigError, EnvConfig, ObstacleConfig, RewardConfig, VmasConfig
+from formation.envs.native import FormationEnv
+from formation.envs.vmas_env import FormationVmasEnv
+from formation.task.shapes import make_formation
+from formation.task.teams import TeamPool
 
 TEAM_SLOT = RewardConfig(name="team_slot", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation", c_slot=-1.0)
 
@@ -144,7 +144,7 @@ def test_resume_state_continues_the_same_episodes():
 
 
 def test_a_mixture_of_teams_runs_under_vmas():
-    from formation.config import FormationConfig
+    from formation.config.schema import FormationConfig
 
     pool = TeamPool(FormationConfig(name="mixed", n_agents=6, shapes=["v", "line"], min_agents=3), d_safe=1.0)
     env = FormationVmasEnv(pool, EnvConfig(num_envs=8, observation="slot", observed_neighbours=2), TEAM_SLOT, seed=0)
@@ -175,7 +175,7 @@ def test_vmas_renderer_draws_an_episode_as_a_gif(tmp_path):
         pytest.skip("no EGL for headless rendering (run under Xvfb)")
     from PIL import Image
 
-    from formation.vmas_env import render_episode
+    from formation.envs.vmas_env import render_episode
 
     env = vmas_env(num_envs=1, max_steps=12)
     path = render_episode(env, None, tmp_path / "episode.gif")
@@ -184,7 +184,7 @@ def test_vmas_renderer_draws_an_episode_as_a_gif(tmp_path):
 
 
 def navigation(**env):
-    from formation.vmas_env import VmasScenarioEnv
+    from formation.envs.vmas_env import VmasScenarioEnv
 
     config = EnvConfig(backend="vmas", scenario="navigation", scenario_kwargs={"shared_rew": False}, **{"num_envs": 4, **env})
     return VmasScenarioEnv(config, n_agents=3, seed=3)
@@ -218,7 +218,7 @@ def test_a_vmas_scenario_draws_on_its_own_random_state():
 
 
 def test_a_vmas_scenario_with_agent_groups_is_refused_by_name():
-    from formation.vmas_env import VmasScenarioEnv
+    from formation.envs.vmas_env import VmasScenarioEnv
 
     with (
         pytest.raises(ConfigError, match="env.scenario = 'simple_tag': its agents form the groups"),

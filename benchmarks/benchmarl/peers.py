@@ -9,7 +9,7 @@ is plain TorchRL ``EnvBase`` and runs on torchrl 0.11 unchanged (``check_env_spe
 
 Writes ``result.json`` in ``--out``: frames, wall seconds, frames/s, and the final policy's
 deterministic evaluation. On the formation task that evaluation is ours exactly: the 1,000
-seeded episodes of ``evaluate.py`` (``eval.seed``), strict success from ``formation.metrics``.
+seeded episodes of ``evaluate.py`` (``eval.seed``), strict success from ``formation.evaluation.metrics``.
 
 ``--settings default`` is BenchMARL's YAML defaults with nothing changed but the frame budget and
 logging. ``--settings ppo-settings`` (on-policy only) translates our PPO config
@@ -55,7 +55,7 @@ def formation_config(overrides: list[str]):
     """Our typed ``Config`` composed from ``conf/`` (``make train``'s config plus ``overrides``)."""
     from hydra import compose, initialize_config_dir
 
-    from formation.config_store import as_config, register_configs
+    from formation.cli.store import as_config, register_configs
 
     register_configs()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
@@ -71,7 +71,7 @@ class FormationTask(TaskClass):
         self.formation_cfg = formation_config(overrides)
 
     def get_env_fun(self, num_envs, continuous_actions, seed, device):
-        from formation.env import make_env
+        from formation.envs.native import make_env
 
         cfg = self.formation_cfg
         return lambda: make_env(cfg, num_envs=num_envs, seed=seed, device=device)
@@ -148,7 +148,7 @@ def model_config(args) -> MlpConfig:
     """BenchMARL's MLP (256 x 256 Tanh), or ours with ``--settings tuned``."""
     model = MlpConfig.get_from_yaml()
     if args.settings == "tuned":
-        from formation.config import ModelConfig
+        from formation.config.schema import ModelConfig
 
         ours = ModelConfig()
         model.num_cells = list(ours.actor_cells)
@@ -168,8 +168,8 @@ def make_task(args):
 def evaluate(args, task, policy) -> dict[str, float]:
     """The final policy, deterministic: our 1,000 scenarios (formation) or 200 seeded episodes (navigation)."""
     if args.task == "formation":
-        from formation.env import make_env
-        from formation.metrics import task_metrics  # not formation.evaluation: it imports our torchrl-0.15 algorithms
+        from formation.envs.native import make_env
+        from formation.evaluation.metrics import task_metrics  # not formation.evaluation.evaluate: it imports our torchrl-0.15 algorithms
 
         cfg = task.formation_cfg
         env = make_env(cfg, num_envs=cfg.eval.episodes, seed=cfg.eval.seed)

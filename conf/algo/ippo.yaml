@@ -1,5 +1,5 @@
 # IPPO: MAPPO's settings with a local value, one network on the agent's own observation (independent
-# learners). Schema: formation.config.PPOConfig.
+# learners). Schema: formation.config.schema.PPOConfig.
 defaults:
   - mappo
   - _self_

@@ -1,5 +1,5 @@
 # MAPPO: PPO with a shared policy and a centralized value (formation/algorithms/ppo.py), as TorchRL's
-# sota-implementations/multiagent/mappo_ippo.py composes it. Schema: formation.config.PPOConfig.
+# sota-implementations/multiagent/mappo_ippo.py composes it. Schema: formation.config.schema.PPOConfig.
 defaults:
   - /schema/algo_mappo@_here_
   - _self_

@@ -1,4 +1,4 @@
-# Multi-agent TD3 with the paper's Table 1 values. Schema: formation.config.TD3Config.
+# Multi-agent TD3 with the paper's Table 1 values. Schema: formation.config.schema.TD3Config.
 defaults:
   - /schema/algo_td3@_here_
   - _self_

@@ -1,4 +1,4 @@
-# TD3 tuned to learn in minutes on a 2-core CPU: the default (docs/algorithms.md). Schema: formation.config.TD3Config.
+# TD3 tuned to learn in minutes on a 2-core CPU: the default (docs/algorithms.md). Schema: formation.config.schema.TD3Config.
 # Differences from Table 1 (algo/td3.yaml) are marked with *.
 defaults:
   - td3

@@ -1,5 +1,5 @@
-# The formation task (formation/env.py) as train.py runs it by default: the paper's task (env/paper.yaml, the schema's
-# defaults) with the recipe that learns any built-in team (docs/training.md). Schema: formation.config.EnvConfig.
+# The formation task (formation/envs/native.py) as train.py runs it by default: the paper's task (env/paper.yaml, the schema's
+# defaults) with the recipe that learns any built-in team (docs/training.md). Schema: formation.config.schema.EnvConfig.
 backend: native           # native: p <- p + clip(a) dt (this file) | vmas: the same task under VMAS physics (env=vmas)
 vmas:                     # backend = vmas only
   dynamics: kinematic     # kinematic: the force that makes the velocity the command | pid: VMAS's VelocityController

@@ -1,7 +1,7 @@
 # VMAS's own `navigation` scenario (a task nobody here wrote) through our trainer and evaluation, with
 # BenchMARL's settings of it (benchmarl/conf/task/vmas/navigation.yaml, BenchMARL 1.5.2), for the side
 # by side of benchmarks/benchmarl/. formation.n_agents sets its number of agents (3 by default, as
-# BenchMARL's). Schema: formation.config.EnvConfig; only backend, scenario(_kwargs), num_envs and
+# BenchMARL's). Schema: formation.config.schema.EnvConfig; only backend, scenario(_kwargs), num_envs and
 # max_steps apply to a VMAS scenario of VMAS's own. Metrics: the return, the episode length and
 # scenario_done (every agent on its goal before the time limit).
 defaults:

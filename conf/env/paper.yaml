@@ -1,5 +1,5 @@
 # The paper's task (section 4.1): absolute positions observed, agent i flies slot i, world axes, 100 steps.
-# Schema: formation.config.EnvConfig, whose defaults these are; env/default.yaml (the default) is this task with the recipe that learns any team.
+# Schema: formation.config.schema.EnvConfig, whose defaults these are; env/default.yaml (the default) is this task with the recipe that learns any team.
 backend: native           # native: p <- p + clip(a) dt (this file) | vmas: the same task under VMAS physics (env=vmas)
 vmas:                     # backend = vmas only
   dynamics: kinematic     # kinematic: the force that makes the velocity the command | pid: VMAS's VelocityController

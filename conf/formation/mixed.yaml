@@ -1,6 +1,6 @@
-# A mixture of teams (formation/teams.py): every episode draws a shape of `shapes` uniformly, then a
+# A mixture of teams (formation/task/teams.py): every episode draws a shape of `shapes` uniformly, then a
 # size in min_agents..n_agents that the shape accepts uniformly. Needs
-# env.observation=slot (an observation that does not depend on N). Schema: formation.config.FormationConfig.
+# env.observation=slot (an observation that does not depend on N). Schema: formation.config.schema.FormationConfig.
 name: mixed
 n_agents: 12       # the largest team = the env's agent slots; a smaller team leaves the rest absent (padding)
 spacing: 2.0       # distance between the two closest slots of every shape

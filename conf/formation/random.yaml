@@ -1,6 +1,6 @@
-# Random slots (formation/shapes.py: n of the cells of a grid a third larger, jittered; the same for every N), >= spacing apart; N >= 2.
-# Schema: formation.config.FormationConfig. A_FM = pairwise slot distances, A_GFM = slot distances to the goal.
-name: random      # built-in shape (formation/shapes.py)
+# Random slots (formation/task/shapes.py: n of the cells of a grid a third larger, jittered; the same for every N), >= spacing apart; N >= 2.
+# Schema: formation.config.schema.FormationConfig. A_FM = pairwise slot distances, A_GFM = slot distances to the goal.
+name: random      # built-in shape (formation/task/shapes.py)
 n_agents: 20       # number of agents; the shape says which counts it takes
 spacing: 2.0       # distance between the two closest slots (>= d_safe; default 2 d_safe)
 points: null       # custom shapes only

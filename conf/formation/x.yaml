@@ -1,6 +1,6 @@
 # X formation (paper Fig. 5): agent 0 on the goal, four diagonal arms; N = 4k + 1.
-# Schema: formation.config.FormationConfig. A_FM = pairwise slot distances, A_GFM = slot distances to the goal.
-name: x        # built-in shape (formation/shapes.py)
+# Schema: formation.config.schema.FormationConfig. A_FM = pairwise slot distances, A_GFM = slot distances to the goal.
+name: x        # built-in shape (formation/task/shapes.py)
 n_agents: 5        # number of agents; the shape says which counts it takes
 spacing: 2.0       # distance between the two closest slots (>= d_safe; default 2 d_safe)
 points: null       # custom shapes only

@@ -1,4 +1,4 @@
-# CSV files under <run dir>/logs (TorchRL's CSVLogger): the default. Schema: formation.config.LoggerConfig.
+# CSV files under <run dir>/logs (TorchRL's CSVLogger): the default. Schema: formation.config.schema.LoggerConfig.
 backend: csv                    # csv | wandb | tensorboard | none
 project: formation             # wandb project
 wandb_mode: offline            # wandb never needs the internet unless set to online

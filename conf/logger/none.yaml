@@ -1,4 +1,4 @@
-# No logger: nothing under <run dir>/logs (the progress bar and the checkpoints stay). Schema: formation.config.LoggerConfig.
+# No logger: nothing under <run dir>/logs (the progress bar and the checkpoints stay). Schema: formation.config.schema.LoggerConfig.
 backend: none                    # csv | wandb | tensorboard | none
 project: formation             # wandb project
 wandb_mode: offline            # wandb never needs the internet unless set to online

@@ -1,4 +1,4 @@
-# TensorBoard event files under <run dir>/logs (TorchRL's TensorboardLogger). Schema: formation.config.LoggerConfig.
+# TensorBoard event files under <run dir>/logs (TorchRL's TensorboardLogger). Schema: formation.config.schema.LoggerConfig.
 backend: tensorboard                    # csv | wandb | tensorboard | none
 project: formation             # wandb project
 wandb_mode: offline            # wandb never needs the internet unless set to online

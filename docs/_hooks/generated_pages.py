@@ -18,9 +18,9 @@ def _results_page() -> str:
 
 
 def on_files(files, config):
-    from formation import catalogue
-    from formation.config_reference import markdown
-    from formation.policies import policies_root, shipped_names
+    from formation.deploy.policies import policies_root, shipped_names
+    from formation.reference import catalogue
+    from formation.reference.config import markdown
 
     files.append(File.generated(config, "reference/config.md", content=markdown()))
     files.append(File.generated(config, "reference/catalogue.md", content=catalogue.markdown()))

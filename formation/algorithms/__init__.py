@@ -3,12 +3,12 @@
 from formation.algorithms.base import Algorithm
 from formation.algorithms.ppo import PPO
 from formation.algorithms.td3 import TD3
-from formation.config import ConfigError
+from formation.config.schema import ConfigError
 from formation.task import ANY_TEAM_KEYS, TASK_KEYS
 
 __all__ = ["Algorithm", "ALGORITHMS", "algorithm_class", "architecture_keys"]
 
-# algo.name -> class, the one registry: its schema is the class's config_class (formation.config_store)
+# algo.name -> class, the one registry: its schema is the class's config_class (formation.cli.store)
 ALGORITHMS: dict[str, type[Algorithm]] = {"td3": TD3, "mappo": PPO, "ippo": PPO}
 
 

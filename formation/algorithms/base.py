@@ -1,9 +1,9 @@
 """The seam between the training loop and an algorithm.
 
-The loop (``formation.trainer.Trainer``) owns collection, evaluation, checkpoints, logging,
+The loop (``formation.training.trainer.Trainer``) owns collection, evaluation, checkpoints, logging,
 signals and the time limit; an ``Algorithm`` owns its networks, loss, optimizers, replay or
 rollout storage, update schedule and their state. Adding one means a file of its own in this folder with
-its schema (a dataclass of ``formation.config.AlgoConfig``) beside its subclass of ``Algorithm`` (which names
+its schema (a dataclass of ``formation.config.schema.AlgoConfig``) beside its subclass of ``Algorithm`` (which names
 the schema as ``config_class``), one line in ``formation.algorithms.ALGORITHMS`` and a ``conf/algo/<name>.yaml``
 that starts from ``/schema/algo_<name>`` and sets every key of the schema to its default.
 """
@@ -18,9 +18,9 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
-from formation.config import AlgoConfig, Config
-from formation.env import FormationEnv
-from formation.models import member_actor
+from formation.algorithms.networks import member_actor
+from formation.config.schema import AlgoConfig, Config
+from formation.envs.native import FormationEnv
 
 __all__ = ["Algorithm", "clip_grad_norm_per_seed_"]
 
@@ -60,7 +60,7 @@ class Algorithm(ABC):
     collector runs, exploration included), ``actor`` (the deterministic policy that is evaluated,
     saved and deployed), ``log_values``, ``state_dict`` / ``load_state_dict``."""
 
-    #: the schema of ``config.algo`` (a dataclass of ``formation.config.AlgoConfig``), beside the class in its file
+    #: the schema of ``config.algo`` (a dataclass of ``formation.config.schema.AlgoConfig``), beside the class in its file
     config_class: type = AlgoConfig
     #: config keys (dotted prefixes) besides ``formation.task.TASK_KEYS`` that the saved networks
     #: depend on: a resume or an evaluation must agree on them

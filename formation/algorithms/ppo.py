@@ -37,9 +37,9 @@ from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
 from formation.algorithms.base import Algorithm, clip_grad_norm_per_seed_
-from formation.config import AlgoConfig, Config, CriticKind, require
-from formation.env import FormationEnv
-from formation.models import make_actor, make_mlp
+from formation.algorithms.networks import make_actor, make_mlp
+from formation.config.schema import AlgoConfig, Config, CriticKind, require
+from formation.envs.native import FormationEnv
 
 __all__ = ["PPO", "PPOConfig"]
 

@@ -38,10 +38,10 @@ from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
 from formation.algorithms.base import Algorithm, clip_grad_norm_per_seed_
+from formation.algorithms.networks import make_actor, make_critic
 from formation.algorithms.td3_update import TD3Update
-from formation.config import AlgoConfig, Config, CriticKind, DeployedActor, require
-from formation.env import FormationEnv
-from formation.models import make_actor, make_critic
+from formation.config.schema import AlgoConfig, Config, CriticKind, DeployedActor, require
+from formation.envs.native import FormationEnv
 
 __all__ = ["TD3", "TD3Config", "BUFFER_KEYS", "make_exploration", "make_td3_loss", "make_replay_buffer"]
 

@@ -14,7 +14,7 @@ checkpoints save, and every layer of every network of a kind is one ``baddbmm``:
 * no host sync: the losses come back as tensors, read once per collected batch.
 
 Written by hand because no library computes TorchRL's TD3 losses without its per-call overhead; it covers
-the networks of ``formation.models`` with a local critic and no LayerNorm (``TD3Update.supports``); other
+the networks of ``formation.algorithms.networks`` with a local critic and no LayerNorm (``TD3Update.supports``); other
 critics use ``TD3Loss`` itself.
 """
 
@@ -37,7 +37,7 @@ def mlp_layers(params: TensorDictBase, lead: int) -> list[tuple[torch.Tensor, to
     """The ``(weight, bias)`` views of every linear layer in a network's parameters, in order, as
     ``(G, out, in)`` and ``(G, out)``: ``lead`` leading dimensions (twins, seeds) folded into ``G``.
 
-    Reads both layouts of ``formation.models``: ``MultiAgentMLP`` (``params.<i>.weight``, no seed
+    Reads both layouts of ``formation.algorithms.networks``: ``MultiAgentMLP`` (``params.<i>.weight``, no seed
     dimension) and ``SeedStackedMLP`` (``weights.<i>`` ``(K, out, in)``).
     """
     weights, biases = {}, {}

@@ -4,7 +4,7 @@
 * ``dynamics``: the action clipped to v_max, the non-cooperative script (section 5.3: straight to the
   goal at constant speed), failed and absent agents;
 * ``measuring`` and ``rewarding``: errors, rings, formation, contacts; the reward (eq. 4-7 or the team
-  variant, ``formation.reward``) and the end of episode;
+  variant, ``formation.task.reward``) and the end of episode;
 * ``observers``: planar positions of the agents and the goal (section 4.1.1) and what came after;
 * ``frames``: each agent's own axes; ``from_config``: the formation and task keys of a config.
 """

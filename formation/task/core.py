@@ -2,13 +2,13 @@
 
 It holds what does not change during a run (the formation, its masks, the constants) and turns explicit
 state tensors into the next ones, with no TorchRL and no environment state, so that a TorchRL ``EnvBase``
-(``formation.env``) and a VMAS scenario (``formation.vmas_env``) wrap the same maths. Each concern is a
+(``formation.envs.native``) and a VMAS scenario (``formation.envs.vmas_env``) wrap the same maths. Each concern is a
 component that owns and checks its parameters: ``EpisodeSampler`` (starts, goals, obstacles, slots,
 roles), ``Dynamics`` (the velocities flown), ``measure_errors`` and ``Rewarder`` (errors, reward, end of
 episode), ``Observer`` (observations).
 
 Which formation each episode flies, and which agent has which slot and role, is a
-``formation.teams.Team``: the run's one team, or one per episode (a mixture of teams, greedy slot
+``formation.task.teams.Team``: the run's one team, or one per episode (a mixture of teams, greedy slot
 assignment, random roles), passed explicitly to ``velocities``, ``measure`` and ``observe``.
 
 It is also the *task description* that metrics, plots and baselines take: ``formation`` (with
@@ -23,15 +23,15 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
-from formation import reward as R
-from formation.config import EnvConfig, RewardConfig, SlotFrame, require
-from formation.shapes import Formation
+import formation.task.reward as R
+from formation.config.schema import EnvConfig, RewardConfig, SlotFrame, require
 from formation.task.dynamics import Dynamics
 from formation.task.episodes import Episodes, EpisodeSampler, with_time_limit
 from formation.task.measuring import measure_errors
 from formation.task.observers import Observer
 from formation.task.rewarding import Rewarder
-from formation.teams import MIXED, Team, TeamPool, fixed_team
+from formation.task.shapes import Formation
+from formation.task.teams import MIXED, Team, TeamPool, fixed_team
 
 __all__ = ["FormationTask", "TaskView", "Measurement", "INFO_KEYS", "validate_task_config"]
 

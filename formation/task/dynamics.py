@@ -11,10 +11,10 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from formation.config import AgentFrame, EnvConfig, require
-from formation.shapes import Formation
+from formation.config.schema import AgentFrame, EnvConfig, require
 from formation.task.frames import agent_axes, from_agent_frame
-from formation.teams import Team, TeamPool
+from formation.task.shapes import Formation
+from formation.task.teams import Team, TeamPool
 
 __all__ = ["Dynamics"]
 

@@ -13,9 +13,9 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
-from formation.config import EnvConfig, RewardConfig, SlotAssignment, SlotFrame, require
-from formation.shapes import Formation
-from formation.teams import (
+from formation.config.schema import EnvConfig, RewardConfig, SlotAssignment, SlotFrame, require
+from formation.task.shapes import Formation
+from formation.task.teams import (
     MIXED,
     Team,
     TeamPool,
@@ -202,7 +202,7 @@ class EpisodeSampler:
         self, positions: Tensor, goal: Tensor, steps: Tensor, team_index: Tensor | None, slot_of: Tensor, roles: Tensor | None, fail_at: Tensor | None
     ) -> Tensor:
         """``(E, N)`` the slots of ``env.reassign_on_failure``: ``slot_of`` ``(E, N)``, assigned again
-        (:func:`formation.teams.failure_reassignment`, from ``positions`` ``(E, N, 2)``) in the episodes whose
+        (:func:`formation.task.teams.failure_reassignment`, from ``positions`` ``(E, N, 2)``) in the episodes whose
         failing agents stop at this step, ``steps`` ``(E,)`` (``fail_at`` ``(E,)``, or ``env.fail_step``)."""
         fail_at = torch.full_like(steps, self.config.fail_step) if fail_at is None else fail_at
         now = (steps == fail_at) & (fail_at >= 0)  # (E,)

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from formation.config import ConfigError
-from formation.shapes import Formation, make_formation
-from formation.teams import MIXED, TeamPool
+from formation.config.schema import ConfigError
+from formation.task.shapes import Formation, make_formation
+from formation.task.teams import MIXED, TeamPool
 
 __all__ = ["TASK_KEYS", "ANY_TEAM_KEYS", "make_formation_from_config"]
 

@@ -8,8 +8,8 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
-from formation import reward as R
-from formation.teams import Team
+import formation.task.reward as R
+from formation.task.teams import Team
 
 __all__ = ["Errors", "measure_errors", "obstacle_distances"]
 

@@ -18,12 +18,12 @@ import math
 import torch
 from torch import Tensor
 
-from formation import reward as R
-from formation.config import AgentFrame, EnvConfig, ObservationMode, RewardConfig, SlotFrame, require
-from formation.shapes import Formation
+import formation.task.reward as R
+from formation.config.schema import AgentFrame, EnvConfig, ObservationMode, RewardConfig, SlotFrame, require
 from formation.task.frames import agent_axes, to_agent_frame
 from formation.task.measuring import obstacle_distances
-from formation.teams import MIXED, Team, TeamPool
+from formation.task.shapes import Formation
+from formation.task.teams import MIXED, Team, TeamPool
 
 __all__ = ["Observer", "observation_dim"]
 

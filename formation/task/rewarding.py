@@ -1,6 +1,6 @@
 """The reward and the end of an episode, from a state's ``Errors``.
 
-The paper's eq. 4-7 (``formation.reward``: the ring bonus, the formation and goal terms, the collision
+The paper's eq. 4-7 (``formation.task.reward``: the ring bonus, the formation and goal terms, the collision
 penalty) or the team variant (``reward.goal_bonus: team``), plus what the research kept beyond it: each
 agent's distance to its slot (``reward.c_slot``), a bonus for holding it (``reward.slot_bonus``), a
 near-miss ramp before the collision cliff (``reward.c_near``) and an obstacle penalty. The episode ends
@@ -14,10 +14,10 @@ import math
 import torch
 from torch import Tensor
 
-from formation import reward as R
-from formation.config import EnvConfig, GoalBonus, RewardConfig, SlotFrame, Termination, require
+import formation.task.reward as R
+from formation.config.schema import EnvConfig, GoalBonus, RewardConfig, SlotFrame, Termination, require
 from formation.task.measuring import Errors, obstacle_distances
-from formation.teams import Team
+from formation.task.teams import Team
 
 __all__ = ["Rewarder"]
 

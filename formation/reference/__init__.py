@@ -1,0 +1,1 @@
+"""The pages generated from the code: the configuration reference and the catalogue of choices."""
