@@ -109,8 +109,8 @@ def test_one_update_of_k_seeds_equals_k_independent_updates(tmp_path, extra):
 
     common = TINY + ["algo.policy_noise=0", "algo.policy_delay=1", "logger=none", *extra]
     stacked_cfg, single_cfg = compose_config(common + ["run.seeds=2"]), compose_config(common)
-    stacked = TD3(stacked_cfg, make_env(stacked_cfg, num_envs=16), 40, torch.device("cpu"), tmp_path)
-    singles = [TD3(single_cfg, make_env(single_cfg), 40, torch.device("cpu"), tmp_path) for _ in range(2)]
+    stacked = TD3(stacked_cfg, make_env(stacked_cfg, num_envs=16), 40, torch.device("cpu"))
+    singles = [TD3(single_cfg, make_env(single_cfg), 40, torch.device("cpu")) for _ in range(2)]
     actor_names = _layer_map(singles[0].actor[0].module)
     critic_names = _layer_map(make_critic(3, 6, single_cfg.model, single_cfg.algo.critic)[1].module)  # layer names only
 
@@ -158,8 +158,8 @@ def test_one_ppo_update_of_k_seeds_equals_k_independent_updates(tmp_path, algo, 
     common = PPO_TINY + [f"algo={algo}", "logger=none", "algo.epochs=1", "algo.minibatch_size=100000", f"algo.max_grad_norm={max_grad_norm}"]
     stacked_cfg, single_cfg = compose_config(common + ["run.seeds=2"]), compose_config(common)
     cpu = torch.device("cpu")
-    stacked = PPO(stacked_cfg, make_env(stacked_cfg, num_envs=16), 40, cpu, tmp_path)
-    singles = [PPO(single_cfg, make_env(single_cfg), 40, cpu, tmp_path) for _ in range(2)]
+    stacked = PPO(stacked_cfg, make_env(stacked_cfg, num_envs=16), 40, cpu)
+    singles = [PPO(single_cfg, make_env(single_cfg), 40, cpu) for _ in range(2)]
     names = _linear_names(singles[0].actor[0].module)
     params = ("actor_network_params", "critic_network_params")
     env = make_env(single_cfg, num_envs=2 * 8)

@@ -11,7 +11,6 @@ that starts from ``/schema/algo_<name>`` and sets every key of the schema to its
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from pathlib import Path
 from typing import Any
 
 import torch
@@ -66,9 +65,9 @@ class Algorithm(ABC):
     #: depend on: a resume or an evaluation must agree on them
     checkpoint_keys: tuple[str, ...] = ("model",)
 
-    def __init__(self, config: Config, env: FormationEnv, frames_per_batch: int, device: torch.device, run_dir: Path) -> None:
+    def __init__(self, config: Config, env: FormationEnv, frames_per_batch: int, device: torch.device) -> None:
         self.config, self.env, self.device = config, env, device
-        self.frames_per_batch, self.run_dir = frames_per_batch, Path(run_dir)
+        self.frames_per_batch = frames_per_batch
 
     @staticmethod
     def steps_per_batch(config: Config) -> int:

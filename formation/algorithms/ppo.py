@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Optional
 
 import torch
@@ -95,8 +94,8 @@ class PPO(Algorithm):
     config_class = PPOConfig
     checkpoint_keys = ("model", "algo.critic")
 
-    def __init__(self, config: Config, env: FormationEnv, frames_per_batch: int, device: torch.device, run_dir: Path) -> None:
-        super().__init__(config, env, frames_per_batch, device, run_dir)
+    def __init__(self, config: Config, env: FormationEnv, frames_per_batch: int, device: torch.device) -> None:
+        super().__init__(config, env, frames_per_batch, device)
         algo: PPOConfig = config.algo
         n, obs_dim = env.n_agents, env.obs_dim
         action_spec = env.full_action_spec_unbatched["agents", "action"]

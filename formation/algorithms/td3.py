@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Optional
 
 import torch
@@ -97,8 +96,8 @@ class TD3(Algorithm):
     config_class = TD3Config
     checkpoint_keys = ("model", "algo.critic")
 
-    def __init__(self, config: Config, env: FormationEnv, frames_per_batch: int, device: torch.device, run_dir: Path) -> None:
-        super().__init__(config, env, frames_per_batch, device, run_dir)
+    def __init__(self, config: Config, env: FormationEnv, frames_per_batch: int, device: torch.device) -> None:
+        super().__init__(config, env, frames_per_batch, device)
         algo: TD3Config = config.algo
         n, v_max = env.n_agents, env.config.v_max
         self.n_seeds = config.run.seeds

@@ -25,7 +25,7 @@ from typing import Callable, Sequence
 import torch
 from torch import Tensor
 
-__all__ = ["Formation", "FormationError", "BUILTIN_SHAPES", "make_formation", "allowed_counts"]
+__all__ = ["Formation", "FormationError", "BUILTIN_SHAPES", "make_formation"]
 
 
 class FormationError(ValueError):
@@ -137,11 +137,6 @@ BUILTIN_SHAPES: dict[str, _ShapeSpec] = {
     "grid": _ShapeSpec(_grid_shape, lambda n: n >= 2, "N >= 2", 4),
     "random": _ShapeSpec(_random_shape, lambda n: n >= 2, "N >= 2", 20),
 }
-
-
-def allowed_counts(name: str) -> str:
-    """Human-readable agent counts accepted by the built-in shape ``name``."""
-    return BUILTIN_SHAPES[name].counts
 
 
 # --------------------------------------------------------------------------------------------

@@ -80,7 +80,7 @@ class Trainer:
         self.eval_env = make_env(cfg, num_envs=k * cfg.run.eval_episodes, seed=cfg.run.eval_seed, device=self.device, replicas=k)
         algorithm = algorithm_class(cfg.algo.name)
         frames_per_batch = cfg.env.num_envs * algorithm.steps_per_batch(cfg)  # per seed
-        self.algorithm: Algorithm = algorithm(cfg, base_env, frames_per_batch, self.device, self.run_dir)
+        self.algorithm: Algorithm = algorithm(cfg, base_env, frames_per_batch, self.device)
         self.callbacks = [*callbacks_from_config(cfg), *callbacks]
         for callback in self.callbacks:
             callback.on_setup(self)
