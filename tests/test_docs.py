@@ -1,6 +1,5 @@
 """The face: a README a newcomer reads, whose results table is the one generated from results/, and whose links hold."""
 
-import importlib.util
 import re
 
 from tests.test_train import ROOT
@@ -9,10 +8,9 @@ README = ROOT / "README.md"
 
 
 def _results_module():
-    spec = importlib.util.spec_from_file_location("results", ROOT / "experiments" / "results.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    from formation.reference import results
+
+    return results
 
 
 def test_the_readme_table_is_the_one_generated_from_results():

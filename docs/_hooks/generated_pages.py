@@ -1,7 +1,6 @@
 """MkDocs hook: the pages that are generated, never written by hand (the configuration reference, the
 catalogue, the shipped policies' cards, the results page, the changelog), built from the code and the files they describe."""
 
-import importlib.util
 import re
 from pathlib import Path
 
@@ -11,10 +10,9 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _results_page() -> str:
-    spec = importlib.util.spec_from_file_location("results", ROOT / "experiments" / "results.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.results_page(module.load_results(ROOT / "results"), links_from="docs")
+    from formation.reference.results import load_results, results_page
+
+    return results_page(load_results(ROOT / "results"), links_from="docs")
 
 
 def on_files(files, config):
