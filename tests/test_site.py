@@ -134,6 +134,7 @@ def test_the_evidence_tables_stay_out_of_search(site):
     index = json.loads((site / "search" / "search_index.json").read_text())
     locations = {doc["location"].split("#")[0] for doc in index["docs"]}
     assert "generalist/" in locations and not any(loc.startswith("data/") for loc in locations)
+    assert not any(loc.startswith("notes/") and loc.count("/") >= 3 for loc in locations)  # notes/<note>/<table>/
 
 
 def _python_blocks(text: str) -> list[str]:

@@ -30,9 +30,10 @@ def on_files(files, config):
 
 
 def on_page_markdown(markdown, page, config, files):
-    """The evidence tables under ``data/`` stay out of search (a search answers with the pages that explain them);
+    """The evidence tables (under ``data/``, and each note's under ``notes/<note>/``) stay out of search (a search
+    answers with the pages that explain them);
     the results page shows no table of contents (its table needs the width)."""
-    if page.file.src_uri.startswith("data/"):
+    if page.file.src_uri.startswith("data/") or page.file.src_uri.count("/") >= 2 and page.file.src_uri.startswith("notes/"):
         page.meta.setdefault("search", {})["exclude"] = True
     if page.file.src_uri == "results.md":  # its table's ten columns take the width of the table of contents
         page.meta["hide"] = ["toc"]
