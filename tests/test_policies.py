@@ -1,13 +1,12 @@
 """The shipped policies: each still scores its card, and evaluates from the command line with no override."""
 
 import json
-import subprocess
 import sys
 
 import pytest
 
 from formation.deploy.policies import POLICIES, load_shipped, shipped_names
-from tests.test_train import ROOT
+from tests.test_train import ROOT, run_evaluate
 
 SHIPPED = shipped_names()
 
@@ -22,18 +21,7 @@ def test_the_generalist_ships():
     assert state["config"]["env"]["slot_assignment"] == "swap"  # what it needs to reach its card, with no override
 
 
-def evaluate(*args, check=True):
-    proc = subprocess.run(
-        [sys.executable, "evaluate.py", *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env={"PATH": "", "WANDB_MODE": "offline", "MPLBACKEND": "Agg"},
-    )
-    if check and proc.returncode:
-        raise AssertionError(proc.stderr[-2000:])
-    return proc
+evaluate = run_evaluate
 
 
 @pytest.mark.parametrize("name", SHIPPED)

@@ -1,8 +1,5 @@
 """run.seeds = K: K independent runs trained as one (seed-stacked networks, one update for all)."""
 
-import subprocess
-import sys
-
 import pytest
 import torch
 from tensordict import TensorDict
@@ -10,7 +7,7 @@ from torchrl.modules import MultiAgentMLP
 
 from formation.algorithms.networks import SeedStackedMLP, _linear_names, make_critic
 from formation.runs.checkpoint import load_checkpoint
-from tests.test_train import PPO_TINY, ROOT, TINY, compose_config, run_train
+from tests.test_train import PPO_TINY, TINY, compose_config, run_evaluate, run_train
 
 
 @pytest.mark.parametrize(
@@ -205,15 +202,7 @@ def test_a_seeds_run_keeps_each_member_and_evaluates_each(tmp_path):
     first, second = (load_checkpoint(tmp_path / f"seed_{k}" / "checkpoints" / "last.pt")["actor"] for k in range(2))
     assert not torch.equal(first["module.0.module.params.0.weight"], second["module.0.module.params.0.weight"])
 
-    proc = subprocess.run(
-        [sys.executable, "evaluate.py", f"eval.run={tmp_path}", "eval.episodes=8", "eval.gif=false", f"hydra.run.dir={tmp_path}/eval_hydra"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env={"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline"},
-    )
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    run_evaluate(f"eval.run={tmp_path}", "eval.episodes=8", "eval.gif=false", f"hydra.run.dir={tmp_path}/eval_hydra")
     grouped = (tmp_path / "eval" / "rl" / "comparison.md").read_text().split("Over seeds")[1]
     assert [line.split("|")[2].strip() for line in grouped.splitlines() if line.startswith("| ") and "configuration" not in line] == ["2"]
     assert all((tmp_path / f"seed_{k}" / "eval" / "rl" / "metrics.json").is_file() for k in range(2))

@@ -137,6 +137,20 @@ def test_the_evidence_tables_stay_out_of_search(site):
     assert not any(loc.startswith("notes/") and loc.count("/") >= 3 for loc in locations)  # notes/<note>/<table>/
 
 
+def _run_python(*args: str, timeout: int = 300) -> str:
+    """``python args...`` from the repository root, as a newcomer runs a snippet; its stdout (a failure: its stderr)."""
+    proc = subprocess.run(
+        [sys.executable, *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env={"PATH": "", "OMP_NUM_THREADS": "1", "RL_WARNINGS": "False"},
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc.stdout
+
+
 def _python_blocks(text: str) -> list[str]:
     return re.findall(r"```python\n(.*?)```", text, flags=re.S)
 
@@ -147,18 +161,7 @@ def test_the_landing_page_snippets_run_and_the_readme_has_them():
     blocks = _python_blocks((ROOT / "docs" / "index.md").read_text())
     readme = (ROOT / "README.md").read_text()
     assert len(blocks) == 2 and all(block in readme for block in blocks)
-    outputs = []
-    for block in blocks:
-        proc = subprocess.run(
-            [sys.executable, "-c", block],
-            cwd=ROOT,
-            capture_output=True,
-            text=True,
-            timeout=300,
-            env={"PATH": "", "OMP_NUM_THREADS": "1", "RL_WARNINGS": "False"},
-        )
-        assert proc.returncode == 0, proc.stderr[-2000:]
-        outputs.append(proc.stdout)
+    outputs = [_run_python("-c", block) for block in blocks]
     flown = re.fullmatch(r"success (\d\.\d\d), contacts per episode (\d\.\d{3})\n", outputs[0])
     assert flown and float(flown.group(1)) >= 0.9, outputs[0]  # circle-30: 1.00 on 20 episodes (AMD EPYC)
     velocity = re.fullmatch(r"velocity command \[\s*(\S+)\s+(\S+)\s*\]\n", outputs[1])
@@ -202,15 +205,7 @@ def test_every_api_page_opens_with_an_example_that_runs(tmp_path):
         assert blocks, f"{page.name} has no example"
         examples.append(tmp_path / f"{page.stem}.py")
         examples[-1].write_text(blocks[0])
-    proc = subprocess.run(
-        [sys.executable, "-c", _RUN_EACH, *map(str, examples)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=600,
-        env={"PATH": "", "OMP_NUM_THREADS": "1", "RL_WARNINGS": "False"},
-    )
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    _run_python("-c", _RUN_EACH, *map(str, examples), timeout=600)
 
 
 def test_the_api_reference_covers_every_module_of_the_package():

@@ -49,6 +49,21 @@ def run_train(*overrides, check=True):
     return proc
 
 
+def run_evaluate(*args, check=True):
+    """``python evaluate.py args...`` from the repository root, offline; its completed process."""
+    proc = subprocess.run(
+        [sys.executable, "evaluate.py", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline", "MPLBACKEND": "Agg"},
+    )
+    if check and proc.returncode:
+        raise AssertionError(proc.stderr[-2000:])
+    return proc
+
+
 # PPO's keys instead of TD3's (TINY's algo.* are TD3's)
 PPO_TINY = [o for o in TINY if not o.startswith("algo.")] + ["algo.rollout_steps=5", "algo.minibatch_size=48", "algo.epochs=2"]
 
@@ -171,15 +186,7 @@ def test_a_sweep_evaluates_as_a_table_of_what_was_swept(tmp_path):
     members = [load_checkpoint(j / f"seed_{k}" / "checkpoints" / "last.pt")["config"] for j in jobs for k in (0, 1)]
     assert sorted((c["seed"], c["formation"]["name"]) for c in members) == [(0, "line"), (0, "v"), (1, "line"), (1, "v")]
 
-    proc = subprocess.run(
-        [sys.executable, "evaluate.py", f"run={tmp_path}", "episodes=4", "eval.gif=false", f"hydra.run.dir={tmp_path}/eval_hydra"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env={"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline"},
-    )
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    run_evaluate(f"run={tmp_path}", "episodes=4", "eval.gif=false", f"hydra.run.dir={tmp_path}/eval_hydra")
     table = (tmp_path / "eval" / "rl" / "comparison.md").read_text()
     grouped = table.split("Over seeds")[1]
     # one row per configuration, named by what was swept (the overrides every job shares said once), two seeds each
