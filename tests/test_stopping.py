@@ -31,7 +31,7 @@ def test_the_paired_score_is_the_deployed_policys():
 
 def test_every_seed_must_hold_for_the_evaluations_in_a_row():
     stop = StopWhenLearned(0.99, 3)
-    trainer = StubTrainer(n_seeds=2, reason=None)
+    trainer = StubTrainer(n_seeds=2, reason=None, score_metric="success", score_is_rate=True)
     stop.on_setup(trainer)
     held, missed = evaluation(1.0, 1.0, 1.0, 1.0), evaluation(0.985, 1.0, 1.0, 1.0)
     paired_low = evaluation(1.0, kept=0.97, candidate=1.0, replaced=0.0)  # the evaluation holds, the paired test does not agree
@@ -44,6 +44,15 @@ def test_every_seed_must_hold_for_the_evaluations_in_a_row():
     restored = StopWhenLearned(0.99, 3)
     restored.load_state_dict(stop.state_dict())
     assert restored.streaks == [7, 3]
+
+
+def test_a_score_that_is_no_rate_never_stops_a_run():
+    """A scenario of VMAS's own scores by its return: a target success rate means nothing there, the budget ends it."""
+    stop = StopWhenLearned(0.99, 1)
+    trainer = StubTrainer(n_seeds=1, reason=None, score_metric="episode_return", score_is_rate=False)
+    stop.on_setup(trainer)
+    stop.on_evaluated(trainer, [{"episode_return": 50.0}])
+    assert trainer.reason is None
 
 
 def test_the_defaults_stop_once_learned_and_zero_trains_to_the_budget():

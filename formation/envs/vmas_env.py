@@ -248,6 +248,9 @@ class VmasScenarioEnv(VmasEnv):
     evaluated on episodes of its own, not on copies of the same ones.
     """
 
+    score_metric = "episode_return"  # a scenario of VMAS's own has no success: its return scores a policy
+    score_is_rate = False  # so run.stop_success never fires: such a run trains its budget
+
     task = None
     mixed = False
     n_obstacles = 0

@@ -196,6 +196,10 @@ class TaskView:
     task core ``self.task``, for the trainer, metrics, plots and baselines."""
 
     task: FormationTask
+    #: the metric (``formation.evaluation.metrics``) that scores a policy on this env: the best checkpoint, the paired
+    #: test and the stop once learned read it, and nothing else asks which metrics an evaluation has
+    score_metric = "success"
+    score_is_rate = True  # a share of episodes in [0, 1]: what run.stop_success compares with its target
 
     @property
     def formation(self) -> Formation:

@@ -37,12 +37,10 @@ def selection_seed(seed: int, index: int, eval_seed: int) -> int:
     return value + 1 if value == eval_seed else value
 
 
-def per_seed_score(rollout, task, n_seeds: int) -> torch.Tensor:
-    """``(K,)`` each seed's success rate over its block of a seed-major rollout (a scenario of VMAS's own,
-    without a success metric: the mean episode return)."""
-    metrics = task_metrics(rollout, task)
-    values = metrics["success"] if "success" in metrics else metrics["episode_return"]
-    return values.reshape(n_seeds, -1).float().nanmean(-1)
+def per_seed_score(rollout, task, n_seeds: int, metric: str) -> torch.Tensor:
+    """``(K,)`` each seed's mean of ``metric`` (the env's ``score_metric``: the success rate, or a VMAS scenario's own
+    return) over its block of a seed-major rollout."""
+    return task_metrics(rollout, task)[metric].reshape(n_seeds, -1).float().nanmean(-1)
 
 
 class PolicySelection(Callback):
@@ -79,7 +77,7 @@ class PolicySelection(Callback):
 
     def scores(self, actor: TensorDictModuleBase, seed: int) -> torch.Tensor:
         """``(K,)`` each seed's score of ``actor`` on the scenarios of ``seed``."""
-        return per_seed_score(run_episodes(self.env, actor, seed=seed), self.env.task, self.n_seeds)
+        return per_seed_score(run_episodes(self.env, actor, seed=seed), self.env.task, self.n_seeds, self.env.score_metric)
 
     def assess(self, candidate: TensorDictModuleBase) -> dict[str, torch.Tensor]:
         """Both policies on this assessment's scenarios; each seed's kept policy becomes the candidate's

@@ -34,14 +34,18 @@ class StopWhenLearned(Callback):
     def __init__(self, target: float, evaluations: int) -> None:
         self.target, self.evaluations = target, evaluations
         self.streaks: list[int] = []
+        self.metric: str | None = "success"
 
     def on_setup(self, trainer) -> None:
         self.streaks = [0] * trainer.n_seeds
+        self.metric = trainer.score_metric if trainer.score_is_rate else None  # a return has no target rate: the budget ends it
 
     def holds(self, metrics: dict[str, float]) -> bool:
         """Whether one seed's evaluation (and its paired test, where one ran) is at the target."""
         paired = deployed_paired_score(metrics)
-        return metrics.get("success", 0.0) >= self.target and (paired is None or paired >= self.target)
+        if self.metric is None:
+            return False
+        return metrics[self.metric] >= self.target and (paired is None or paired >= self.target)
 
     def on_evaluated(self, trainer, per_seed: list[dict[str, float]]) -> None:
         self.streaks = [streak + 1 if self.holds(m) else 0 for streak, m in zip(self.streaks, per_seed)]

@@ -77,6 +77,7 @@ class Trainer:
             Compose(StepCounter(), RewardSum(in_keys=[("agents", "reward")], out_keys=[("agents", "episode_reward")])),
         )
         # every seed's policy on the same evaluation scenarios
+        self.score_metric, self.score_is_rate = base_env.score_metric, base_env.score_is_rate  # success, or a VMAS scenario's return
         self.eval_env = make_env(cfg, num_envs=k * cfg.run.eval_episodes, seed=cfg.run.eval_seed, device=self.device, replicas=k)
         algorithm = algorithm_class(cfg.algo.name)
         frames_per_batch = cfg.env.num_envs * algorithm.steps_per_batch(cfg)  # per seed
@@ -175,7 +176,7 @@ class Trainer:
         per_seed = self.evaluate_seeds()
         for k, metrics in enumerate(per_seed):
             metrics.update({name: values[k].item() for name, values in extra.items()})  # e.g. eval/select_*
-            score = (metrics.get("success", 0.0), metrics["episode_return"])  # a VMAS scenario of its own: the return
+            score = (metrics[self.score_metric], metrics["episode_return"])  # the return breaks ties
             if score > self.best[k]:
                 self.best[k] = score
                 if self.n_seeds == 1:
@@ -383,7 +384,7 @@ class Trainer:
             "minutes": self.minutes,
         }
         if self.n_seeds > 1 and seed_evals:
-            name = "success" if "success" in seed_evals[0] else "episode_return"
+            name = self.score_metric
             final = torch.tensor([m[name] for m in seed_evals], dtype=torch.float64)
             result.update({"seeds": self.n_seeds, f"{name}_iqm": float(iqm(final)), f"{name}_worst": float(final.min())})
             for k, metrics in enumerate(seed_evals):
