@@ -24,27 +24,14 @@ import torch
 
 from formation.evaluation.metrics import iqm_ci
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from scenarios import GENERALIST_TABLE  # noqa: E402  (this folder)
+from scenarios import SCENARIOS as ALL_SCENARIOS  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 
-# a shape no training run sees: an arrowhead of 7 (custom points)
-ARROW = "formation=custom formation.n_agents=null formation.points=[[0,0],[-2,2],[-2,-2],[-4,4],[-4,-4],[-4,0],[-6,0]]"
-
-# name -> (what it is, scenario overrides)
-SCENARIOS = {
-    "v3": ("V-3", "formation=v formation.n_agents=3"),
-    "x5": ("X-5", "formation=x formation.n_agents=5"),
-    "v7": ("V-7", "formation=v formation.n_agents=7"),
-    "diamond10": ("diamond-10", "formation=diamond formation.n_agents=10"),
-    "circle15": ("circle-15 (N held out)", "formation=circle formation.n_agents=15"),
-    "grid20": ("grid-20 (N held out)", "formation=grid formation.n_agents=20"),
-    "circle50": ("circle-50 (N held out)", "formation=circle formation.n_agents=50"),
-    "arrow7": ("arrow-7 (shape held out)", ARROW),
-    "fig7": ("diamond-10, agents 8, 9 non-cooperative (Fig. 7)", "formation=diamond formation.n_agents=10 eval.noncooperative=[8,9]"),
-    "fail1": ("diamond-10, agent 3 fails at step 20", "formation=diamond formation.n_agents=10 env.failed_agents=[3] env.fail_step=20"),
-    "fail2": ("diamond-10, agents 3, 7 fail at step 20", "formation=diamond formation.n_agents=10 env.failed_agents=[3,7] env.fail_step=20"),
-    "noise": ("diamond-10, observation noise 0.1", "formation=diamond formation.n_agents=10 env.obs_noise=0.1"),
-    "obstacles": ("diamond-10, 3 obstacles it does not see", "formation=diamond formation.n_agents=10 env.obstacles.count=3"),
-}
+# key -> (what it is, scenario overrides): experiments/scenarios.py's rows
+SCENARIOS = {key: (label, ALL_SCENARIOS[label]) for key, label in GENERALIST_TABLE.items()}
 
 
 def evaluate(args: list[str]) -> None:

@@ -26,38 +26,16 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 import torch  # noqa: E402
 from evaluation_memory import peak_rss  # noqa: E402  (benchmarks/: the peak memory of a child process)
+from scenarios import CARD  # noqa: E402  (this folder)
+from scenarios import SCENARIOS as ALL_SCENARIOS  # noqa: E402
 
 from formation.deploy.policies import policies_root  # noqa: E402
 from formation.evaluation.metrics import iqm  # noqa: E402
 from formation.runs.checkpoint import load_checkpoint, run_dir_of  # noqa: E402
 from formation.runs.provenance import cpu_name, git_commit  # noqa: E402
 
-HEXAGON = "formation=custom formation.n_agents=null formation.points=[[0,0],[2,0],[1,1.732],[-1,1.732],[-2,0],[-1,-1.732],[1,-1.732]]"
-SQUARE_RING = "formation=custom formation.n_agents=null formation.points=[[-2,-2],[0,-2],[2,-2],[2,0],[2,2],[0,2],[-2,2],[-2,0]]"
 #: (group, label, overrides): the trained teams, unseen sizes and shapes, scripted and failing agents, 100 agents
-SCENARIOS = [
-    *(
-        ("trained", f"{s}-{n}", f"formation={s} formation.n_agents={n}")
-        for s, n in (("v", 3), ("x", 5), ("line", 6), ("v", 7), ("circle", 8), ("grid", 9), ("diamond", 10), ("circle", 12))
-    ),
-    ("unseen size", "v-15", "formation=v formation.n_agents=15 env.max_steps=250"),
-    ("unseen size", "grid-16", "formation=grid formation.n_agents=16 env.max_steps=250"),
-    ("unseen size", "circle-20", "formation=circle formation.n_agents=20 env.max_steps=250"),
-    ("unseen size", "grid-25", "formation=grid formation.n_agents=25 env.max_steps=300"),
-    ("unseen size", "circle-30", "formation=circle formation.n_agents=30 env.max_steps=300"),
-    ("unseen size", "circle-50", "formation=circle formation.n_agents=50 env.max_steps=400"),
-    ("unseen shape", "hexagon-7", HEXAGON),
-    ("unseen shape", "square-ring-8", SQUARE_RING),
-    ("scripted agents", "Fig. 7: diamond-10, agents 8, 9 non-cooperative", "formation=diamond formation.n_agents=10 eval.noncooperative=[8,9]"),
-    ("failing agents", "diamond-10, agent 0 stops at step 20", "formation=diamond formation.n_agents=10 env.failed_agents=[0] env.fail_step=20"),
-    (
-        "failing agents",
-        "diamond-10, agents 0 and 5 stop at step 20",
-        "formation=diamond formation.n_agents=10 env.failed_agents=[0,5] env.fail_step=20",
-    ),
-    ("noise", "diamond-10, observation noise 0.1", "formation=diamond formation.n_agents=10 env.obs_noise=0.1"),
-    ("100 agents", "circle-100", "formation=circle formation.n_agents=100 env.max_steps=400"),
-]
+SCENARIOS = [(group, label, ALL_SCENARIOS[label]) for group, label in CARD]
 #: the scenarios tests/test_policies.py replays on 100 episodes
 TESTED = ("diamond-10", "circle-30", "Fig. 7: diamond-10, agents 8, 9 non-cooperative")
 #: issue 37's bar (>= 90 % strict) on these: unseen sizes up to 50, unseen shapes, the paper's Fig. 7; each seed of the run

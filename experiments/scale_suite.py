@@ -25,44 +25,13 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 from evaluation_memory import peak_rss  # noqa: E402  (benchmarks/: the peak memory of a child process)
+from scenarios import SCALE_SUITES  # noqa: E402  (this folder)
+from scenarios import SCENARIOS as ALL_SCENARIOS  # noqa: E402
 
 from formation.runs.checkpoint import run_dir_of  # noqa: E402
 
-#: suite -> [(label, overrides)]
-SUITES = {
-    "bars": [
-        ("line-20", "formation=line formation.n_agents=20"),
-        ("line-30", "formation=line formation.n_agents=30"),
-        ("grid-25", "formation=grid formation.n_agents=25"),
-        ("grid-36", "formation=grid formation.n_agents=36"),
-        ("grid-49", "formation=grid formation.n_agents=49"),
-        ("circle-100", "formation=circle formation.n_agents=100"),
-        ("circle-200", "formation=circle formation.n_agents=200"),
-        ("random-20", "formation=random formation.n_agents=20"),
-        ("random-50", "formation=random formation.n_agents=50"),
-        ("grid-9, agent 0 non-cooperative", "formation=grid formation.n_agents=9 env.noncooperative=[0]"),
-        ("grid-25, agents 0, 1 non-cooperative", "formation=grid formation.n_agents=25 env.noncooperative=[0,1]"),
-        ("x-9, agent 0 non-cooperative", "formation=x formation.n_agents=9 env.noncooperative=[0]"),
-        ("v-15, agents 0, 5, 10 stop at step 20", "formation=v formation.n_agents=15 env.failed_agents=[0,5,10] env.fail_step=20"),
-        (
-            "circle-50, 10 agents stop at step 20",
-            "formation=circle formation.n_agents=50 env.failed_agents=[0,5,10,15,20,25,30,35,40,45] env.fail_step=20",
-        ),
-    ],
-    "validation": [
-        ("line-24", "formation=line formation.n_agents=24"),
-        ("grid-30", "formation=grid formation.n_agents=30"),
-        ("circle-75", "formation=circle formation.n_agents=75"),
-        ("random-35", "formation=random formation.n_agents=35"),
-        ("x-13, agent 3 non-cooperative", "formation=x formation.n_agents=13 env.noncooperative=[3]"),
-        ("diamond-16, agents 2, 9 stop at step 30", "formation=diamond formation.n_agents=16 env.failed_agents=[2,9] env.fail_step=30"),
-    ],
-    "thousand": [
-        ("grid-1000", "formation=grid formation.n_agents=1000 env.compile=true"),
-        ("random-1000", "formation=random formation.n_agents=1000 env.compile=true"),
-        ("circle-1000", "formation=circle formation.n_agents=1000 env.compile=true"),
-    ],
-}
+#: suite -> [(label, overrides)]: experiments/scenarios.py's rows
+SUITES = {name: [(label, ALL_SCENARIOS[label]) for label in labels] for name, labels in SCALE_SUITES.items()}
 
 
 #: every row flies the scenario it writes: no random roles from a run that trained with them

@@ -63,11 +63,23 @@ def test_every_script_has_a_smoke_test():
         "model_card",
         "results",
         "scale_suite",
+        "scenarios",
         "slot_oracle",
         "team_grid",
         "tune_classical",
     }
     assert {p.stem for p in EXPERIMENTS.glob("*.py")} == tested
+
+
+def test_one_scenario_catalogue_serves_every_suite(monkeypatch):
+    """Every suite names scenarios of the one catalogue, and the shipped card's rows are its card suite."""
+    monkeypatch.syspath_prepend(str(EXPERIMENTS))
+    from scenarios import CARD, GENERALIST_TABLE, SCALE_SUITES, SCENARIOS
+
+    named = [label for _, label in CARD] + list(GENERALIST_TABLE.values()) + [label for labels in SCALE_SUITES.values() for label in labels]
+    assert set(named) <= set(SCENARIOS)
+    card = json.loads((ROOT / "policies" / "generalist" / "card.json").read_text())
+    assert set(card["tested_on_100"]) <= {label for _, label in CARD}
 
 
 def test_tables_of_a_run(generalist, monkeypatch, capsys):
@@ -144,9 +156,9 @@ def test_the_generalist_scripts(generalist, monkeypatch, capsys, tmp_path):
         monkeypatch=monkeypatch,
         capsys=capsys,
     )
-    assert (tmp_path / "scaling.png").is_file() and "| V-3 | 5 |" in (tmp_path / "scaling.md").read_text()
+    assert (tmp_path / "scaling.png").is_file() and "| v-3 | 5 |" in (tmp_path / "scaling.md").read_text()
     out = run_script("generalist_table", str(generalist), "--episodes", "2", "--only", "v3", monkeypatch=monkeypatch, capsys=capsys)
-    assert "| V-3 |" in out
+    assert "| v-3 |" in out
 
 
 def test_the_scale_suite_evaluates_each_seed_of_a_run(generalist, monkeypatch, capsys, tmp_path):
