@@ -98,7 +98,7 @@ def test_two_non_cooperative_agents_meeting_are_no_contact_but_touching_a_cooper
     assert m["success"].tolist() == [1.0, 0.0]
 
 
-def test_obstacle_contacts_are_counted_once_per_contact_and_leave_success_alone():
+def test_obstacle_contacts_are_counted_once_per_contact_and_fail_success():
     a_fm = torch.tensor([[0.0, 2.0], [2.0, 0.0]])
     start = torch.tensor([[0.0, 0.0], [2.0, 0.0]])
     # obstacles of radius 0.5 at (0, 3) and (2, 3): an agent touches one when closer than 0.5 + d_safe / 2 = 1
@@ -110,7 +110,9 @@ def test_obstacle_contacts_are_counted_once_per_contact_and_leave_success_alone(
     assert both["obstacle_contacts"].item() == 4  # two contacts each
     only_agent_0 = episode_metrics(rollout, a_fm, torch.tensor([True, False]), d_safe=1.0)
     assert only_agent_0["obstacle_contacts"].item() == 2  # a non-cooperative agent's contacts are not counted
-    assert both["success"].item() == 1.0
+    assert both["success"].item() == 0.0  # the formation held at the end, but an agent touched an obstacle
+    rollout["obstacles"] = torch.tensor([[0.0, 9.0, 0.5], [2.0, 9.0, 0.5]]).expand(1, 6, 2, 3)  # out of the way
+    assert episode_metrics(rollout, a_fm, torch.tensor([True, True]), d_safe=1.0)["success"].item() == 1.0
     assert "obstacle_contacts" not in episode_metrics(hand_rollout(start, steps, done_at=5), a_fm, torch.tensor([True, True]))
 
 

@@ -8,7 +8,7 @@ Per-episode metrics (each ``(E,)``):
 
 * ``success``: at the episode's last step every cooperative agent is within d_wp of its goal
   distance and every formation edge between cooperative agents within d_wp of its length, and
-  no cooperative agent came closer than d_safe to another agent during the episode (two
+  no cooperative agent came closer than d_safe to another agent (or touched an obstacle) during the episode (two
   non-cooperative or failed agents meeting are not counted: no policy flies either);
 * ``goal_reached``: the paper's terminal condition alone (rings) at the last step;
 * ``time_to_goal``: steps until the formation condition first held (NaN if never);
@@ -22,8 +22,8 @@ Per-episode metrics (each ``(E,)``):
   error over cooperative agents: success needs it below d_wp, so its distribution shows how much
   margin the policy keeps (given ``a_gfm``);
 * ``obstacle_contacts`` (with obstacles in the rollout): a cooperative agent (a disc of diameter
-  d_safe) touching an obstacle, counted once per contact like ``collisions``. Reported, not part of
-  ``success``: the paper's success has no obstacles.
+  d_safe) touching an obstacle, counted once per contact like ``collisions``. With obstacles present, an
+  episode with one is no ``success`` (the paper's success has no obstacles; its episodes draw them).
 * ``infeasible_slots`` (where the env has non-cooperative agents: ``env.noncooperative``, ``env.noncooperative_prob``):
   cooperative agents whose slot lies within d_safe of the goal, where those agents park (:func:`infeasible_slots`).
 """
@@ -80,7 +80,7 @@ METRIC_DEFINITIONS = {
     "path_ratio": ("ratio", "path length over the straight start-to-end distance, mean over cooperative agents"),
     "episode_return": ("reward", "sum over steps of the mean per-agent reward"),
     "final_worst_error": ("m", "the largest ring or edge error at the last step; success needs it below d_wp"),
-    "obstacle_contacts": ("contacts per episode", "a cooperative agent touching an obstacle (not part of success)"),
+    "obstacle_contacts": ("contacts per episode", "a cooperative agent touching an obstacle (one fails the episode's success)"),
     "infeasible_slots": ("agents per episode", "cooperative agents whose slot lies within d_safe of the goal, where non-cooperative agents park"),
     "scenario_done": ("share of episodes", "the episode ended by the scenario's own termination, not the time limit"),
     "episode_length": ("steps", "steps the episode lasted"),
@@ -234,8 +234,11 @@ def episode_metrics(
         extra["final_worst_error"] = _take_last(torch.maximum(worst_ring, pairs["worst_edge"]), last)
     if "obstacles" in rollout.keys() and rollout["obstacles"].shape[-2]:
         extra["obstacle_contacts"] = obstacle_contacts(start, positions, rollout["obstacles"], per_step(active), mask, d_safe)
+    success = final_formation & ~collided
+    if "obstacle_contacts" in extra:  # with obstacles present, touching one fails the episode too
+        success = success & (extra["obstacle_contacts"] == 0)
     return {
-        "success": (final_formation & ~collided).float(),
+        "success": success.float(),
         "goal_reached": _take_last(rollout["next", "rings_reached"].squeeze(-1), last).float(),
         "time_to_goal": first_reach,
         "final_formation_error": _take_last(edge_error, last),
