@@ -67,6 +67,7 @@ nav:
       - Training at the machine's speed: notes/training-speed.md
       - The time limit from the team: notes/time-limit.md
       - A thousand agents: notes/thousand-agents.md
+      - Obstacles: notes/obstacles.md
       - Crowds: notes/crowds.md
       - "The generalist's recipe": notes/generalist-recipe.md
       - Removed switches: notes/removed-switches.md
