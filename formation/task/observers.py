@@ -184,6 +184,9 @@ class Observer:
             expanded = obstacles.unsqueeze(1).expand(e, n, -1, 3)
             chosen = expanded.gather(2, nearest.unsqueeze(-1).expand(e, n, k, 3))
             offset = chosen[..., :2] - positions.unsqueeze(2)
+            if self.config.goal_clip:  # as far as the goal at most: unclipped, a far obstacle's 10-20 m broke learning
+                norm = torch.linalg.vector_norm(offset, dim=-1, keepdim=True)
+                offset = offset * (self.config.goal_clip / norm.clamp_min(1e-12)).clamp(max=1.0)
             if axes is not None:
                 offset = to_agent_frame(offset, axes.unsqueeze(2))
             relative = torch.cat([offset, chosen[..., 2:]], dim=-1)
