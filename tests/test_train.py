@@ -35,33 +35,29 @@ def compose_config(overrides):
         return as_config(compose("config", overrides=overrides))
 
 
-def run_train(*overrides, check=True):
+def _run_entry_point(script: str, *args, check: bool):
+    """``python <script> args...`` from the repository root, offline; its completed process (``check``: a failure raises
+    with its output)."""
     proc = subprocess.run(
-        [sys.executable, "train.py", *overrides],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env={"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline"},
-    )
-    if check and proc.returncode != 0:
-        raise AssertionError(proc.stdout[-3000:] + proc.stderr[-3000:])
-    return proc
-
-
-def run_evaluate(*args, check=True):
-    """``python evaluate.py args...`` from the repository root, offline; its completed process."""
-    proc = subprocess.run(
-        [sys.executable, "evaluate.py", *args],
+        [sys.executable, script, *args],
         cwd=ROOT,
         capture_output=True,
         text=True,
         timeout=300,
         env={"RL_WARNINGS": "False", "PATH": "", "WANDB_MODE": "offline", "MPLBACKEND": "Agg"},
     )
-    if check and proc.returncode:
-        raise AssertionError(proc.stderr[-2000:])
+    if check and proc.returncode != 0:
+        raise AssertionError(proc.stdout[-3000:] + proc.stderr[-3000:])
     return proc
+
+
+def run_train(*overrides, check=True):
+    return _run_entry_point("train.py", *overrides, check=check)
+
+
+def run_evaluate(*args, check=True):
+    """``python evaluate.py args...`` from the repository root, offline; its completed process."""
+    return _run_entry_point("evaluate.py", *args, check=check)
 
 
 # PPO's keys instead of TD3's (TINY's algo.* are TD3's)

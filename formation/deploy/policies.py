@@ -35,9 +35,13 @@ BUILT_IN_POLICIES = ("rl", "classical", "random")
 _PLAIN_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 
 
+def _is_plain(name: str) -> bool:
+    return bool(_PLAIN_NAME.fullmatch(name)) and ".." not in name
+
+
 def check_policy_name(name: str) -> str:
     """``name`` if it is a plain folder name (letters, digits, ``_.-``; no path, no leading dot), else ``ValueError``."""
-    if not _PLAIN_NAME.fullmatch(name) or ".." in name:
+    if not _is_plain(name):
         raise ValueError(f"policy name {name!r}: a plain folder name under policies/ (letters, digits, '_', '.', '-'), not a path")
     return name
 
@@ -52,7 +56,7 @@ def load_shipped(name: str, root: Path | None = None) -> dict[str, Any]:
     """``{"actor", "config", "source"}`` of the shipped policy ``name``; ``CheckpointError`` naming the known ones."""
     root = root or policies_root()
     path = root / name / "policy.pt"
-    if not _PLAIN_NAME.fullmatch(name) or ".." in name or not path.is_file():
+    if not _is_plain(name) or not path.is_file():
         known = ", ".join(shipped_names(root)) or "none"
         raise CheckpointError(
             f"eval.policy = {name!r}; known: {', '.join(BUILT_IN_POLICIES)} and the shipped policies (policies/<name>/policy.pt): {known}"

@@ -21,7 +21,7 @@ from torch import Tensor  # noqa: E402
 from formation.evaluation.metrics import first_episode_mask  # noqa: E402
 from formation.task.shapes import Formation  # noqa: E402
 
-__all__ = ["plot_trajectories", "animate_episode", "plot_error_histogram", "plot_formation"]
+__all__ = ["plot_trajectories", "animate_episode", "plot_error_histogram", "plot_formation", "drawn_edges", "DRAWN_GRAPH_UP_TO"]
 
 
 def _episode(rollout, index: int):
@@ -37,7 +37,7 @@ def _episode(rollout, index: int):
 DRAWN_GRAPH_UP_TO = 30
 
 
-def _drawn_edges(final: Tensor, edges: Tensor, cooperative: Tensor) -> Tensor:
+def drawn_edges(final: Tensor, edges: Tensor, cooperative: Tensor) -> Tensor:
     """``(K, 2)`` the agent pairs ``i < j`` whose formation edge a picture draws, of ``final`` ``(N, 2)``, ``edges``
     ``(N, N)`` bool and ``cooperative`` ``(N,)`` bool: every one up to ``DRAWN_GRAPH_UP_TO`` agents, beyond each
     agent's 3 nearest (the complete graph of 1,000 agents is half a million lines)."""
@@ -64,7 +64,7 @@ def _draw_scene(ax, path, goal, obstacles, formation: Formation, noncooperative:
     for x, y, r in obstacles.tolist():
         if abs(x) < 1e3:
             ax.add_patch(Circle((x, y), r, color="black", zorder=2))
-    pairs = _drawn_edges(final, formation.edge_mask.cpu(), ~scripted)
+    pairs = drawn_edges(final, formation.edge_mask.cpu(), ~scripted)
     ax.add_collection(LineCollection(final[pairs].numpy(), colors="tab:gray", linewidths=0.6, alpha=0.6, zorder=1))
     colours = ["tab:orange" if s else "tab:blue" for s in scripted.tolist()]
     ax.add_collection(LineCollection(path[: t + 1].transpose(0, 1).numpy(), colors=colours, linewidths=1, alpha=0.7))

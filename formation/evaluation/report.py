@@ -22,13 +22,12 @@ import torch
 import formation.task.reward as R
 from formation.config.schema import SlotFrame
 from formation.evaluation.metrics import METRIC_DEFINITIONS, first_episode_mask
+from formation.evaluation.plots import drawn_edges
 
 __all__ = ["episodes_for_player", "fitted_slots", "write_report", "PLAYER_NUMBERS"]
 
 #: at most this many coordinates are embedded (about 8 MB of JSON): a large team plays its first episodes only
 PLAYER_NUMBERS = 1_500_000
-#: beyond this many agents each agent's 3 nearest edges are drawn, not the whole formation graph (as plots.py does)
-DRAWN_GRAPH_UP_TO = 30
 _PAGE = Path(__file__).with_name("report_page.html")
 
 
@@ -41,18 +40,6 @@ def fitted_slots(final: torch.Tensor, goal: torch.Tensor, offsets: torch.Tensor,
     mirrored = R.slot_targets(final, goal, offsets * offsets.new_tensor([1.0, -1.0]), active, fit_rotation=True)
     residual = lambda slots: ((slots - final).square().sum(-1) * active).sum(-1)  # noqa: E731
     return torch.where((residual(mirrored) < residual(turned))[:, None, None], mirrored, turned)
-
-
-def _drawn_edge_pairs(edge_mask: torch.Tensor, final: torch.Tensor) -> list[list[int]]:
-    """``[[i, j], ...]`` the formation edges the player draws: all of them up to ``DRAWN_GRAPH_UP_TO`` agents,
-    beyond that each agent's 3 nearest at its final position."""
-    n = edge_mask.shape[-1]
-    if n > DRAWN_GRAPH_UP_TO:
-        distance = torch.cdist(final, final).masked_fill(~edge_mask, float("inf"))
-        nearest = distance.topk(min(3, n - 1), largest=False).indices
-        edge_mask = torch.zeros_like(edge_mask).scatter_(1, nearest, True) & edge_mask
-    i, j = torch.nonzero(torch.triu(edge_mask | edge_mask.T, diagonal=1), as_tuple=True)
-    return torch.stack([i, j], -1).tolist()
 
 
 def episodes_for_player(rollout, task, metrics: dict | None = None, fit_slots: bool = False, limit: int = PLAYER_NUMBERS) -> dict:
@@ -83,7 +70,7 @@ def episodes_for_player(rollout, task, metrics: dict | None = None, fit_slots: b
             slots = fitted_slots(final, goal, offsets, active).cpu()
         else:
             slots = R.slot_targets(final, goal, offsets, active, task.rewarder.slot_frame is SlotFrame.fit).cpu()
-    edge_mask = team.edges.expand(count, n, n) & active[:, :, None] & active[:, None, :]
+    edges = team.edges.expand(count, n, n).cpu()
     obstacles = rollout["obstacles"][:count, 0].cpu() if "obstacles" in keys else torch.zeros(count, 0, 3)
     present, scripted = team.present.expand(count, n).cpu(), team.noncooperative.expand(count, n).cpu()
     rounded = lambda t: torch.round(t * 100).div(100).tolist()  # noqa: E731
@@ -106,7 +93,7 @@ def episodes_for_player(rollout, task, metrics: dict | None = None, fit_slots: b
         "paths": [rounded(paths[e, : lengths[e] + 1]) for e in range(count)],
         "goal": rounded(goal.cpu()),
         "slots": None if slots is None else rounded(slots),
-        "edges": [_drawn_edge_pairs(edge_mask[e].cpu(), final[e].cpu()) for e in range(count)],
+        "edges": [drawn_edges(final[e].cpu(), edges[e], active[e].cpu()).tolist() for e in range(count)],
         "obstacles": [[o for o in rounded(obstacles[e]) if abs(o[0]) < 1e3] for e in range(count)],
         "present": present.tolist(),
         "scripted": scripted.tolist(),

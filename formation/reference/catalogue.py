@@ -13,12 +13,12 @@ import re
 from pathlib import Path
 
 from formation.cli.entry import EVALUATE_SHORT_KEYS
+from formation.cli.store import CONF
 from formation.deploy.policies import policies_root, shipped_names
 from formation.reference.config import table_cell
 
 __all__ = ["GROUPS", "option_summary", "group_defaults", "card_summary", "markdown"]
 
-CONF = Path(__file__).resolve().parents[2] / "conf"
 #: ``group -> what choosing it changes``, in the order a command line reads them
 GROUPS = {
     "formation": "the shape and the number of agents",
@@ -48,17 +48,15 @@ def option_summary(path: Path) -> str:
 
 
 def group_defaults() -> dict[str, str]:
-    """``group -> the option python train.py composes`` (``conf/config.yaml``'s defaults list)."""
-    from omegaconf import OmegaConf
+    """``group -> the option python train.py composes`` with nothing on the line: Hydra's own record of the choices."""
+    from hydra import compose, initialize_config_dir
 
-    out = {}
-    for entry in OmegaConf.load(CONF / "config.yaml").defaults:
-        if isinstance(entry, str) or entry is None:
-            continue
-        for group, option in entry.items():
-            if option is not None:
-                out[group] = str(option)
-    return out
+    from formation.cli.store import register_configs
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        choices = compose("config", return_hydra_config=True).hydra.runtime.choices
+    return {group: str(option) for group, option in choices.items() if option is not None and not group.startswith("hydra/")}
 
 
 def card_summary(card: Path) -> str:

@@ -21,11 +21,11 @@ from pathlib import Path
 from typing import Any
 
 from formation.algorithms import ALGORITHMS
+from formation.cli.store import CONF
 from formation.config.schema import Config
 
 __all__ = ["field_comments", "yaml_comments", "schema_rows", "reference_sections", "table_cell", "markdown"]
 
-CONF = Path(__file__).resolve().parents[2] / "conf"
 # the file of each group whose comments stand in for a field that has none in its dataclass (each sets every key)
 _BASE_FILES = {
     "formation": "formation/v.yaml",

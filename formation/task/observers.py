@@ -28,6 +28,14 @@ from formation.task.teams import MIXED, Team, TeamPool
 __all__ = ["Observer", "observation_dim"]
 
 
+def shortened(vectors: Tensor, length: float) -> Tensor:
+    """``(..., 2)`` ``vectors`` with their directions kept and their lengths cut to at most ``length`` (0: as they are)."""
+    if not length:
+        return vectors
+    norm = torch.linalg.vector_norm(vectors, dim=-1, keepdim=True)
+    return vectors * (length / norm.clamp_min(1e-12)).clamp(max=1.0)
+
+
 def observation_dim(n_agents: int, mode: ObservationMode, observed_obstacles: int = 0, observed_neighbours: int = 0) -> int:
     """Length of one agent's observation vector (in ``slot`` mode independent of ``n_agents``)."""
     mode = ObservationMode(mode)
@@ -149,9 +157,7 @@ class Observer:
         whatever the team."""
         slots = R.slot_targets(positions, goal_b[:, 0], team.offsets, team.active, self.fit_slots)
         to_goal = goal_b - positions
-        if self.config.goal_clip:
-            norm = torch.linalg.vector_norm(to_goal, dim=-1, keepdim=True)
-            to_goal = to_goal * (self.config.goal_clip / norm.clamp_min(1e-12)).clamp(max=1.0)
+        to_goal = shortened(to_goal, self.config.goal_clip)
         to_slot = slots - positions
         axes = agent_axes(team.offsets).expand_as(positions) if self.own_axes else None
         if axes is not None:
@@ -184,9 +190,7 @@ class Observer:
             expanded = obstacles.unsqueeze(1).expand(e, n, -1, 3)
             chosen = expanded.gather(2, nearest.unsqueeze(-1).expand(e, n, k, 3))
             offset = chosen[..., :2] - positions.unsqueeze(2)
-            if self.config.goal_clip:  # as far as the goal at most: unclipped, a far obstacle's 10-20 m broke learning
-                norm = torch.linalg.vector_norm(offset, dim=-1, keepdim=True)
-                offset = offset * (self.config.goal_clip / norm.clamp_min(1e-12)).clamp(max=1.0)
+            offset = shortened(offset, self.config.goal_clip)  # as the goal: unclipped, a far obstacle's 10-20 m broke learning
             if axes is not None:
                 offset = to_agent_frame(offset, axes.unsqueeze(2))
             relative = torch.cat([offset, chosen[..., 2:]], dim=-1)
