@@ -77,8 +77,9 @@ def profile(frames: int, overrides: list[str]) -> dict:
     import torch
     from hydra import compose, initialize_config_dir
 
-    from formation.cli.store import as_config, register_configs
-    from formation.training.trainer import Trainer
+    from layout import training_entry
+
+    as_config, register_configs, Trainer, _ = training_entry()
 
     register_configs()
     conf = Path(__import__("formation").__file__).resolve().parents[1] / "conf"

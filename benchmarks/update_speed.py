@@ -34,9 +34,9 @@ def measure(device: str, compiled: bool | None, overrides: list[str], seconds: f
     import torch
     from hydra import compose, initialize_config_dir
 
-    from formation.cli.store import as_config, register_configs
-    from formation.runs.provenance import cpu_name
-    from formation.training.trainer import Trainer
+    from layout import training_entry
+
+    as_config, register_configs, Trainer, cpu_name = training_entry()
 
     register_configs()
     conf = Path(__import__("formation").__file__).resolve().parents[1] / "conf"
