@@ -76,7 +76,6 @@ def profile(frames: int, overrides: list[str]) -> dict:
     """Train ``frames`` frames with timers; returns seconds per part, the wall time and the rates."""
     import torch
     from hydra import compose, initialize_config_dir
-
     from layout import training_entry
 
     as_config, register_configs, Trainer, _ = training_entry()

@@ -53,7 +53,7 @@ def measure(overrides: list[str], repeats: int = 5, updates_per_repeat: int = 50
     n, algo, env = trainer.n_agents, cfg.algo, trainer.env.base_env
     rows = td3.batch_env_steps * n
     obs = env.obs_dim
-    critic_in = obs + 2 if algo.critic.value == "local" else n * (obs + 2)
+    critic_in = obs + 2  # the local critic Q(o_i, a_i)
     fa = mlp_flops([obs, *cfg.model.actor_cells, 2], rows)
     fc = mlp_flops([critic_in, *cfg.model.critic_cells, 1], rows)
     flops_per_update = 8 * fc + fa + (3 * fa + 4 * fc) / algo.policy_delay
@@ -93,7 +93,7 @@ def main(overrides: list[str]) -> None:
     cfg, algo = m["cfg"], m["cfg"].algo
     print(
         f"torch {torch.__version__}, {torch.get_num_threads()} threads; {cfg.formation.name}-{m['n']}, "
-        f"{m['envs']} envs, batch {m['rows']} agent rows, actor {cfg.model.actor_cells}, critic {cfg.model.critic_cells} ({algo.critic.value})"
+        f"{m['envs']} envs, batch {m['rows']} agent rows, actor {cfg.model.actor_cells}, critic {cfg.model.critic_cells}"
     )
     print("| measure | median of 5 |\n|---|---:|")
     print(f"| collection (actor in the loop, exploration noise) | {m['collect']:,.0f} frames/s |")

@@ -33,7 +33,6 @@ def measure(device: str, compiled: bool | None, overrides: list[str], seconds: f
     """Updates/s and collection frames/s of one variant in this process."""
     import torch
     from hydra import compose, initialize_config_dir
-
     from layout import training_entry
 
     as_config, register_configs, Trainer, cpu_name = training_entry()

@@ -3,7 +3,7 @@
     .venv/bin/python experiments/slot_oracle.py [--formation diamond] [--agents 10] [--episodes 1000]
 
 Slots are the formation's offsets about the goal, rotated by the best-fit rotation (``fit``) or
-not (``world``), exactly as ``reward=slots`` defines them. Same scenarios and metrics as
+not (``world``), exactly as the slot term (``reward.c_slot``) defines them. Same scenarios and metrics as
 ``evaluate.py`` (seed 2024). On diamond-10 the paths cross: many contacts, no strict success.
 """
 

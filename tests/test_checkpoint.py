@@ -91,9 +91,9 @@ def test_config_mismatches_name_the_keys():
 
 
 def test_a_key_newer_than_the_checkpoint_is_compared_at_its_default():
-    saved = {"env": {"observation": "relative"}}  # written before env.observed_neighbours existed
-    assert config_mismatches(saved, {"env": {"observation": "relative", "observed_neighbours": 0}}, ("env",), SCHEMA_DEFAULTS) == []
-    diffs = config_mismatches(saved, {"env": {"observation": "relative", "observed_neighbours": 4}}, ("env",), SCHEMA_DEFAULTS)
+    saved = {"env": {"observation": "paper"}}  # written before env.observed_neighbours existed
+    assert config_mismatches(saved, {"env": {"observation": "paper", "observed_neighbours": 0}}, ("env",), SCHEMA_DEFAULTS) == []
+    diffs = config_mismatches(saved, {"env": {"observation": "paper", "observed_neighbours": 4}}, ("env",), SCHEMA_DEFAULTS)
     assert diffs == ["env.observed_neighbours: 0 in the checkpoint, 4 requested"]
 
 

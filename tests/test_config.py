@@ -97,7 +97,7 @@ def test_the_root_files_hold_the_loop_and_evaluation_defaults(file, section, sch
 
 
 def test_a_checkpoint_of_before_the_clean_up_loads_unless_it_used_a_removed_switch():
-    from formation.cli.store import REMOVED_IN, as_config, default_config
+    from formation.cli.store import REMOVED_KEYS, as_config, default_config
     from formation.config.schema import ConfigError
 
     saved = to_dict(default_config())
@@ -105,8 +105,42 @@ def test_a_checkpoint_of_before_the_clean_up_loads_unless_it_used_a_removed_swit
     saved["algo"].update(bf16=False, deploy_polyak=0.9995)
     assert as_config(saved) == default_config()
     saved["reward"]["margin"] = 0.25
-    with pytest.raises(ConfigError, match=rf"reward.margin = 0.25: this switch was removed after commit {REMOVED_IN}"):
+    with pytest.raises(ConfigError, match=rf"reward.margin = 0.25: this switch was removed after commit {REMOVED_KEYS['reward.margin'].commit}"):
         as_config(saved)
+
+
+@pytest.mark.parametrize(
+    "group, key, value",
+    [
+        ("model", "activation", "tanh"),
+        ("model", "critic_norm", True),
+        ("algo", "critic", "centralized"),
+        ("algo", "loss_function", "l1"),
+        ("algo", "max_grad_norm", 1.0),
+        ("env", "start_grid", 4),
+        ("formation", "edges", [[0, 1]]),
+        ("env", "observation", "relative"),
+    ],
+)
+def test_a_checkpoint_of_0_4_loads_unless_it_used_a_switch_of_the_second_prune(group, key, value):
+    """Issue 46's prune: a 0.4 TD3 checkpoint holds these keys at their neutral values and loads; one that set another
+    value stops with the key and the commit to run. MAPPO keeps algo.critic and algo.max_grad_norm."""
+    from formation.cli.store import REMOVED_KEYS, as_config, default_config
+    from formation.config.removed import REMOVED_VALUES
+    from formation.config.schema import ConfigError
+
+    saved = to_dict(default_config())
+    saved["model"].update(activation="relu", critic_norm=False)  # as every 0.4 checkpoint holds them
+    saved["algo"].update(critic="local", loss_function="l2", max_grad_norm=None)
+    saved["env"]["start_grid"], saved["formation"]["edges"] = 0, None
+    assert as_config(saved) == default_config()
+    saved[group][key] = value
+    dotted = f"{group}.{key}"
+    commit = REMOVED_KEYS[dotted].commit if dotted in REMOVED_KEYS else REMOVED_VALUES[dotted, value]
+    with pytest.raises(ConfigError, match=rf"^{group}.{key} = .*: this switch was removed after commit {commit}"):
+        as_config(saved)
+    mappo = to_dict(default_config("mappo"))
+    assert as_config({**mappo, "algo": {**mappo["algo"], "critic": "local", "name": "ippo"}}).algo.critic.value == "local"
 
 
 def test_the_generated_reference_names_every_key_with_its_comment():

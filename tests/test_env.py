@@ -33,7 +33,7 @@ def zero_action(env):
 
 
 @pytest.mark.parametrize("name", sorted(BUILTIN_SHAPES))
-@pytest.mark.parametrize("mode", ["paper", "relative", "slot"])
+@pytest.mark.parametrize("mode", ["paper", "slot"])
 @pytest.mark.parametrize("num_envs", [1, 64])
 def test_check_env_specs(name, mode, num_envs):
     env = FormationEnv(make_formation(name), num_envs=num_envs, observation=mode, seed=1)
@@ -54,14 +54,14 @@ def test_check_env_specs_with_observed_obstacles_and_noise():
 
 
 def test_observed_neighbours_are_the_k_nearest_nearest_first():
-    env = FormationEnv(make_formation("x"), num_envs=2, seed=0, observation="relative", observed_neighbours=2, obs_noise=0.0)
+    env = FormationEnv(make_formation("x"), num_envs=2, seed=0, observation="paper", observed_neighbours=2, obs_noise=0.0)
     check_env_specs(env)
     place(env, [[0.0, 0.0], [5.0, 0.0], [0.0, -1.5], [9.0, 9.0], [1.0, 0.0]], goal=[3.0, 3.0])
     obs = env.step(zero_action(env))["next", "agents", "observation"][0]
-    assert obs.shape[-1] == observation_dim(5, "relative", observed_neighbours=2) == 2 * 5 + 4 + 5
+    assert obs.shape[-1] == observation_dim(5, "paper", observed_neighbours=2) == 2 * 6 + 4 + 5
     # agent 0: nearest agent 4 at (1, 0), then agent 2 at (0, -1.5); the block follows the index-ordered one
-    torch.testing.assert_close(obs[0, 10:14], torch.tensor([1.0, 0.0, 0.0, -1.5]))
-    torch.testing.assert_close(obs[0, 14:], torch.eye(5)[0])
+    torch.testing.assert_close(obs[0, 12:16], torch.tensor([1.0, 0.0, 0.0, -1.5]))
+    torch.testing.assert_close(obs[0, 16:], torch.eye(5)[0])
 
 
 def test_slot_observation_layout_and_any_team_size():
@@ -190,7 +190,7 @@ def test_agent_frame_slot_keeps_world_axes_on_a_slot_at_the_goal():
 @pytest.mark.parametrize(
     "kw, message",
     [
-        (dict(observation="relative", agent_frame="slot"), "env.agent_frame = slot .* needs env.observation = slot .got relative."),
+        (dict(observation="paper", agent_frame="slot"), "env.agent_frame = slot .* needs env.observation = slot .got paper."),
         (dict(observation="slot", agent_frame="slot"), "and reward.slot_frame = world .got fit."),
     ],
 )
@@ -204,9 +204,9 @@ def test_agent_frame_slot_needs_the_slot_observation_and_world_slots(kw, message
     [
         (dict(observation="slot", observed_neighbours=3, neighbour_radius=-1.0), "env.neighbour_radius must be >= 0"),
         (dict(observation="slot", goal_clip=-1.0), "env.goal_clip must be >= 0"),
-        (dict(observation="relative", goal_clip=4.0), "env.goal_clip = 4.0 needs env.observation = slot"),
+        (dict(observation="paper", goal_clip=4.0), "env.goal_clip = 4.0 needs env.observation = slot"),
         (dict(observation="slot", observed_neighbours=0, neighbour_radius=2.0), "env.observed_neighbours is 0"),
-        (dict(observation="relative", observed_neighbours=2, neighbour_radius=2.0), "needs env.observation = slot"),
+        (dict(observation="paper", observed_neighbours=2, neighbour_radius=2.0), "needs env.observation = slot"),
     ],
 )
 def test_bad_neighbour_radius_is_named(kw, message):
@@ -230,8 +230,8 @@ def test_paper_observation_layout():
     torch.testing.assert_close(obs[:, 1], expected)
 
 
-def test_relative_observation_is_translation_invariant():
-    env = FormationEnv(make_formation("x"), num_envs=3, observation="relative", seed=0)
+def test_slot_observation_is_translation_invariant():
+    env = FormationEnv(make_formation("x"), num_envs=3, observation="slot", observed_neighbours=2, seed=0)
     env.reset()
     obs = env._observe(env._positions, env._goal)
     shifted = env._observe(env._positions + torch.tensor([5.0, -3.0]), env._goal + torch.tensor([5.0, -3.0]))
@@ -483,7 +483,6 @@ def test_obstacles_are_placed_clear_of_starts_and_penalised():
         (dict(noncooperative=[0, 1, 2]), "at least one agent must be cooperative"),
         (dict(num_envs=0), "env.num_envs must be >= 1, got 0"),
         (dict(goal_distance_min=5.0, goal_distance_max=1.0), "goal_distance_min <= env.goal_distance_max"),
-        (dict(start_grid=1), "env.start_grid = 1 has 1 start cells for 3 agents"),
         (dict(obstacles=ObstacleConfig(count=1, observed=2)), "env.obstacles.observed = 2 must lie in 0..obstacles.count = 1"),
         (dict(reward=RewardConfig(c_near=-1.0, d_near=0.5)), "reward.d_near = 0.5 must exceed reward.d_safe = 1.0"),
     ],

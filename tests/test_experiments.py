@@ -56,6 +56,7 @@ def test_every_script_has_a_smoke_test():
         "contact_diagnosis",
         "dip_rate",
         "draw_formations",
+        "fingerprint",
         "generalist_map",
         "generalist_scaling",
         "generalist_table",
@@ -179,6 +180,19 @@ def test_the_scale_suite_evaluates_each_seed_of_a_run(generalist, monkeypatch, c
     row = json.loads((tmp_path / "validation.json").read_text())["rows"]["x-13, agent 3 non-cooperative"]
     assert set(row) == {f"{generalist.name}/seed_0", f"{generalist.name}/seed_1"} and "| x-13, agent 3 non-cooperative |" in out
     assert all(r["infeasible"] == 0.0 for r in row.values()), row  # the centre goes to the intruder
+
+
+def test_the_fingerprint_of_a_case_is_its_own_twice(monkeypatch, capsys, tmp_path):
+    """Two fingerprints of the defaults, each trained in its own process, are the same; a changed one is not."""
+    for name in ("a", "b"):
+        run_script("fingerprint", "--cases", "default", "--out", str(tmp_path / f"{name}.json"), monkeypatch=monkeypatch, capsys=capsys)
+    out = run_script("fingerprint", "--compare", str(tmp_path / "a.json"), str(tmp_path / "b.json"), monkeypatch=monkeypatch, capsys=capsys)
+    assert out.strip() == "default: SAME"
+    changed = json.loads((tmp_path / "b.json").read_text())
+    changed["default"]["losses"][-1] += 1e-6
+    (tmp_path / "b.json").write_text(json.dumps(changed))
+    out = run_script("fingerprint", "--compare", str(tmp_path / "a.json"), str(tmp_path / "b.json"), monkeypatch=monkeypatch, capsys=capsys)
+    assert out.strip() == "default: DIFF"
 
 
 def test_scripts_without_a_run(monkeypatch, capsys, tmp_path):

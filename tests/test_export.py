@@ -11,14 +11,14 @@ from formation.envs.native import make_env
 from formation.runs.checkpoint import save_checkpoint
 from tests.test_train import compose_config
 
-WORLD_AXES = ["env=paper", "env.observation=relative"]
+WORLD_AXES = ["env=paper"]
 
 
 @pytest.mark.parametrize(
     "overrides",
     [
         WORLD_AXES,
-        [*WORLD_AXES, "formation=x", "formation.n_agents=5", "env.observed_neighbours=2", "model.activation=tanh"],
+        [*WORLD_AXES, "formation=x", "formation.n_agents=5", "env.observed_neighbours=2"],
         ["env.agent_frame=world"],
     ],
 )

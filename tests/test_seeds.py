@@ -11,33 +11,19 @@ from tests.test_train import PPO_TINY, TINY, compose_config, run_evaluate, run_t
 
 
 @pytest.mark.parametrize(
-    "centralized, share, norm",
-    [(False, True, False), (True, False, False), (False, False, False), (False, True, True), (True, False, True)],
-    ids=["shared", "per-agent-centralized", "per-agent-local", "shared-layernorm", "per-agent-centralized-layernorm"],
+    "centralized, share",
+    [(False, True), (True, False), (False, False)],
+    ids=["shared", "per-agent-centralized", "per-agent-local"],
 )
-def test_a_stacked_network_is_k_independent_networks(centralized, share, norm):
+def test_a_stacked_network_is_k_independent_networks(centralized, share):
     torch.manual_seed(0)
-    norm_kwargs = dict(norm_class=torch.nn.LayerNorm, norm_kwargs=[{"normalized_shape": 16}] * 2) if norm else {}
 
     def plain():
-        return MultiAgentMLP(
-            n_agent_inputs=6,
-            n_agent_outputs=2,
-            n_agents=3,
-            centralized=centralized,
-            share_params=share,
-            num_cells=[16, 16],
-            activation_class=torch.nn.Tanh,
-            **norm_kwargs,
-        )
+        shape = dict(n_agent_inputs=6, n_agent_outputs=2, n_agents=3, num_cells=[16, 16])
+        return MultiAgentMLP(**shape, centralized=centralized, share_params=share, activation_class=torch.nn.ReLU)
 
     singles = [plain() for _ in range(3)]
-    if norm:  # LayerNorm's affine away from its initial 1 and 0, so that the copy is tested
-        for single in singles:
-            for key, value in single.params.items(True, True):
-                if key[0] in ("1", "4"):  # the MLP's modules: Linear, LayerNorm, Tanh, Linear, LayerNorm, Tanh, Linear
-                    value.data.add_(torch.randn_like(value) * 0.3)
-    stacked = SeedStackedMLP(3, 6, 2, [16, 16], "tanh", n_agents=1 if share else 3, centralized=centralized, norm=norm)
+    stacked = SeedStackedMLP(3, 6, 2, [16, 16], n_agents=1 if share else 3, centralized=centralized)
     for k, single in enumerate(singles):
         stacked.copy_member_from(k, single)
     x = torch.randn(3 * 5, 4, 3, 6)  # seed-major: rows 5k .. 5k + 4 are seed k's
@@ -49,13 +35,8 @@ def test_a_stacked_network_is_k_independent_networks(centralized, share, norm):
 
 
 def _layer_map(mlp: MultiAgentMLP) -> dict[str, tuple[str, str, int]]:
-    """A plain network's layer name -> the stacked network's ``(weights, biases, index)``: linear layers
-    in ``weights`` / ``biases``, LayerNorms in ``norm_weights`` / ``norm_biases``."""
-    norms = [name for name, module in mlp._empty_net.named_modules() if isinstance(module, torch.nn.LayerNorm)]
-    return {
-        **{name: ("weights", "biases", i) for i, name in enumerate(_linear_names(mlp))},
-        **{name: ("norm_weights", "norm_biases", i) for i, name in enumerate(norms)},
-    }
+    """A plain network's layer name -> the stacked network's ``(weights, biases, index)``."""
+    return {name: ("weights", "biases", i) for i, name in enumerate(_linear_names(mlp))}
 
 
 def _member_slices(stacked: TensorDict, k: int, single: TensorDict, names: dict | list[str], grad: bool = False, n_seeds: int = 2) -> dict:
@@ -92,24 +73,18 @@ def _copy_member_params(stacked: TensorDict, k: int, single: TensorDict, names: 
         single.get(key).data.copy_(value)
 
 
-@pytest.mark.parametrize(
-    "extra",
-    [[], ["algo.critic=centralized"], ["algo.max_grad_norm=0.05"], ["model.critic_norm=true"]],
-    ids=["local", "centralized", "clipped", "critic-layernorm"],
-)
-def test_one_update_of_k_seeds_equals_k_independent_updates(tmp_path, extra):
+def test_one_update_of_k_seeds_equals_k_independent_updates(tmp_path):
     """Same parameters, same data: one stacked TD3 update (critic, actor, targets) moves each seed's
-    networks exactly as that seed's own update would (loss scaling, per-seed Adam; per-agent
-    centralized critics; the gradient clipped per seed)."""
+    networks exactly as that seed's own update would (loss scaling, per-seed Adam)."""
     from formation.algorithms.td3 import TD3
     from formation.envs.native import make_env
 
-    common = TINY + ["algo.policy_noise=0", "algo.policy_delay=1", "logger=none", *extra]
+    common = TINY + ["algo.policy_noise=0", "algo.policy_delay=1", "logger=none"]
     stacked_cfg, single_cfg = compose_config(common + ["run.seeds=2"]), compose_config(common)
     stacked = TD3(stacked_cfg, make_env(stacked_cfg, num_envs=16), 40, torch.device("cpu"))
     singles = [TD3(single_cfg, make_env(single_cfg), 40, torch.device("cpu")) for _ in range(2)]
     actor_names = _layer_map(singles[0].actor[0].module)
-    critic_names = _layer_map(make_critic(3, 6, single_cfg.model, single_cfg.algo.critic)[1].module)  # layer names only
+    critic_names = _layer_map(make_critic(3, 6, single_cfg.model)[1].module)  # layer names only
 
     def names_of(attr):
         return actor_names if "actor" in attr else critic_names

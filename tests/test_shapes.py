@@ -69,7 +69,6 @@ def test_paper_counts_are_the_defaults():
         (dict(name="custom", a_fm=[[0, 2], [2, 0]], a_gfm=[1, 1, 1]), "A_GFM must have one entry per agent"),
         (dict(name="custom"), "needs either 'points' or both"),
         (dict(name="custom", points=[[0, 0], [2, 0]], n_agents=3), "defines 2 agents but n_agents = 3"),
-        (dict(name="v", edges=[[0, 3]]), "formation edge (0, 3) is not a pair of distinct agents in 0..2"),
     ],
 )
 def test_bad_formations_raise_clear_errors(kwargs, message):
@@ -77,7 +76,7 @@ def test_bad_formations_raise_clear_errors(kwargs, message):
         make_formation(**kwargs)
 
 
-def test_custom_from_points_and_edges():
-    f = make_formation("custom", points=[[0, 0], [2, 0], [0, 2]], edges=[[0, 1]])
-    assert f.n_edges == 1 and f.edge_mask[1, 0] and not f.edge_mask[1, 2]
+def test_custom_from_points_has_the_complete_graph():
+    f = make_formation("custom", points=[[0, 0], [2, 0], [0, 2]])
+    assert f.n_edges == 3 and f.edge_mask[1, 0] and f.edge_mask[1, 2] and not f.edge_mask[1, 1]
     torch.testing.assert_close(f.a_gfm, torch.tensor([0.0, 2.0, 2.0]))

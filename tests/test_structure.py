@@ -10,25 +10,23 @@ from tests.test_train import TINY, compose_config
 
 PACKAGE = Path(__file__).resolve().parents[1] / "formation"
 
-# Mean critic loss per update phase of three tiny runs (local and centralized critics, X-5 with slots
-# and neighbours). First recorded before the task core and the algorithm seam were split out of env.py /
-# trainer.py (Intel Xeon); re-recorded at 0.4.0 (AMD EPYC), whose one gather of a batch's minibatches draws
-# the indices before the updates' smoothing noise instead of between them. With the old draw order (a
-# sampler call per update) 0.4.0's batched update and fused Adam gave the old values to 4 digits, all three
-# runs. Few updates: other CPUs' rounding stays far inside the tolerance.
+# Mean critic loss per update phase of two tiny runs (V-3, and X-5 with slots and neighbours). First recorded
+# before the task core and the algorithm seam were split out of env.py / trainer.py (Intel Xeon); re-recorded at
+# 0.4.0 (AMD EPYC), whose one gather of a batch's minibatches draws the indices before the updates' smoothing noise
+# instead of between them, and again when env.observation=relative, which they observed, was removed (AMD EPYC,
+# docs/notes/removed-switches.md: seven short trainings of the presets gave bit-identical losses and actors before and
+# after that prune). Few updates: other CPUs' rounding stays far inside the tolerance.
 GOLDEN_LOSSES = json.loads(
-    '{"local": [[120, 3.6937200509011747], [160, 3.0527478184551002], [200, 3.6942854706197976], [240, 4.236909701675176]],'
-    ' "centralized": [[120, 0.13408535830676555], [160, 0.026561705209314824], [200, 0.013290354795753957], [240, 0.9196498188190162]],'
-    ' "slots_x5": [[120, 14.754435539245605], [160, 10.299805450439454], [200, 6.939804193377495], [240, 5.433062148094177]]}'
+    '{"local": [[120, 2.247970580123365], [160, 3.4257719058543445], [200, 3.886766529083252], [240, 3.2176431849598885]],'
+    ' "slots_x5": [[120, 6.495816802978515], [160, 4.630625531077385], [200, 1.9724088102579116], [240, 3.1963946714997293]]}'
 )
-# The default reward was `team` when they were recorded, the online actor was the one deployed (algo.deploy=target
+# The default reward was `team` when they were first recorded, the online actor was the one deployed (algo.deploy=target
 # builds a copy of the actor at the start, whose initialisation draws from the seed's stream), and the default env the
-# paper's task with relative observations, without policy selection, two updates a step.
-_THEN = ["algo.deploy=online", "env=paper", "env.observation=relative", "run.select_episodes=0", "algo.updates_per_step=2.0"]
+# paper's task, without policy selection, two updates a step.
+_THEN = ["algo.deploy=online", "env=paper", "run.select_episodes=0", "algo.updates_per_step=2.0"]
 GOLDEN_OVERRIDES = {
     "local": ["reward=team", *_THEN],
-    "centralized": ["reward=team", "algo.critic=centralized", *_THEN],
-    "slots_x5": ["formation=x", "formation.n_agents=5", "reward=slots", "env.observed_neighbours=2", *_THEN],
+    "slots_x5": ["formation=x", "formation.n_agents=5", "reward=team", "reward.c_slot=-1", "reward.c_near=-10", "env.observed_neighbours=2", *_THEN],
 }
 
 

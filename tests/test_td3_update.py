@@ -12,7 +12,7 @@ from tests.test_train import TINY, compose_config
 CASES = {
     "one-seed": [],
     "three-seeds": ["run.seeds=3"],
-    "reward-scale-tanh-smooth-l1": ["algo.reward_scale=0.1", "model.activation=tanh", "algo.loss_function=smooth_l1"],
+    "reward-scale": ["algo.reward_scale=0.1"],
     "x5-two-seeds": ["formation=x", "formation.n_agents=5", "run.seeds=2", "algo.gamma=0.9"],
 }
 
@@ -66,6 +66,24 @@ def test_the_losses_and_their_gradients_are_td3loss(tmp_path, extra):
         assert any(g.abs().sum() > 0 for g in grads)
 
 
+def reference_update(td3, batch) -> None:
+    """One TD3 update through TD3Loss and SoftUpdate themselves: a critic step, every policy_delay-th an actor step
+    and the target update (the mean over K seeds' rows times K: each seed's own mean loss)."""
+    reward = ("next", "agents", "reward")
+    batch.set(reward, batch.get(reward) * td3.config.algo.reward_scale)  # algo.reward_scale: the targets' reward factor
+    td3.updates += 1
+    steps = [(td3.loss.value_loss, td3.optim_critic)]
+    if td3.updates % td3.config.algo.policy_delay == 0:
+        steps.append((td3.loss.actor_loss, td3.optim_actor))
+    for loss_fn, optimizer in steps:
+        loss, _ = loss_fn(batch)
+        optimizer.zero_grad(set_to_none=True)
+        (loss * td3.n_seeds).backward()
+        optimizer.step()
+    if len(steps) == 2:
+        td3.target_updater.step()
+
+
 @pytest.mark.parametrize("extra", [CASES["one-seed"], CASES["three-seeds"]], ids=["one-seed", "three-seeds"])
 def test_whole_updates_leave_the_parameters_td3loss_and_softupdate_leave(tmp_path, extra):
     """Four updates (two actor steps and target updates at policy_delay 2) through the batched path and through
@@ -80,7 +98,7 @@ def test_whole_updates_leave_the_parameters_td3loss_and_softupdate_leave(tmp_pat
         torch.manual_seed(10 + u)
         ours.fast_update(*columns(batches[u]))
         torch.manual_seed(10 + u)
-        theirs.reference_update(batches[u].clone())
+        reference_update(theirs, batches[u].clone())
     assert ours.updates == theirs.updates == 4
     for name in ("actor_network_params", "qvalue_network_params", "target_actor_network_params", "target_qvalue_network_params"):
         mine, reference = getattr(ours.loss, name), getattr(theirs.loss, name)
@@ -89,14 +107,6 @@ def test_whole_updates_leave_the_parameters_td3loss_and_softupdate_leave(tmp_pat
             torch.testing.assert_close(value.data, reference.get(key).data, rtol=1e-4, atol=1e-6, msg=lambda m: f"{name} {key}: {m}")  # noqa: B023 (called at once)
     moved = TensorDict.from_module(filled_trainer(tmp_path / "c", extra)[1]._actor).data
     assert any((moved.get(k) != v).any() for k, v in TensorDict.from_module(ours._actor).data.items(True, True)), "nothing was learnt"
-
-
-def test_the_other_critics_train_through_td3loss(tmp_path):
-    """A centralized critic is not the batched update's: TD3Loss itself trains it."""
-    _, td3 = filled_trainer(tmp_path, ["algo.critic=centralized"])
-    assert td3.fast is None
-    losses = td3.learn(td3.sample(1)[0].unsqueeze(0), frames=10**9)
-    assert set(losses) == {"loss_qvalue", "loss_actor"} and all(isinstance(v, float) for v in losses["loss_qvalue"])
 
 
 # Dynamo reads .grad of the layers' weight views (non-leaf reshapes of the parameters) while it traces: a UserWarning

@@ -69,7 +69,7 @@ def test_bad_mixtures_are_named(config, message):
 
 def test_mixture_needs_the_slot_observation():
     with pytest.raises(ConfigError, match="needs env.observation = slot"):
-        FormationEnv(pool(), EnvConfig(observation="relative"), TEAM_SLOT, num_envs=2)
+        FormationEnv(pool(), EnvConfig(observation="paper"), TEAM_SLOT, num_envs=2)
 
 
 def test_mixed_env_specs_and_absent_agents():

@@ -72,22 +72,21 @@ def tiny_for(overrides):
 @pytest.mark.parametrize(
     "algo, critic, loss",
     [
-        ("td3", "local", "loss_qvalue"),
-        ("td3", "centralized", "loss_qvalue"),
+        ("td3", None, "loss_qvalue"),  # the paper's local critic, the only one of TD3
         ("mappo", "centralized", "loss_critic"),
         ("ippo", "local", "loss_critic"),
     ],
 )
 def test_smoke_run_writes_checkpoints_and_logs(tmp_path, algo, critic, loss):
-    overrides = [f"algo={algo if algo != 'td3' else 'td3_fast'}"]
-    run_train(*tiny_for(overrides), *overrides, "run.total_frames=400", f"algo.critic={critic}", f"hydra.run.dir={tmp_path}")
+    overrides = [f"algo={algo if algo != 'td3' else 'td3_fast'}", *([f"algo.critic={critic}"] if critic else [])]
+    run_train(*tiny_for(overrides), *overrides, "run.total_frames=400", f"hydra.run.dir={tmp_path}")
     for name in ("last.pt", "best.pt"):
         assert (tmp_path / "checkpoints" / name).is_file()
     assert (tmp_path / ".hydra" / "config.yaml").is_file()
     scalars = tmp_path / "logs" / "train" / "scalars"
     assert (scalars / "eval" / "success.csv").is_file() and (scalars / "train" / f"{loss}.csv").is_file()
     state = load_checkpoint(tmp_path / "checkpoints" / "last.pt")
-    assert state["counters"]["frames"] == 400 and state["config"]["algo"]["critic"] == critic
+    assert state["counters"]["frames"] == 400 and state["config"]["algo"].get("critic") == critic
     assert state["algorithm"]["counters"]["updates"] > 0
 
 
@@ -103,7 +102,7 @@ def test_other_loggers_write_inside_the_run_directory(tmp_path, logger, marker):
         (1, ["env.obs_noise=0.05"]),
         (2, []),
         (1, ["experiment=generalist", "formation.n_agents=5", "algo.batch_size=32", "run.time_limit_minutes=0", "env.noncooperative_prob=0.5"]),
-        (1, ["env=vmas", "env.vmas.dynamics=pid", "env.obs_noise=0.05"]),
+        (1, ["env=vmas_pid", "env.obs_noise=0.05"]),
         (1, ["algo=mappo"]),
         (2, ["algo=mappo"]),
     ],
@@ -422,7 +421,7 @@ def test_a_run_cut_by_its_time_limit_before_its_frame_budget_says_so(tmp_path):
         ),
         (["-m", "formation=v,hex"], "error: formation=hex: conf/formation/ has no such option"),
         (["formation=x", "formation.n_agents=6"], "error: formation 'x' cannot take n_agents = 6; it takes N = 4k + 1 >= 5 (paper: 5)"),
-        (["env.observation=relative"], "error: env.neighbour_radius = 1.8 needs env.observation = slot"),
+        (["env.observation=paper"], "error: env.neighbour_radius = 1.8 needs env.observation = slot"),
     ],
 )
 def test_a_team_or_option_that_cannot_be_flown_stops_in_one_line_and_writes_nothing(tmp_path, argv, line):
@@ -448,13 +447,12 @@ def test_every_experiment_preset_builds_its_env(preset):
         ("env.v_max=inf", "env.v_max must be a finite number, got inf"),
         ("env.dt=nan", "env.dt must be a finite number, got nan"),
         ("reward.r_goal=nan", "reward.r_goal must be a finite number, got nan"),
-        ("env.start_grid=-3", "env.start_grid must be >= 0 (0 = automatic), got -3"),
         ("env.fail_step=-7", "env.fail_step must be a step >= 0, or -1 for never, got -7"),
         ("algo.exploration_noise=-0.1", "algo.exploration_noise = -0.1 and algo.exploration_noise_end = 0.05 must be >= 0"),
         ("algo.policy_noise=-1", "algo.policy_noise = -1.0 and algo.noise_clip = 0.5 must be >= 0"),
         ("algo.warmup_frames=-1", "algo.warmup_frames = -1 must be >= 0"),
         ("algo.reward_scale=0", "algo.reward_scale = 0.0 must be > 0"),
-        ("algo.max_grad_norm=0", "algo.max_grad_norm = 0.0 must be > 0 (or null: no clipping)"),
+        ("algo=mappo algo.max_grad_norm=0", "algo.max_grad_norm = 0.0 must be > 0 (or null)"),
         ("model.critic_cells=[128,0]", "model.critic_cells = [128, 0]: every hidden layer needs >= 1 cell"),
         ("run.time_limit_minutes=-1", "run.time_limit_minutes = -1.0 must be >= 0 (0 = no limit)"),
         ("run.keep_checkpoints=-1", "run.keep_checkpoints = -1 must be >= 0"),
@@ -481,13 +479,12 @@ def test_every_experiment_preset_builds_its_env(preset):
         ("env.noncooperative_prob=1.5", "env.noncooperative_prob and env.failure_prob are probabilities in [0, 1], got 1.5"),
         ("env.failure_prob=0.5 env.failed_agents=[1]", "env.failure_prob = 0.5 draws its own failures"),
         ("experiment=generalist formation.shapes=[v,star]", "formation.shapes = ['v', 'star']: unknown ['star']"),
-        ("experiment=generalist env.observation=relative", "formation.name = mixed (teams of several sizes) needs env.observation = slot"),
+        ("experiment=generalist env.observation=paper", "formation.name = mixed (teams of several sizes) needs env.observation = slot"),
         ("experiment=generalist env.noncooperative=[1]", "formation.name = mixed draws its teams per episode"),
         ("experiment=generalist formation.min_agents=13", "need 2 <= formation.min_agents <= formation.n_agents, got 13 and 12"),
         # these went through a train.py subprocess each, 8.5 s of start-up: train.py runs this same check
         ("formation.n_agents=4", "formation 'v' cannot take n_agents = 4; it takes odd N >= 3"),
         ("env.noncooperative=[7]", "env.noncooperative = [7] names agents [7] outside 0..2"),
-        ("model.activation=swish", "model.activation = 'swish'; known: relu, tanh, elu"),
         ("reward.d_near=0.5 reward.c_near=-1", "reward.d_near = 0.5 must exceed reward.d_safe = 1.0"),
         ("+algo.bach_size=10", "algo.bach_size: Key 'bach_size' not in 'TD3Config'"),
         ("+seed2=3", "seed2: Key 'seed2' not in 'Config'"),

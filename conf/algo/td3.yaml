@@ -16,11 +16,8 @@ exploration_anneal_frames: 0
 policy_noise: 0.2              # target smoothing std x v_max (TD3's default; the paper gives none)
 noise_clip: 0.5                # c (Table 1): smoothing noise clip, as a fraction of v_max
 policy_delay: 2                # TD3's delayed actor update (Algorithm 1, "if time to update policy")
-critic: local                  # local: the paper's shared Q(o_i, a_i) | centralized: MATD3
 deploy: online                 # the actor evaluated, saved and exported: online (Algorithm 1) | target (the loss's Polyak average)
 updates_per_step: 1.0          # gradient steps per batched env step (Algorithm 1: one)
 warmup_frames: 5000            # uniform random actions first ("if memory can provide minibatch")
 reward_scale: 1.0              # rewards as they are
-loss_function: l2              # Algorithm 1, line 15: squared error
-max_grad_norm: null
 compile: null                  # torch.compile the update, in CUDA graphs on cuda; null: on cuda only (eager was faster on a 2-core CPU: docs/notes/training-speed.md)

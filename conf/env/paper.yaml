@@ -1,8 +1,8 @@
 # The paper's task (section 4.1): absolute positions observed, agent i flies slot i, world axes, 100 steps.
-# Schema: formation.config.schema.EnvConfig, whose defaults these are; env/default.yaml (the default) is this task with the recipe that learns any team.
+# Schema: formation.config.schema.EnvConfig, whose defaults these are; env/default.yaml (the default) starts from this file and sets the recipe that learns any team.
 backend: native           # native: p <- p + clip(a) dt (this file) | vmas: the same task under VMAS physics (env=vmas)
 vmas:                     # backend = vmas only
-  dynamics: kinematic     # kinematic: the force that makes the velocity the command | pid: VMAS's VelocityController
+  dynamics: kinematic     # kinematic: the force that makes the velocity the command | pid: VMAS's VelocityController (env=vmas_pid)
   collisions: true        # contact forces: agents are discs of diameter reward.d_safe; obstacles colliding landmarks
   substeps: 1             # physics substeps per step (kinematic needs 1)
   pid_gains: [2.0, 6.0, 0.002]   # pid: gain, integral time, derivative time (VMAS's standard form)
@@ -16,8 +16,7 @@ dt: 0.1                   # integration step: p <- p + clip(a, -v_max, v_max) * 
 v_max: 2.0                # action bound: a_High = -a_Low = v_max (paper Table 1: 2)
 goal_distance_min: 4.0    # goal drawn at a uniform distance in [min, max] from the start centroid ...
 goal_distance_max: 8.0    # ... in a uniform random direction, anew every episode
-start_grid: 0             # random starts on a G x G jittered grid of pitch 2 d_safe; 0 = ceil(sqrt(2 N))
-observation: paper        # paper: absolute positions [p_i, p_g, p_j...] + one-hot (section 4.1.1) | relative: the same - p_i | slot: [goal, own slot, k nearest] - p_i
+observation: paper        # paper: absolute positions [p_i, p_g, p_j...] + one-hot (section 4.1.1) | slot: [goal, own slot, k nearest] - p_i
 observed_neighbours: 0    # beyond the paper: the k nearest other agents (0: none)
 slot_assignment: fixed    # fixed: agent i flies slot i (the paper's A_FM / A_GFM rows) | greedy | swap
 train_slot_assignment: null  # the training episodes' slot assignment where it is another (null: slot_assignment's)

@@ -10,6 +10,5 @@ points:            # slot offsets [x, y] from the goal; A_FM and A_GFM are deriv
   - [-4.0, 0.0]
 a_fm: null         # alternatively: explicit N x N desired distances (symmetric, zero diagonal) ...
 a_gfm: null        # ... and N desired distances to the goal (set points: null then)
-edges: null        # formation-graph edges [[i, j], ...]; null = complete graph
 shapes: []         # formation=mixed only: the shapes of its teams
 min_agents: 3      # formation=mixed only: the smallest team

@@ -9,4 +9,3 @@ shapes: [v, x, diamond, line, circle, grid]
 points: null       # custom shapes only
 a_fm: null         # custom shapes only
 a_gfm: null        # custom shapes only
-edges: null        # complete graphs

@@ -6,6 +6,5 @@ spacing: 2.0       # distance between the two closest slots (>= d_safe; default 
 points: null       # custom shapes only
 a_fm: null         # custom shapes only
 a_gfm: null        # custom shapes only
-edges: null        # formation-graph edges [[i, j], ...]; null = complete graph (the paper's sum over j != i)
 shapes: []         # formation=mixed only: the shapes of its teams
 min_agents: 3      # formation=mixed only: the smallest team

@@ -24,13 +24,12 @@ from formation.envs.native import FormationEnv
 __all__ = ["Algorithm", "clip_grad_norm_per_seed_"]
 
 
-def clip_grad_norm_per_seed_(params: list[torch.Tensor], max_norm: float, n_seeds: int, seed_dim: int = 0) -> None:
+def clip_grad_norm_per_seed_(params: list[torch.Tensor], max_norm: float, n_seeds: int) -> None:
     """``torch.nn.utils.clip_grad_norm_`` applied to each seed of seed-stacked parameters on its own.
 
-    Every parameter is seed-major along ``seed_dim`` (``(K * G, ...)``, ``models.SeedStackedMLP``;
-    ``seed_dim = 1`` for TD3Loss's twin critics, stacked in front): seed k's gradient norm is taken
-    over its slices of all of them, and only its slices are scaled, so one seed's large gradient
-    does not shrink another's (torch's clip would take one norm over all K).
+    Every parameter is seed-major along its first dimension (``(K * G, ...)``, ``networks.SeedStackedMLP``):
+    seed k's gradient norm is taken over its slices of all of them, and only its slices are scaled, so one
+    seed's large gradient does not shrink another's (torch's clip would take one norm over all K).
     """
     if n_seeds == 1:
         torch.nn.utils.clip_grad_norm_(params, max_norm)
@@ -39,19 +38,12 @@ def clip_grad_norm_per_seed_(params: list[torch.Tensor], max_norm: float, n_seed
     if not grads:
         return
     for g in grads:
-        if g.dim() <= seed_dim or g.shape[seed_dim] % n_seeds:
-            raise ValueError(f"a parameter of shape {tuple(g.shape)} is not stacked over {n_seeds} seeds along dim {seed_dim}")
-
-    def per_seed(g: torch.Tensor) -> torch.Tensor:  # (K, ...): seed k's slice of g in row k
-        lead = g.shape[:seed_dim]
-        return g.reshape(*lead, n_seeds, -1).movedim(seed_dim, 0)
-
-    norms = torch.stack([per_seed(g).pow(2).reshape(n_seeds, -1).sum(1) for g in grads]).sum(0).sqrt()
+        if g.dim() == 0 or g.shape[0] % n_seeds:
+            raise ValueError(f"a parameter of shape {tuple(g.shape)} is not stacked over {n_seeds} seeds along its first dimension")
+    norms = torch.stack([g.reshape(n_seeds, -1).pow(2).sum(1) for g in grads]).sum(0).sqrt()  # (K,)
     factor = (max_norm / (norms + 1e-6)).clamp(max=1.0)  # torch's rule, per seed
     for g in grads:
-        shape = [1] * g.dim()
-        shape[seed_dim] = -1
-        g.mul_(factor.repeat_interleave(g.shape[seed_dim] // n_seeds).reshape(shape))
+        g.mul_(factor.repeat_interleave(g.shape[0] // n_seeds).reshape(-1, *[1] * (g.dim() - 1)))
 
 
 class Algorithm(ABC):

@@ -3,12 +3,10 @@
 * Actor: one MLP shared by all agents (``MultiAgentMLP(share_params=True, centralized=False)``):
   agent i's action depends only on its own observation (decentralized execution). The output
   goes through ``TanhModule``, i.e. tanh scaled to [a_Low, a_High] = [-v_max, v_max].
-* Critic ``local`` (the paper): Q(o_i, a_i), one network shared by all agents.
-* Critic ``centralized`` (MATD3): every agent's observation and action in, one value per agent out,
-  from per-agent networks (a shared centralized network would give every agent the same value,
+* Critic (the paper's): Q(o_i, a_i), one network shared by all agents; TD3Loss makes its twin.
+* ``make_mlp`` builds MAPPO's centralized value too: every agent's observation in, one value per agent
+  out, from per-agent networks (a shared centralized network would give every agent the same value,
   which fits a team reward only; the rewards here are per agent).
-
-TD3Loss makes the twin copy of whichever critic it is given.
 
 With ``n_seeds = K > 1`` (``run.seeds``, independent training runs in one process) every network
 is a ``SeedStackedMLP``: K parameter sets, one per seed, applied by batched matmuls to the K blocks
@@ -28,9 +26,7 @@ from torchrl.modules import MultiAgentMLP, TanhModule
 
 from formation.config.schema import ConfigError, ModelConfig
 
-__all__ = ["make_actor", "make_critic", "make_mlp", "member_actor", "load_policy", "SeedStackedMLP", "validate_model_config", "ACTIVATIONS"]
-
-ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
+__all__ = ["make_actor", "make_critic", "make_mlp", "member_actor", "load_policy", "SeedStackedMLP", "validate_model_config"]
 
 
 class _ConcatObsAction(nn.Module):
@@ -49,8 +45,7 @@ class SeedStackedMLP(nn.Module):
     (``share_params=False``), each on its own agent's input or, ``centralized``, on every agent's
     input concatenated (``(N * n_in)``, ``MultiAgentMLP``'s order). Layer l holds ``weight_l``
     ``(K * n_agents, out, in)`` and ``bias_l`` ``(K * n_agents, out)``, seed-major, initialised as
-    ``nn.Linear`` is; ``norm``: a LayerNorm after each hidden layer, its affine ``(K * n_agents, width)``
-    (``MLP(norm_class=nn.LayerNorm)``'s place: before the activation). Written by hand because it is
+    ``nn.Linear`` is; ReLU between the layers (the paper's). Written by hand because it is
     the cost of every seed run: ``MultiAgentMLP(share_params=False)`` (vmap over parameter sets) made a 5-seed TD3 update
     2.1x a one-seed update here, these batched matmuls 1.5x (2 cores, 128 cells, 258 rows a seed).
     """
@@ -61,18 +56,15 @@ class SeedStackedMLP(nn.Module):
         n_in: int,
         n_out: int,
         cells: list[int],
-        activation: str,
         device=None,
         *,
         n_agents: int = 1,
         centralized: bool = False,
-        norm: bool = False,
     ) -> None:
         super().__init__()
         if centralized and n_agents == 1:
             raise ConfigError("a centralized stacked network needs one network per agent (n_agents = N)")
         self.n_seeds, self.n_agents, self.centralized = n_seeds, n_agents, centralized
-        self.activation = ACTIVATIONS[activation]()
         sizes = [n_in * (n_agents if centralized else 1), *cells, n_out]
         self.weights, self.biases = nn.ParameterList(), nn.ParameterList()
         nets = n_seeds * n_agents
@@ -80,20 +72,13 @@ class SeedStackedMLP(nn.Module):
             bound = 1 / math.sqrt(fan_in)  # nn.Linear's default init, for weight and bias
             self.weights.append(nn.Parameter(torch.empty(nets, fan_out, fan_in, device=device).uniform_(-bound, bound)))
             self.biases.append(nn.Parameter(torch.empty(nets, fan_out, device=device).uniform_(-bound, bound)))
-        self.norm_weights, self.norm_biases = nn.ParameterList(), nn.ParameterList()
-        for width in cells if norm else []:
-            self.norm_weights.append(nn.Parameter(torch.ones(nets, width, device=device)))
-            self.norm_biases.append(nn.Parameter(torch.zeros(nets, width, device=device)))
 
     def _layers(self, h: torch.Tensor) -> torch.Tensor:
         """``(nets, B, in)`` -> ``(nets, B, out)``: every network on its own rows."""
         for layer, (weight, bias) in enumerate(zip(self.weights, self.biases)):
             h = torch.baddbmm(bias.unsqueeze(1), h, weight.transpose(1, 2))
             if layer < len(self.weights) - 1:
-                if self.norm_weights:
-                    h = torch.nn.functional.layer_norm(h, h.shape[-1:])
-                    h = torch.addcmul(self.norm_biases[layer].unsqueeze(1), h, self.norm_weights[layer].unsqueeze(1))
-                h = self.activation(h)
+                h = torch.relu(h)
         return h
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -126,11 +111,8 @@ class SeedStackedMLP(nn.Module):
                 target.data[k * g : (k + 1) * g].copy_(source.data.reshape(g, *target.shape[1:]))
 
     def _named_parameter_pairs(self, mlp: MultiAgentMLP) -> list[tuple[str, nn.Parameter, nn.Parameter]]:
-        """``(name in mlp, weight, bias)`` of every linear layer, then of every LayerNorm."""
-        norms = [name for name, module in mlp._empty_net.named_modules() if isinstance(module, nn.LayerNorm)]
-        if len(norms) != len(self.norm_weights):
-            raise ValueError(f"the MultiAgentMLP has {len(norms)} LayerNorms, this stacked network {len(self.norm_weights)}")
-        return [*zip(_linear_names(mlp), self.weights, self.biases), *zip(norms, self.norm_weights, self.norm_biases)]
+        """``(name in mlp, weight, bias)`` of every linear layer."""
+        return list(zip(_linear_names(mlp), self.weights, self.biases))
 
 
 def _linear_names(mlp: MultiAgentMLP) -> list[str]:
@@ -139,8 +121,6 @@ def _linear_names(mlp: MultiAgentMLP) -> list[str]:
 
 
 def validate_model_config(config: ModelConfig) -> None:
-    if config.activation not in ACTIVATIONS:
-        raise ConfigError(f"model.activation = {config.activation!r}; known: {', '.join(ACTIVATIONS)}")
     for key in ("actor_cells", "critic_cells"):
         cells = list(getattr(config, key))
         if any(c < 1 for c in cells):
@@ -152,23 +132,18 @@ def make_mlp(
     n_out: int,
     n_agents: int,
     cells: list[int],
-    activation: str,
     *,
     centralized: bool,
     share: bool,
     device,
     n_seeds: int = 1,
-    norm: bool = False,
 ):
-    """A multi-agent MLP ``(..., N, n_in)`` -> ``(..., N, n_out)``: ``MultiAgentMLP`` for one seed, a
-    ``SeedStackedMLP`` over a seed-major batch for ``n_seeds > 1``; ``norm``: LayerNorm after each hidden layer."""
-    validate_model_config(ModelConfig(activation=activation))
+    """A multi-agent ReLU MLP ``(..., N, n_in)`` -> ``(..., N, n_out)``: ``MultiAgentMLP`` for one seed, a
+    ``SeedStackedMLP`` over a seed-major batch for ``n_seeds > 1``."""
     if n_seeds > 1:
         if centralized and share:
             raise ConfigError("run.seeds > 1 stacks shared local networks and per-agent networks; not a shared centralized one")
-        return SeedStackedMLP(
-            n_seeds, n_in, n_out, cells, activation, device=device, n_agents=1 if share else n_agents, centralized=centralized, norm=norm
-        )
+        return SeedStackedMLP(n_seeds, n_in, n_out, cells, device=device, n_agents=1 if share else n_agents, centralized=centralized)
     return MultiAgentMLP(
         n_agent_inputs=n_in,
         n_agent_outputs=n_out,
@@ -176,9 +151,8 @@ def make_mlp(
         centralized=centralized,
         share_params=share,
         num_cells=list(cells),
-        activation_class=ACTIVATIONS[activation],
+        activation_class=nn.ReLU,
         device=device,
-        **(dict(norm_class=nn.LayerNorm, norm_kwargs=[{"normalized_shape": c} for c in cells]) if norm else {}),
     )
 
 
@@ -188,7 +162,7 @@ def make_actor(n_agents: int, obs_dim: int, action_spec: Bounded, config: ModelC
     ``action_spec``: the leaf action spec of one env, shape ``(N, 2)``; ``n_seeds > 1``: one policy
     per seed over a seed-major batch.
     """
-    net = make_mlp(obs_dim, 2, n_agents, config.actor_cells, config.activation, centralized=False, share=True, device=device, n_seeds=n_seeds)
+    net = make_mlp(obs_dim, 2, n_agents, config.actor_cells, centralized=False, share=True, device=device, n_seeds=n_seeds)
     return TensorDictSequential(
         TensorDictModule(net, in_keys=[("agents", "observation")], out_keys=[("agents", "param")]),
         TanhModule(in_keys=[("agents", "param")], out_keys=[("agents", "action")], spec=action_spec),
@@ -212,23 +186,10 @@ def load_policy(actor: TensorDictSequential, state: dict) -> TensorDictSequentia
     return actor
 
 
-def make_critic(n_agents: int, obs_dim: int, config: ModelConfig, kind: str = "local", device=None, n_seeds: int = 1) -> TensorDictSequential:
-    """Q-network: ``("agents", "observation")``, ``("agents", "action")`` -> ``("agents", "state_action_value")`` ``(..., N, 1)``."""
-    if kind not in ("local", "centralized"):
-        raise ValueError(f"algo.critic = {kind!r}; known: local, centralized")
-    centralized = kind == "centralized"
-    net = make_mlp(
-        obs_dim + 2,
-        1,
-        n_agents,
-        config.critic_cells,
-        config.activation,
-        centralized=centralized,
-        share=not centralized,
-        device=device,
-        n_seeds=n_seeds,
-        norm=config.critic_norm,
-    )
+def make_critic(n_agents: int, obs_dim: int, config: ModelConfig, device=None, n_seeds: int = 1) -> TensorDictSequential:
+    """The paper's local Q-network Q(o_i, a_i), shared by the agents: ``("agents", "observation")``, ``("agents", "action")``
+    -> ``("agents", "state_action_value")`` ``(..., N, 1)``."""
+    net = make_mlp(obs_dim + 2, 1, n_agents, config.critic_cells, centralized=False, share=True, device=device, n_seeds=n_seeds)
     return TensorDictSequential(
         TensorDictModule(_ConcatObsAction(), in_keys=[("agents", "observation"), ("agents", "action")], out_keys=[("agents", "obs_action")]),
         TensorDictModule(net, in_keys=[("agents", "obs_action")], out_keys=[("agents", "state_action_value")]),

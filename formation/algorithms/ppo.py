@@ -127,12 +127,10 @@ class PPO(Algorithm):
             1,
             n,
             config.model.critic_cells,
-            config.model.activation,
             centralized=centralized,
             share=not centralized,
             device=device,
             n_seeds=k,
-            norm=config.model.critic_norm,
         )
         self.value = ValueOperator(value_net, in_keys=[("agents", "observation")], out_keys=[("agents", "state_value")])
 

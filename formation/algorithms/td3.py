@@ -3,17 +3,17 @@
 Centralized training, decentralized execution: every agent's transitions go to one replay
 buffer and train one shared actor; at run time each agent runs that actor on its own
 observation. The pieces are TorchRL's: ``TensorDictReplayBuffer`` + ``LazyTensorStorage``,
-``AdditiveGaussianModule`` exploration, ``TD3Loss`` (clipped double-Q, target-policy smoothing),
-``SoftUpdate`` (Polyak rho); ``DoneTransform`` (root done -> per-agent done for the loss) is the
-collector's postproc. What TorchRL leaves to the caller is here: the delayed actor update and the
-update-to-data ratio.
+``AdditiveGaussianModule`` exploration, ``TD3Loss`` (clipped double-Q, target-policy smoothing);
+``DoneTransform`` (root done -> per-agent done for the loss) is the collector's postproc. ``TD3Loss``
+defines the losses and ``SoftUpdate`` (Polyak rho) the target update; ``formation.algorithms.td3_update``
+computes both in few batched operator calls (``tests/test_td3_update.py`` holds them equal). What TorchRL
+leaves to the caller is here: the delayed actor update and the update-to-data ratio.
 
 ``run.seeds = K > 1`` trains K independent runs as one: seed-stacked networks
 (``models.SeedStackedMLP``), a replay buffer whose items hold one transition of every seed (seed
 k's column holds only seed k's data) sampled with independent indices per seed, one loss over the
-seed-major batch times K (each seed's gradient is then exactly its own mean loss's), gradient
-clipping per seed, and one Adam over the stacked parameters (elementwise, so equal to K independent
-ones). Local and centralized critics stack alike.
+seed-major batch times K (each seed's gradient is then exactly its own mean loss's), and one Adam
+over the stacked parameters (elementwise, so equal to K independent ones).
 
 ``algo.deploy = target`` evaluates, saves and exports the loss's target actor, the Polyak average
 of the online one, instead of the online actor itself. The collector explores around the online actor
@@ -36,10 +36,10 @@ from torchrl.envs.transforms import DoneTransform
 from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
-from formation.algorithms.base import Algorithm, clip_grad_norm_per_seed_
+from formation.algorithms.base import Algorithm
 from formation.algorithms.networks import make_actor, make_critic
 from formation.algorithms.td3_update import TD3Update
-from formation.config.schema import AlgoConfig, Config, CriticKind, DeployedActor, require
+from formation.config.schema import AlgoConfig, Config, DeployedActor, require
 from formation.envs.native import FormationEnv
 
 __all__ = ["TD3", "TD3Config", "BUFFER_KEYS", "make_exploration", "make_td3_loss", "make_replay_buffer"]
@@ -80,21 +80,18 @@ class TD3Config(AlgoConfig):
     policy_noise: float = 0.2  # target-policy smoothing std, times v_max (TD3's default; not in the paper)
     noise_clip: float = 0.5  # clip of the smoothing noise, times v_max
     policy_delay: int = 2  # critic steps per actor step
-    critic: CriticKind = CriticKind.local
     deploy: DeployedActor = DeployedActor.online  # which actor is evaluated, kept as best/last and exported
     updates_per_step: float = 1.0  # gradient steps per batched env step
     warmup_frames: int = 5_000  # sub-env steps with uniform random actions before learning
     reward_scale: float = 1.0  # rewards are multiplied by this in the critic's targets
-    loss_function: str = "l2"
-    max_grad_norm: Optional[float] = None  # gradient norm clip per seed (null: none)
     compile: Optional[bool] = None  # torch.compile the update, with CUDA graphs on cuda (null: on cuda only; eager is faster on a CPU)
 
 
 class TD3(Algorithm):
-    """Shared actor, twin critics (local or centralized), one replay buffer for all agents."""
+    """Shared actor, twin local critics, one replay buffer for all agents."""
 
     config_class = TD3Config
-    checkpoint_keys = ("model", "algo.critic")
+    checkpoint_keys = ("model",)
 
     def __init__(self, config: Config, env: FormationEnv, frames_per_batch: int, device: torch.device) -> None:
         super().__init__(config, env, frames_per_batch, device)
@@ -104,11 +101,13 @@ class TD3(Algorithm):
         action_spec = env.full_action_spec_unbatched["agents", "action"]
 
         self._actor = make_actor(n, env.obs_dim, action_spec, config.model, device, n_seeds=self.n_seeds)
-        critic = make_critic(n, env.obs_dim, config.model, CriticKind(algo.critic).value, device, n_seeds=self.n_seeds)
+        critic = make_critic(n, env.obs_dim, config.model, device, n_seeds=self.n_seeds)
         self.exploration = make_exploration(algo, action_spec, v_max, frames_per_batch, device)
         self._policy = TensorDictSequential(self._actor, self.exploration)
 
         self.loss = make_td3_loss(self._actor, critic, action_spec, algo, v_max)
+        # the loss's target updater (TorchRL warns about a loss without one); the update runs its step as one
+        # _foreach_lerp_ (TD3Update.soft_update), and the tests run this one beside it
         self.target_updater = SoftUpdate(self.loss, eps=algo.polyak)
         # the deployed target actor as a module of its own, refreshed from the loss's target parameters
         # when asked for (`actor`)
@@ -131,30 +130,23 @@ class TD3(Algorithm):
         self.batch_env_steps = self.buffer.batch_size
         self.updates = 0
         self._update_credit = 0.0
-        self.fast = None  # TD3Loss's losses in few batched operator calls, where it covers the networks (td3_update)
-        if TD3Update.supports(CriticKind(algo.critic).value, config.model.critic_norm):
-            clip = algo.max_grad_norm
-            self.fast = TD3Update(
-                self.loss,
-                n_seeds=self.n_seeds,
-                gamma=algo.gamma,
-                reward_scale=algo.reward_scale,
-                activation=config.model.activation,
-                loss_function=algo.loss_function,
-                polyak=algo.polyak,
-                optim_actor=self.optim_actor,
-                optim_critic=self.optim_critic,
-                clip=(lambda: clip_grad_norm_per_seed_(self.critic_params, clip, self.n_seeds, 1)) if clip else None,
-                clip_actor=(lambda: clip_grad_norm_per_seed_(self.actor_params, clip, self.n_seeds)) if clip else None,
-            )
-            if algo.compile or (algo.compile is None and device.type == "cuda"):
-                self.fast.compile(cudagraphs=device.type == "cuda")
+        # TD3Loss's losses and SoftUpdate's step in few batched operator calls (td3_update)
+        self.fast = TD3Update(
+            self.loss,
+            n_seeds=self.n_seeds,
+            gamma=algo.gamma,
+            reward_scale=algo.reward_scale,
+            polyak=algo.polyak,
+            optim_actor=self.optim_actor,
+            optim_critic=self.optim_critic,
+        )
+        if algo.compile or (algo.compile is None and device.type == "cuda"):
+            self.fast.compile(cudagraphs=device.type == "cuda")
 
     @staticmethod
     def validate(config: Config) -> None:
         algo = config.algo
         checks = [
-            (algo.loss_function in ("l1", "l2", "smooth_l1"), f"algo.loss_function = {algo.loss_function!r}; known: l1, l2, smooth_l1"),
             (0 < algo.gamma <= 1, f"algo.gamma = {algo.gamma} must lie in (0, 1]"),
             (0 <= algo.polyak < 1, f"algo.polyak = {algo.polyak} must lie in [0, 1)"),
             (algo.batch_size >= 1, f"algo.batch_size = {algo.batch_size} must be >= 1"),
@@ -173,12 +165,6 @@ class TD3(Algorithm):
             ),
             (algo.warmup_frames >= 0, f"algo.warmup_frames = {algo.warmup_frames} must be >= 0"),
             (algo.reward_scale > 0, f"algo.reward_scale = {algo.reward_scale} must be > 0"),
-            (algo.max_grad_norm is None or algo.max_grad_norm > 0, f"algo.max_grad_norm = {algo.max_grad_norm} must be > 0 (or null: no clipping)"),
-            (
-                not algo.compile or TD3Update.supports(CriticKind(algo.critic).value, config.model.critic_norm),
-                f"algo.compile = true compiles the batched update, which takes algo.critic = local and model.critic_norm = false "
-                f"(here {CriticKind(algo.critic).value}, {config.model.critic_norm})",
-            ),
         ]
         require(*checks)
 
@@ -237,18 +223,16 @@ class TD3(Algorithm):
             n_updates, self._update_credit = int(self._update_credit), self._update_credit % 1
             if n_updates:
                 data = self.sample(n_updates)
-                columns = [data.get(key) for key in UPDATE_KEYS] if self.fast is not None else None
+                columns = [data.get(key) for key in UPDATE_KEYS]
                 for u in range(n_updates):
-                    out = self.reference_update(data[u]) if columns is None else self.fast_update(*(c[u] for c in columns))
+                    out = self.fast_update(*(c[u] for c in columns))
                     for name, value in out.items():
                         losses.setdefault(name, []).append(value)
             self.exploration.step(1)
         return {name: torch.stack(values).tolist() for name, values in losses.items()}
 
     def update(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
-        """One update on a batch ``(B,)`` (``(K * B,)`` seed-major): the batched one where it covers the networks."""
-        if self.fast is None:
-            return self.reference_update(batch)
+        """One update on a batch ``(B,)`` (``(K * B,)`` seed-major)."""
         return self.fast_update(*(batch.get(key) for key in UPDATE_KEYS))
 
     def fast_update(self, obs, action, next_obs, reward, terminated) -> dict[str, torch.Tensor]:
@@ -258,33 +242,6 @@ class TD3(Algorithm):
         if self.updates % self.config.algo.policy_delay == 0:
             out["loss_actor"] = self.fast.actor_step(obs)
         return out
-
-    def reference_update(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
-        """The same update through ``TD3Loss`` and ``SoftUpdate`` themselves: the critics ``td3_update`` does not
-        cover train here, and the tests hold the batched update equal to it."""
-        algo = self.config.algo
-        if algo.reward_scale != 1.0:
-            batch.set(("next", "agents", "reward"), batch.get(("next", "agents", "reward")) * algo.reward_scale)
-        value_loss = self._descend(self.loss.value_loss, batch, self.optim_critic, self.critic_params, seed_dim=1)  # twins first
-        out = {"loss_qvalue": value_loss}
-        self.updates += 1
-        if self.updates % algo.policy_delay == 0:
-            out["loss_actor"] = self._descend(self.loss.actor_loss, batch, self.optim_actor, self.actor_params)
-            self.target_updater.step()
-        return out
-
-    def _descend(self, loss_fn, batch, optimizer, params, seed_dim: int = 0) -> torch.Tensor:
-        """One optimizer step on ``loss_fn(batch)`` (gradient clipping as configured)."""
-        algo = self.config.algo
-        loss, _ = loss_fn(batch)
-        if self.n_seeds > 1:
-            loss = loss * self.n_seeds  # the mean over K seeds' rows, times K: each seed's own mean loss
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        if algo.max_grad_norm:
-            clip_grad_norm_per_seed_(params, algo.max_grad_norm, self.n_seeds, seed_dim)
-        optimizer.step()
-        return loss.detach() / self.n_seeds
 
     def log_values(self) -> dict[str, float]:
         return {
@@ -355,10 +312,9 @@ def make_td3_loss(actor, critic, action_spec, algo: TD3Config, v_max: float) -> 
         num_qvalue_nets=2,
         policy_noise=algo.policy_noise * v_max,
         noise_clip=algo.noise_clip * v_max,
-        loss_function=algo.loss_function,
+        loss_function="l2",  # Algorithm 1, line 15: the squared TD error (TD3Loss's default is smooth_l1)
         delay_actor=True,
         delay_qvalue=True,
-        deactivate_vmap=CriticKind(algo.critic) is CriticKind.centralized,  # per-agent nets vmap themselves
     )
     loss.set_keys(
         action=("agents", "action"),

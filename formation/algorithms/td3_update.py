@@ -14,13 +14,10 @@ checkpoints save, and every layer of every network of a kind is one ``baddbmm``:
 * no host sync: the losses come back as tensors, read once per collected batch.
 
 Written by hand because no library computes TorchRL's TD3 losses without its per-call overhead; it covers
-the networks of ``formation.algorithms.networks`` with a local critic and no LayerNorm (``TD3Update.supports``); other
-critics use ``TD3Loss`` itself.
+the networks of ``formation.algorithms.networks`` (ReLU MLPs, the local critic) and the squared TD error.
 """
 
 from __future__ import annotations
-
-from typing import Callable
 
 import torch
 import torch.nn.functional as F
@@ -28,9 +25,6 @@ from tensordict import TensorDictBase
 from torchrl.objectives import TD3Loss
 
 __all__ = ["TD3Update", "mlp_layers", "stacked_mlp"]
-
-ACTIVATIONS: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {"relu": torch.relu, "tanh": torch.tanh, "elu": F.elu}
-DISTANCES = {"l2": F.mse_loss, "l1": F.l1_loss, "smooth_l1": F.smooth_l1_loss}
 
 
 def mlp_layers(params: TensorDictBase, lead: int) -> list[tuple[torch.Tensor, torch.Tensor]]:
@@ -60,13 +54,13 @@ def mlp_layers(params: TensorDictBase, lead: int) -> list[tuple[torch.Tensor, to
     return layers
 
 
-def stacked_mlp(h: torch.Tensor, layers: list[tuple[torch.Tensor, torch.Tensor]], activation) -> torch.Tensor:
-    """``(G, R, in)`` -> ``(G, R, out)``: network g of the layers on its rows, one ``baddbmm`` per layer."""
+def stacked_mlp(h: torch.Tensor, layers: list[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
+    """``(G, R, in)`` -> ``(G, R, out)``: ReLU network g of the layers on its rows, one ``baddbmm`` per layer."""
     last = len(layers) - 1
     for i, (w, b) in enumerate(layers):
         h = torch.baddbmm(b.unsqueeze(1), h, w.transpose(1, 2))
         if i < last:
-            h = activation(h)
+            h = torch.relu(h)
     return h
 
 
@@ -86,19 +80,13 @@ class TD3Update:
         n_seeds: int,
         gamma: float,
         reward_scale: float,
-        activation: str,
-        loss_function: str,
         optim_actor: torch.optim.Optimizer,
         optim_critic: torch.optim.Optimizer,
         polyak: float,
-        clip: Callable[[], None] | None = None,
-        clip_actor: Callable[[], None] | None = None,
     ) -> None:
         self.loss, self.k = loss, n_seeds
         self.gamma, self.reward_scale = gamma, reward_scale
-        self.activation, self.distance = ACTIVATIONS[activation], DISTANCES[loss_function]
         self.optim_actor, self.optim_critic = optim_actor, optim_critic
-        self.clip_critic, self.clip_actor = clip, clip_actor
         self.policy_noise, self.noise_clip = float(loss.policy_noise), float(loss.noise_clip)
         self.min_action, self.max_action = loss.min_action, loss.max_action  # (N, 2)
         actor_lead = 1 if n_seeds > 1 else 0
@@ -121,11 +109,6 @@ class TD3Update:
         self.tau = 1.0 - polyak
         self.cudagraphs = False
 
-    @staticmethod
-    def supports(critic: str, critic_norm: bool) -> bool:
-        """Whether this update computes the losses of these networks (else ``TD3Loss`` runs)."""
-        return critic == "local" and not critic_norm
-
     def compile(self, cudagraphs: bool) -> None:
         """``torch.compile`` both steps, as TorchRL's sota scripts and LeanRL do; ``cudagraphs``: in CUDA graphs
         (``mode="reduce-overhead"``, a capturable Adam, ``cudagraph_mark_step_begin`` before each step)."""
@@ -138,7 +121,7 @@ class TD3Update:
     def act(self, layers, obs: torch.Tensor) -> torch.Tensor:
         """The actor on ``obs`` ``(K * B, N, D)`` -> actions ``(K * B, N, 2)`` in the bounds (``TanhModule``'s map)."""
         g = len(layers[0][0])
-        h = stacked_mlp(obs.reshape(g, -1, obs.shape[-1]), layers, self.activation).reshape(*obs.shape[:-1], -1)
+        h = stacked_mlp(obs.reshape(g, -1, obs.shape[-1]), layers).reshape(*obs.shape[:-1], -1)
         low, high = self.action_low, self.action_high
         return low + (high - low) * (h.tanh() + 1) / 2
 
@@ -149,7 +132,7 @@ class TD3Update:
         g = self.k  # seed groups: 1 for one seed
         twins = len(layers[0][0]) // g
         x = x.reshape(1, g, -1, x.shape[-1]).expand(twins, -1, -1, -1).reshape(twins * g, -1, x.shape[-1])
-        return stacked_mlp(x, layers, self.activation).reshape(twins, *obs.shape[:-1])
+        return stacked_mlp(x, layers).reshape(twins, *obs.shape[:-1])
 
     # ---------------------------------------------------------------------------------- losses
     def value_loss(self, obs, action, next_obs, reward, terminated) -> torch.Tensor:
@@ -163,7 +146,7 @@ class TD3Update:
                 reward = reward * self.reward_scale
             target = (reward + self.gamma * (~terminated).int() * next_value).squeeze(-1)  # td0_return_estimate
         value = self.q(self.critics, obs, action)
-        return self.distance(value, target.expand_as(value), reduction="none").sum(0).mean()
+        return F.mse_loss(value, target.expand_as(value), reduction="none").sum(0).mean()  # TD3Loss's l2 distance
 
     def actor_loss(self, obs: torch.Tensor) -> torch.Tensor:
         """``TD3Loss.actor_loss``: minus the first critic's value of the actor's actions (critic detached)."""
@@ -189,8 +172,6 @@ class TD3Update:
         loss = self.value_loss(obs, action, next_obs, reward, terminated)
         self.optim_critic.zero_grad(set_to_none=True)
         (loss * self.k).backward()  # K seeds: each seed's gradient is its own mean loss's
-        if self.clip_critic is not None:
-            self.clip_critic()
         self.optim_critic.step()
         return loss.detach()
 
@@ -198,8 +179,6 @@ class TD3Update:
         loss = self.actor_loss(obs)
         self.optim_actor.zero_grad(set_to_none=True)
         (loss * self.k).backward()
-        if self.clip_actor is not None:
-            self.clip_actor()
         self.optim_actor.step()
         self.soft_update()
         return loss.detach()

@@ -14,7 +14,7 @@ from pathlib import Path
 from hydra.core.config_store import ConfigStore
 
 from formation.algorithms import ALGORITHMS
-from formation.config.removed import REMOVED_IN, REMOVED_KEYS, without_removed_keys
+from formation.config.removed import REMOVED_KEYS, without_removed_keys
 from formation.config.schema import AlgoConfig, Config, ConfigError
 
 __all__ = [
@@ -25,7 +25,6 @@ __all__ = [
     "refuse_unknown_choices",
     "without_removed_keys",
     "REMOVED_KEYS",
-    "REMOVED_IN",
 ]
 
 CONF = Path(__file__).resolve().parents[2] / "conf"

@@ -60,7 +60,6 @@ FORMATION_SCENARIO = "formation"  # env.scenario of the formation task itself (t
 
 class ObservationMode(str, Enum):
     paper = "paper"  # absolute positions [p_i, p_g, p_j (j != i)] + one-hot of i
-    relative = "relative"  # the same relative to p_i (p_i itself dropped) + one-hot of i
     slot = "slot"  # beyond the paper, any N: goal and own slot relative to p_i + the k nearest others (no index, no one-hot)
 
 
@@ -121,7 +120,6 @@ class FormationConfig:
     points: Optional[List[Any]] = None
     a_fm: Optional[List[Any]] = None
     a_gfm: Optional[List[float]] = None
-    edges: Optional[List[List[int]]] = None
     # name = mixed (formation/task/teams.py): every episode its own team, a shape of `shapes` at a size in
     # min_agents .. n_agents (the env's agent slots; smaller teams are padded)
     shapes: List[str] = field(default_factory=list)
@@ -151,7 +149,6 @@ class EnvConfig:
     v_max: float = 2.0
     goal_distance_min: float = 4.0
     goal_distance_max: float = 8.0
-    start_grid: int = 0  # start cells per side (cell = 2 d_safe); 0 = ceil(sqrt(2 N))
     observation: ObservationMode = ObservationMode.paper  # what each agent observes (ObservationMode)
     observed_neighbours: int = 0  # beyond the paper: the k nearest other agents, nearest first (x, y)
     slot_assignment: SlotAssignment = SlotAssignment.fixed  # beyond the paper: which agent flies which slot
@@ -189,9 +186,9 @@ class RewardConfig:
     d_near: float = 1.5  # where the near-miss ramp starts (> d_safe)
 
 
-class CriticKind(str, Enum):
-    local = "local"  # the paper's Q(o_i, a_i), shared by all agents
-    centralized = "centralized"  # MATD3: all observations and actions in, one value per agent
+class CriticKind(str, Enum):  # PPO's value (TD3's critic is the paper's local Q(o_i, a_i))
+    local = "local"  # IPPO: V(o_i), shared by all agents
+    centralized = "centralized"  # MAPPO: all observations in, one value per agent
 
 
 class DeployedActor(str, Enum):
@@ -218,8 +215,6 @@ class AlgoConfig:
 class ModelConfig:
     actor_cells: List[int] = field(default_factory=lambda: [128, 128])
     critic_cells: List[int] = field(default_factory=lambda: [128, 128])
-    activation: str = "relu"
-    critic_norm: bool = False  # LayerNorm after each hidden layer of the critic (before its activation)
 
 
 @dataclass

@@ -30,7 +30,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from formation.algorithms.networks import ACTIVATIONS, _linear_names, load_policy, make_actor
+from formation.algorithms.networks import _linear_names, load_policy, make_actor
 from formation.cli.entry import load_config
 from formation.config.schema import AgentFrame
 from formation.envs.native import make_env
@@ -98,7 +98,7 @@ def onboard_actor(state: dict) -> tuple[nn.Module, int]:
         linear = nn.Linear(sizes[i], sizes[i + 1])
         linear.weight.data.copy_(mlp.params[name]["weight"].data)
         linear.bias.data.copy_(mlp.params[name]["bias"].data)
-        layers += [linear, ACTIVATIONS[config.model.activation]()]
+        layers += [linear, nn.ReLU()]
     layers[-1] = _ScaledTanh(env.config.v_max)  # the head: no activation after the last layer, tanh scaling instead
     module = nn.Sequential(*layers)
     if AgentFrame(config.env.agent_frame) is AgentFrame.slot:

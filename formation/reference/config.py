@@ -29,7 +29,7 @@ __all__ = ["field_comments", "yaml_comments", "schema_rows", "reference_sections
 # the file of each group whose comments stand in for a field that has none in its dataclass (each sets every key)
 _BASE_FILES = {
     "formation": "formation/v.yaml",
-    "env": "env/default.yaml",
+    "env": "env/paper.yaml",
     "reward": "reward/paper.yaml",
     "model": "model/mlp.yaml",
     "logger": "logger/csv.yaml",

@@ -38,9 +38,9 @@ MIN_STEPS = 150
 SETTLE_STEPS = 50
 
 
-def start_grid_side(config: EnvConfig, n_agents: int) -> int:
-    """Cells per side G of the start grid (``env.start_grid``, 0: ceil(sqrt(2 N)))."""
-    return config.start_grid or math.ceil(math.sqrt(2 * n_agents))
+def start_grid_side(n_agents: int) -> int:
+    """Cells per side G of the start grid: ceil(sqrt(2 N)), twice the cells there are agents."""
+    return math.ceil(math.sqrt(2 * n_agents))
 
 
 def time_limit(config: EnvConfig, n_agents: int, slot_radius: float, d_safe: float) -> int:
@@ -48,7 +48,7 @@ def time_limit(config: EnvConfig, n_agents: int, slot_radius: float, d_safe: flo
     grid's corner to the farthest slot (``slot_radius``: the largest A_GFM entry) past a goal at
     ``env.goal_distance_max``, at ``env.v_max``, plus ``SETTLE_STEPS``; at least ``MIN_STEPS``."""
     pitch = 2.0 * max(d_safe, 0.5)
-    start_radius = (start_grid_side(config, n_agents) - 1) * pitch / math.sqrt(2) + pitch / 2
+    start_radius = (start_grid_side(n_agents) - 1) * pitch / math.sqrt(2) + pitch / 2
     trip = config.goal_distance_max + start_radius + slot_radius
     return max(MIN_STEPS, math.ceil(trip / (config.v_max * config.dt)) + SETTLE_STEPS)
 
@@ -94,13 +94,12 @@ class EpisodeSampler:
 
     @staticmethod
     def check(config: EnvConfig, reward: RewardConfig, formation: Formation | TeamPool) -> None:
-        """Reject the values of ``env.goal_distance_*``, ``env.start_grid``, ``env.slot_assignment``, random roles,
+        """Reject the values of ``env.goal_distance_*``, ``env.slot_assignment``, random roles,
         ``env.reassign_on_failure`` and ``env.obstacles`` that the types cannot."""
-        n_agents, mixed = formation.n_agents, isinstance(formation, TeamPool)
+        mixed = isinstance(formation, TeamPool)
         offsets = formation.teams.offsets if mixed else formation.offsets
         name = MIXED if mixed else formation.name
         assigned = SlotAssignment(config.slot_assignment) is not SlotAssignment.fixed
-        grid = start_grid_side(config, n_agents)
         obstacles = config.obstacles
         require(
             (
@@ -111,7 +110,6 @@ class EpisodeSampler:
                 not assigned or offsets is not None,
                 f"env.slot_assignment = {config.slot_assignment} needs slot offsets, and formation {name!r} was given only by its matrices",
             ),
-            (config.start_grid >= 0, f"env.start_grid must be >= 0 (0 = automatic), got {config.start_grid}"),
             (
                 0 <= config.noncooperative_prob <= 1 and 0 <= config.failure_prob <= 1,
                 f"env.noncooperative_prob and env.failure_prob are probabilities in [0, 1], got {config.noncooperative_prob} and "
@@ -130,7 +128,6 @@ class EpisodeSampler:
                 f"env.train_slot_assignment = {config.train_slot_assignment} and env.slot_assignment = {config.slot_assignment}: both "
                 "assign slots (greedy, swap) or neither does (fixed), so that training and evaluation envs have the same specs",
             ),
-            (grid * grid >= n_agents, f"env.start_grid = {grid} has {grid * grid} start cells for {n_agents} agents"),
             (obstacles.count >= 0, f"env.obstacles.count must be >= 0, got {obstacles.count}"),
             (
                 0 < obstacles.radius_min <= obstacles.radius_max,
@@ -148,7 +145,7 @@ class EpisodeSampler:
         self.slot_frame = SlotFrame(reward.slot_frame)
         self.slot_assignment = SlotAssignment(config.slot_assignment)
         self.draws_roles = config.noncooperative_prob > 0 or config.failure_prob > 0
-        self.start_grid = start_grid_side(config, self.n_agents)
+        self.start_grid = start_grid_side(self.n_agents)
 
     def sample(self, rng: torch.Generator, e: int) -> Episodes:
         """``E`` new ``Episodes``; absent agents (of a mixture's smaller teams) start parked far apart."""

@@ -64,6 +64,5 @@ def make_formation_from_config(config) -> Formation | TeamPool:
         points=_number_rows(f.points, "formation.points", width=2),
         a_fm=_number_rows(f.a_fm, "formation.a_fm"),
         a_gfm=f.a_gfm,
-        edges=f.edges,
         d_safe=config.reward.d_safe,
     )

@@ -3,7 +3,6 @@
 * ``paper``: absolute positions ``[p_i, p_g, p_j (j != i)]`` plus a one-hot of the agent. The policy is
   shared: without the one-hot every agent of a formation whose slots differ would see a permutation of
   the same positions and could not tell which slot is its own;
-* ``relative``: the same relative to ``p_i`` (``p_i`` itself dropped), plus the one-hot;
 * ``slot``: the goal, its own slot and its k nearest others, relative to it: no index, so any N.
 
 Composed after each: the k nearest agents again (``env.observed_neighbours``), the k nearest obstacles
@@ -41,8 +40,7 @@ def observation_dim(n_agents: int, mode: ObservationMode, observed_obstacles: in
     mode = ObservationMode(mode)
     if mode is ObservationMode.slot:  # goal, slot, k x (dx, dy), k x present
         return 4 + 3 * observed_neighbours + 3 * observed_obstacles
-    positions = 2 * (n_agents + 1) if mode is ObservationMode.paper else 2 * n_agents
-    return positions + 2 * observed_neighbours + n_agents + 3 * observed_obstacles
+    return 2 * (n_agents + 1) + 2 * observed_neighbours + n_agents + 3 * observed_obstacles  # paper: p_i, p_g, p_j (j != i), one-hot
 
 
 def _drop_diagonal(pairs: Tensor) -> Tensor:
@@ -134,10 +132,7 @@ class Observer:
         goal_b = goal.unsqueeze(1).expand(e, n, 2)
         if self.mode is ObservationMode.slot:
             return self._observe_slots(positions, goal_b, obstacles, rng, pair_dist, team)
-        if self.mode is ObservationMode.paper:
-            parts = [positions, goal_b, _drop_diagonal(positions.unsqueeze(1).expand(e, n, n, 2)).flatten(-2)]
-        else:
-            parts = [goal_b - positions, _drop_diagonal(positions.unsqueeze(1) - positions.unsqueeze(2)).flatten(-2)]
+        parts = [positions, goal_b, _drop_diagonal(positions.unsqueeze(1).expand(e, n, n, 2)).flatten(-2)]
         if self.config.observed_neighbours:
             pair_dist = R.pairwise_distances(positions) if pair_dist is None else pair_dist
             parts.append(self.nearest_neighbours(positions, pair_dist).flatten(-2))

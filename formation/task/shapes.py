@@ -4,8 +4,8 @@ A formation of N agents is described, as in section 3 of the paper, by
 
 * ``a_fm``  ``(N, N)``: desired distance between agents i and j (adjacency matrix of G_FM),
 * ``a_gfm`` ``(N,)``:   desired distance of agent i to the goal (adjacency of G_GFM),
-* ``edge_mask`` ``(N, N)`` bool: the edges of G_FM that the formation term sums over
-  (default: the complete graph, the paper's sum over all j != i).
+* ``edge_mask`` ``(N, N)`` bool: the edges of G_FM that the formation term sums over: the complete
+  graph, the paper's sum over all j != i (a mixture's padded teams: the present agents' pairs).
 
 Built-in shapes are given as slot offsets relative to the goal, ``(N, 2)``, from which
 ``a_fm = cdist(offsets, offsets)`` and ``a_gfm = |offsets|``. Every built-in shape is rescaled so
@@ -148,20 +148,6 @@ def _complete_graph(n: int) -> Tensor:
     return ~torch.eye(n, dtype=torch.bool)
 
 
-def _edge_mask_from_list(n: int, edges: Sequence[Sequence[int]] | None) -> Tensor:
-    if edges is None:
-        return _complete_graph(n)
-    mask = torch.zeros(n, n, dtype=torch.bool)
-    for edge in edges:
-        if len(edge) != 2:
-            raise FormationError(f"formation edge {list(edge)} is not a pair of agent indices")
-        i, j = int(edge[0]), int(edge[1])
-        if not (0 <= i < n and 0 <= j < n) or i == j:
-            raise FormationError(f"formation edge ({i}, {j}) is not a pair of distinct agents in 0..{n - 1}")
-        mask[i, j] = mask[j, i] = True
-    return mask
-
-
 def _min_pairwise_distance(offsets: Tensor) -> tuple[float, int, int]:
     dist = torch.cdist(offsets, offsets).masked_fill(torch.eye(len(offsets), dtype=torch.bool), float("inf"))
     flat = int(dist.argmin())
@@ -201,7 +187,7 @@ def _check_matrices(a_fm: Tensor, a_gfm: Tensor, min_distance: float) -> None:
         raise FormationError(f"A_FM[{i}][{j}] = {a_fm[i, j]:g} asks agents {i} and {j} to stand closer than d_safe = {min_distance:g}")
 
 
-def from_offsets(name: str, offsets: Tensor, edges=None, min_distance: float = 0.0) -> Formation:
+def from_offsets(name: str, offsets: Tensor, min_distance: float = 0.0) -> Formation:
     """A formation from slot offsets ``(N, 2)`` relative to the goal."""
     offsets = torch.as_tensor(offsets, dtype=torch.float32)
     _check_slots(offsets, min_distance)
@@ -210,17 +196,17 @@ def from_offsets(name: str, offsets: Tensor, edges=None, min_distance: float = 0
         name=name,
         a_fm=torch.cdist(offsets, offsets),
         a_gfm=offsets.norm(dim=-1),
-        edge_mask=_edge_mask_from_list(n, edges),
+        edge_mask=_complete_graph(n),
         offsets=offsets,
     )
 
 
-def from_matrices(name: str, a_fm, a_gfm, edges=None, min_distance: float = 0.0) -> Formation:
+def from_matrices(name: str, a_fm, a_gfm, min_distance: float = 0.0) -> Formation:
     """A formation from explicit ``A_FM`` ``(N, N)`` and ``A_GFM`` ``(N,)``."""
     a_fm = torch.as_tensor(a_fm, dtype=torch.float32)
     a_gfm = torch.as_tensor(a_gfm, dtype=torch.float32)
     _check_matrices(a_fm, a_gfm, min_distance)
-    return Formation(name=name, a_fm=a_fm, a_gfm=a_gfm, edge_mask=_edge_mask_from_list(a_fm.shape[0], edges))
+    return Formation(name=name, a_fm=a_fm, a_gfm=a_gfm, edge_mask=_complete_graph(a_fm.shape[0]))
 
 
 def make_formation(
@@ -231,7 +217,6 @@ def make_formation(
     points: Sequence[Sequence[float]] | None = None,
     a_fm: Sequence[Sequence[float]] | None = None,
     a_gfm: Sequence[float] | None = None,
-    edges: Sequence[Sequence[int]] | None = None,
     d_safe: float = 1.0,
 ) -> Formation:
     """Build a formation by name.
@@ -243,18 +228,17 @@ def make_formation(
         points: ``custom`` only, slot offsets ``[[x, y], ...]`` relative to the goal.
         a_fm: ``custom`` only, an explicit ``(N, N)`` matrix of slot distances instead of ``points``.
         a_gfm: ``custom`` only, with ``a_fm``: the ``(N,)`` distances of the slots to the goal.
-        edges: optional list of ``[i, j]`` formation-graph edges (default: complete graph).
         d_safe: slots (or A_FM entries) closer than this are rejected: they would force a collision.
     """
     if name == "custom":
         if (points is None) == (a_fm is None):
             raise FormationError("formation 'custom' needs either 'points' or both 'a_fm' and 'a_gfm'")
         if points is not None:
-            formation = from_offsets("custom", points, edges, d_safe)
+            formation = from_offsets("custom", points, d_safe)
         else:
             if a_gfm is None:
                 raise FormationError("formation 'custom' with 'a_fm' also needs 'a_gfm'")
-            formation = from_matrices("custom", a_fm, a_gfm, edges, d_safe)
+            formation = from_matrices("custom", a_fm, a_gfm, d_safe)
         if n_agents is not None and n_agents != formation.n_agents:
             raise FormationError(f"formation 'custom' defines {formation.n_agents} agents but n_agents = {n_agents}")
         return formation
@@ -270,4 +254,4 @@ def make_formation(
         raise FormationError(f"formation spacing = {spacing:g} is below d_safe = {d_safe:g}: the slots themselves would collide")
     unit = spec.build(n).float()
     closest, _, _ = _min_pairwise_distance(unit)
-    return from_offsets(name, unit * (spacing / closest), edges, d_safe)
+    return from_offsets(name, unit * (spacing / closest), d_safe)
