@@ -17,6 +17,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from formation.evaluation.curves import read_scalar, seed_groups  # noqa: E402
+from formation.runs.provenance import table_header  # noqa: E402
 
 
 def dip_events(frames: list[float], success: list[float], ratio: float, learned: float) -> tuple[list[float], float]:
@@ -41,6 +42,7 @@ def main(argv=None) -> None:
     parser.add_argument("--learned", type=float, default=0.9)
     parser.add_argument("--metric", default="eval/success", help="the scalar to count dips of (eval/select_candidate: the learner's)")
     args = parser.parse_args(argv)
+    print(table_header(), end="")  # the table is meant for `> docs/notes/<note>/<table>.md`
     print("| runs | seeds | dip events (frames, M) | frames after learning (M) | dips per M frames | P(last quarter holds), per seed |")
     print("|---|---:|---|---:|---:|---:|")
     for label, runs in seed_groups(args.groups).items():

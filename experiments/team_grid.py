@@ -30,6 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from formation.evaluation.metrics import iqm  # noqa: E402
 from formation.runs.checkpoint import load_checkpoint  # noqa: E402
+from formation.runs.provenance import table_header  # noqa: E402
 
 #: the grid of issue 37: every built-in shape, 3 to 12 agents
 TEAMS = ("v-3", "x-5", "line-6", "v-7", "circle-8", "grid-9", "diamond-10", "circle-12")
@@ -113,7 +114,7 @@ def table_rows(table: Path) -> dict[str, str]:
     """The rows of an earlier ``report``'s table, by team (none if there is no table)."""
     if not table.is_file():
         return {}
-    rows = [line for line in table.read_text().splitlines()[2:] if line.startswith("| ")]
+    rows = [line for line in table.read_text().splitlines() if line.startswith("| ") and not line.startswith("| team |")]
     return {line.split("|")[1].strip(): line for line in rows}
 
 
@@ -172,7 +173,7 @@ def report(root: Path, teams, docs: Path = ROOT / "docs") -> str:
         (docs / folder).mkdir(parents=True, exist_ok=True)
     fig.savefig(docs / "img" / "team_grid.png", dpi=120)
     table = "\n".join(rows) + "\n"
-    (docs / "data" / "team_grid.md").write_text(table)
+    (docs / "data" / "team_grid.md").write_text(table_header() + table)
     return table
 
 

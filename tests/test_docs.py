@@ -38,6 +38,18 @@ def test_every_note_opens_with_its_summary():
         assert lines[0].startswith("# ") and lines[1] == "" and lines[2] and not lines[2].startswith("#"), note.name
 
 
+def test_every_evidence_table_is_headed_by_its_command_and_commit():
+    """A note's tables (``docs/notes/<note>/*.md``, ``docs/data/*.md``) outlive the run folders they were built from:
+    each opens with the command that wrote it and a commit, and each picture or table is named by a page."""
+    tables = sorted([*(ROOT / "docs" / "notes").glob("*/*.md"), *(ROOT / "docs" / "data").glob("*.md")])
+    unheaded = [t.relative_to(ROOT) for t in tables if not re.match(r"Written by `python .+`.*commit `[0-9a-f]{7,}", t.read_text())]
+    assert len(tables) > 40 and not unheaded, unheaded
+    pages = "".join(p.read_text() for p in [README, *(ROOT / "docs").glob("*.md"), *(ROOT / "docs" / "notes").glob("*.md")])
+    evidence = [*tables, *(ROOT / "docs" / "notes").glob("*/*.png"), *(ROOT / "docs" / "notes").glob("*/*.csv")]
+    orphans = [e.relative_to(ROOT) for e in evidence if e.name not in pages]
+    assert not orphans, f"named by no page: {orphans}"
+
+
 def test_every_list_on_the_pages_starts_after_a_blank_line():
     """Python-Markdown joins a list to the paragraph above it unless a blank line parts them: the items would
     render as one paragraph with literal ``*`` and ``-``."""

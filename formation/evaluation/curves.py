@@ -19,6 +19,7 @@ import torch  # noqa: E402
 from torch import Tensor  # noqa: E402
 
 from formation.evaluation.metrics import iqm_ci  # noqa: E402
+from formation.runs.provenance import table_header  # noqa: E402
 
 __all__ = [
     "read_scalar",
@@ -275,7 +276,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         table = seed_table(groups, args.eval_name, args.frames)
         print(table)
         if args.table:
-            Path(args.table).write_text(table)
+            Path(args.table).write_text(table_header() + table)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["provenance", "cpu_name", "git_commit"]
+__all__ = ["provenance", "cpu_name", "git_commit", "command_line", "table_header"]
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -43,6 +43,19 @@ def cpu_name() -> str:
     return platform.processor() or platform.machine()
 
 
+def command_line() -> str:
+    """This process's command as a user would type it: ``python -m <module> ...`` or ``python <script> ...``."""
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    program = ["-m", spec.name] if spec is not None and spec.name != "__main__" else [Path(sys.argv[0]).name]
+    return "python " + " ".join(shlex.quote(a) for a in [*program, *sys.argv[1:]])
+
+
+def table_header(command: str | None = None) -> str:
+    """The line that heads a written evidence table (``docs/notes/<note>/*.md``, ``docs/data/*.md``): the command
+    that wrote it, the commit and the CPU, so that the table can be rerun after its run folders are gone."""
+    return f"Written by `{command or command_line()}` at commit `{git_commit()}` on {cpu_name()}.\n\n"
+
+
 def provenance(device: str = "cpu") -> dict[str, str]:
     """This process's origin of its numbers, as plain strings."""
     import torch
@@ -55,7 +68,7 @@ def provenance(device: str = "cpu") -> dict[str, str]:
         torchrl_version = "unknown"
     return {
         "commit": git_commit(),
-        "command": "python " + " ".join(shlex.quote(a) for a in [Path(sys.argv[0]).name, *sys.argv[1:]]),
+        "command": command_line(),
         "cpu": cpu_name(),
         "device": device,
         "torch": torch.__version__,
