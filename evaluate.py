@@ -12,6 +12,7 @@ python evaluate.py eval.run=<run of run.seeds=K>                        # every 
 
 import os
 import sys
+from pathlib import Path
 
 from formation.runs.interrupts import stop_at_once_on_signals
 
@@ -32,9 +33,12 @@ register_configs()
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="evaluate")
 def main(cfg: DictConfig) -> None:
+    from hydra.core.hydra_config import HydraConfig
+
     from formation.evaluation.evaluate import evaluate_from_config
 
-    for out_dir, table in evaluate_from_config(cfg):
+    this = HydraConfig.get()
+    for out_dir, table in evaluate_from_config(cfg, this.overrides.task, Path(this.runtime.output_dir)):
         print(table)
         print(f"-> {out_dir}")
 

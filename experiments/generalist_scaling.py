@@ -38,9 +38,9 @@ from formation.config.schema import ObservationMode  # noqa: E402
 from formation.envs.native import make_env  # noqa: E402
 from formation.evaluation.curves import read_scalar, time_to_threshold  # noqa: E402
 from formation.evaluation.evaluate import run_episodes  # noqa: E402
-from formation.runs.provenance import table_header  # noqa: E402
 from formation.evaluation.metrics import iqm, summarize, task_metrics  # noqa: E402
 from formation.runs.checkpoint import load_checkpoint  # noqa: E402
+from formation.runs.provenance import table_header  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

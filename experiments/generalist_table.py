@@ -4,7 +4,7 @@ classical controller beside it, and print the Markdown table.
     .venv/bin/python experiments/generalist_table.py outputs/generalist_seeds3 [--episodes 1000] [--only v3 x5]
     .venv/bin/python experiments/generalist_table.py <run> --override env.slot_assignment=swap env.reassign_on_failure=true --tag _swap
 
-Each scenario is one `evaluate.py` command (printed as it runs; rerun any of them alone): the run's
+Each scenario is one `evaluate.py` command, run in this process (printed as it runs; rerun any of them alone): the run's
 last checkpoints (every `seed_<k>/`) on `--episodes` seeded episodes, results in
 `<run>/seed_<k>/eval/<name>/` and, over seeds, `<run>/eval/<name>/comparison.md`; the classical
 controller's in `outputs/eval/classical/<name>_<episodes>/`. A scenario already evaluated is read, not rerun.
@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 from pathlib import Path
 
 import torch
 
+from formation.evaluation.evaluate import evaluate
 from formation.evaluation.metrics import iqm_ci
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -34,12 +34,10 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = {key: (label, ALL_SCENARIOS[label]) for key, label in GENERALIST_TABLE.items()}
 
 
-def evaluate(args: list[str]) -> None:
-    command = [sys.executable, "evaluate.py", *args]
-    print("$ python " + " ".join(command[1:]), flush=True)
-    proc = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, env={"RL_WARNINGS": "False", "PATH": "", "MPLBACKEND": "Agg"})
-    if proc.returncode != 0:
-        raise SystemExit(proc.stderr[-2000:])
+def evaluate_scenario(overrides: list[str], output_dir: Path) -> None:
+    """``python evaluate.py <overrides> hydra.run.dir=<output_dir>``, in this process."""
+    print(f"$ python evaluate.py {' '.join(overrides)} hydra.run.dir={output_dir}", flush=True)
+    evaluate(overrides, output_dir)
 
 
 def success_of(files: list[Path]) -> torch.Tensor:
@@ -67,7 +65,7 @@ def main() -> None:
         tagged = name + args.tag
         files = [m / "eval" / tagged / "metrics.json" for m in members]
         if not all(f.is_file() for f in files):  # the scenario as written: no random roles of the training's
-            evaluate(
+            evaluate_scenario(
                 [
                     f"eval.run={run}",
                     *scenario.split(),
@@ -77,22 +75,16 @@ def main() -> None:
                     f"eval.episodes={args.episodes}",
                     "eval.gif=false",
                     f"eval.name={tagged}",
-                    f"hydra.run.dir={run / 'eval' / tagged}",
-                ]
+                ],
+                run / "eval" / tagged,
             )
         classical = ROOT / "outputs" / "eval" / "classical" / f"{name}_{args.episodes}"
         if not (classical / "classical" / "metrics.json").is_file():
             generalist = json.loads(files[0].read_text())  # the limit it was evaluated with (its config may say null)
             steps = generalist.get("max_steps") or generalist["config"]["env"]["max_steps"]
-            evaluate(
-                [
-                    "eval.policy=classical",
-                    *scenario.split(),
-                    f"env.max_steps={steps}",
-                    f"eval.episodes={args.episodes}",
-                    "eval.gif=false",
-                    f"hydra.run.dir={classical}",
-                ]
+            evaluate_scenario(
+                ["eval.policy=classical", *scenario.split(), f"env.max_steps={steps}", f"eval.episodes={args.episodes}", "eval.gif=false"],
+                classical,
             )
         values = success_of(files)
         mid, low, high = iqm_ci(values)

@@ -5,10 +5,12 @@
 
 The scenarios that issue 37 sets a bar on (``TARGETS``: unseen sizes up to 50, unseen shapes, Fig. 7, >= 90 %) are
 evaluated on every seed of the run as well (``python evaluate.py eval.checkpoint=<run>/seed_<k>/checkpoints/last.pt
-<overrides> episodes=E``), so the card says what the recipe gives (IQM and worst seed), not only what its shipped seed does.
+<overrides> episodes=E``, called in this process), so the card says what the recipe gives (IQM and worst seed), not only
+what its shipped seed does.
 
 Each scenario is one ``python evaluate.py policy=<name> <overrides> episodes=E`` (the command in the card), on the
-same seeded episodes as anyone who reruns it; the peak memory of each evaluation is read from the kernel. The
+same seeded episodes as anyone who reruns it, in a process of its own: the card gives each row's peak memory, read
+from the kernel, which an evaluation inside this process could not measure. The
 scenarios that ``tests/test_policies.py`` replays on 100 episodes are evaluated on 100 as well, so that the test
 holds the policy to numbers of its own card.
 """
@@ -30,6 +32,7 @@ from scenarios import CARD  # noqa: E402  (this folder)
 from scenarios import SCENARIOS as ALL_SCENARIOS  # noqa: E402
 
 from formation.deploy.policies import policies_root  # noqa: E402
+from formation.evaluation.evaluate import evaluate  # noqa: E402
 from formation.evaluation.metrics import iqm  # noqa: E402
 from formation.runs.checkpoint import load_checkpoint, run_dir_of  # noqa: E402
 from formation.runs.provenance import cpu_name, git_commit  # noqa: E402
@@ -61,22 +64,15 @@ def _summary(command: list[str], metrics: Path) -> tuple[dict, float, float]:
 
 
 def evaluate_member(checkpoint: Path, overrides: str, episodes: int) -> float:
-    """One seed's final policy on a scenario, in its own process: its strict success (written to its own
-    ``eval/card/``, so that the run's own ``eval/rl`` stays)."""
-    command = [
-        sys.executable,
-        "evaluate.py",
-        f"eval.checkpoint={checkpoint}",
-        *overrides.split(),
-        f"episodes={episodes}",
-        "eval.gif=false",
-        "eval.name=card",
-    ]
-    return _summary(command, run_dir_of(checkpoint) / "eval" / "card" / "metrics.json")[0]["success"]["mean"]  # where evaluate.py writes it
+    """One seed's final policy on a scenario, in this process (no peak memory is read of it): its strict success
+    (written to its own ``eval/card/``, so that the run's own ``eval/rl`` stays)."""
+    evaluate([f"eval.checkpoint={checkpoint}", *overrides.split(), f"episodes={episodes}", "eval.gif=false", "eval.name=card"])
+    return json.loads((run_dir_of(checkpoint) / "eval" / "card" / "metrics.json").read_text())["summary"]["success"]["mean"]
 
 
-def evaluate(name: str, overrides: str, episodes: int) -> dict:
-    """One evaluation in its own process: its summary, wall time and peak RSS."""
+def evaluate_row(name: str, overrides: str, episodes: int) -> dict:
+    """One row of the card, in its own process (the card gives each row's peak memory, which only a process of its
+    own measures): its summary, wall time and peak RSS."""
     with tempfile.TemporaryDirectory() as out:
         command = [
             sys.executable,
@@ -218,11 +214,11 @@ def main() -> None:
             if label in kept:
                 rows.append(kept[label])
             continue
-        row = {"group": group, "label": label, "overrides": overrides, **evaluate(args.name, overrides, args.episodes)}
+        row = {"group": group, "label": label, "overrides": overrides, **evaluate_row(args.name, overrides, args.episodes)}
         print(f"{label}: {100 * row['success']:.1f} % ({row['seconds']:.0f} s, {row['peak_gib']:.2f} GiB)", flush=True)
         rows.append(row)
     tested = {
-        label: evaluate(args.name, overrides, args.tested_episodes)["success"]
+        label: evaluate_row(args.name, overrides, args.tested_episodes)["success"]
         for _, label, overrides in SCENARIOS
         if label in TESTED and (args.only is None or label in args.only)
     }

@@ -6,7 +6,6 @@ import runpy
 import sys
 
 import pytest
-from hydra import compose, initialize_config_dir
 
 from tests.test_train import ROOT, TINY, compose_config
 
@@ -17,7 +16,7 @@ EXPERIMENTS = ROOT / "experiments"
 def generalist(tmp_path_factory):
     """A two-seed generalist (teams of 3-5) trained for 400 frames, with periodic checkpoints, csv logs and a
     classical evaluation of seed 0 (what comparison_table.py reads)."""
-    from formation.evaluation.evaluate import evaluate_from_config
+    from formation.evaluation.evaluate import evaluate
     from formation.training.trainer import Trainer
 
     run = tmp_path_factory.mktemp("generalist")
@@ -35,9 +34,7 @@ def generalist(tmp_path_factory):
         ]
     )
     Trainer(config, run).train()
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose("evaluate", overrides=[f"eval.run={run / 'seed_0'}", "eval.policy=classical", "eval.episodes=4", "eval.gif=false"])
-    list(evaluate_from_config(cfg))
+    evaluate([f"run={run / 'seed_0'}", "policy=classical", "episodes=4", "eval.gif=false"])  # evaluate.py from Python
     return run
 
 

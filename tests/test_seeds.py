@@ -73,6 +73,43 @@ def _copy_member_params(stacked: TensorDict, k: int, single: TensorDict, names: 
         single.get(key).data.copy_(value)
 
 
+def test_the_seed_stack_keeps_each_seed_to_its_own_steps():
+    """A collected batch ``(K * E, T)`` becomes replay items ``(E * T, K)`` with seed k's steps in column k; every
+    draw, with or without replacement, gives seed k's block rows of seed k only; each seed's gradients are clipped
+    as a run of its own would clip them."""
+    from torchrl.data import LazyTensorStorage, ReplayBuffer
+
+    from formation.algorithms.seeds import SeedStack
+
+    k, e, t = 3, 4, 5
+    stack = SeedStack(k)
+    seed_of_row = torch.arange(k).repeat_interleave(e).unsqueeze(-1).expand(k * e, t)  # (K * E, T): sub-env block -> seed
+    batch = TensorDict({"seed": seed_of_row.clone(), "step": torch.arange(k * e * t).reshape(k * e, t)}, batch_size=[k * e, t])
+    items = stack.items(batch)
+    assert items.batch_size == (e * t, k) and (items["seed"] == torch.arange(k)).all()
+    buffer = ReplayBuffer(storage=LazyTensorStorage(100), batch_size=7)  # as the algorithms build it: (K,) per item
+    buffer.extend(items)
+    drawn = stack.draw(buffer, n_batches=6, size=7)  # (U, K * B), seed-major
+    assert drawn.batch_size == (6, k * 7) and (drawn["seed"] == torch.arange(k).repeat_interleave(7)).all()
+    for minibatch in stack.epoch(buffer, size=5):  # without replacement: each seed's rows its own permutation
+        assert (minibatch["seed"] == torch.arange(k).repeat_interleave(5)).all()
+    assert sorted(torch.cat([m["step"][:5] for m in stack.epoch(buffer, size=5)]).tolist()) == items["step"][:, 0].tolist()
+
+    torch.manual_seed(0)
+    stacked = torch.nn.Parameter(torch.randn(k * 2, 3))  # seed-major: rows 2k, 2k + 1 are seed k's
+    stacked.grad = torch.randn(k * 2, 3) * torch.tensor([0.1, 1.0, 10.0]).repeat_interleave(2).unsqueeze(-1)
+    expected = []
+    for block in stacked.grad.chunk(k):
+        alone = torch.nn.Parameter(torch.zeros_like(block))
+        alone.grad = block.clone()
+        torch.nn.utils.clip_grad_norm_([alone], 1.0)
+        expected.append(alone.grad)
+    stack.clip_grad_norm_([stacked], 1.0)
+    assert torch.allclose(stacked.grad, torch.cat(expected), rtol=1e-5)
+    with pytest.raises(ValueError, match="run.seeds = 0"):
+        SeedStack(0)
+
+
 def test_one_update_of_k_seeds_equals_k_independent_updates(tmp_path):
     """Same parameters, same data: one stacked TD3 update (critic, actor, targets) moves each seed's
     networks exactly as that seed's own update would (loss scaling, per-seed Adam)."""

@@ -137,3 +137,15 @@ def test_no_layer_reaches_into_another():
         source = (PACKAGE / name).read_text()
         reaching = [m for m in re.findall(r"\b(?!self\b)\w+\.(_[a-z]\w*)", source) if not m.startswith("__")]
         assert not reaching, f"{name} reaches into {reaching}"
+
+
+def test_evaluation_and_training_need_no_hydra_app():
+    """Hydra's app (``HydraConfig``, ``hydra.main``) stays in the entry points and ``cli``: the evaluation and the
+    training loop take their command line and output folder as arguments, so Python calls them as the scripts do."""
+    uses = [
+        str(p.relative_to(PACKAGE))
+        for folder in ("evaluation", "training", "deploy", "task", "envs", "algorithms")
+        for p in (PACKAGE / folder).glob("*.py")
+        if "HydraConfig" in p.read_text() or "hydra.main" in p.read_text()
+    ]
+    assert not uses, uses

@@ -18,32 +18,11 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 from formation.algorithms.networks import member_actor
+from formation.algorithms.seeds import SeedStack
 from formation.config.schema import AlgoConfig, Config
 from formation.envs.native import FormationEnv
 
-__all__ = ["Algorithm", "clip_grad_norm_per_seed_"]
-
-
-def clip_grad_norm_per_seed_(params: list[torch.Tensor], max_norm: float, n_seeds: int) -> None:
-    """``torch.nn.utils.clip_grad_norm_`` applied to each seed of seed-stacked parameters on its own.
-
-    Every parameter is seed-major along its first dimension (``(K * G, ...)``, ``networks.SeedStackedMLP``):
-    seed k's gradient norm is taken over its slices of all of them, and only its slices are scaled, so one
-    seed's large gradient does not shrink another's (torch's clip would take one norm over all K).
-    """
-    if n_seeds == 1:
-        torch.nn.utils.clip_grad_norm_(params, max_norm)
-        return
-    grads = [p.grad for p in params if p.grad is not None]
-    if not grads:
-        return
-    for g in grads:
-        if g.dim() == 0 or g.shape[0] % n_seeds:
-            raise ValueError(f"a parameter of shape {tuple(g.shape)} is not stacked over {n_seeds} seeds along its first dimension")
-    norms = torch.stack([g.reshape(n_seeds, -1).pow(2).sum(1) for g in grads]).sum(0).sqrt()  # (K,)
-    factor = (max_norm / (norms + 1e-6)).clamp(max=1.0)  # torch's rule, per seed
-    for g in grads:
-        g.mul_(factor.repeat_interleave(g.shape[0] // n_seeds).reshape(-1, *[1] * (g.dim() - 1)))
+__all__ = ["Algorithm"]
 
 
 class Algorithm(ABC):
@@ -60,6 +39,9 @@ class Algorithm(ABC):
     def __init__(self, config: Config, env: FormationEnv, frames_per_batch: int, device: torch.device) -> None:
         self.config, self.env, self.device = config, env, device
         self.frames_per_batch = frames_per_batch
+        #: the run's K stacked seeds: their batches' layout, their per-seed draws and clipping
+        self.seeds = SeedStack(config.run.seeds, device)
+        self.n_seeds = self.seeds.n_seeds
 
     @staticmethod
     def steps_per_batch(config: Config) -> int:

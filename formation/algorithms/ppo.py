@@ -35,7 +35,7 @@ from torchrl.envs.transforms import DoneTransform
 from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
-from formation.algorithms.base import Algorithm, clip_grad_norm_per_seed_
+from formation.algorithms.base import Algorithm
 from formation.algorithms.networks import make_actor, make_mlp
 from formation.config.schema import AlgoConfig, Config, CriticKind, require
 from formation.envs.native import FormationEnv
@@ -100,7 +100,7 @@ class PPO(Algorithm):
         n, obs_dim = env.n_agents, env.obs_dim
         action_spec = env.full_action_spec_unbatched["agents", "action"]
         v_max = env.config.v_max
-        self.n_seeds = k = config.run.seeds
+        k = self.n_seeds
 
         self._actor = make_actor(n, obs_dim, action_spec, config.model, device, n_seeds=k)  # deterministic: v_max tanh(loc)
         loc_net = self._actor[0].module  # the shared MLP, trained through the stochastic policy below
@@ -217,7 +217,7 @@ class PPO(Algorithm):
             self.loss.value_estimator(batch, params=self.loss.critic_network_params, target_params=self.loss.target_critic_network_params)
         self.buffer.empty()
         data = batch.select(*MINIBATCH_KEYS)  # what the loss reads once GAE is done, nothing else
-        self.buffer.extend(data.reshape(-1) if self.n_seeds == 1 else data.reshape(self.n_seeds, -1).transpose(0, 1))
+        self.buffer.extend(self.seeds.items(data))
         losses: dict[str, list[float]] = {}
         for _ in range(algo.epochs):
             for minibatch in self._minibatches():
@@ -230,7 +230,7 @@ class PPO(Algorithm):
                 self.optim.zero_grad(set_to_none=True)
                 total.backward()
                 if algo.max_grad_norm:
-                    clip_grad_norm_per_seed_(self.params, algo.max_grad_norm, self.n_seeds)
+                    self.seeds.clip_grad_norm_(self.params, algo.max_grad_norm)
                 self.optim.step()
                 self.updates += 1
                 for key in ("loss_objective", "loss_critic", "loss_entropy"):
@@ -239,22 +239,12 @@ class PPO(Algorithm):
         return losses
 
     def _minibatches(self):
-        """One epoch of minibatches: ``(M,)`` items from TorchRL's sampler without replacement, or for
-        K seeds ``(K * M,)`` seed-major, each seed's rows drawn from its own permutation (one sampler
-        would give every seed the same index sequence) and its advantage normalised over its own rows."""
-        per_epoch = max(1, len(self.buffer) // self.minibatch_items)
-        if self.n_seeds == 1:
-            for _ in range(per_epoch):
-                yield self.buffer.sample()
-            return
-        k, size = self.n_seeds, self.minibatch_items
-        order = torch.rand(k, len(self.buffer), device=self.device).argsort(dim=1)
-        seeds = torch.arange(k, device=self.device).unsqueeze(-1).expand(k, size)
-        for j in range(per_epoch):
-            minibatch = self.buffer.storage.get((order[:, j * size : (j + 1) * size], seeds)).reshape(-1)
-            if self.config.algo.normalize_advantage:  # ClipPPOLoss's rule (mean, std over all elements), per seed
+        """One epoch of minibatches (``SeedStack.epoch``: ``(M,)``, or ``(K * M,)`` seed-major for K seeds), for K
+        seeds each seed's advantage normalised over its own rows (the loss's own normalisation would pool them)."""
+        for minibatch in self.seeds.epoch(self.buffer, self.minibatch_items):
+            if self.n_seeds > 1 and self.config.algo.normalize_advantage:  # ClipPPOLoss's rule (mean, std over all elements), per seed
                 advantage = minibatch.get(("agents", "advantage"))
-                blocks = advantage.reshape(k, -1)
+                blocks = self.seeds.per_seed(advantage)
                 blocks = (blocks - blocks.mean(1, keepdim=True)) / blocks.std(1, keepdim=True).clamp_min(1e-6)
                 minibatch.set(("agents", "advantage"), blocks.reshape(advantage.shape))
             yield minibatch

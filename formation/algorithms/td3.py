@@ -97,7 +97,6 @@ class TD3(Algorithm):
         super().__init__(config, env, frames_per_batch, device)
         algo: TD3Config = config.algo
         n, v_max = env.n_agents, env.config.v_max
-        self.n_seeds = config.run.seeds
         action_spec = env.full_action_spec_unbatched["agents", "action"]
 
         self._actor = make_actor(n, env.obs_dim, action_spec, config.model, device, n_seeds=self.n_seeds)
@@ -192,24 +191,13 @@ class TD3(Algorithm):
         """Copy the keys the loss reads of a collected batch ``(E, T)`` (``(K * E, T)`` seed-major
         for K seeds) into the replay buffer: one item per env step, ``(K,)`` per item for K seeds."""
         data = batch.select(*BUFFER_KEYS)
-        self.buffer.extend(data.reshape(-1) if self.n_seeds == 1 else data.reshape(self.n_seeds, -1).transpose(0, 1))
+        self.buffer.extend(self.seeds.items(data))
 
     def sample(self, n_updates: int = 1) -> TensorDictBase:
         """``n_updates`` training batches in one gather from the storage: ``(U, B)`` items, or ``(U, K * B)``
-        seed-major for K seeds, drawn uniformly with replacement (TorchRL's ``RandomSampler``'s rule).
-
-        Drawn by hand: one gather for all the updates of a collected batch instead of a sampler call per
-        update, and for K seeds independent indices per seed (TorchRL's samplers draw one index set per
-        batch, which would tie the seeds' minibatches together).
-        """
-        k, size = self.n_seeds, self.buffer.batch_size
-        storage = self.buffer.storage
-        if k == 1:
-            rows = torch.randint(len(self.buffer), (n_updates * size,), device=self.device)
-            return storage.get(rows).reshape(n_updates, size)
-        rows = torch.randint(len(self.buffer), (n_updates, k, size), device=self.device)
-        seeds = torch.arange(k, device=self.device).reshape(1, k, 1).expand_as(rows)
-        return storage.get((rows, seeds)).reshape(n_updates, k * size)
+        seed-major for K seeds (``SeedStack.draw``: one gather for all the updates of a collected batch instead of a
+        sampler call per update, independent indices per seed)."""
+        return self.seeds.draw(self.buffer, n_updates, self.buffer.batch_size)
 
     def learn(self, batch: TensorDictBase, frames: int) -> dict[str, list[float]]:
         """Store the batch; after the warm-up, ``steps_per_batch * updates_per_step`` updates (the

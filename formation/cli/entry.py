@@ -120,16 +120,23 @@ def load_config(cfg) -> Config:
     return config
 
 
-def compose_config(overrides: list[str] | tuple[str, ...] = (), config_name: str = "config") -> Config:
-    """The typed, validated ``Config`` that ``python train.py <overrides>`` runs (``config_name="evaluate"``:
-    ``evaluate.py``'s), composed from ``conf/`` with Hydra's compose API: no Hydra app, no run directory."""
+def compose_dict(overrides: list[str] | tuple[str, ...] = (), config_name: str = "config") -> DictConfig:
+    """The composed, untyped config of ``python train.py <overrides>`` (``config_name="evaluate"``: ``evaluate.py``'s),
+    from ``conf/`` with Hydra's compose API: no Hydra app, no run directory. An unknown option is one line."""
     from hydra import compose, initialize_config_dir
 
-    from formation.cli.store import register_configs
+    from formation.cli.store import refuse_unknown_choices, register_configs
 
     register_configs()
+    refuse_unknown_choices(list(overrides))
     with initialize_config_dir(config_dir=str(Path(__file__).resolve().parents[2] / "conf"), version_base="1.3"):
-        return load_config(compose(config_name, overrides=list(overrides)))
+        return compose(config_name, overrides=list(overrides))
+
+
+def compose_config(overrides: list[str] | tuple[str, ...] = (), config_name: str = "config") -> Config:
+    """The typed, validated ``Config`` that ``python train.py <overrides>`` runs (``config_name="evaluate"``:
+    ``evaluate.py``'s): ``compose_dict`` checked by ``load_config``."""
+    return load_config(compose_dict(overrides, config_name))
 
 
 def _is_plain_value_override(override: str) -> bool:

@@ -2,21 +2,23 @@
 
 ``evaluate_policy`` plays a policy's seeded episodes (``formation.evaluation.rollout``), computes their metrics
 (``formation.evaluation.metrics``) and writes them with their bootstrap CIs, the pictures and ``report.html``;
-``evaluate_from_config`` resolves runs, sweeps, checkpoints and shipped policies from a command line.
+``evaluate_from_config`` resolves runs, sweeps, checkpoints and shipped policies from a command line;
+``evaluate(["run=outputs/<run>", "episodes=200"])`` is ``python evaluate.py`` from Python, without a Hydra app.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import time
 from pathlib import Path
+from typing import Iterator, Sequence
 
-from hydra.core.hydra_config import HydraConfig
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
 from formation.algorithms import architecture_keys
 from formation.algorithms.networks import load_policy, make_actor
-from formation.cli.entry import load_config
+from formation.cli.entry import compose_dict, expand_short_keys, load_config
 from formation.cli.store import default_config
 from formation.config.schema import AgentFrame, Config, ConfigError, EnvBackend, ObservationMode, to_dict
 from formation.deploy.policies import BUILT_IN_POLICIES, load_shipped
@@ -37,6 +39,7 @@ __all__ = [
     "rollout_bytes",
     "check_fits",
     "evaluate_policy",
+    "evaluate",
     "evaluate_from_config",
     "results_dir",
     "episode_metrics",
@@ -136,26 +139,9 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
     return out, table, summary
 
 
-def _output_dir() -> Path:
-    """This command's Hydra output directory (``outputs/eval/<date>/<time>``); ``outputs/eval`` outside a Hydra app."""
-    try:
-        return Path(HydraConfig.get().runtime.output_dir)
-    except ValueError:  # called outside a Hydra app
-        return Path("outputs") / "eval"
-
-
-def _command_line() -> list[str]:
-    """This command line's overrides (none outside a Hydra app)."""
-    try:
-        return list(HydraConfig.get().overrides.task)
-    except ValueError:  # called outside a Hydra app
-        return []
-
-
-def _command_line_scenario() -> tuple[list[str], list[str]]:
-    """This command line's scenario overrides (``env.*``, ``formation.*``, ``reward.*``) and the
+def _command_line_scenario(task: Sequence[str]) -> tuple[list[str], list[str]]:
+    """The scenario overrides of the command line ``task`` (``env.*``, ``formation.*``, ``reward.*``) and the
     scenario groups it chose (``formation=x``): what an evaluation changes of a run's config."""
-    task = _command_line()
     return [o for o in task if o.startswith(_SCENARIO_PREFIXES)], [o.split("=", 1)[0] for o in task if o.startswith(_SCENARIO_GROUPS)]
 
 
@@ -226,11 +212,16 @@ def _check_fits_architecture(saved: dict, config: Config, what: str) -> None:
         raise CheckpointError(f"{what} does not fit the requested scenario:\n  " + "\n  ".join(diffs))
 
 
-def evaluate_from_config(cfg):
-    """Everything ``evaluate.py`` does: yields ``(out_dir, markdown table)`` per evaluation."""
-    scenario, groups = _command_line_scenario()
+def evaluate_from_config(cfg: DictConfig, overrides: Sequence[str] = (), output_dir: Path | None = None) -> Iterator[tuple[Path, str]]:
+    """Everything ``evaluate.py`` does for ``cfg``, the config composed from the command line ``overrides`` (whose
+    ``env.*``, ``formation.*``, ``reward.*`` and ``device`` are laid over a run's own config): yields ``(out_dir,
+    markdown table)`` per evaluation. ``output_dir`` (default ``outputs/eval``; ``evaluate.py``: Hydra's run
+    directory) takes the results that do not go beside their run: the baselines', a shipped policy's."""
+    overrides = list(overrides)
+    scenario, groups = _command_line_scenario(overrides)
     ev = cfg.eval
-    device = any(o.startswith("device=") for o in _command_line())
+    device = any(o.startswith("device=") for o in overrides)
+    output_dir = Path(output_dir) if output_dir is not None else Path("outputs") / "eval"
 
     def with_eval(config_dict) -> Config:
         """A run's config with this command line's scenario and evaluation settings on top."""
@@ -252,26 +243,23 @@ def evaluate_from_config(cfg):
         return load_config(merged)
 
     try:
-        refuse_training_overrides(_command_line())
+        refuse_training_overrides(overrides)
         if ev.policy not in BUILT_IN_POLICIES:  # a policy of policies/, its own config with this command line's scenario
             state = load_shipped(ev.policy)  # or one line naming the known ones
             config = with_eval(state["config"])
             _check_fits_architecture(state["config"], config, f"policies/{ev.policy}")
-            out, table, _ = evaluate_policy(
-                config, "rl", state["actor"], Path(HydraConfig.get().runtime.output_dir) / (ev.name or ev.policy), label=ev.policy
-            )
+            out, table, _ = evaluate_policy(config, "rl", state["actor"], output_dir / (ev.name or ev.policy), label=ev.policy)
             yield out, table
             return
         if ev.policy != "rl" and not (ev.run or ev.checkpoint):
             config = with_eval(OmegaConf.to_container(cfg, resolve=True))
-            out, table, _ = evaluate_policy(config, ev.policy, out_dir=Path(HydraConfig.get().runtime.output_dir) / (ev.name or ev.policy))
+            out, table, _ = evaluate_policy(config, ev.policy, out_dir=output_dir / (ev.name or ev.policy))
             yield out, table
             return
         if not (ev.run or ev.checkpoint):
             raise ConfigError("eval.policy = rl needs eval.run=<run dir> or eval.checkpoint=<file>")
         rows = []
         name = ev.name or (f"{ev.policy}-best" if ev.use == "best" and not ev.checkpoint else ev.policy)
-        output_dir = _output_dir()
         for path in _checkpoints_of(ev):
             state = load_checkpoint(path)
             seeds = state["config"].get("run", {}).get("seeds", 1)
@@ -296,3 +284,14 @@ def evaluate_from_config(cfg):
             yield comparison, table
     except (ConfigError, CheckpointError, RunDirError, ValueError) as err:
         raise SystemExit(f"error: {err}") from None
+
+
+def evaluate(overrides: Sequence[str], output_dir: Path | None = None) -> list[tuple[Path, str]]:
+    """``python evaluate.py <overrides>`` from Python, without a Hydra app: ``evaluate(["run=outputs/<run>",
+    "formation=x", "episodes=200", "eval.gif=false"])`` (the short keys ``run``, ``checkpoint``, ``policy``,
+    ``episodes`` included); ``(out_dir, markdown table)`` per evaluation. Results that do not go beside their run go
+    to ``output_dir``, by default ``outputs/eval/<date>/<time>`` as ``evaluate.py``'s do."""
+    overrides = expand_short_keys(list(overrides))
+    cfg = compose_dict(overrides, "evaluate")
+    output_dir = output_dir if output_dir is not None else Path("outputs") / "eval" / time.strftime("%Y-%m-%d") / time.strftime("%H-%M-%S")
+    return list(evaluate_from_config(cfg, overrides, output_dir))
