@@ -9,10 +9,10 @@ limit and the progress bar. A stopping run evaluates the policy it saves, so its
 describe ``last.pt``.
 
 ``run.seeds = K > 1``: K independent runs in one (seed-stacked networks, ``K * E`` sub-envs, one
-update for all K; see ``formation.algorithms.td3``). Frames count per seed. The run directory
+update for all K; see ``formation.algorithms.seeds``). Frames count per seed. The run directory
 keeps the stacked state (``checkpoints/last.pt``, for resumes); each member k gets ``seed_<k>/``
 with its own ``best.pt`` / ``last.pt`` (plain single-seed actors, what ``evaluate.py`` reads) and
-its own logs, so every per-run tool works on a member as on a run.
+its own logs (``formation.training.members``), so every per-run tool works on a member as on a run.
 
 Training-time behaviour beyond that (policy selection, diagnostics) plugs in as a ``formation.training.callbacks.Callback``:
 ``callbacks_from_config`` builds the ones the config asks for, and ``Trainer(..., callbacks=[...])`` takes more.
@@ -40,6 +40,7 @@ from formation.evaluation.metrics import iqm, task_metrics
 from formation.evaluation.rollout import episode_stats, mean_over_seeds, run_episodes
 from formation.runs.checkpoint import CheckpointError, config_mismatches, save_checkpoint
 from formation.training.callbacks import Callback
+from formation.training.members import Members
 from formation.training.selection import PolicySelection
 from formation.training.stopping import StopWhenLearned
 
@@ -115,9 +116,7 @@ class Trainer:
             if "cuda" in resume_state["rng"] and self.device.type == "cuda":
                 torch.cuda.set_rng_state(resume_state["rng"]["cuda"], self.device)
         self.logger = self._make_logger(self.run_dir)
-        # per member, the same backend in its own folder (wandb: the root run, names prefixed seed_<k>/)
-        separate = k > 1 and LoggerBackend(cfg.logger.backend) in (LoggerBackend.csv, LoggerBackend.tensorboard)
-        self.member_loggers = [self._make_logger(self.member_dir(i)) for i in range(k)] if separate else []
+        self.members = Members(cfg, self.run_dir, self._make_logger)  # seed_<k>/: folder, logger, one-seed checkpoints
 
     @property
     def updates(self) -> int:
@@ -125,7 +124,7 @@ class Trainer:
 
     def member_dir(self, k: int) -> Path:
         """Where seed ``k``'s checkpoints and logs go: the run directory itself for one seed."""
-        return self.run_dir if self.n_seeds == 1 else self.run_dir / f"seed_{k}"
+        return self.members.dir(k)
 
     # ---------------------------------------------------------------------------------- pieces
     def _make_logger(self, directory: Path):
@@ -150,10 +149,9 @@ class Trainer:
                     logger.log_scalar(prefix + name, float(value), step=self.frames)
 
     def _log_member(self, k: int, values: dict[str, float]) -> None:
-        if self.member_loggers:
-            self._log(values, self.member_loggers[k])
-        elif self.n_seeds > 1:
-            self._log(values, prefix=f"seed_{k}/")
+        if self.members.stacked:
+            logger, prefix = self.members.logger_and_prefix(k, self.logger)
+            self._log(values, logger, prefix)
 
     @property
     def deployed(self):
@@ -168,7 +166,7 @@ class Trainer:
         """Each seed's deployed policy on the fixed, seeded evaluation scenarios (the same for all)."""
         rollout = run_episodes(self.eval_env, self.deployed, seed=self.cfg.run.eval_seed)
         metrics = task_metrics(rollout, self.eval_env.task)
-        per_seed = {name: values.reshape(self.n_seeds, -1).nanmean(-1).tolist() for name, values in metrics.items()}
+        per_seed = {name: self.members.per_seed(values) for name, values in metrics.items()}
         return [{name: values[k] for name, values in per_seed.items()} for k in range(self.n_seeds)]
 
     def _evaluate_and_keep_best(self) -> list[dict[str, float]]:
@@ -246,23 +244,16 @@ class Trainer:
 
         A member's actor is built fresh, and building draws from the global RNG: forked, so that no
         checkpoint (best, dip, periodic, last) changes the run's trajectory."""
-        config = to_dict(self.cfg)
-        config["seed"], config["run"]["seeds"] = self.cfg.seed + k, 1
         with torch.random.fork_rng(devices=[self.device] if self.device.type == "cuda" else []):
             actor = self.algorithm.member_actor(k, self.deployed)
-        state = {
-            "actor": actor.state_dict(),
-            "config": config,
-            "counters": {
-                "frames": self.frames,
-                "iteration": self.iteration,
-                "best_success": self.best[k][0],
-                "best_return": self.best[k][1],
-                "minutes": self.minutes,
-            },
-            "member": {"run": str(self.run_dir), "index": k, "seeds": self.n_seeds},
+        counters = {
+            "frames": self.frames,
+            "iteration": self.iteration,
+            "best_success": self.best[k][0],
+            "best_return": self.best[k][1],
+            "minutes": self.minutes,
         }
-        return save_checkpoint(state, self.member_dir(k) / "checkpoints" / name)
+        return self.members.save(k, name, actor, counters)
 
     def _save_periodic(self) -> None:
         """``checkpoints/frames_<F>.pt`` and, in a stacked run, each seed's own ``seed_<k>/checkpoints/frames_<F>.pt``
@@ -275,9 +266,8 @@ class Trainer:
         self.periodic.append(name)
         while len(self.periodic) > self.cfg.run.keep_checkpoints:
             old = self.periodic.pop(0)
-            members = [self.member_dir(k) / "checkpoints" for k in range(self.n_seeds)] if self.n_seeds > 1 else []
-            for folder in [self.ckpt_dir, *members]:
-                (folder / old).unlink(missing_ok=True)
+            (self.ckpt_dir / old).unlink(missing_ok=True)
+            self.members.remove(old)
 
     # ---------------------------------------------------------------------------------- the loop
     def _on_signal(self, signum, frame) -> None:
