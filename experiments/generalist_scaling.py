@@ -40,6 +40,7 @@ from formation.evaluation.curves import read_scalar, time_to_threshold  # noqa: 
 from formation.evaluation.evaluate import run_episodes  # noqa: E402
 from formation.evaluation.metrics import iqm, summarize, task_metrics  # noqa: E402
 from formation.runs.checkpoint import load_checkpoint  # noqa: E402
+from formation.runs.provenance import table_header  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -177,7 +178,7 @@ def main() -> None:
     print(table)
     print(f"-> {args.out}")
     if args.table:
-        args.table.write_text(table + "\n")
+        args.table.write_text(table_header() + table + "\n")
 
 
 if __name__ == "__main__":
