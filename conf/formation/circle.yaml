@@ -1,10 +1,9 @@
 # Regular polygon around the goal; N >= 3.
 # Schema: formation.config.schema.FormationConfig. A_FM = pairwise slot distances, A_GFM = slot distances to the goal.
+# Starts from v.yaml, which sets every key with its comment: only what differs is here.
+defaults:
+  - v
+  - _self_
+
 name: circle        # built-in shape (formation/task/shapes.py)
 n_agents: 6        # number of agents; the shape says which counts it takes
-spacing: 2.0       # distance between the two closest slots (>= d_safe; default 2 d_safe)
-points: null       # custom shapes only
-a_fm: null         # custom shapes only
-a_gfm: null        # custom shapes only
-shapes: []         # formation=mixed only: the shapes of its teams
-min_agents: 3      # formation=mixed only: the smallest team
