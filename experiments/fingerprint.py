@@ -22,7 +22,8 @@ import warnings
 from pathlib import Path
 
 HERE = Path(__file__).resolve()
-#: small enough to train in seconds (the tests' TINY)
+#: small enough to train in seconds: the tests' TINY as it was when the fingerprint was first taken, copied, not
+#: imported, so that a fingerprint taken later is comparable to an earlier one whatever the tests come to use
 TINY = [
     "env.num_envs=8",
     "run.steps_per_batch=5",

@@ -70,7 +70,8 @@ def without_removed_keys(plain: dict[str, Any]) -> dict[str, Any]:
     """A checkpoint's saved config without the :data:`REMOVED_KEYS` it holds at their neutral values; one held
     at another value, or a :data:`REMOVED_VALUES` value, is an error that names it."""
     plain = {group: _copy(node) for group, node in plain.items()}
-    algo_name = (plain.get("algo") or {}).get("name", "td3") if isinstance(plain.get("algo"), dict) else None
+    algo = plain.get("algo")
+    algo_name = algo.get("name", "td3") if isinstance(algo, dict) else None
     for dotted, removed in REMOVED_KEYS.items():
         *path, key = dotted.split(".")
         node = plain

@@ -293,5 +293,5 @@ def evaluate(overrides: Sequence[str], output_dir: Path | None = None) -> list[t
     to ``output_dir``, by default ``outputs/eval/<date>/<time>`` as ``evaluate.py``'s do."""
     overrides = expand_short_keys(list(overrides))
     cfg = compose_dict(overrides, "evaluate")
-    output_dir = output_dir if output_dir is not None else Path("outputs") / "eval" / time.strftime("%Y-%m-%d") / time.strftime("%H-%M-%S")
+    output_dir = output_dir if output_dir is not None else Path("outputs") / "eval" / time.strftime("%Y-%m-%d/%H-%M-%S")
     return list(evaluate_from_config(cfg, overrides, output_dir))

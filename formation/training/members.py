@@ -11,7 +11,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Callable
 
-import torch
 from tensordict.nn import TensorDictModuleBase
 
 from formation.config.schema import Config, LoggerBackend, to_dict
@@ -60,7 +59,3 @@ class Members:
         if self.stacked:
             for k in range(self.n_seeds):
                 (self.dir(k) / "checkpoints" / name).unlink(missing_ok=True)
-
-    def per_seed(self, values: torch.Tensor) -> list[float]:
-        """``(K * M,)`` seed-major values (K blocks of evaluation episodes): each seed's mean, NaNs left out."""
-        return values.reshape(self.n_seeds, -1).nanmean(-1).tolist()

@@ -122,10 +122,6 @@ class Trainer:
     def updates(self) -> int:
         return self.algorithm.updates
 
-    def member_dir(self, k: int) -> Path:
-        """Where seed ``k``'s checkpoints and logs go: the run directory itself for one seed."""
-        return self.members.dir(k)
-
     # ---------------------------------------------------------------------------------- pieces
     def _make_logger(self, directory: Path):
         backend = LoggerBackend(self.cfg.logger.backend)
@@ -166,7 +162,7 @@ class Trainer:
         """Each seed's deployed policy on the fixed, seeded evaluation scenarios (the same for all)."""
         rollout = run_episodes(self.eval_env, self.deployed, seed=self.cfg.run.eval_seed)
         metrics = task_metrics(rollout, self.eval_env.task)
-        per_seed = {name: self.members.per_seed(values) for name, values in metrics.items()}
+        per_seed = {name: self.algorithm.seeds.per_seed(values).nanmean(-1).tolist() for name, values in metrics.items()}
         return [{name: values[k] for name, values in per_seed.items()} for k in range(self.n_seeds)]
 
     def _evaluate_and_keep_best(self) -> list[dict[str, float]]:
@@ -378,5 +374,5 @@ class Trainer:
             final = torch.tensor([m[name] for m in seed_evals], dtype=torch.float64)
             result.update({"seeds": self.n_seeds, f"{name}_iqm": float(iqm(final)), f"{name}_worst": float(final.min())})
             for k, metrics in enumerate(seed_evals):
-                print(f"seed_{k}: {name}={metrics[name]:.4g} best_success={self.best[k][0]:.4g} -> {self.member_dir(k)}")
+                print(f"seed_{k}: {name}={metrics[name]:.4g} best_success={self.best[k][0]:.4g} -> {self.members.dir(k)}")
         return result
