@@ -20,7 +20,7 @@ from torchrl.collectors import Collector
 from torchrl.envs.libs.vmas import VmasEnv
 from torchrl.envs.utils import RandomPolicy
 
-from formation.config.schema import EnvConfig, RewardConfig
+from formation.config.paper import paper_env, paper_reward
 from formation.envs.native import FormationEnv
 from formation.envs.vmas_env import FormationVmasEnv
 from formation.task.shapes import make_formation
@@ -30,13 +30,13 @@ warnings.filterwarnings("ignore")
 
 def formation_env(n: int, e: int, compile: bool = False):
     shape = "v" if n % 2 else "diamond"
-    return FormationEnv(make_formation(shape, n), num_envs=e, seed=0, compile=compile)
+    return FormationEnv(make_formation(shape, n), paper_env(), paper_reward(), num_envs=e, seed=0, compile=compile)
 
 
 def formation_vmas_env(n: int, e: int):
     """The formation task under VMAS physics: kinematic, contacts on (``env=vmas``'s defaults)."""
     shape = "v" if n % 2 else "diamond"
-    return FormationVmasEnv(make_formation(shape, n), EnvConfig(num_envs=e), RewardConfig(), seed=0)
+    return FormationVmasEnv(make_formation(shape, n), paper_env(num_envs=e), paper_reward(), seed=0)
 
 
 def vmas_env(n: int, e: int):

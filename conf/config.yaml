@@ -5,7 +5,7 @@ defaults:
   - formation: v
   - env: default          # env=vmas: the same task under VMAS physics
   - reward: hold_slot     # hold + a per-agent slot bonus, one orientation, the near-miss ramp (docs/rewards.md); hold, team_slot, paper: the steps before
-  - algo: td3_fast        # Table 1 values in algo/td3.yaml; td3_fast = tuned for minutes on a CPU, deploys the Polyak-averaged actor; mappo, ippo: PPO
+  - algo: td3_fast        # tuned for minutes on a CPU, deploys the Polyak-averaged actor; td3: Table 1's values; mappo, ippo: PPO
   - model: mlp
   - logger: csv
   - _self_

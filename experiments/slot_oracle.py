@@ -12,7 +12,7 @@ import argparse
 import torch
 from tensordict.nn import TensorDictModule
 
-from formation.config.schema import RewardConfig
+from formation.config.paper import paper_env, paper_reward
 from formation.envs.native import FormationEnv
 from formation.evaluation.evaluate import run_episodes
 from formation.evaluation.metrics import task_metrics
@@ -27,9 +27,11 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--max-steps", type=int, default=150)
     args = parser.parse_args()
-    team = RewardConfig(name="team", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation")
+    team = paper_reward(name="team", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation")
     for fit in (True, False):
-        env = FormationEnv(make_formation(args.formation, args.agents), reward=team, num_envs=args.episodes, max_steps=args.max_steps, seed=2024)
+        env = FormationEnv(
+            make_formation(args.formation, args.agents), paper_env(), team, num_envs=args.episodes, max_steps=args.max_steps, seed=2024
+        )
         offsets, dt, v_max = env.formation.offsets, env.config.dt, env.config.v_max
 
         def fly_to_slot(positions, goal, offsets=offsets, fit=fit, dt=dt, v_max=v_max):  # this iteration's values

@@ -90,11 +90,17 @@ def test_config_mismatches_name_the_keys():
     assert diffs == ["formation.n_agents: 3 in the checkpoint, 5 requested"]
 
 
-def test_a_key_newer_than_the_checkpoint_is_compared_at_its_default():
-    saved = {"env": {"observation": "paper"}}  # written before env.observed_neighbours existed
-    assert config_mismatches(saved, {"env": {"observation": "paper", "observed_neighbours": 0}}, ("env",), SCHEMA_DEFAULTS) == []
-    diffs = config_mismatches(saved, {"env": {"observation": "paper", "observed_neighbours": 4}}, ("env",), SCHEMA_DEFAULTS)
-    assert diffs == ["env.observed_neighbours: 0 in the checkpoint, 4 requested"]
+def test_a_key_newer_than_the_checkpoint_is_compared_at_the_value_it_ran_with():
+    """As load_checkpoint fills it: at its paper value where the default is another (formation.config.paper), else
+    at the schema's default."""
+    from formation.config.paper import with_keys_it_lacks
+
+    saved = with_keys_it_lacks({"env": {"observation": "paper"}})  # written before observed_neighbours and obstacles existed
+    paper = {"observation": "paper", "observed_neighbours": 0, "obstacles": {"observed": 0}}
+    keys = ("env.observation", "env.observed_neighbours", "env.obstacles")
+    assert config_mismatches(saved, {"env": paper}, keys, SCHEMA_DEFAULTS) == []
+    diffs = config_mismatches(saved, {"env": {**paper, "observed_neighbours": 4, "obstacles": {"observed": 2}}}, keys, SCHEMA_DEFAULTS)
+    assert diffs == ["env.observed_neighbours: 0 in the checkpoint, 4 requested", "env.obstacles.observed: 0 in the checkpoint, 2 requested"]
 
 
 def test_a_checkpoint_that_saved_a_removed_switch_loads_through_every_path(tmp_path):

@@ -1,4 +1,5 @@
-"""The YAML files mirror the typed schema key for key, and each group's base file holds the schema's defaults."""
+"""The YAML files mirror the typed schema key for key; the schema's defaults are what ``python train.py`` runs, and
+the paper's files set exactly ``formation.config.paper``'s values on top of them."""
 
 import dataclasses
 from pathlib import Path
@@ -14,11 +15,16 @@ CONF = Path(__file__).resolve().parents[1] / "conf"
 # group -> (schema of every file in it, the file that holds the schema's defaults)
 GROUPS = {
     "formation": (FormationConfig, "v"),
-    "env": (EnvConfig, "paper"),  # the schema is the paper's task; env/default.yaml adds the recipe
-    "reward": (RewardConfig, "paper"),
+    "env": (EnvConfig, "default"),  # the recipe; env=paper sets the paper's task on top
+    "reward": (RewardConfig, "hold_slot"),
     "model": (ModelConfig, "mlp"),
     "logger": (LoggerConfig, "csv"),
 }
+
+
+ALGORITHM_BASE_FILES = {"td3": "td3_fast"}  # an algorithm schema's base file where it is not algo/<name>.yaml
+# the file of the paper's values in each group that has them (formation.config.paper.PAPER), over the group's base
+PAPER_FILES = {"env": "paper", "reward": "paper", "algo": "td3"}
 
 
 def _keys(node, prefix=""):
@@ -77,12 +83,55 @@ def _default(field):
     "group, schema, name",
     [
         *((g, s, n) for g, (s, n) in GROUPS.items()),
-        *(("algo", s, s.name) for s in sorted({c.config_class for c in ALGORITHMS.values()}, key=lambda s: s.name)),
+        *(("algo", s, ALGORITHM_BASE_FILES.get(s.name, s.name)) for s in sorted({c.config_class for c in ALGORITHMS.values()}, key=lambda s: s.name)),
     ],
 )
 def test_the_base_file_of_each_group_holds_the_schema_defaults(group, schema, name):
     defaults = _keys({f.name: _default(f) for f in dataclasses.fields(schema)})
     assert resolved(group, name) == {k: _plain(v) for k, v in defaults.items()}
+
+
+def test_python_train_py_runs_the_schema_defaults():
+    from formation.cli.entry import compose_config
+    from formation.cli.store import default_config
+
+    assert to_dict(compose_config()) == to_dict(default_config())
+    assert compose_config() == Config(algo=ALGORITHMS["td3"].config_class())  # the dataclasses' own defaults
+
+
+@pytest.mark.parametrize("group", PAPER_FILES)
+def test_the_paper_files_set_exactly_the_paper_values_over_the_defaults(group):
+    from formation.config.paper import PAPER
+
+    base = resolved(group, GROUPS[group][1] if group in GROUPS else ALGORITHM_BASE_FILES["td3"])
+    paper = resolved(group, PAPER_FILES[group])
+    assert {k: v for k, v in paper.items() if base[k] != v} == PAPER[group]
+
+
+def test_the_paper_task_in_python_is_the_paper_files():
+    from formation.cli.entry import compose_config
+    from formation.config.paper import paper_env, paper_reward
+
+    paper = compose_config(["env=paper", "reward=paper", "algo=td3"])
+    assert to_dict(Config(env=paper_env(), reward=paper_reward()))["env"] == to_dict(paper)["env"]
+    assert to_dict(Config(env=paper_env(), reward=paper_reward()))["reward"] == to_dict(paper)["reward"]
+    assert paper_env(num_envs=3).observation.value == "paper" and paper_env(num_envs=3).num_envs == 3
+
+
+def test_a_checkpoint_that_lacks_a_key_loads_it_at_the_paper_value(tmp_path):
+    """A checkpoint of before a key existed ran at the key's paper value, not at the default the schema has now."""
+    import torch
+
+    from formation.cli.store import as_config, default_config
+    from formation.runs.checkpoint import load_checkpoint, save_checkpoint
+
+    saved = to_dict(default_config())
+    for group, key in (("env", "agent_frame"), ("env", "goal_clip"), ("reward", "c_near"), ("algo", "deploy")):
+        del saved[group][key]
+    save_checkpoint({"config": saved, "actor": {"w": torch.zeros(1)}}, tmp_path / "old.pt")
+    config = as_config(load_checkpoint(tmp_path / "old.pt")["config"])
+    assert (config.env.agent_frame.value, config.env.goal_clip, config.reward.c_near, config.algo.deploy.value) == ("world", 0.0, 0.0, "online")
+    assert config.env.observation.value == "slot"  # a key it holds keeps its value
 
 
 @pytest.mark.parametrize("file, section, schema", [("config", "run", RunConfig), ("evaluate", "eval", EvalConfig)])
@@ -161,6 +210,6 @@ def test_the_reference_keeps_whole_comments_and_placeholders_when_rendered():
     from formation.reference.config import markdown
 
     html = md.markdown(markdown(), extensions=["tables"])
-    goal_bonus = html[html.index("<code>reward.goal_bonus</code>") :].split("</tr>")[0]
-    assert goal_bonus.count("</td>") == 4 and "team: r_goal once the whole formation holds" in goal_bonus
+    backend = html[html.index("<code>env.backend</code>") :].split("</tr>")[0]
+    assert backend.count("</td>") == 4 and "| vmas: the same task under VMAS physics" in backend
     assert "seed_&lt;k&gt;/" in html

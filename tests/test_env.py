@@ -9,16 +9,17 @@ from hypothesis import strategies as st
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
-from formation.config.schema import ConfigError, ObstacleConfig, RewardConfig
+from formation.config.paper import paper_env, paper_reward
+from formation.config.schema import ConfigError, ObstacleConfig
 from formation.envs.native import FormationEnv, observation_dim
 from formation.task.reward import formation_reward, slot_errors
 from formation.task.shapes import BUILTIN_SHAPES, make_formation
 
-TEAM = RewardConfig(name="team", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation")
+TEAM = paper_reward(name="team", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation")
 
 
 def v3_env(**kw):
-    return FormationEnv(make_formation("v"), seed=kw.pop("seed", 0), **kw)
+    return FormationEnv(make_formation("v"), paper_env(), kw.pop("reward", paper_reward()), seed=kw.pop("seed", 0), **kw)
 
 
 def place(env, positions, goal=None):
@@ -36,7 +37,7 @@ def zero_action(env):
 @pytest.mark.parametrize("mode", ["paper", "slot"])
 @pytest.mark.parametrize("num_envs", [1, 64])
 def test_check_env_specs(name, mode, num_envs):
-    env = FormationEnv(make_formation(name), num_envs=num_envs, observation=mode, seed=1)
+    env = FormationEnv(make_formation(name), paper_env(), paper_reward(), num_envs=num_envs, observation=mode, seed=1)
     check_env_specs(env, seed=0)
     n = env.n_agents
     assert env.full_observation_spec["agents", "observation"].shape == (num_envs, n, observation_dim(n, mode))
@@ -54,7 +55,9 @@ def test_check_env_specs_with_observed_obstacles_and_noise():
 
 
 def test_observed_neighbours_are_the_k_nearest_nearest_first():
-    env = FormationEnv(make_formation("x"), num_envs=2, seed=0, observation="paper", observed_neighbours=2, obs_noise=0.0)
+    env = FormationEnv(
+        make_formation("x"), paper_env(), paper_reward(), num_envs=2, seed=0, observation="paper", observed_neighbours=2, obs_noise=0.0
+    )
     check_env_specs(env)
     place(env, [[0.0, 0.0], [5.0, 0.0], [0.0, -1.5], [9.0, 9.0], [1.0, 0.0]], goal=[3.0, 3.0])
     obs = env.step(zero_action(env))["next", "agents", "observation"][0]
@@ -65,8 +68,8 @@ def test_observed_neighbours_are_the_k_nearest_nearest_first():
 
 
 def test_slot_observation_layout_and_any_team_size():
-    world = RewardConfig(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
-    env = FormationEnv(make_formation("v"), reward=world, num_envs=2, seed=0, observation="slot", observed_neighbours=3)
+    world = paper_reward(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
+    env = FormationEnv(make_formation("v"), paper_env(), reward=world, num_envs=2, seed=0, observation="slot", observed_neighbours=3)
     check_env_specs(env)
     assert env.obs_dim == observation_dim(3, "slot", observed_neighbours=3) == observation_dim(50, "slot", observed_neighbours=3) == 13
     place(env, [[0.0, 0.0], [3.0, 0.0], [0.0, -4.0]], goal=[1.0, 1.0])
@@ -78,13 +81,15 @@ def test_slot_observation_layout_and_any_team_size():
     expected = torch.cat([goal - p2, goal + offsets[2] - p2, torch.tensor([0.0, 4.0, 3.0, 4.0, 0.0, 0.0, 1.0, 1.0, 0.0])])
     torch.testing.assert_close(obs[2], expected)
     for name in ("x", "diamond"):  # the same observation vector on any formation
-        other = FormationEnv(make_formation(name), reward=world, num_envs=2, seed=0, observation="slot", observed_neighbours=3)
+        other = FormationEnv(make_formation(name), paper_env(), reward=world, num_envs=2, seed=0, observation="slot", observed_neighbours=3)
         assert other.obs_dim == env.obs_dim
 
 
 def test_neighbour_radius_hides_the_others_beyond_it():
-    world = RewardConfig(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
-    env = FormationEnv(make_formation("v"), reward=world, num_envs=2, seed=0, observation="slot", observed_neighbours=3, neighbour_radius=3.5)
+    world = paper_reward(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
+    env = FormationEnv(
+        make_formation("v"), paper_env(), reward=world, num_envs=2, seed=0, observation="slot", observed_neighbours=3, neighbour_radius=3.5
+    )
     place(env, [[0.0, 0.0], [3.0, 0.0], [0.0, -4.0]], goal=[1.0, 1.0])
     obs = env.step(zero_action(env))["next", "agents", "observation"][0]
     # agent 2 sees agent 0 at 4 and agent 1 at 5, both beyond 3.5: no one; agent 0 sees agent 1 at 3 only
@@ -93,8 +98,10 @@ def test_neighbour_radius_hides_the_others_beyond_it():
 
 
 def test_goal_clip_shortens_the_observed_goal_and_keeps_its_direction():
-    world = RewardConfig(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
-    plain, clipped = (FormationEnv(make_formation("v"), reward=world, num_envs=2, seed=0, observation="slot", goal_clip=c) for c in (0.0, 4.0))
+    world = paper_reward(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
+    plain, clipped = (
+        FormationEnv(make_formation("v"), paper_env(), reward=world, num_envs=2, seed=0, observation="slot", goal_clip=c) for c in (0.0, 4.0)
+    )
     for env in (plain, clipped):
         place(env, [[0.0, 0.0], [3.0, 0.0], [0.0, -4.0]], goal=[6.0, 8.0])  # agent 0: goal 10 away; agent 1: 8.5
     a, b = (env.step(zero_action(env))["next", "agents", "observation"][0] for env in (plain, clipped))
@@ -106,9 +113,10 @@ def test_goal_clip_shortens_the_observed_goal_and_keeps_its_direction():
 def _circle_in_own_axes(agent_frame, goal=(3.0, -2.0)):
     """A circle-8 env (slot observation, world slots, 2 neighbours within 3) whose every agent stands 0.3 out and 0.2
     along from its own slot, the same offset in each agent's own axes; returns (env, that observation)."""
-    world = RewardConfig(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
+    world = paper_reward(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
     env = FormationEnv(
         make_formation("circle", n_agents=8),
+        paper_env(),
         reward=world,
         num_envs=2,
         seed=0,
@@ -157,7 +165,7 @@ def test_agent_frame_slot_turns_every_observed_vector_and_nothing_else():
     axes; present flags and obstacle radii are left as they are."""
     from formation.task import agent_axes, to_agent_frame
 
-    world = RewardConfig(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
+    world = paper_reward(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
     kw = dict(
         reward=world,
         num_envs=4,
@@ -167,7 +175,7 @@ def test_agent_frame_slot_turns_every_observed_vector_and_nothing_else():
         slot_assignment="greedy",
         obstacles=ObstacleConfig(count=3, observed=2),
     )
-    plain, own = (FormationEnv(make_formation("x"), agent_frame=frame, **kw) for frame in ("world", "slot"))
+    plain, own = (FormationEnv(make_formation("x"), paper_env(), agent_frame=frame, **kw) for frame in ("world", "slot"))
     a, b = (env.reset()["agents", "observation"] for env in (plain, own))  # (4, 5, 4 + 3 * 2 + 3 * 2)
     axes = agent_axes(own.team.offsets)
     vectors = [slice(0, 2), slice(2, 4), slice(4, 6), slice(6, 8), slice(10, 12), slice(13, 15)]
@@ -196,7 +204,7 @@ def test_agent_frame_slot_keeps_world_axes_on_a_slot_at_the_goal():
 )
 def test_agent_frame_slot_needs_the_slot_observation_and_world_slots(kw, message):
     with pytest.raises(ConfigError, match=message):
-        FormationEnv(make_formation("v"), num_envs=2, **kw)
+        FormationEnv(make_formation("v"), paper_env(), paper_reward(), num_envs=2, **kw)
 
 
 @pytest.mark.parametrize(
@@ -211,13 +219,13 @@ def test_agent_frame_slot_needs_the_slot_observation_and_world_slots(kw, message
 )
 def test_bad_neighbour_radius_is_named(kw, message):
     with pytest.raises(ConfigError, match=message):
-        FormationEnv(make_formation("v"), num_envs=2, **kw)
+        FormationEnv(make_formation("v"), paper_env(), paper_reward(), num_envs=2, **kw)
 
 
 def test_slot_observation_needs_slot_offsets():
     matrices = make_formation("custom", a_fm=[[0, 2], [2, 0]], a_gfm=[1, 1])
     with pytest.raises(ConfigError, match="env.observation = slot needs slot offsets"):
-        FormationEnv(matrices, num_envs=2, observation="slot")
+        FormationEnv(matrices, paper_env(), paper_reward(), num_envs=2, observation="slot")
 
 
 def test_paper_observation_layout():
@@ -231,7 +239,7 @@ def test_paper_observation_layout():
 
 
 def test_slot_observation_is_translation_invariant():
-    env = FormationEnv(make_formation("x"), num_envs=3, observation="slot", observed_neighbours=2, seed=0)
+    env = FormationEnv(make_formation("x"), paper_env(), paper_reward(), num_envs=3, observation="slot", observed_neighbours=2, seed=0)
     env.reset()
     obs = env._observe(env._positions, env._goal)
     shifted = env._observe(env._positions + torch.tensor([5.0, -3.0]), env._goal + torch.tensor([5.0, -3.0]))
@@ -252,8 +260,8 @@ def test_reward_in_env_is_the_papers_function():
 
 
 def test_slot_shaping_adds_c_slot_times_slot_error_to_the_formation_term():
-    slots = RewardConfig(**{**TEAM.__dict__, "name": "slots", "c_slot": -2.0})
-    plain, shaped = (FormationEnv(make_formation("x"), reward=r, num_envs=8, seed=1) for r in (TEAM, slots))
+    slots = paper_reward(**{**TEAM.__dict__, "name": "slots", "c_slot": -2.0})
+    plain, shaped = (FormationEnv(make_formation("x"), paper_env(), reward=r, num_envs=8, seed=1) for r in (TEAM, slots))
     torch.manual_seed(0)
     a = plain.rollout(3)
     torch.manual_seed(0)  # the same random actions
@@ -266,7 +274,7 @@ def test_slot_shaping_adds_c_slot_times_slot_error_to_the_formation_term():
 
 
 def test_near_miss_ramp_adds_to_the_collision_term():
-    near = RewardConfig(c_near=-10.0, d_near=1.5)
+    near = paper_reward(c_near=-10.0, d_near=1.5)
     env = v3_env(reward=near)
     place(env, [[0.0, 0.0], [1.2, 0.0], [0.0, 5.0]], goal=[9.0, 9.0])
     info = env.step(zero_action(env))["next", "agents", "info"]
@@ -277,12 +285,12 @@ def test_slot_shaping_needs_slot_offsets():
     formation = make_formation("v")
     no_offsets = type(formation)("custom", formation.a_fm, formation.a_gfm, formation.edge_mask, None)
     with pytest.raises(ConfigError, match="reward.c_slot = -1.0 needs slot offsets"):
-        FormationEnv(no_offsets, reward=RewardConfig(c_slot=-1.0))
+        FormationEnv(no_offsets, paper_env(), reward=paper_reward(c_slot=-1.0))
 
 
 def test_slot_bonus_pays_each_agent_within_half_the_tolerance_of_its_own_slot():
     world = dict(TEAM.__dict__, slot_frame="world")
-    plain, bonus = (v3_env(reward=RewardConfig(**{**world, "slot_bonus": b})) for b in (0.0, 0.7))
+    plain, bonus = (v3_env(reward=paper_reward(**{**world, "slot_bonus": b})) for b in (0.0, 0.7))
     goal = torch.tensor([9.0, 9.0])
     # agent 0 on its slot, agent 1 0.2 off (inside d_wp / 2 = 0.25), agent 2 0.3 off (outside)
     positions = goal + plain.formation.offsets + torch.tensor([[0.0, 0.0], [0.2, 0.0], [0.0, 0.3]])
@@ -294,15 +302,15 @@ def test_slot_bonus_pays_each_agent_within_half_the_tolerance_of_its_own_slot():
 
 def test_slot_bonus_must_be_a_bonus_and_needs_slot_offsets():
     with pytest.raises(ConfigError, match=r"reward.slot_bonus = -1.0: need a bonus >= 0"):
-        v3_env(reward=RewardConfig(slot_bonus=-1.0))
+        v3_env(reward=paper_reward(slot_bonus=-1.0))
     formation = make_formation("v")
     no_offsets = type(formation)("custom", formation.a_fm, formation.a_gfm, formation.edge_mask, None)
     with pytest.raises(ConfigError, match="reward.slot_bonus = 1.0 needs slot offsets"):
-        FormationEnv(no_offsets, reward=RewardConfig(slot_bonus=1.0))
+        FormationEnv(no_offsets, paper_env(), reward=paper_reward(slot_bonus=1.0))
 
 
 def test_starts_are_collision_free_and_goals_in_range():
-    env = FormationEnv(make_formation("diamond"), num_envs=512, seed=3, goal_distance_min=5, goal_distance_max=6)
+    env = FormationEnv(make_formation("diamond"), paper_env(), paper_reward(), num_envs=512, seed=3, goal_distance_min=5, goal_distance_max=6)
     td = env.reset()
     p = td["agents", "position"]
     d = torch.cdist(p, p) + torch.eye(10) * 100
@@ -351,9 +359,11 @@ def test_time_out_is_truncated_not_terminated():
     ],
 )
 def test_a_null_time_limit_is_the_teams_farthest_trip_at_v_max_plus_settling(name, n, steps):
-    env = FormationEnv(make_formation(name, n), max_steps=None, num_envs=2, seed=0)
+    env = FormationEnv(make_formation(name, n), paper_env(), paper_reward(), max_steps=None, num_envs=2, seed=0)
     assert env.config.max_steps == steps
-    assert FormationEnv(make_formation(name, n), max_steps=77, num_envs=2, seed=0).config.max_steps == 77  # a number is kept
+    assert (
+        FormationEnv(make_formation(name, n), paper_env(), paper_reward(), max_steps=77, num_envs=2, seed=0).config.max_steps == 77
+    )  # a number is kept
     td = env.reset()
     for _ in range(steps - 1):
         td = env.step(zero_action(env))["next"]
@@ -373,7 +383,7 @@ def test_goal_terminates_on_rings_the_paper_way():
 
 
 def test_team_reward_terminates_on_formation_and_pays_once():
-    env = FormationEnv(make_formation("v"), reward=TEAM, num_envs=2, seed=0)
+    env = FormationEnv(make_formation("v"), paper_env(), reward=TEAM, num_envs=2, seed=0)
     env.reset()
     place(env, [[0.0, 0.0], [0.0, 2.0], [0.0, -2.0]], goal=[0.0, 0.0])
     out = env.step(zero_action(env))["next"]
@@ -403,7 +413,7 @@ def test_partial_reset_touches_only_masked_envs():
 
 def test_same_seed_same_rollout_different_seed_different():
     def rollout(seed):
-        env = FormationEnv(make_formation("x"), num_envs=8, seed=seed, max_steps=10)
+        env = FormationEnv(make_formation("x"), paper_env(), paper_reward(), num_envs=8, seed=seed, max_steps=10)
         torch.manual_seed(123)  # the random actions come from torch's global RNG
         return env.rollout(25, break_when_any_done=False)
 
@@ -414,7 +424,7 @@ def test_same_seed_same_rollout_different_seed_different():
 
 
 def test_noncooperative_agents_ignore_actions_and_fly_straight_at_constant_speed():
-    env = FormationEnv(make_formation("x"), num_envs=2, noncooperative=[1, 3], noncoop_speed=1.5, seed=0)
+    env = FormationEnv(make_formation("x"), paper_env(), paper_reward(), num_envs=2, noncooperative=[1, 3], noncoop_speed=1.5, seed=0)
     env.reset()
     goal = torch.tensor([10.0, 0.0])
     start = torch.tensor([[0.0, 0.0], [0.0, 5.0], [3.0, 3.0], [4.0, -3.0], [-3.0, -3.0]])
@@ -440,7 +450,7 @@ def test_noncooperative_agents_ignore_actions_and_fly_straight_at_constant_speed
 
 
 def test_noncooperative_agents_are_excluded_from_termination():
-    env = FormationEnv(make_formation("v"), num_envs=1, noncooperative=[2], seed=0)
+    env = FormationEnv(make_formation("v"), paper_env(), paper_reward(), num_envs=1, noncooperative=[2], seed=0)
     env.reset()
     place(env, [[0.0, 0.0], [0.0, 2.0], [30.0, 30.0]], goal=[0.0, 0.0])
     env._goal = torch.zeros(1, 2)
@@ -484,7 +494,7 @@ def test_obstacles_are_placed_clear_of_starts_and_penalised():
         (dict(num_envs=0), "env.num_envs must be >= 1, got 0"),
         (dict(goal_distance_min=5.0, goal_distance_max=1.0), "goal_distance_min <= env.goal_distance_max"),
         (dict(obstacles=ObstacleConfig(count=1, observed=2)), "env.obstacles.observed = 2 must lie in 0..obstacles.count = 1"),
-        (dict(reward=RewardConfig(c_near=-1.0, d_near=0.5)), "reward.d_near = 0.5 must exceed reward.d_safe = 1.0"),
+        (dict(reward=paper_reward(c_near=-1.0, d_near=0.5)), "reward.d_near = 0.5 must exceed reward.d_safe = 1.0"),
     ],
 )
 def test_bad_env_configs_raise_clear_errors(overrides, message):

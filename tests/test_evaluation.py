@@ -11,14 +11,14 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from formation.config.schema import RewardConfig
+from formation.config.paper import paper_env, paper_reward
 from formation.envs.native import FormationEnv
 from formation.evaluation.baselines import make_classical_policy
 from formation.evaluation.evaluate import episode_metrics, first_episode_mask, run_episodes, summarize
 from formation.task.shapes import make_formation
 
 ROOT = Path(__file__).resolve().parents[1]
-TEAM = RewardConfig(name="team", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation")
+TEAM = paper_reward(name="team", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation")
 
 
 def hand_rollout(start, steps, done_at, reached_at=None, rewards=None):
@@ -128,7 +128,7 @@ def test_never_reached_gives_nan_time_and_summary_ignores_it():
 
 
 def test_classical_controller_reaches_v3_from_easy_starts():
-    env = FormationEnv(make_formation("v"), reward=TEAM, num_envs=64, seed=0, goal_distance_min=3, goal_distance_max=4)
+    env = FormationEnv(make_formation("v"), paper_env(), reward=TEAM, num_envs=64, seed=0, goal_distance_min=3, goal_distance_max=4)
     policy = make_classical_policy(env.formation, env.config.v_max)
     m = episode_metrics(run_episodes(env, policy, seed=0), env.formation.a_fm, env.active_agents, 1.0)
     assert m["success"].mean() > 0.9
@@ -138,7 +138,7 @@ def test_classical_controller_reaches_v3_from_easy_starts():
 
 def test_same_seed_same_metrics():
     def once():
-        env = FormationEnv(make_formation("x"), reward=TEAM, num_envs=16, seed=5)
+        env = FormationEnv(make_formation("x"), paper_env(), reward=TEAM, num_envs=16, seed=5)
         r = run_episodes(env, make_classical_policy(env.formation, 2.0), seed=3)
         return episode_metrics(r, env.formation.a_fm, env.active_agents)
 
@@ -376,11 +376,11 @@ def test_the_classical_controller_flies_the_slots_the_env_assigned(tmp_path):
 
 def _mixture_env(num_envs):
     """A mixture of teams with greedy slots and random roles: every key a metric reads."""
-    from formation.config.schema import EnvConfig, FormationConfig
+    from formation.config.schema import FormationConfig
     from formation.task.teams import TeamPool
 
     pool = TeamPool(FormationConfig(name="mixed", n_agents=7, shapes=["v", "x", "circle"], min_agents=3), d_safe=1.0)
-    env_config = EnvConfig(
+    env_config = paper_env(
         observation="slot",
         observed_neighbours=2,
         slot_assignment="greedy",

@@ -9,15 +9,16 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
-from formation.config.schema import ConfigError, EnvConfig, FormationConfig, RewardConfig
+from formation.config.paper import paper_env, paper_reward
+from formation.config.schema import ConfigError, FormationConfig
 from formation.envs.native import FormationEnv
 from formation.evaluation.evaluate import run_episodes
 from formation.evaluation.metrics import task_metrics
 from formation.task.shapes import make_formation
 from formation.task.teams import TeamPool, failure_reassignment, greedy_assignment, swap_refined_assignment
 
-TEAM_SLOT = RewardConfig(name="team_slot", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation", c_slot=-1.0)
-SLOT_OBS = EnvConfig(observation="slot", observed_neighbours=4)
+TEAM_SLOT = paper_reward(name="team_slot", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation", c_slot=-1.0)
+SLOT_OBS = paper_env(observation="slot", observed_neighbours=4)
 SHAPES = ["v", "x", "diamond", "line", "circle", "grid"]
 
 
@@ -69,7 +70,7 @@ def test_bad_mixtures_are_named(config, message):
 
 def test_mixture_needs_the_slot_observation():
     with pytest.raises(ConfigError, match="needs env.observation = slot"):
-        FormationEnv(pool(), EnvConfig(observation="paper"), TEAM_SLOT, num_envs=2)
+        FormationEnv(pool(), paper_env(observation="paper"), TEAM_SLOT, num_envs=2)
 
 
 def test_mixed_env_specs_and_absent_agents():

@@ -7,19 +7,20 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
-from formation.config.schema import ConfigError, EnvConfig, ObstacleConfig, RewardConfig, VmasConfig
+from formation.config.paper import paper_env, paper_reward
+from formation.config.schema import ConfigError, ObstacleConfig, VmasConfig
 from formation.envs.native import FormationEnv
 from formation.envs.vmas_env import FormationVmasEnv
 from formation.task.shapes import make_formation
 from formation.task.teams import TeamPool
 
-TEAM_SLOT = RewardConfig(name="team_slot", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation", c_slot=-1.0)
+TEAM_SLOT = paper_reward(name="team_slot", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation", c_slot=-1.0)
 
 
 def vmas_env(formation=None, reward=None, seed=0, **env):
     physics = env.pop("vmas", VmasConfig())
-    config = dataclasses.replace(EnvConfig(), vmas=physics, **env)
-    return FormationVmasEnv(formation or make_formation("v"), config, reward or RewardConfig(), seed=seed)
+    config = dataclasses.replace(paper_env(), vmas=physics, **env)
+    return FormationVmasEnv(formation or make_formation("v"), config, reward or paper_reward(), seed=seed)
 
 
 def actions(env, values):
@@ -39,7 +40,9 @@ def actions(env, values):
 def test_check_env_specs_and_the_native_keys(extra):
     env = vmas_env(num_envs=4, **extra)
     check_env_specs(env, seed=0)
-    native = FormationEnv(make_formation("v"), dataclasses.replace(EnvConfig(), num_envs=4, **{k: v for k, v in extra.items() if k != "vmas"}))
+    native = FormationEnv(
+        make_formation("v"), dataclasses.replace(paper_env(), num_envs=4, **{k: v for k, v in extra.items() if k != "vmas"}), paper_reward()
+    )
     ours, theirs = env.full_observation_spec.keys(True, True), native.full_observation_spec.keys(True, True)
     assert set(ours) == set(theirs)
     assert set(env.full_done_spec.keys()) == {"done", "terminated", "truncated"}
@@ -50,7 +53,7 @@ def test_kinematic_without_contacts_is_the_native_env_step_for_step():
     # team_slot ends episodes at different steps: the batched partial resets must draw the native env's episodes too
     steps, e = 150, 16
     vmas = vmas_env(reward=TEAM_SLOT, num_envs=e, seed=3, vmas=VmasConfig(collisions=False))
-    native = FormationEnv(make_formation("v"), EnvConfig(num_envs=e), TEAM_SLOT, seed=3)
+    native = FormationEnv(make_formation("v"), paper_env(num_envs=e), TEAM_SLOT, seed=3)
     generator = torch.Generator().manual_seed(0)
     td_v, td_n = vmas.reset(), native.reset()
     partial_resets = 0
@@ -70,10 +73,10 @@ def test_kinematic_without_contacts_is_the_native_env_step_for_step():
 
 def test_kinematic_in_the_agents_own_axes_is_the_native_env_step_for_step():
     """env.agent_frame = slot turns observations and commands in the task core: VMAS flies the same steps."""
-    world, circle = RewardConfig(slot_frame="world"), make_formation("circle", n_agents=6)
+    world, circle = paper_reward(slot_frame="world"), make_formation("circle", n_agents=6)
     kw = dict(num_envs=8, observation="slot", observed_neighbours=2, agent_frame="slot")
     vmas = vmas_env(circle, world, seed=1, vmas=VmasConfig(collisions=False), **kw)
-    native = FormationEnv(circle, dataclasses.replace(EnvConfig(), **kw), world, seed=1)
+    native = FormationEnv(circle, dataclasses.replace(paper_env(), **kw), world, seed=1)
     generator = torch.Generator().manual_seed(0)
     td_v, td_n = vmas.reset(), native.reset()
     for _ in range(20):
@@ -100,7 +103,7 @@ def test_contacts_keep_bodies_apart_where_the_native_env_lets_them_pass():
             signed.append(float((p[:, 1, 0] - p[:, 0, 0]).min()))
         return torch.tensor(signed)
 
-    assert gaps(FormationEnv(make_formation("v"), EnvConfig(num_envs=2), seed=0))[-1] < -5  # through each other
+    assert gaps(FormationEnv(make_formation("v"), paper_env(num_envs=2), paper_reward(), seed=0))[-1] < -5  # through each other
     # VMAS: pressed together by soft contact forces (4 units/s closing speed, dt = 0.1: 0.2 of overlap at most)
     held = gaps(vmas_env(num_envs=2))
     assert held.min() > 0.7 and held[-1] > 0.7
@@ -147,7 +150,7 @@ def test_a_mixture_of_teams_runs_under_vmas():
     from formation.config.schema import FormationConfig
 
     pool = TeamPool(FormationConfig(name="mixed", n_agents=6, shapes=["v", "line"], min_agents=3), d_safe=1.0)
-    env = FormationVmasEnv(pool, EnvConfig(num_envs=8, observation="slot", observed_neighbours=2), TEAM_SLOT, seed=0)
+    env = FormationVmasEnv(pool, paper_env(num_envs=8, observation="slot", observed_neighbours=2), TEAM_SLOT, seed=0)
     check_env_specs(env, seed=0)
     out = env.rollout(3)
     absent = ~pool.teams.present[out["team"][:, 0, 0]]
@@ -186,7 +189,7 @@ def test_vmas_renderer_draws_an_episode_as_a_gif(tmp_path):
 def navigation(**env):
     from formation.envs.vmas_env import VmasScenarioEnv
 
-    config = EnvConfig(backend="vmas", scenario="navigation", scenario_kwargs={"shared_rew": False}, **{"num_envs": 4, **env})
+    config = paper_env(backend="vmas", scenario="navigation", scenario_kwargs={"shared_rew": False}, **{"num_envs": 4, **env})
     return VmasScenarioEnv(config, n_agents=3, seed=3)
 
 
@@ -224,4 +227,4 @@ def test_a_vmas_scenario_with_agent_groups_is_refused_by_name():
         pytest.raises(ConfigError, match="env.scenario = 'simple_tag': its agents form the groups"),
         pytest.warns(UserWarning, match="passed but not used by the scenario"),
     ):  # VMAS: simple_tag has no n_agents
-        VmasScenarioEnv(EnvConfig(backend="vmas", scenario="simple_tag", num_envs=2), n_agents=3)
+        VmasScenarioEnv(paper_env(backend="vmas", scenario="simple_tag", num_envs=2), n_agents=3)

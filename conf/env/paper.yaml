@@ -1,40 +1,16 @@
-# The paper's task (section 4.1): absolute positions observed, agent i flies slot i, world axes, 100 steps.
-# Schema: formation.config.schema.EnvConfig, whose defaults these are; env/default.yaml (the default) starts from this file and sets the recipe that learns any team.
-backend: native           # native: p <- p + clip(a) dt (this file) | vmas: the same task under VMAS physics (env=vmas)
-vmas:                     # backend = vmas only
-  dynamics: kinematic     # kinematic: the force that makes the velocity the command | pid: VMAS's VelocityController (env=vmas_pid)
-  collisions: true        # contact forces: agents are discs of diameter reward.d_safe; obstacles colliding landmarks
-  substeps: 1             # physics substeps per step (kinematic needs 1)
-  pid_gains: [2.0, 6.0, 0.002]   # pid: gain, integral time, derivative time (VMAS's standard form)
-  drag: 0.25              # pid: velocity damping per step
-  max_force: 20.0         # pid: force bound
-scenario: formation       # with env=vmas, a scenario of VMAS's own instead (e.g. navigation), with formation.n_agents agents
-scenario_kwargs: {}       # ... and these arguments to it (command line: +env.scenario_kwargs.shared_rew=false); the formation keys below do not apply to it
+# The paper's task (section 4.1): absolute positions observed, agent i flies slot i, world axes, 100 steps; the other
+# keys as the default (env/default.yaml, every key commented there). Schema: formation.config.schema.EnvConfig; the
+# same values in Python: formation.config.paper.paper_env().
+defaults:
+  - default
+  - _self_
+
 num_envs: 64              # batched sub-environments E stepped together
 max_steps: 100            # time limit; reaching it sets `truncated` (never `terminated`)
-dt: 0.1                   # integration step: p <- p + clip(a, -v_max, v_max) * dt
-v_max: 2.0                # action bound: a_High = -a_Low = v_max (paper Table 1: 2)
-goal_distance_min: 4.0    # goal drawn at a uniform distance in [min, max] from the start centroid ...
-goal_distance_max: 8.0    # ... in a uniform random direction, anew every episode
-observation: paper        # paper: absolute positions [p_i, p_g, p_j...] + one-hot (section 4.1.1) | slot: [goal, own slot, k nearest] - p_i
-observed_neighbours: 0    # beyond the paper: the k nearest other agents (0: none)
-slot_assignment: fixed    # fixed: agent i flies slot i (the paper's A_FM / A_GFM rows) | greedy | swap
-train_slot_assignment: null  # the training episodes' slot assignment where it is another (null: slot_assignment's)
-goal_clip: 0.0            # slot observation only
-neighbour_radius: 0.0     # slot observation only
-agent_frame: world        # world | slot: each agent observes and acts in its own axes, x from the goal to its slot (slot observation, world slots)
-obs_noise: 0.0            # std of Gaussian noise added to every observed position
-noncooperative: []        # agent indices flown by the paper's script (straight to the goal, constant speed)
-noncoop_speed: 1.0        # speed of non-cooperative agents
-failed_agents: []         # agent indices that stop for good at `fail_step`
-fail_step: -1             # step of the failure; -1 = never
-reassign_on_failure: false  # beyond the paper: when an agent stops, slots are assigned again (needs slot_assignment greedy or swap)
-noncooperative_prob: 0.0  # training with random roles: per episode, one random agent is non-cooperative with this probability
-failure_prob: 0.0         # ... and one other stops for good at a random step in [0, max_steps / 2)
-obstacles:
-  count: 0                # circular obstacles per episode (the paper draws them but gives no sensor)
-  radius_min: 0.3
-  radius_max: 0.8
-  observed: 0             # k nearest obstacles appended to each observation as (dx, dy, radius)
-  penalty: 0.0            # reward per step per touched obstacle (0 = not penalised; e.g. -50)
-compile: false            # torch.compile the per-step maths (~1.6x on it at E = 1024; ~20 s to compile)
+observation: paper        # absolute positions [p_i, p_g, p_j (j != i)] + one-hot of i (section 4.1.1)
+observed_neighbours: 0    # none: every agent's position is in the observation already
+slot_assignment: fixed    # agent i flies slot i (the paper's A_FM / A_GFM rows)
+goal_clip: 0.0            # slot observation only (0: no limit)
+neighbour_radius: 0.0     # slot observation only (0: no limit)
+agent_frame: world        # every agent observes and acts in the world's axes
+reassign_on_failure: false  # a failed agent's slot stays empty

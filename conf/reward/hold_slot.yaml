@@ -1,6 +1,6 @@
-# The default reward (docs/rewards.md): the paper's eq. 4-7 (reward/paper.yaml) with a team bonus paid every step
-# the formation holds, each agent's distance to its own slot, a bonus for holding it and a near-miss ramp.
-# Schema: formation.config.schema.RewardConfig. How each term came in: docs/notes/reward.md, docs/notes/knife-edge.md
+# The default reward (docs/rewards.md), the schema's defaults (formation.config.schema.RewardConfig), every key
+# commented here: the paper's eq. 4-7 (reward=paper) with a team bonus paid every step the formation holds, each
+# agent's distance to its own slot, a bonus for holding it and a near-miss ramp. How each term came in: docs/notes/reward.md, docs/notes/knife-edge.md
 # (the steps before it: reward=team -> team_slot -> hold -> hold_slot).
 # A deterministic policy brings the team to one rest point, the same in every episode. With hold and the ramp but
 # no bonus it wandered by up to 0.6 (the apex of the V), and when it crossed d_wp every episode failed at once: the

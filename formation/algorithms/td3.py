@@ -65,25 +65,26 @@ UPDATE_KEYS = [
 
 @dataclass
 class TD3Config(AlgoConfig):
-    """The schema of :class:`TD3`; ``conf/algo/td3.yaml`` holds its defaults (the paper's Table 1) and comments every key."""
+    """The schema of :class:`TD3`; ``conf/algo/td3_fast.yaml`` holds its defaults (tuned for a CPU) and comments every
+    key, ``conf/algo/td3.yaml`` the paper's Table 1 (``formation.config.paper.PAPER["algo"]``)."""
 
-    name: str = "td3"  # algo=td3 (the paper's Table 1) or algo=td3_fast (tuned for a CPU)
+    name: str = "td3"  # algo=td3_fast (the default, tuned for a CPU) or algo=td3 (the paper's Table 1)
     gamma: float = 0.99
-    lr_actor: float = 1.0e-4
+    lr_actor: float = 3.0e-4
     lr_critic: float = 1.0e-3
     polyak: float = 0.995
     buffer_size: int = 1_000_000  # agent transitions
-    batch_size: int = 1000  # agent transitions per gradient step
-    exploration_noise: float = 0.1  # std of the Gaussian exploration noise, times v_max
-    exploration_noise_end: float = 0.1  # annealed linearly to this over exploration_anneal_frames
-    exploration_anneal_frames: int = 0  # frames over which the noise falls to exploration_noise_end (0: constant)
+    batch_size: int = 256  # agent transitions per gradient step
+    exploration_noise: float = 0.2  # std of the Gaussian exploration noise, times v_max
+    exploration_noise_end: float = 0.05  # annealed linearly to this over exploration_anneal_frames
+    exploration_anneal_frames: int = 600_000  # frames over which the noise falls to exploration_noise_end (0: constant)
     policy_noise: float = 0.2  # target-policy smoothing std, times v_max (TD3's default; not in the paper)
     noise_clip: float = 0.5  # clip of the smoothing noise, times v_max
     policy_delay: int = 2  # critic steps per actor step
-    deploy: DeployedActor = DeployedActor.online  # which actor is evaluated, kept as best/last and exported
-    updates_per_step: float = 1.0  # gradient steps per batched env step
-    warmup_frames: int = 5_000  # sub-env steps with uniform random actions before learning
-    reward_scale: float = 1.0  # rewards are multiplied by this in the critic's targets
+    deploy: DeployedActor = DeployedActor.target  # which actor is evaluated, kept as best/last and exported
+    updates_per_step: float = 4.0  # gradient steps per batched env step
+    warmup_frames: int = 6_400  # sub-env steps with uniform random actions before learning
+    reward_scale: float = 0.1  # rewards are multiplied by this in the critic's targets
     compile: Optional[bool] = None  # torch.compile the update, with CUDA graphs on cuda (null: on cuda only; eager is faster on a CPU)
 
 

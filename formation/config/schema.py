@@ -1,8 +1,10 @@
 """Typed configuration schema, registered with Hydra's ConfigStore.
 
 Each group of ``conf/`` has a dataclass here (an algorithm's, beside its class in ``formation/algorithms/``);
-the YAML files in ``conf/<group>/`` mirror them key for key with a comment each, and each group's base file
-holds the schema's defaults (``tests/test_config.py``). Because ``conf/config.yaml`` starts from the root
+the YAML files in ``conf/<group>/`` mirror them key for key with a comment each. The defaults here are the one set of
+defaults: what ``python train.py`` runs, the recipe that learns any team, which each group's default file holds
+(``tests/test_config.py``); the paper's task, reward and Table 1 are a named override, ``env=paper reward=paper
+algo=td3`` (``formation.config.paper``). Because ``conf/config.yaml`` starts from the root
 schema that ``formation.cli.store`` registers, Hydra rejects unknown keys and wrongly typed values before
 any work starts; ``formation.cli.entry.validate`` checks the values that a type cannot (ranges, indices, combinations).
 """
@@ -143,25 +145,25 @@ class EnvConfig:
     # formation.n_agents agents, scenario_kwargs passed to it, and none of the formation task's keys
     scenario: str = FORMATION_SCENARIO
     scenario_kwargs: Dict[str, Any] = field(default_factory=dict)
-    num_envs: int = 64
-    max_steps: Optional[int] = 100  # null: from the team (formation.task.episodes.time_limit)
+    num_envs: int = 48
+    max_steps: Optional[int] = None  # null: from the team (formation.task.episodes.time_limit)
     dt: float = 0.1
     v_max: float = 2.0
     goal_distance_min: float = 4.0
     goal_distance_max: float = 8.0
-    observation: ObservationMode = ObservationMode.paper  # what each agent observes (ObservationMode)
-    observed_neighbours: int = 0  # beyond the paper: the k nearest other agents, nearest first (x, y)
-    slot_assignment: SlotAssignment = SlotAssignment.fixed  # beyond the paper: which agent flies which slot
+    observation: ObservationMode = ObservationMode.slot  # what each agent observes (ObservationMode)
+    observed_neighbours: int = 4  # beyond the paper: the k nearest other agents, nearest first (x, y)
+    slot_assignment: SlotAssignment = SlotAssignment.swap  # beyond the paper: which agent flies which slot
     train_slot_assignment: Optional[SlotAssignment] = None  # the training episodes' assignment where it is another (null: slot_assignment's)
-    goal_clip: float = 0.0  # slot observation only: the observed goal shortened to at most this norm, direction kept (0: no limit)
-    neighbour_radius: float = 0.0  # slot observation only: others farther than this are observed as absent (0: no limit)
-    agent_frame: AgentFrame = AgentFrame.world  # slot observation only: the axes an agent observes and acts in (AgentFrame)
+    goal_clip: float = 4.0  # slot observation only: the observed goal shortened to at most this norm, direction kept (0: no limit)
+    neighbour_radius: float = 1.8  # slot observation only: others farther than this are observed as absent (0: no limit)
+    agent_frame: AgentFrame = AgentFrame.slot  # slot observation only: the axes an agent observes and acts in (AgentFrame)
     obs_noise: float = 0.0
     noncooperative: List[int] = field(default_factory=list)
     noncoop_speed: float = 1.0
     failed_agents: List[int] = field(default_factory=list)
     fail_step: int = -1  # step at which failed_agents stop for good (-1 = never)
-    reassign_on_failure: bool = False  # beyond the paper: when an agent stops, slots are assigned again (teams.failure_reassignment)
+    reassign_on_failure: bool = True  # beyond the paper: when an agent stops, slots are assigned again (teams.failure_reassignment)
     noncooperative_prob: float = 0.0  # beyond the paper: per episode, one random agent is non-cooperative with this probability
     failure_prob: float = 0.0  # ... and one other stops for good at a random step in [0, max_steps / 2)
     obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
@@ -170,19 +172,19 @@ class EnvConfig:
 
 @dataclass
 class RewardConfig:
-    name: str = "paper"  # a label for logs and tables (the keys below define the reward)
-    r_goal: float = 10.0
+    name: str = "hold_slot"  # a label for logs and tables (the keys below define the reward)
+    r_goal: float = 1.0
     r_collision: float = -50.0
     d_wp: float = 0.5
     d_safe: float = 1.0
-    c_f: float = -0.1
-    c_g: float = -0.1
-    goal_bonus: GoalBonus = GoalBonus.ring
-    termination: Termination = Termination.ring
-    c_slot: float = 0.0  # beyond the paper: weight of each agent's distance to its slot (0 = off)
-    slot_bonus: float = 0.0  # beyond the paper: paid to an agent every step it is within d_wp / 2 of its own slot (0 = off)
-    slot_frame: SlotFrame = SlotFrame.fit
-    c_near: float = 0.0  # beyond the paper: per pair, times the near-miss ramp (0 at d_near, 1 at d_safe); 0 = off
+    c_f: float = -1.0
+    c_g: float = -1.0
+    goal_bonus: GoalBonus = GoalBonus.team
+    termination: Termination = Termination.never
+    c_slot: float = -1.0  # beyond the paper: weight of each agent's distance to its slot (0 = off)
+    slot_bonus: float = 1.0  # beyond the paper: paid to an agent every step it is within d_wp / 2 of its own slot (0 = off)
+    slot_frame: SlotFrame = SlotFrame.world
+    c_near: float = -25.0  # beyond the paper: per pair, times the near-miss ramp (0 at d_near, 1 at d_safe); 0 = off
     d_near: float = 1.5  # where the near-miss ramp starts (> d_safe)
 
 

@@ -22,6 +22,7 @@ from typing import Any
 
 from formation.algorithms import ALGORITHMS
 from formation.cli.store import CONF
+from formation.config.paper import PAPER
 from formation.config.schema import Config
 
 __all__ = ["field_comments", "yaml_comments", "schema_rows", "reference_sections", "table_cell", "markdown"]
@@ -29,11 +30,11 @@ __all__ = ["field_comments", "yaml_comments", "schema_rows", "reference_sections
 # the file of each group whose comments stand in for a field that has none in its dataclass (each sets every key)
 _BASE_FILES = {
     "formation": "formation/v.yaml",
-    "env": "env/paper.yaml",
-    "reward": "reward/paper.yaml",
+    "env": "env/default.yaml",
+    "reward": "reward/hold_slot.yaml",
     "model": "model/mlp.yaml",
     "logger": "logger/csv.yaml",
-    "algo": "algo/td3.yaml",
+    "algo": "algo/td3_fast.yaml",
     "": "config.yaml",
     "eval": "evaluate.yaml",
 }
@@ -136,28 +137,9 @@ def schema_rows(cls: type, prefix: str = "", fallback: dict[str, str] | None = N
     return rows
 
 
-def train_defaults() -> dict[str, Any]:
-    """``dotted key -> value`` of the config ``python train.py`` composes with nothing on the line (conf/config.yaml):
-    where a group's default file sets another value than the schema (env/default.yaml: the recipe; the schema: the paper)."""
-    from hydra import compose, initialize_config_dir
-
-    from formation.cli.store import as_config, register_configs
-    from formation.config.schema import to_dict
-
-    register_configs()
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        composed = to_dict(as_config(compose("config")))
-
-    def flat(node, prefix=""):
-        out = {}
-        for key, value in node.items():
-            if isinstance(value, dict) and value and key != "scenario_kwargs":
-                out.update(flat(value, f"{prefix}{key}."))
-            else:
-                out[f"{prefix}{key}"] = value
-        return out
-
-    return flat(composed)
+def paper_values() -> dict[str, Any]:
+    """``dotted key -> the paper's value`` where it is not the default (``formation.config.paper.PAPER``; ``algo``: TD3's)."""
+    return {f"{group}.{key}": value for group, values in PAPER.items() for key, value in values.items()}
 
 
 def table_cell(text: str) -> str:
@@ -170,17 +152,17 @@ def table_cell(text: str) -> str:
     return "`".join(parts)
 
 
-def _table(rows, composed: dict[str, Any] | None = None) -> str:
+def _table(rows, paper: dict[str, Any] | None = None) -> str:
     lines = ["| key | type | default | what it is |", "|---|---|---|---|"]
     for k, t, d, c in rows:
-        if composed is not None and k in composed and _shown(composed[k]) != d:
-            d = f"{d} (`train.py`: {_shown(composed[k])})"
+        if paper is not None and k in paper:
+            d = f"{d} (paper: {_shown(paper[k])})"
         lines.append(f"| `{k}` | {t} | {d} | {table_cell(c)} |")
     return "\n".join(lines)
 
 
 def reference_sections() -> list[tuple[str, list[tuple[str, str, str, str]], bool]]:
-    """``(heading, rows, compare with train.py's defaults)`` of every table of the page: one per group of the root
+    """``(heading, rows, show the paper's values)`` of every table of the page: one per group of the root
     schema, the top-level keys, one per algorithm's schema; each row ``(dotted key, type, default, comment)``."""
     hints = typing.get_type_hints(Config)
     comments, fallback = field_comments(Config), _yaml_fallback()
@@ -216,14 +198,15 @@ def markdown() -> str:
         "",
         "Generated from the typed schema (`formation/config/schema.py`, each algorithm's beside its class) when the site "
         "is built: every key, its type, its default and the comment written beside it. A group's YAML in `conf/` "
-        "sets the same keys (`python train.py --cfg job` prints the composed config of a command line). The schema's "
-        "defaults are the paper's task and reward; where `python train.py` with nothing on the line runs another value "
-        "(the recipe of `env/default.yaml`, `reward/hold_slot.yaml`, `algo/td3_fast.yaml`), the default column says so.",
+        "sets the same keys (`python train.py --cfg job` prints the composed config of a command line). The defaults are "
+        "what `python train.py` with nothing on the line runs: the recipe that learns any team (`env/default.yaml`, "
+        "`reward/hold_slot.yaml`, `algo/td3_fast.yaml`). The paper's task, reward and Table 1 are a named override, "
+        "`env=paper reward=paper algo=td3`; where the paper's value is another, the default column gives it.",
         "",
     ]
-    composed = train_defaults()
+    paper = paper_values()
     for heading, rows, compare in reference_sections():
-        parts += [f"## {heading}", "", _table(rows, composed if compare else None), ""]
+        parts += [f"## {heading}", "", _table(rows, paper if compare else None), ""]
     return "\n".join(parts)
 
 

@@ -13,6 +13,7 @@ from typing import Any
 
 import torch
 
+from formation.config.paper import with_keys_it_lacks
 from formation.config.removed import without_removed_keys
 
 __all__ = ["CheckpointError", "save_checkpoint", "load_checkpoint", "find_checkpoint", "run_dir_of", "config_mismatches"]
@@ -65,7 +66,8 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
         raise CheckpointError(f"checkpoint {path} is truncated, corrupt or not a formation checkpoint ({reason})") from None
     if not isinstance(state, dict) or "config" not in state or "actor" not in state:
         raise CheckpointError(f"checkpoint {path} is not a formation checkpoint (no actor/config inside)")
-    state["config"] = without_removed_keys(state["config"])  # a switch removed since it was saved, at its neutral value
+    # a switch removed since it was saved, at its neutral value, goes; a key added since, at its paper value, comes
+    state["config"] = with_keys_it_lacks(without_removed_keys(state["config"]))
     return state
 
 
@@ -105,7 +107,8 @@ def config_mismatches(saved: dict, current: dict, keys: tuple[str, ...], default
 
     A key that the checkpoint lacks was added to the schema after it was written: it is compared
     at its schema default (``defaults``, the nested dict of ``formation.cli.store.default_config``), the behaviour
-    the checkpoint was trained with.
+    the checkpoint was trained with (:func:`load_checkpoint` has already filled those whose default is not the
+    paper's value, ``formation.config.paper``).
     """
     defaults = _flatten(defaults)
     a, b = _flatten(saved), _flatten(current)
