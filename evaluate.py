@@ -25,7 +25,7 @@ import hydra
 from omegaconf import DictConfig
 
 from formation.cli.entry import expand_short_keys  # run=, checkpoint=, policy=, episodes= for eval.*
-from formation.cli.store import refuse_unknown_choices, register_configs
+from formation.cli.store import check_command_line, register_configs
 from formation.runs.rundir import refuse_a_file_as_output_dir
 
 register_configs()
@@ -46,5 +46,5 @@ def main(cfg: DictConfig) -> None:
 if __name__ == "__main__":
     sys.argv = [sys.argv[0], *expand_short_keys(sys.argv[1:])]
     refuse_a_file_as_output_dir(sys.argv[1:])
-    refuse_unknown_choices(sys.argv[1:])
+    check_command_line(sys.argv[1:])
     main()

@@ -24,7 +24,7 @@ import hydra  # noqa: E402
 from omegaconf import DictConfig  # noqa: E402
 
 from formation.cli.entry import prepare_run  # noqa: E402
-from formation.cli.store import refuse_unknown_choices, register_configs  # noqa: E402
+from formation.cli.store import check_command_line, register_configs  # noqa: E402
 from formation.config.schema import ConfigError  # noqa: E402
 from formation.runs.rundir import discard_if_unused, refuse_a_file_as_output_dir, release_run_dir  # noqa: E402
 
@@ -58,5 +58,5 @@ def main(cfg: DictConfig) -> float:
 
 if __name__ == "__main__":
     refuse_a_file_as_output_dir(sys.argv[1:])
-    refuse_unknown_choices(sys.argv[1:])
+    check_command_line(sys.argv[1:])
     main()

@@ -61,7 +61,7 @@ def diagnose(path: str, team_overrides: str, episodes: int) -> dict:
     env, rollout, team = play(state, config, episodes)
     positions = rollout["next", "agents", "position"]
     fit = SlotFrame(config.reward.slot_frame) is SlotFrame.fit
-    begins, per_episode = contact_classes(positions, rollout["goal"], team, config.reward.d_safe, config.reward.d_wp, fit)
+    begins, per_episode = contact_classes(positions, rollout["goal"], team, config.env.d_safe, config.env.d_wp, fit)
     result = {c: (begins[:, 2] == k).sum().item() / episodes for k, c in enumerate(CLASSES)}
     result["episodes with a contact"] = (per_episode > 0).float().mean().item()
     steps = begins[:, 1].float()

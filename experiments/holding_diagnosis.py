@@ -87,7 +87,7 @@ def diagnose(path: str, episodes: int, team_overrides: str | None = None, per_sl
         result["slots"] = slot_table(positions[:, -1], rollout["goal"][:, -1], team.offsets, slot_error, slot_of)
     if per_agent:
         ring_error = (goal_distances(positions[:, -1], rollout["goal"][:, -1]) - team.a_gfm).abs()  # (E, N)
-        result["agents"] = agent_table(ring_error, edge_error, slot_error, config.reward.d_wp)
+        result["agents"] = agent_table(ring_error, edge_error, slot_error, config.env.d_wp)
     return result
 
 

@@ -134,6 +134,24 @@ def test_a_checkpoint_that_lacks_a_key_loads_it_at_the_paper_value(tmp_path):
     assert config.env.observation.value == "slot"  # a key it holds keeps its value
 
 
+def test_a_checkpoint_with_a_moved_key_loads_it_under_its_new_name_and_a_command_line_is_told_it(tmp_path):
+    import torch
+
+    from formation.cli.store import MOVED_KEYS, as_config, check_command_line, default_config
+    from formation.runs.checkpoint import load_checkpoint, save_checkpoint
+
+    saved = to_dict(default_config())
+    del saved["env"]["d_safe"], saved["env"]["d_wp"]
+    saved["reward"].update(d_safe=0.8, d_wp=0.4)  # where 0.4 kept them
+    save_checkpoint({"config": saved, "actor": {"w": torch.zeros(1)}}, tmp_path / "old.pt")
+    config = as_config(load_checkpoint(tmp_path / "old.pt")["config"])
+    assert (config.env.d_safe, config.env.d_wp) == (0.8, 0.4)
+    assert as_config(saved).env.d_safe == 0.8  # a saved dict typed directly moves them too
+    assert set(MOVED_KEYS) == {"reward.d_safe", "reward.d_wp"}
+    with pytest.raises(SystemExit, match=r"^error: reward.d_safe is now env.d_safe \(it moved after commit \w+\): env.d_safe=0.8$"):
+        check_command_line(["formation=x", "reward.d_safe=0.8"])
+
+
 @pytest.mark.parametrize("file, section, schema", [("config", "run", RunConfig), ("evaluate", "eval", EvalConfig)])
 def test_the_root_files_hold_the_loop_and_evaluation_defaults(file, section, schema):
     raw = yaml.safe_load((CONF / f"{file}.yaml").read_text())

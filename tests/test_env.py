@@ -494,7 +494,7 @@ def test_obstacles_are_placed_clear_of_starts_and_penalised():
         (dict(num_envs=0), "env.num_envs must be >= 1, got 0"),
         (dict(goal_distance_min=5.0, goal_distance_max=1.0), "goal_distance_min <= env.goal_distance_max"),
         (dict(obstacles=ObstacleConfig(count=1, observed=2)), "env.obstacles.observed = 2 must lie in 0..obstacles.count = 1"),
-        (dict(reward=paper_reward(c_near=-1.0, d_near=0.5)), "reward.d_near = 0.5 must exceed reward.d_safe = 1.0"),
+        (dict(reward=paper_reward(c_near=-1.0, d_near=0.5)), "reward.d_near = 0.5 must exceed env.d_safe = 1.0"),
     ],
 )
 def test_bad_env_configs_raise_clear_errors(overrides, message):

@@ -485,7 +485,7 @@ def test_every_experiment_preset_builds_its_env(preset):
         # these went through a train.py subprocess each, 8.5 s of start-up: train.py runs this same check
         ("formation.n_agents=4", "formation 'v' cannot take n_agents = 4; it takes odd N >= 3"),
         ("env.noncooperative=[7]", "env.noncooperative = [7] names agents [7] outside 0..2"),
-        ("reward.d_near=0.5 reward.c_near=-1", "reward.d_near = 0.5 must exceed reward.d_safe = 1.0"),
+        ("reward.d_near=0.5 reward.c_near=-1", "reward.d_near = 0.5 must exceed env.d_safe = 1.0"),
         ("+algo.bach_size=10", "algo.bach_size: Key 'bach_size' not in 'TD3Config'"),
         ("+seed2=3", "seed2: Key 'seed2' not in 'Config'"),
         ("env.num_envs=0", "env.num_envs must be >= 1, got 0"),

@@ -4,7 +4,7 @@
 backend: native           # native: p <- p + clip(a) dt (this file) | vmas: the same task under VMAS physics (env=vmas)
 vmas:                     # backend = vmas only
   dynamics: kinematic     # kinematic: the force that makes the velocity the command | pid: VMAS's VelocityController (env=vmas_pid)
-  collisions: true        # contact forces: agents are discs of diameter reward.d_safe; obstacles colliding landmarks
+  collisions: true        # contact forces: agents are discs of diameter env.d_safe; obstacles colliding landmarks
   substeps: 1             # physics substeps per step (kinematic needs 1)
   pid_gains: [2.0, 6.0, 0.002]   # pid: gain, integral time, derivative time (VMAS's standard form)
   drag: 0.25              # pid: velocity damping per step
@@ -17,6 +17,8 @@ dt: 0.1                   # integration step: p <- p + clip(a, -v_max, v_max) * 
 v_max: 2.0                # action bound: a_High = -a_Low = v_max (paper Table 1: 2)
 goal_distance_min: 4.0    # goal drawn at a uniform distance in [min, max] from the start centroid ...
 goal_distance_max: 8.0    # ... in a uniform random direction, anew every episode
+d_wp: 0.5                 # d_wap (paper): tolerance on goal distances and formation edges: success, eq. 5's rings, the team bonus
+d_safe: 1.0               # d_safe (paper): collision distance: eq. 7's contact, the start grid's spacing, VMAS's disc diameter
 observation: slot         # slot: [goal, own slot, k nearest others] - p_i, nothing depends on N (any team) | paper: absolute positions [p_i, p_g, p_j...] + one-hot (section 4.1.1)
 observed_neighbours: 4    # beyond the paper: the k nearest other agents, nearest first (fewer: marked absent; 0: none)
 slot_assignment: swap     # beyond the paper: fixed (agent i flies slot i, the paper's A_FM / A_GFM rows) | greedy (slots from the starts, nearest pairs first) | swap (greedy, then pair swaps that uncross paths)

@@ -1,5 +1,5 @@
 # A formation of your own: either slot points relative to the goal, or explicit matrices.
-# Schema: formation.config.schema.FormationConfig. Slots closer than reward.d_safe are rejected.
+# Schema: formation.config.schema.FormationConfig. Slots closer than env.d_safe are rejected.
 name: custom
 n_agents: null     # taken from the points / matrices (set it to have it checked)
 spacing: 2.0       # unused for custom shapes

@@ -9,9 +9,7 @@
 # contacts. Bonus 1 and ramp -25: the values of the diamond-10 specialist and of the generalist, which learn every team.
 name: hold_slot           # a label for logs and tables (the keys below define the reward)
 r_goal: 1.0               # per agent, per step the rings AND formation edges hold (10 with a bonus paid every step made a step saved worth a collision)
-r_collision: -50.0        # per pair closer than d_safe (paper)
-d_wp: 0.5                 # tolerance on goal distances and formation edges (paper)
-d_safe: 1.0               # collision distance (paper)
+r_collision: -50.0        # per pair closer than env.d_safe (paper)
 c_f: -1.0                 # formation shaping, 10x the paper's: the paper's -0.1 barely matters
 c_g: -1.0                 # goal-distance shaping, 10x the paper's
 goal_bonus: team          # r_goal to every agent on steps where the whole team holds rings + formation (no reward for one's own ring)
@@ -20,4 +18,4 @@ c_slot: -1.0              # per unit of distance to one's own slot, per step (no
 slot_bonus: 1.0           # per agent, per step it is within d_wp / 2 of its own slot
 slot_frame: world         # slots at goal + offset: one orientation, one rest point (fit: rotated about the goal to best fit the agents)
 c_near: -25.0             # per pair, ramping from 0 at d_near to c_near at d_safe: a warning before the collision cliff (the bonus makes paths bolder)
-d_near: 1.5               # where the near-miss ramp starts (> d_safe)
+d_near: 1.5               # where the near-miss ramp starts (> env.d_safe)

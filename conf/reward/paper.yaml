@@ -6,7 +6,7 @@ defaults:
   - _self_
 
 name: paper
-r_goal: 10.0              # r_goal: paid every step an agent is within d_wp of its goal distance (d_wap, d_safe, r_collision: as the default)
+r_goal: 10.0              # r_goal: paid every step an agent is within d_wp of its goal distance (d_wap and d_safe: env.d_wp, env.d_safe; r_collision as the default)
 c_f: -0.1                 # C_f: formation-error weight (divided by N)
 c_g: -0.1                 # C_g: goal-distance weight (divided by N)
 goal_bonus: ring          # ring: eq. 5 as written | team: r_goal once the whole formation holds

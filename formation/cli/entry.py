@@ -125,10 +125,10 @@ def compose_dict(overrides: list[str] | tuple[str, ...] = (), config_name: str =
     from ``conf/`` with Hydra's compose API: no Hydra app, no run directory. An unknown option is one line."""
     from hydra import compose, initialize_config_dir
 
-    from formation.cli.store import refuse_unknown_choices, register_configs
+    from formation.cli.store import check_command_line, register_configs
 
     register_configs()
-    refuse_unknown_choices(list(overrides))
+    check_command_line(list(overrides))
     with initialize_config_dir(config_dir=str(Path(__file__).resolve().parents[2] / "conf"), version_base="1.3"):
         return compose(config_name, overrides=list(overrides))
 

@@ -14,7 +14,7 @@ from pathlib import Path
 from hydra.core.config_store import ConfigStore
 
 from formation.algorithms import ALGORITHMS
-from formation.config.removed import REMOVED_KEYS, without_removed_keys
+from formation.config.removed import MOVED_KEYS, REMOVED_KEYS, in_current_keys
 from formation.config.schema import AlgoConfig, Config, ConfigError
 
 __all__ = [
@@ -22,9 +22,10 @@ __all__ = [
     "as_config",
     "default_config",
     "algorithm_schema",
-    "refuse_unknown_choices",
-    "without_removed_keys",
+    "check_command_line",
+    "in_current_keys",
     "REMOVED_KEYS",
+    "MOVED_KEYS",
 ]
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
@@ -60,7 +61,7 @@ def as_config(cfg) -> Config:
     if not isinstance(cfg, (DictConfig, dict)):
         raise TypeError(f"expected a Config, DictConfig or dict, got {type(cfg).__name__}")
     # as plain containers: a key Hydra's `+key=value` added to a typed node is then checked like any other
-    plain = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else without_removed_keys(cfg)
+    plain = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else in_current_keys(cfg)
     algo = plain.get("algo") or {}
     schema = algorithm_schema(algo.get("name", AlgoConfig.name))
     try:
@@ -76,12 +77,16 @@ def default_config(algo: str = AlgoConfig.name) -> Config:
     return as_config({"algo": {"name": algo}})
 
 
-def refuse_unknown_choices(argv: list[str], conf: Path = CONF) -> None:
+def check_command_line(argv: list[str], conf: Path = CONF) -> None:
     """Stop with one line when the command line ``argv`` chooses an option that a config group lacks
     (``formation=hexagon``): Hydra would print its search path over a dozen lines. Sweeps (``formation=v,x``) are
-    checked option by option; ``experiment=null`` is no option but allowed."""
+    checked option by option; ``experiment=null`` is no option but allowed. A key that moved to another group
+    (``reward.d_safe=0.8``) is told its new name."""
     for arg in argv:
         key, sep, value = arg.partition("=")
+        if key.lstrip("+") in MOVED_KEYS:
+            moved = MOVED_KEYS[key.lstrip("+")]
+            raise SystemExit(f"error: {key.lstrip('+')} is now {moved.to} (it moved after commit {moved.commit}): {moved.to}={value}")
         group = conf / key.lstrip("+")
         if not sep or key.startswith("~") or "/" in key or key.startswith("hydra") or not group.is_dir():
             continue

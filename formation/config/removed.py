@@ -1,5 +1,5 @@
-"""The switches removed from the schema, each at the value that left behaviour as it is, and what a checkpoint that saved
-one becomes (``docs/notes/removed-switches.md``)."""
+"""The switches removed from the schema, each at the value that left behaviour as it is, the keys moved to another
+group, and what a checkpoint that saved one becomes (``docs/notes/removed-switches.md``)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from typing import Any, Optional
 
 from formation.config.schema import ConfigError
 
-__all__ = ["INERT", "Removed", "REMOVED_KEYS", "without_removed_keys"]
+__all__ = ["INERT", "Removed", "REMOVED_KEYS", "Moved", "MOVED_KEYS", "in_current_keys"]
 
 #: the neutral value of a switch that only set another removed switch: inert without it, it loads at any value
 INERT = "<inert>"
@@ -52,6 +52,21 @@ REMOVED_KEYS: dict[str, Removed] = {
     "env.start_grid": Removed(0, _SECOND),
     "formation.edges": Removed(None, _SECOND),
 }
+
+
+@dataclass(frozen=True)
+class Moved:
+    """A key that moved to the group it shapes: ``to`` its dotted name now, ``commit`` the last commit whose tree had the old."""
+
+    to: str
+    commit: str
+
+
+#: keys that moved, same meaning and value: a checkpoint's saved value moves with them, a command line is told the new name
+MOVED_KEYS: dict[str, Moved] = {
+    "reward.d_wp": Moved("env.d_wp", "d06d67f"),  # the task's tolerance: success, the rings, the VMAS ring drawn
+    "reward.d_safe": Moved("env.d_safe", "d06d67f"),  # the collision distance: starts, contacts, VMAS's disc size
+}
 #: values removed from a key that stays: ``(key, value) -> commit``
 REMOVED_VALUES: dict[tuple[str, str], str] = {
     ("algo.deploy", "average"): _FIRST,
@@ -66,10 +81,17 @@ def _refuse(dotted: str, value: Any, commit: str) -> None:
     )
 
 
-def without_removed_keys(plain: dict[str, Any]) -> dict[str, Any]:
-    """A checkpoint's saved config without the :data:`REMOVED_KEYS` it holds at their neutral values; one held
-    at another value, or a :data:`REMOVED_VALUES` value, is an error that names it."""
+def in_current_keys(plain: dict[str, Any]) -> dict[str, Any]:
+    """A checkpoint's saved config in the schema's keys of now: the :data:`MOVED_KEYS` it holds under their new names,
+    without the :data:`REMOVED_KEYS` it holds at their neutral values; one held at another value, or a
+    :data:`REMOVED_VALUES` value, is an error that names it."""
     plain = {group: _copy(node) for group, node in plain.items()}
+    for old, moved in MOVED_KEYS.items():
+        (group, key), (new_group, new_key) = old.split("."), moved.to.split(".")
+        if isinstance(plain.get(group), dict) and key in plain[group]:
+            value = plain[group].pop(key)
+            if isinstance(plain.setdefault(new_group, {}), dict):
+                plain[new_group].setdefault(new_key, value)
     algo = plain.get("algo")
     algo_name = algo.get("name", "td3") if isinstance(algo, dict) else None
     for dotted, removed in REMOVED_KEYS.items():

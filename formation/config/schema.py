@@ -105,7 +105,7 @@ class VmasDynamics(str, Enum):
 @dataclass
 class VmasConfig:
     dynamics: VmasDynamics = VmasDynamics.kinematic
-    collisions: bool = True  # physical contacts: agents are discs of diameter reward.d_safe, obstacles colliding landmarks
+    collisions: bool = True  # physical contacts: agents are discs of diameter env.d_safe, obstacles colliding landmarks
     substeps: int = 1  # physics substeps per env step (kinematic needs 1: the velocity is set once per step)
     pid_gains: List[float] = field(default_factory=lambda: [2.0, 6.0, 0.002])  # VelocityController, standard form
     drag: float = 0.25  # pid only: velocity damping per step (VMAS's default)
@@ -151,6 +151,8 @@ class EnvConfig:
     v_max: float = 2.0
     goal_distance_min: float = 4.0
     goal_distance_max: float = 8.0
+    d_wp: float = 0.5  # tolerance on goal distances and formation edges: success, eq. 5's rings, the team bonus (paper: d_wap)
+    d_safe: float = 1.0  # collision distance: eq. 7's contact, the start grid's spacing, VMAS's disc diameter (paper)
     observation: ObservationMode = ObservationMode.slot  # what each agent observes (ObservationMode)
     observed_neighbours: int = 4  # beyond the paper: the k nearest other agents, nearest first (x, y)
     slot_assignment: SlotAssignment = SlotAssignment.swap  # beyond the paper: which agent flies which slot
@@ -175,8 +177,6 @@ class RewardConfig:
     name: str = "hold_slot"  # a label for logs and tables (the keys below define the reward)
     r_goal: float = 1.0
     r_collision: float = -50.0
-    d_wp: float = 0.5
-    d_safe: float = 1.0
     c_f: float = -1.0
     c_g: float = -1.0
     goal_bonus: GoalBonus = GoalBonus.team

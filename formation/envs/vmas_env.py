@@ -215,7 +215,7 @@ def render_episode(env: FormationVmasEnv | VmasScenarioEnv, policy, path, env_in
     if env.task is not None:  # VMAS's own scenarios set their view themselves
         start = scenario.positions[env_index].mean(0)
         goal = scenario.episodes.goal[env_index]
-        reach = float(scenario.team.a_gfm.max()) + scenario.task.reward_config.d_safe
+        reach = float(scenario.team.a_gfm.max()) + scenario.task.d_safe
         scenario.render_origin = tuple(((start + goal) / 2).tolist())
         half_width = float((goal - start).norm() / 2 + reach + 1.0)
         scenario.viewer_zoom = half_width**0.5  # VMAS shows max(zoom^2, what fits the agents) either side of the origin

@@ -1,7 +1,7 @@
 """The formation task as a VMAS scenario of our own (VMAS is GPLv3: its API, none of its code).
 
 ``FormationScenario`` is a VMAS ``BaseScenario``: ``make_world`` builds the N agents as discs of diameter
-``reward.d_safe`` (a contact is eq. 7's collision) and the obstacles as landmarks, and everything else comes
+``env.d_safe`` (a contact is eq. 7's collision) and the obstacles as landmarks, and everything else comes
 from the same task core as the native env (``formation.task.FormationTask``): episodes, the non-cooperative
 script and failures, reward, observation, termination. Only the step differs: VMAS integrates forces, with
 contact forces between bodies when ``env.vmas.collisions`` is on.
@@ -76,7 +76,7 @@ class FormationScenario(BaseScenario):
         self.rng = torch.Generator(device=device)
         self.rng.manual_seed(0)
         world = World(batch_dim, device, dt=config.dt, substeps=physics.substeps, drag=1.0 if kinematic else physics.drag)
-        radius = task.reward_config.d_safe / 2
+        radius = task.d_safe / 2
         for i in range(task.n_agents):
             agent = Agent(
                 name=f"agent_{i}",
@@ -205,7 +205,7 @@ class FormationScenario(BaseScenario):
             active = team.active[env_index] if team.active.dim() == 2 else team.active
             slots = R.slot_targets(self.positions[env_index : env_index + 1], goal[None], offsets, active, True)[0]
             for slot in slots[active]:
-                ring = rendering.make_circle(self.task.reward_config.d_wp, filled=False)
+                ring = rendering.make_circle(self.task.config.d_wp, filled=False)
                 ring.add_attr(rendering.Transform(translation=tuple(slot.tolist())))
                 ring.set_color(0.5, 0.5, 0.5)
                 geoms.append(ring)

@@ -126,7 +126,7 @@ def evaluate_policy(config: Config, policy_kind: str, actor_state=None, out_dir=
             render_episode(make_env(config, num_envs=1, seed=ev.seed), policy, out / "episode_vmas.gif")
         write_report(out, title, summary, None, facts)
         return out, table, summary
-    plot_error_histogram(metrics["final_worst_error"], config.reward.d_wp, out / "errors.png", title=title)
+    plot_error_histogram(metrics["final_worst_error"], config.env.d_wp, out / "errors.png", title=title)
     if not env.mixed:  # the pictures draw one formation; evaluate the policy on a fixed team for them
         plot_trajectories(rollout, task.formation, out / "trajectories.png", noncooperative=task.noncooperative, d_safe=task.d_safe, title=title)
         if ev.gif:

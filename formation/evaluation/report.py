@@ -89,7 +89,7 @@ def episodes_for_player(rollout, task, metrics: dict | None = None, fit_slots: b
         "playable": count,
         "dt": float(task.config.dt),
         "d_safe": float(task.d_safe),
-        "d_wp": float(task.reward_config.d_wp),
+        "d_wp": float(task.config.d_wp),
         "paths": [rounded(paths[e, : lengths[e] + 1]) for e in range(count)],
         "goal": rounded(goal.cpu()),
         "slots": None if slots is None else rounded(slots),

@@ -14,7 +14,7 @@ from typing import Any
 import torch
 
 from formation.config.paper import with_keys_it_lacks
-from formation.config.removed import without_removed_keys
+from formation.config.removed import in_current_keys
 
 __all__ = ["CheckpointError", "save_checkpoint", "load_checkpoint", "find_checkpoint", "run_dir_of", "config_mismatches"]
 
@@ -66,8 +66,9 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
         raise CheckpointError(f"checkpoint {path} is truncated, corrupt or not a formation checkpoint ({reason})") from None
     if not isinstance(state, dict) or "config" not in state or "actor" not in state:
         raise CheckpointError(f"checkpoint {path} is not a formation checkpoint (no actor/config inside)")
-    # a switch removed since it was saved, at its neutral value, goes; a key added since, at its paper value, comes
-    state["config"] = with_keys_it_lacks(without_removed_keys(state["config"]))
+    # a key moved since it was saved moves, a switch removed since (at its neutral value) goes, a key added since
+    # comes at its paper value
+    state["config"] = with_keys_it_lacks(in_current_keys(state["config"]))
     return state
 
 

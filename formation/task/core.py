@@ -57,11 +57,12 @@ def validate_task_config(config: EnvConfig, reward: RewardConfig, formation: For
     require(
         (config.num_envs >= 1, f"env.num_envs must be >= 1, got {config.num_envs}"),
         (config.max_steps is None or config.max_steps >= 1, f"env.max_steps must be >= 1 (null: from the team), got {config.max_steps}"),
+        (config.d_wp > 0 and config.d_safe >= 0, f"env.d_wp must be > 0 and env.d_safe >= 0, got {config.d_wp}, {config.d_safe}"),
     )
     Dynamics.check(config, formation)
     EpisodeSampler.check(config, reward, formation)
     Observer.check(config, reward, formation)
-    Rewarder.check(reward, offsets is not None, MIXED if mixed else formation.name)
+    Rewarder.check(reward, config, offsets is not None, MIXED if mixed else formation.name)
 
 
 class FormationTask:
@@ -78,7 +79,7 @@ class FormationTask:
 
     def __init__(self, formation: Formation | TeamPool, config: EnvConfig, reward: RewardConfig, device: torch.device | str = "cpu") -> None:
         validate_task_config(config, reward, formation)
-        config = with_time_limit(config, formation, reward.d_safe)
+        config = with_time_limit(config, formation)
         dev = torch.device(device)
         self.config, self.reward_config, self.device = config, reward, dev
         self.pool = formation.to(dev) if isinstance(formation, TeamPool) else None
@@ -108,7 +109,7 @@ class FormationTask:
 
     @property
     def d_safe(self) -> float:
-        return self.reward_config.d_safe
+        return self.config.d_safe
 
     @property
     def noncooperative(self) -> list[int]:
@@ -160,8 +161,8 @@ class FormationTask:
             goal,
             pair_dist,
             team,
-            d_wp=self.reward_config.d_wp,
-            d_safe=self.reward_config.d_safe,
+            d_wp=self.config.d_wp,
+            d_safe=self.config.d_safe,
             with_slots=rewarder.needs_slot_errors,
             fit_slots=rewarder.slot_frame is SlotFrame.fit,
         )

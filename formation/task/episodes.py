@@ -43,23 +43,23 @@ def start_grid_side(n_agents: int) -> int:
     return math.ceil(math.sqrt(2 * n_agents))
 
 
-def time_limit(config: EnvConfig, n_agents: int, slot_radius: float, d_safe: float) -> int:
+def time_limit(config: EnvConfig, n_agents: int, slot_radius: float) -> int:
     """The steps of an episode for ``env.max_steps: null``: the farthest trip an agent can have, from the start
     grid's corner to the farthest slot (``slot_radius``: the largest A_GFM entry) past a goal at
     ``env.goal_distance_max``, at ``env.v_max``, plus ``SETTLE_STEPS``; at least ``MIN_STEPS``."""
-    pitch = 2.0 * max(d_safe, 0.5)
+    pitch = 2.0 * max(config.d_safe, 0.5)
     start_radius = (start_grid_side(n_agents) - 1) * pitch / math.sqrt(2) + pitch / 2
     trip = config.goal_distance_max + start_radius + slot_radius
     return max(MIN_STEPS, math.ceil(trip / (config.v_max * config.dt)) + SETTLE_STEPS)
 
 
-def with_time_limit(config: EnvConfig, formation: Formation | TeamPool, d_safe: float) -> EnvConfig:
+def with_time_limit(config: EnvConfig, formation: Formation | TeamPool) -> EnvConfig:
     """``config`` with ``max_steps`` a number: its own, or for ``null`` the team's :func:`time_limit` (of a
     mixture: its largest team's and farthest slot's)."""
     if config.max_steps is not None:
         return config
     a_gfm = formation.teams.a_gfm if isinstance(formation, TeamPool) else formation.a_gfm
-    steps = time_limit(config, formation.n_agents, float(a_gfm.max()), d_safe)
+    steps = time_limit(config, formation.n_agents, float(a_gfm.max()))
     return dataclasses.replace(config, max_steps=steps)
 
 
@@ -141,7 +141,7 @@ class EpisodeSampler:
         self.config, self.device = config, device
         self.formation, self.pool, self.team = formation, pool, team
         self.n_agents, self.n_obstacles = formation.n_agents, config.obstacles.count
-        self.d_safe = reward.d_safe
+        self.d_safe = config.d_safe
         self.slot_frame = SlotFrame(reward.slot_frame)
         self.slot_assignment = SlotAssignment(config.slot_assignment)
         self.draws_roles = config.noncooperative_prob > 0 or config.failure_prob > 0

@@ -56,7 +56,7 @@ def make_formation_from_config(config) -> Formation | TeamPool:
     of ``formation.name: mixed``."""
     f = config.formation
     if f.name == MIXED:
-        return TeamPool(f, config.reward.d_safe)
+        return TeamPool(f, config.env.d_safe)
     return make_formation(
         f.name,
         f.n_agents,
@@ -64,5 +64,5 @@ def make_formation_from_config(config) -> Formation | TeamPool:
         points=_number_rows(f.points, "formation.points", width=2),
         a_fm=_number_rows(f.a_fm, "formation.a_fm"),
         a_gfm=f.a_gfm,
-        d_safe=config.reward.d_safe,
+        d_safe=config.env.d_safe,
     )

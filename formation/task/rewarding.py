@@ -26,13 +26,12 @@ class Rewarder:
     """``reward``: ``(E, N)`` per agent and its terms; ``terminated``: ``(E,)``; see the module docstring."""
 
     @staticmethod
-    def check(reward: RewardConfig, has_offsets: bool, name: str) -> None:
+    def check(reward: RewardConfig, env: EnvConfig, has_offsets: bool, name: str) -> None:
         """Reject the values of ``reward.*`` that the types cannot; ``has_offsets``: the formation ``name`` has slots."""
         require(
-            (reward.d_wp > 0 and reward.d_safe >= 0, f"reward.d_wp must be > 0 and reward.d_safe >= 0, got {reward.d_wp}, {reward.d_safe}"),
             (
-                not reward.c_near or reward.d_near > reward.d_safe,
-                f"reward.d_near = {reward.d_near} must exceed reward.d_safe = {reward.d_safe} when reward.c_near != 0",
+                not reward.c_near or reward.d_near > env.d_safe,
+                f"reward.d_near = {reward.d_near} must exceed env.d_safe = {env.d_safe} when reward.c_near != 0",
             ),
             (math.isfinite(reward.slot_bonus) and reward.slot_bonus >= 0, f"reward.slot_bonus = {reward.slot_bonus}: need a bonus >= 0 (0 = off)"),
         )
@@ -52,8 +51,9 @@ class Rewarder:
         self.termination = Termination(reward.termination)
         self.goal_bonus = GoalBonus(reward.goal_bonus)
         self.slot_frame = SlotFrame(reward.slot_frame)
+        self.d_wp, self.d_safe = env.d_wp, env.d_safe  # the task's tolerance and collision distance
         #: half the tolerance: within it of its slot, an agent's rings and edges hold whatever the others do
-        self.slot_bonus_radius = reward.d_wp / 2
+        self.slot_bonus_radius = env.d_wp / 2
 
     @property
     def needs_slot_errors(self) -> bool:
@@ -69,7 +69,7 @@ class Rewarder:
             errors.collisions,
             r_goal=rc.r_goal,
             r_collision=rc.r_collision,
-            d_wp=rc.d_wp,
+            d_wp=self.d_wp,
             c_f=rc.c_f,
             c_g=rc.c_g,
             team_done=errors.formation if self.goal_bonus is GoalBonus.team else None,
@@ -82,13 +82,13 @@ class Rewarder:
             paid = R.slot_bonus_shares(errors.slot_error, self.slot_bonus_radius)
             terms = terms._replace(goal=terms.goal + rc.slot_bonus * paid)
         if rc.c_near:
-            near = R.proximity_sums(pair_dist, rc.d_safe, rc.d_near)
+            near = R.proximity_sums(pair_dist, self.d_safe, rc.d_near)
             terms = terms._replace(collision=terms.collision + rc.c_near * near)
         reward = terms.total()
 
         r_obstacle = torch.zeros_like(reward)
         if self.obstacle_penalty:
-            touching = obstacle_distances(positions, obstacles) < obstacles[..., 2].unsqueeze(1) + rc.d_safe / 2
+            touching = obstacle_distances(positions, obstacles) < obstacles[..., 2].unsqueeze(1) + self.d_safe / 2
             r_obstacle = self.obstacle_penalty * touching.sum(-1).to(reward.dtype)
             reward = reward + r_obstacle
         if self.mixed:  # absent agents: no reward
