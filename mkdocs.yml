@@ -48,6 +48,7 @@ nav:
       - Seeds, sweeps, resumes, checkpoints: training.md
       - One policy for any team: generalist.md
       - "The shipped generalist's card": policies/generalist.md
+      - "The crowds policy's card": policies/generalist_crowds.md
   - Evaluation:
       - Evaluation, metrics, baseline: evaluation.md
       - Onboard export: export.md

@@ -130,17 +130,35 @@ def over_the_seeds(run: Path, shipped: str, rows: list[dict], episodes: int, onl
     return table
 
 
-def card_markdown(name: str, card: dict) -> str:
+_COUNTS = {2: "two", 3: "three", 4: "four", 5: "five", 6: "six", 7: "seven", 8: "eight"}
+
+
+def policy_description(config: dict) -> str:
+    """The card's first paragraph, from the shipped policy's own training config (its mixture, what an agent observes,
+    its slot assignments)."""
+    f, e = config["formation"], config["env"]
+    shapes = f.get("shapes") or [f["name"]]
+    sizes = f"{f['min_agents']}-{f['n_agents']}" if f["name"] == "mixed" else str(f["n_agents"])
+    trained_slots = e.get("train_slot_assignment") or e["slot_assignment"]
+    return (
+        f"One TD3 actor shared by every agent (decentralized execution), trained on a mixture of teams of {sizes} agents in "
+        f"{_COUNTS.get(len(shapes), len(shapes))} shapes ({', '.join(shapes)}), each agent observing its goal, its own slot "
+        f"and its {e['observed_neighbours']} nearest neighbours within {e['neighbour_radius']:g}, in its own axes; trained on "
+        f"{trained_slots} slot assignments, evaluated and deployed on {e['slot_assignment']} "
+        "assignments (its config says so: no override). `policy.pt` holds the deployed actor's weights and the config it was "
+        "trained with; `actor.onnx` takes the observation and the slot offset in world axes and gives the world "
+        "velocity (`docs/export.md`)."
+    )
+
+
+def card_markdown(name: str, card: dict, config: dict) -> str:
+    """``card.md`` of ``card`` (``card.json``), for the policy trained with ``config`` (its ``policy.pt``'s)."""
     source, training = card["source"], card["training"]
+    chosen = source.get("chosen", "chosen before any evaluation")
     lines = [
         f"# Model card: `{name}`",
         "",
-        "One TD3 actor shared by every agent (decentralized execution), trained on a mixture of teams of 3-12 agents in "
-        "six shapes (v, x, diamond, line, circle, grid), each agent observing its goal, its own slot and its 4 nearest "
-        "neighbours within 1.8, in its own axes; trained on greedy slot assignments, evaluated and deployed on swap "
-        "assignments (its config says so: no override). `policy.pt` holds the deployed actor's weights and the config it was "
-        "trained with; `actor.onnx` takes the observation and the slot offset in world axes and gives the world "
-        "velocity (`docs/export.md`).",
+        policy_description(config),
         "",
         "## Training",
         "",
@@ -179,7 +197,7 @@ def card_markdown(name: str, card: dict) -> str:
             f"The rows with a bar (>= {100 * TARGET:.0f} % strict: unseen sizes up to 50, unseen shapes, Fig. 7), "
             "each seed's final policy on the same "
             f"{card['episodes']} episodes (`python evaluate.py eval.checkpoint=<run>/<seed>/checkpoints/last.pt <overrides> "
-            f"episodes={card['episodes']}`); `{source['member']}` is the shipped policy, chosen before any evaluation.",
+            f"episodes={card['episodes']}`); `{source['member']}` is the shipped policy, {chosen}.",
             "",
             "| scenario | " + " | ".join(members) + " | IQM | worst |",
             "|---|" + "---:|" * (len(members) + 2),
@@ -202,6 +220,11 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--only", nargs="*", help="labels of the scenarios to (re)evaluate; the others are kept from card.json, if there")
     parser.add_argument("--tested-episodes", type=int, default=100, help="episodes of the scenarios tests/test_policies.py replays")
+    parser.add_argument(
+        "--chosen",
+        default="chosen before any evaluation",
+        help="how the shipped seed was chosen, for the card (e.g. 'chosen on the validation suite, experiments/scale_suite.py validation')",
+    )
     args = parser.parse_args()
     folder = policies_root() / args.name
     previous = json.loads((folder / "card.json").read_text()) if (folder / "card.json").is_file() else {}
@@ -233,14 +256,14 @@ def main() -> None:
         "cpu": cpu_name(),
         "scenarios": rows,
         "tested_on_100": tested,
-        "source": {**state["source"], "member": member},
+        "source": {**state["source"], "member": member, "chosen": args.chosen},
         "training": {**origin, "seeds": run_summary(args.run)},
         "over_seeds": over_seeds,
     }
     holds = torch.tensor([v["hold"] for v in card["training"]["seeds"].values()])
     card["training"]["hold_iqm"], card["training"]["hold_worst"] = float(iqm(holds)), float(holds.min())
     (folder / "card.json").write_text(json.dumps(card, indent=1) + "\n")
-    (folder / "card.md").write_text(card_markdown(args.name, card))
+    (folder / "card.md").write_text(card_markdown(args.name, card, state["config"]))
     print(f"-> {folder / 'card.md'}")
 
 

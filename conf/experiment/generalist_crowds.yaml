@@ -1,7 +1,7 @@
 # @package _global_
 # The generalist for crowds (docs/notes/crowds.md): experiment=generalist on teams of 3-30 agents (119 teams of six
 # shapes), each agent observing its 6 nearest others, episodes as long as the mixture's farthest trip (null: 290 steps),
-# a buffer of the same 333 k env transitions at 30 agent slots. Not yet shipped: its model card is still to be measured.
+# a buffer of the same 333 k env transitions at 30 agent slots. Its seed 1 is policies/generalist_crowds (beside the generalist).
 defaults:
   - generalist
 formation:
