@@ -258,4 +258,8 @@ def test_a_model_card_of_a_shipped_policy(generalist, monkeypatch, capsys, tmp_p
     seed_1 = json.loads((generalist / "seed_1" / "eval" / "card" / "metrics.json").read_text())["summary"]["success"]["mean"]
     assert data["over_seeds"] == {"v-15": {"seed_0": shipped_row["success"], "seed_1": seed_1}}
     assert "## Over the run's seeds" in card and "| v-15 | " in card.split("## Over the run's seeds")[1]
+    # the card describes the policy it is of: this one trained on teams of 3-5 observing its 4 nearest, its seed chosen
+    # as the default says
+    assert "a mixture of teams of 3-5 agents in six shapes" in card and "its 4 nearest neighbours within 1.8" in card
+    assert "`seed_0` is the shipped policy, chosen before any evaluation." in card
     assert (tmp_path / "tiny" / "actor.onnx").is_file() and not (tmp_path / "tiny" / "actor.pt2").exists()
