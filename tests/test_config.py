@@ -112,9 +112,9 @@ def test_the_paper_task_in_python_is_the_paper_files():
     from formation.cli.entry import compose_config
     from formation.config.paper import paper_env, paper_reward
 
-    paper = compose_config(["env=paper", "reward=paper", "algo=td3"])
-    assert to_dict(Config(env=paper_env(), reward=paper_reward()))["env"] == to_dict(paper)["env"]
-    assert to_dict(Config(env=paper_env(), reward=paper_reward()))["reward"] == to_dict(paper)["reward"]
+    paper, built = to_dict(compose_config(["env=paper", "reward=paper", "algo=td3"])), to_dict(Config(env=paper_env(), reward=paper_reward()))
+    assert built["env"] == paper["env"]
+    assert built["reward"] == paper["reward"]
     assert paper_env(num_envs=3).observation.value == "paper" and paper_env(num_envs=3).num_envs == 3
 
 

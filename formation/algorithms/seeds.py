@@ -15,29 +15,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.data import ReplayBuffer
 
-__all__ = ["SeedStack", "clip_grad_norm_per_seed_"]
-
-
-def clip_grad_norm_per_seed_(params: list[torch.Tensor], max_norm: float, n_seeds: int) -> None:
-    """``torch.nn.utils.clip_grad_norm_`` applied to each seed of seed-stacked parameters on its own.
-
-    Every parameter is seed-major along its first dimension (``(K * G, ...)``, ``networks.SeedStackedMLP``):
-    seed k's gradient norm is taken over its slices of all of them, and only its slices are scaled, so one
-    seed's large gradient does not shrink another's (torch's clip would take one norm over all K).
-    """
-    if n_seeds == 1:
-        torch.nn.utils.clip_grad_norm_(params, max_norm)
-        return
-    grads = [p.grad for p in params if p.grad is not None]
-    if not grads:
-        return
-    for g in grads:
-        if g.dim() == 0 or g.shape[0] % n_seeds:
-            raise ValueError(f"a parameter of shape {tuple(g.shape)} is not stacked over {n_seeds} seeds along its first dimension")
-    norms = torch.stack([g.reshape(n_seeds, -1).pow(2).sum(1) for g in grads]).sum(0).sqrt()  # (K,)
-    factor = (max_norm / (norms + 1e-6)).clamp(max=1.0)  # torch's rule, per seed
-    for g in grads:
-        g.mul_(factor.repeat_interleave(g.shape[0] // n_seeds).reshape(-1, *[1] * (g.dim() - 1)))
+__all__ = ["SeedStack"]
 
 
 class SeedStack:
@@ -85,5 +63,23 @@ class SeedStack:
         return values.reshape(self.n_seeds, -1)
 
     def clip_grad_norm_(self, params: list[torch.Tensor], max_norm: float) -> None:
-        """Each seed's gradients clipped to ``max_norm`` on their own (``clip_grad_norm_per_seed_``)."""
-        clip_grad_norm_per_seed_(params, max_norm, self.n_seeds)
+        """``torch.nn.utils.clip_grad_norm_`` applied to each seed of seed-stacked parameters on its own.
+
+        Every parameter is seed-major along its first dimension (``(K * G, ...)``, ``networks.SeedStackedMLP``):
+        seed k's gradient norm is taken over its slices of all of them, and only its slices are scaled, so one
+        seed's large gradient does not shrink another's (torch's clip would take one norm over all K).
+        """
+        k = self.n_seeds
+        if k == 1:
+            torch.nn.utils.clip_grad_norm_(params, max_norm)
+            return
+        grads = [p.grad for p in params if p.grad is not None]
+        if not grads:
+            return
+        for g in grads:
+            if g.dim() == 0 or g.shape[0] % k:
+                raise ValueError(f"a parameter of shape {tuple(g.shape)} is not stacked over {k} seeds along its first dimension")
+        norms = torch.stack([g.reshape(k, -1).pow(2).sum(1) for g in grads]).sum(0).sqrt()  # (K,)
+        factor = (max_norm / (norms + 1e-6)).clamp(max=1.0)  # torch's rule, per seed
+        for g in grads:
+            g.mul_(factor.repeat_interleave(g.shape[0] // k).reshape(-1, *[1] * (g.dim() - 1)))

@@ -84,13 +84,14 @@ def check_command_line(argv: list[str], conf: Path = CONF) -> None:
     (``reward.d_safe=0.8``) is told its new name."""
     for arg in argv:
         key, sep, value = arg.partition("=")
-        if key.lstrip("+") in MOVED_KEYS:
-            moved = MOVED_KEYS[key.lstrip("+")]
-            raise SystemExit(f"error: {key.lstrip('+')} is now {moved.to} (it moved after commit {moved.commit}): {moved.to}={value}")
-        group = conf / key.lstrip("+")
+        bare = key.lstrip("+")
+        if bare in MOVED_KEYS:
+            moved = MOVED_KEYS[bare]
+            raise SystemExit(f"error: {bare} is now {moved.to} (it moved after commit {moved.commit}): {moved.to}={value}")
+        group = conf / bare
         if not sep or key.startswith("~") or "/" in key or key.startswith("hydra") or not group.is_dir():
             continue
         known = sorted(p.stem for p in group.glob("*.yaml"))
         bad = [v for v in value.split(",") if v not in known and v != "null"]
         if bad:
-            raise SystemExit(f"error: {key.lstrip('+')}={bad[0]}: conf/{group.name}/ has no such option; known: {', '.join(known)}")
+            raise SystemExit(f"error: {bare}={bad[0]}: conf/{group.name}/ has no such option; known: {', '.join(known)}")
