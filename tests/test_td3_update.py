@@ -140,3 +140,45 @@ def test_the_compiled_update_is_the_eager_one(tmp_path, monkeypatch):
         mine, reference = getattr(compiled.loss, name), getattr(eager.loss, name)
         for key, value in mine.items(True, True):
             torch.testing.assert_close(value.data, reference.get(key).data, rtol=1e-4, atol=1e-5, msg=lambda m: f"{name} {key}: {m}")  # noqa: B023 (called at once)
+
+
+def test_medium_matmul_precision_holds_inside_the_updates_only(tmp_path, monkeypatch):
+    """algo.matmul_precision=medium (experiment=generalist's): the updates' matmuls take bfloat16 products where oneDNN
+    has them, close to float32 (the losses within 1 %, the gradients' direction kept), and the caller's float32 holds
+    outside ``learn`` (the collector, the evaluations)."""
+    from formation.algorithms.td3 import matmul_precision
+
+    sizes = ["model.actor_cells=[128,128]", "model.critic_cells=[128,128]", "algo.batch_size=256"]  # oneDNN's, not TINY's
+    trainer = Trainer(compose_config(TINY + sizes + ["logger=none", "algo.matmul_precision=medium", "algo.warmup_frames=0"]), tmp_path)
+    td3 = trainer.algorithm
+    collected = next(iter(trainer.collector))
+    trainer.collector.shutdown()
+    inside = []
+    update = td3.fast_update
+    monkeypatch.setattr(td3, "fast_update", lambda *a: inside.append(torch.get_float32_matmul_precision()) or update(*a))
+    td3.learn(collected, 10**12)
+    assert inside and set(inside) == {"medium"} and torch.get_float32_matmul_precision() == "highest"
+
+    obs, action, next_obs, reward, terminated = columns(td3.sample(1)[0])
+    results = {}
+    for precision in ("highest", "medium"):
+        with matmul_precision(precision):
+            results[precision] = hand_loss_and_grads(lambda: td3.fast.value_loss(obs, action, next_obs, reward, terminated), td3.critic_params)
+    (exact, exact_grads), (reduced, reduced_grads) = results["highest"], results["medium"]
+    torch.testing.assert_close(reduced, exact, rtol=1e-2, atol=0)
+    flat = [torch.cat([g.flatten() for g in grads]) for grads in (reduced_grads, exact_grads)]
+    cosine = torch.nn.functional.cosine_similarity(*flat, dim=0)
+    assert cosine > 0.999
+    if torch.ops.mkldnn._is_mkldnn_bf16_supported():  # where oneDNN has bfloat16 kernels, the setting must take effect
+        assert reduced != exact
+
+
+def test_matmul_precision_null_takes_medium_from_600_rows_of_all_seeds(tmp_path):
+    """null (the default): a default run (one seed, 258 rows) stays float32; three stacked seeds of a team's rows
+    (the grid's runs), and the generalist's 3 x 516, take medium; a value given stays."""
+    from formation.algorithms.td3 import resolved_matmul_precision
+
+    assert [resolved_matmul_precision(None, rows) for rows in (258, 516, 3 * 264, 3 * 516)] == ["highest", "highest", "medium", "medium"]
+    assert resolved_matmul_precision("highest", 3 * 516) == "highest"
+    seeds = Trainer(compose_config(TINY + ["logger=none", "run.seeds=3", "algo.batch_size=256"]), tmp_path).algorithm
+    assert seeds.n_seeds * seeds.batch_env_steps * 3 == 3 * 258 and seeds.matmul_precision == "medium"

@@ -23,3 +23,6 @@ updates_per_step: 4.0          # * gradient steps per batched env step (Algorith
 warmup_frames: 6400            # * uniform random actions first ("if memory can provide minibatch"): 100 batched steps of 64 envs
 reward_scale: 0.1              # * rewards times this in the critic's targets: keeps Q targets O(1-10) with r_goal = 10 and r_collision = -50
 compile: null                  # torch.compile the update, in CUDA graphs on cuda; null: on cuda only (eager was faster on a 2-core CPU: docs/notes/training-speed.md)
+matmul_precision: null         # the update's float32 matmuls (torch.set_float32_matmul_precision): highest (float32) | high | medium (bfloat16
+                               # products, float32 sums, on a CPU with oneDNN; TF32 on cuda); null: medium from 600 agent rows an update (all
+                               # seeds: 1.35-1.57x the updates/s there), highest below (one seed of 258: 0.93x). Collection and evaluation stay float32

@@ -25,6 +25,7 @@ actor's evaluations dip when single updates move it; the average does not follow
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Optional
 
@@ -63,6 +64,33 @@ UPDATE_KEYS = [
 ]
 
 
+MATMUL_PRECISIONS = ("highest", "high", "medium")  # torch.set_float32_matmul_precision's
+#: algo.matmul_precision=null: medium from this many agent rows an update, all seeds together. Measured in one process
+#: (AMD EPYC, docs/notes/training-speed.md): 1 x 258 rows 0.93x the updates/s of highest, 5 x 258 1.35x,
+#: 3 x 264 on one thread 1.53x, 3 x 516 (the generalist) 1.57x
+MEDIUM_FROM_ROWS = 600
+
+
+def resolved_matmul_precision(precision: str | None, rows: int) -> str:
+    """``algo.matmul_precision``, null resolved for an update of ``rows`` agent rows (all seeds together)."""
+    if precision is not None:
+        return precision
+    return "medium" if rows >= MEDIUM_FROM_ROWS else "highest"
+
+
+@contextmanager
+def matmul_precision(precision: str):
+    """``torch.set_float32_matmul_precision(precision)`` inside the block, the caller's outside: the update's matmuls
+    in lower precision (``medium``: bfloat16 products, float32 sums, on a CPU with oneDNN), while collection and
+    evaluation stay float32. Written by hand: torch has the global setting, not a scope for it."""
+    before = torch.get_float32_matmul_precision()
+    torch.set_float32_matmul_precision(precision)
+    try:
+        yield
+    finally:
+        torch.set_float32_matmul_precision(before)
+
+
 @dataclass
 class TD3Config(AlgoConfig):
     """The schema of :class:`TD3`; ``conf/algo/td3_fast.yaml`` holds its defaults (tuned for a CPU) and comments every
@@ -86,6 +114,7 @@ class TD3Config(AlgoConfig):
     warmup_frames: int = 6_400  # sub-env steps with uniform random actions before learning
     reward_scale: float = 0.1  # rewards are multiplied by this in the critic's targets
     compile: Optional[bool] = None  # torch.compile the update, with CUDA graphs on cuda (null: on cuda only; eager is faster on a CPU)
+    matmul_precision: Optional[str] = None  # the update's float32 matmuls: highest | high | medium; null: by their size
 
 
 class TD3(Algorithm):
@@ -128,6 +157,7 @@ class TD3(Algorithm):
 
         self.buffer = make_replay_buffer(algo, n, device)
         self.batch_env_steps = self.buffer.batch_size
+        self.matmul_precision = resolved_matmul_precision(algo.matmul_precision, self.n_seeds * self.batch_env_steps * n)
         self.updates = 0
         self._update_credit = 0.0
         # TD3Loss's losses and SoftUpdate's step in few batched operator calls (td3_update)
@@ -165,6 +195,10 @@ class TD3(Algorithm):
             ),
             (algo.warmup_frames >= 0, f"algo.warmup_frames = {algo.warmup_frames} must be >= 0"),
             (algo.reward_scale > 0, f"algo.reward_scale = {algo.reward_scale} must be > 0"),
+            (
+                algo.matmul_precision is None or algo.matmul_precision in MATMUL_PRECISIONS,
+                f"algo.matmul_precision = {algo.matmul_precision!r} is none of {', '.join(MATMUL_PRECISIONS)} (or null)",
+            ),
         ]
         require(*checks)
 
@@ -213,10 +247,11 @@ class TD3(Algorithm):
             if n_updates:
                 data = self.sample(n_updates)
                 columns = [data.get(key) for key in UPDATE_KEYS]
-                for u in range(n_updates):
-                    out = self.fast_update(*(c[u] for c in columns))
-                    for name, value in out.items():
-                        losses.setdefault(name, []).append(value)
+                with matmul_precision(self.matmul_precision):
+                    for u in range(n_updates):
+                        out = self.fast_update(*(c[u] for c in columns))
+                        for name, value in out.items():
+                            losses.setdefault(name, []).append(value)
             self.exploration.step(1)
         return {name: torch.stack(values).tolist() for name, values in losses.items()}
 
