@@ -2,9 +2,8 @@
 written once, here (``model_card.py``, ``generalist_table.py``, ``generalist_scaling.py`` and ``scale_suite.py`` read
 them; ``tests/test_policies.py`` replays the card's).
 
-A scenario is a label and the ``evaluate.py`` overrides that make it; a suite is a list of labels. The model card's rows
-keep the hand-set ``env.max_steps`` they were measured with (the card's numbers are those episodes'); every other row
-takes the time limit from its team.
+A scenario is a label and the ``evaluate.py`` overrides that make it; a suite is a list of labels. Every row takes the
+time limit from its team (``env.max_steps: null``); a card's ``card.json`` keeps the overrides its rows were measured with.
 """
 
 from __future__ import annotations
@@ -22,14 +21,8 @@ def _team(shape: str, n: int, extra: str = "") -> str:
 #: label -> the overrides that make the scenario
 SCENARIOS: dict[str, str] = {
     **{f"{s}-{n}": _team(s, n) for s, n in (("v", 3), ("x", 5), ("line", 6), ("v", 7), ("circle", 8), ("grid", 9), ("diamond", 10), ("circle", 12))},
-    # the card's unseen sizes, at the episode lengths the card measured them with
-    "v-15": _team("v", 15, "env.max_steps=250"),
-    "grid-16": _team("grid", 16, "env.max_steps=250"),
-    "circle-20": _team("circle", 20, "env.max_steps=250"),
-    "grid-25": _team("grid", 25, "env.max_steps=300"),
-    "circle-30": _team("circle", 30, "env.max_steps=300"),
-    "circle-50": _team("circle", 50, "env.max_steps=400"),
-    "circle-100": _team("circle", 100, "env.max_steps=400"),
+    # the card's unseen sizes
+    **{f"{s}-{n}": _team(s, n) for s, n in (("v", 15), ("grid", 16), ("circle", 20), ("grid", 25), ("circle", 30), ("circle", 50), ("circle", 100))},
     "hexagon-7": HEXAGON,
     "square-ring-8": SQUARE_RING,
     "arrow-7 (shape held out)": ARROW,
@@ -44,11 +37,8 @@ SCENARIOS: dict[str, str] = {
     "circle-15 (N held out)": _team("circle", 15),
     "grid-20 (N held out)": _team("grid", 20),
     "circle-50 (N held out)": _team("circle", 50),
-    # crowds, intruders inside the formation, failures (the scale bars)
-    # (grid-25 and circle-100 are also the card's rows, at the card's episode lengths: these take the team's)
+    # crowds (with the card's grid-25 and circle-100), intruders inside the formation, failures (the scale bars)
     **{f"{s}-{n}": _team(s, n) for s, n in (("line", 20), ("line", 30), ("grid", 36), ("grid", 49), ("circle", 200), ("random", 20), ("random", 50))},
-    "grid-25 (crowd)": _team("grid", 25),
-    "circle-100 (crowd)": _team("circle", 100),
     "grid-9, agent 0 non-cooperative": _team("grid", 9, "env.noncooperative=[0]"),
     "grid-25, agents 0, 1 non-cooperative": _team("grid", 25, "env.noncooperative=[0,1]"),
     "x-9, agent 0 non-cooperative": _team("x", 9, "env.noncooperative=[0]"),
@@ -93,7 +83,7 @@ GENERALIST_TABLE = {
 #: ``scale_suite.py``'s suites: lists of labels
 SCALE_SUITES = {
     "bars": [
-        *("line-20", "line-30", "grid-25 (crowd)", "grid-36", "grid-49", "circle-100 (crowd)", "circle-200", "random-20", "random-50"),
+        *("line-20", "line-30", "grid-25", "grid-36", "grid-49", "circle-100", "circle-200", "random-20", "random-50"),
         "grid-9, agent 0 non-cooperative",
         "grid-25, agents 0, 1 non-cooperative",
         "x-9, agent 0 non-cooperative",

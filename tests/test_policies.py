@@ -1,7 +1,6 @@
 """The shipped policies: each still scores its card, and evaluates from the command line with no override."""
 
 import json
-import sys
 
 import pytest
 
@@ -29,11 +28,8 @@ def test_a_shipped_policy_still_scores_its_card(name, tmp_path):
     """The card's scenarios that it replays on 100 episodes (card.json, ``tested_on_100``), by the card's own
     command: a change of the task, the observation or the metrics that breaks the policy fails here. 2 points of
     margin: another CPU's rounding moves an episode or two."""
-    sys.path.insert(0, str(ROOT / "experiments"))
-    from model_card import SCENARIOS
-
     card = json.loads((POLICIES / name / "card.json").read_text())
-    overrides = {label: o for _, label, o in SCENARIOS}
+    overrides = {row["label"]: row["overrides"] for row in card["scenarios"]}  # the card's rows as it measured them
     for i, (label, success) in enumerate(card["tested_on_100"].items()):
         out = tmp_path / str(i)
         evaluate(f"policy={name}", *overrides[label].split(), f"episodes={card['tested_episodes']}", "eval.gif=false", f"hydra.run.dir={out}")
