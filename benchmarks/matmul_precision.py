@@ -1,6 +1,6 @@
 """The TD3 update's rate at each ``algo.matmul_precision``, by the size of its matmuls: what ``null`` resolves from.
 
-    .venv/bin/python benchmarks/matmul_precision.py                 # the four cases below, 12 rounds each
+    .venv/bin/python benchmarks/matmul_precision.py                 # the cases below, 12 rounds each
     .venv/bin/python benchmarks/matmul_precision.py --rounds 20 --cases generalist
 
 Each case is one process with one trainer: ``TD3.learn`` on one collected batch (its store, its gather, its
@@ -25,6 +25,8 @@ warnings.filterwarnings("ignore")
 HERE = Path(__file__).resolve()
 CASES = {
     "default": [],
+    "2 seeds": ["run.seeds=2"],
+    "the paper's batch (algo=td3), one seed": ["algo=td3"],
     "5 seeds": ["run.seeds=5"],
     "circle-12, 3 seeds, one thread (the grid)": ["formation=circle", "formation.n_agents=12", "run.seeds=3", "run.threads=1"],
     "generalist": ["experiment=generalist", "run.seeds=3"],

@@ -13,3 +13,4 @@ deploy: online                 # the actor the gradient steps move (Algorithm 1)
 updates_per_step: 1.0          # gradient steps per batched env step (Algorithm 1: one)
 warmup_frames: 5000            # uniform random actions first ("if memory can provide minibatch")
 reward_scale: 1.0              # rewards as they are
+matmul_precision: highest      # float32 matmuls in the update (null would take bfloat16 products at these 1,002 agent rows)

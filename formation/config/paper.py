@@ -55,6 +55,7 @@ PAPER: dict[str, dict[str, Any]] = {
         "updates_per_step": 1.0,
         "warmup_frames": 5000,
         "reward_scale": 1.0,
+        "matmul_precision": "highest",  # float32, as every run before the key (null takes medium at its 1,002 rows)
     },
 }
 _PAPER_ALGORITHM = "td3"  # the algorithm whose schema PAPER["algo"] overrides
