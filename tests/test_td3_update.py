@@ -143,7 +143,7 @@ def test_the_compiled_update_is_the_eager_one(tmp_path, monkeypatch):
 
 
 def test_medium_matmul_precision_holds_inside_the_updates_only(tmp_path, monkeypatch):
-    """algo.matmul_precision=medium (experiment=generalist's): the updates' matmuls take bfloat16 products where oneDNN
+    """algo.matmul_precision=medium (what null takes for stacked seeds and the generalist): the updates' matmuls take bfloat16 products where oneDNN
     has them, close to float32 (the losses within 1 %, the gradients' direction kept), and the caller's float32 holds
     outside ``learn`` (the collector, the evaluations)."""
     from formation.algorithms.td3 import matmul_precision

@@ -24,5 +24,6 @@ warmup_frames: 6400            # * uniform random actions first ("if memory can 
 reward_scale: 0.1              # * rewards times this in the critic's targets: keeps Q targets O(1-10) with r_goal = 10 and r_collision = -50
 compile: null                  # torch.compile the update, in CUDA graphs on cuda; null: on cuda only (eager was faster on a 2-core CPU: docs/notes/training-speed.md)
 matmul_precision: null         # the update's float32 matmuls (torch.set_float32_matmul_precision): highest (float32) | high | medium (bfloat16
-                               # products, float32 sums, on a CPU with oneDNN; TF32 on cuda); null: medium from 600 agent rows an update (all
-                               # seeds: 1.35-1.57x the updates/s there), highest below (one seed of 258: 0.93x). Collection and evaluation stay float32
+                               # products, float32 sums, on a CPU with oneDNN; TF32 on cuda); null: medium from 600 agent rows an update, all seeds
+                               # (the grid's 3 seeds: 1.5x the updates/s; the generalist: 1.56x its run), highest below (one seed: no gain). Collection
+                               # and evaluation stay float32 (docs/notes/training-speed.md)

@@ -65,9 +65,9 @@ UPDATE_KEYS = [
 
 
 MATMUL_PRECISIONS = ("highest", "high", "medium")  # torch.set_float32_matmul_precision's
-#: algo.matmul_precision=null: medium from this many agent rows an update, all seeds together. Measured in one process
-#: (AMD EPYC, docs/notes/training-speed.md): 1 x 258 rows 0.93x the updates/s of highest, 5 x 258 1.35x,
-#: 3 x 264 on one thread 1.53x, 3 x 516 (the generalist) 1.57x
+#: algo.matmul_precision=null: medium from this many agent rows an update, all seeds together (benchmarks/matmul_precision.py,
+#: AMD EPYC: one seed's 258 rows 0.90-1.02x the updates/s of highest, the grid's 3 x 264 on one thread 1.52-1.57x; the
+#: generalist's 3 x 516 ran its 96 k-frame profile 1.56x as fast: docs/notes/training-speed.md)
 MEDIUM_FROM_ROWS = 600
 
 
