@@ -82,7 +82,8 @@ def resolved_matmul_precision(precision: str | None, rows: int) -> str:
 def matmul_precision(precision: str):
     """``torch.set_float32_matmul_precision(precision)`` inside the block, the caller's outside: the update's matmuls
     in lower precision (``medium``: bfloat16 products, float32 sums, on a CPU with oneDNN), while collection and
-    evaluation stay float32. Written by hand: torch has the global setting, not a scope for it."""
+    evaluation stay float32. Written by hand: torch's scopes are per backend (``torch.backends.mkldnn.flags``, which also
+    sets ``enabled``; none for cuda's), its one setting for every backend is global."""
     before = torch.get_float32_matmul_precision()
     torch.set_float32_matmul_precision(precision)
     try:
