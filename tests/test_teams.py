@@ -340,3 +340,19 @@ def test_intruders_parked_inside_a_grid_leave_no_infeasible_slot_in_an_evaluatio
         )
         metrics = task_metrics(run_episodes(env, None, seed=1), env.task)
         assert metrics["infeasible_slots"].tolist() == [expected] * 8, assignment
+
+
+@pytest.mark.parametrize("assignment", ["greedy", "swap"])
+def test_a_failing_agent_gets_its_start_slot_like_any_cooperative_agent(assignment):
+    """Until it stops, a failing agent is one of the team: the start's slots are handed out among all the
+    cooperative agents, failing ones included. (It kept its own index's slot, wherever that lay: circle-50 with
+    ten failing agents crossed the team, 2.1 contacts an episode, 17.5 % success.)"""
+    config = dataclasses.replace(SLOT_OBS, slot_assignment=assignment)
+    failing = dataclasses.replace(config, failed_agents=[0, 3, 6], fail_step=-1)
+    slots = {}
+    for name, c in (("none", config), ("failing", failing)):
+        env = FormationEnv(make_formation("circle", 12), c, TEAM_SLOT, num_envs=64, seed=0)
+        env.set_seed(0)
+        slots[name] = env.reset()["agents", "slot"]
+    assert (slots["failing"] == slots["none"]).all()  # the same nearest-first slots, whoever will fail
+    assert (slots["none"][:, [0, 3, 6]] != torch.tensor([0, 3, 6])).any()  # not their own index's slot

@@ -169,10 +169,10 @@ class EpisodeSampler:
         if self.slot_assignment is not SlotAssignment.fixed:
             team = self.episode_team(team_index, roles=roles)
             slots = self.start_slots(starts, goal, team)
-            slot_of = greedy_assignment(starts, slots, team.active)
-            slot_of = parked_slots_to_intruders(slot_of, team.a_gfm, team.present & team.noncooperative, team.active, self.d_safe)
+            slot_of = greedy_assignment(starts, slots, team.cooperative)
+            slot_of = parked_slots_to_intruders(slot_of, team.a_gfm, team.present & team.noncooperative, team.cooperative, self.d_safe)
             if self.slot_assignment is SlotAssignment.swap:
-                slot_of = swap_refined_assignment(starts, slots, team.active, slot_of)
+                slot_of = swap_refined_assignment(starts, slots, team.cooperative, slot_of)
         return Episodes(starts, goal, obstacles, team_index, slot_of, roles, fail_at)
 
     def episode_team(self, team_index: Tensor | None, slot_of: Tensor | None = None, roles: Tensor | None = None) -> Team:
@@ -184,11 +184,11 @@ class EpisodeSampler:
 
     def start_slots(self, starts: Tensor, goal: Tensor, team: Team) -> Tensor:
         """``(E, N, 2)`` the slots an assignment is computed for: the formation about the goal, facing the
-        direction of travel (start centroid of the active agents to goal; ``slot_frame: world``: unturned)."""
+        direction of travel (start centroid of the cooperative agents to goal; ``slot_frame: world``: unturned)."""
         offsets = team.offsets.expand(starts.shape[0], -1, -1)
         if self.slot_frame is SlotFrame.world:
             return goal.unsqueeze(1) + offsets
-        weight = team.active.to(starts.dtype).expand(starts.shape[:2]).unsqueeze(-1)
+        weight = team.cooperative.to(starts.dtype).expand(starts.shape[:2]).unsqueeze(-1)
         heading = goal - (starts * weight).sum(1) / weight.sum(1).clamp_min(1)
         angle = torch.atan2(heading[:, 1], heading[:, 0])
         cos, sin = angle.cos().unsqueeze(-1), angle.sin().unsqueeze(-1)
@@ -207,8 +207,7 @@ class EpisodeSampler:
             return slot_of
         team = self.episode_team(team_index, roles=roles)
         e, n = positions.shape[:2]
-        cooperative = (team.present & ~team.noncooperative).expand(e, n)
-        new = failure_reassignment(positions, self.start_slots(positions, goal, team), cooperative, team.failing.expand(e, n))
+        new = failure_reassignment(positions, self.start_slots(positions, goal, team), team.cooperative.expand(e, n), team.failing.expand(e, n))
         return torch.where(now.unsqueeze(-1), new, slot_of)
 
     def _rand(self, rng: torch.Generator, *shape: int) -> Tensor:

@@ -61,6 +61,12 @@ class Team(NamedTuple):
         return self.present & ~self.noncooperative & ~self.failing
 
     @property
+    def cooperative(self) -> Tensor:
+        """``(..., N)`` bool: the agents that fly a slot, failing ones included (until they stop, they are
+        cooperative agents like the others: the start's slots are handed out among all of them)."""
+        return self.present & ~self.noncooperative
+
+    @property
     def size(self) -> Tensor:
         """``(...)`` float: the number of present agents (eq. 5-6 divide their weights by it)."""
         return self.present.sum(-1).to(self.a_gfm.dtype)
