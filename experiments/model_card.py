@@ -40,6 +40,7 @@ from formation.runs.provenance import cpu_name, git_commit  # noqa: E402
 #: (group, label, overrides): the trained teams, unseen sizes and shapes, scripted and failing agents, 100 agents
 SCENARIOS = [(group, label, ALL_SCENARIOS[label]) for group, label in CARD]
 #: the scenarios tests/test_policies.py replays on 100 episodes
+CHOSEN_BEFORE = "chosen before any evaluation"  # how a shipped seed was chosen, unless --chosen (or the card) says otherwise
 TESTED = ("diamond-10", "circle-30", "Fig. 7: diamond-10, agents 8, 9 non-cooperative")
 #: issue 37's bar (>= 90 % strict) on these: unseen sizes up to 50, unseen shapes, the paper's Fig. 7; each seed of the run
 TARGETS = (
@@ -151,10 +152,18 @@ def policy_description(config: dict) -> str:
     )
 
 
+def at_commits(card: dict) -> str:
+    """Where the card's rows were measured: one commit, or each of several (``--only`` measures some rows again)."""
+    commits = list(dict.fromkeys(row.get("commit", card["commit"]) for row in card["scenarios"]))
+    if len(commits) == 1:
+        return f"at commit `{commits[0]}`"
+    return "at commits " + ", ".join(f"`{c}`" for c in commits) + " (each row's in card.json)"
+
+
 def card_markdown(name: str, card: dict, config: dict) -> str:
     """``card.md`` of ``card`` (``card.json``), for the policy trained with ``config`` (its ``policy.pt``'s)."""
     source, training = card["source"], card["training"]
-    chosen = source.get("chosen", "chosen before any evaluation")
+    chosen = source.get("chosen", CHOSEN_BEFORE)
     lines = [
         f"# Model card: `{name}`",
         "",
@@ -177,7 +186,7 @@ def card_markdown(name: str, card: dict, config: dict) -> str:
         "## Measured",
         "",
         f"Each row: `python evaluate.py policy={name} <overrides> episodes={card['episodes']}` (seeded episodes, strict "
-        f"success: every ring and edge within d_wp at the end, no collision), at commit `{card['commit']}` on {card['cpu']}.",
+        f"success: every ring and edge within d_wp at the end, no collision), {at_commits(card)} on {card['cpu']}.",
         "",
         "| scenario | group | strict success, % [95 % CI] | collisions / episode | peak memory (GiB) | seconds |",
         "|---|---|---|---:|---:|---:|",
@@ -222,8 +231,9 @@ def main() -> None:
     parser.add_argument("--tested-episodes", type=int, default=100, help="episodes of the scenarios tests/test_policies.py replays")
     parser.add_argument(
         "--chosen",
-        default="chosen before any evaluation",
-        help="how the shipped seed was chosen, for the card (e.g. 'chosen on the validation suite, experiments/scale_suite.py validation')",
+        default=None,
+        help="how the shipped seed was chosen, for the card (e.g. 'chosen on the validation suite, experiments/scale_suite.py validation'); "
+        "default: what the card says already, else chosen before any evaluation",
     )
     args = parser.parse_args()
     folder = policies_root() / args.name
@@ -234,10 +244,10 @@ def main() -> None:
     rows = []
     for group, label, overrides in SCENARIOS:
         if args.only is not None and label not in args.only:
-            if label in kept:
-                rows.append(kept[label])
+            if label in kept:  # measured before, at its own commit (a card before per-row commits: the card's)
+                rows.append({"commit": previous.get("commit"), **kept[label]})
             continue
-        row = {"group": group, "label": label, "overrides": overrides, **evaluate_row(args.name, overrides, args.episodes)}
+        row = {"group": group, "label": label, "overrides": overrides, "commit": git_commit(), **evaluate_row(args.name, overrides, args.episodes)}
         print(f"{label}: {100 * row['success']:.1f} % ({row['seconds']:.0f} s, {row['peak_gib']:.2f} GiB)", flush=True)
         rows.append(row)
     tested = {
@@ -256,7 +266,7 @@ def main() -> None:
         "cpu": cpu_name(),
         "scenarios": rows,
         "tested_on_100": tested,
-        "source": {**state["source"], "member": member, "chosen": args.chosen},
+        "source": {**state["source"], "member": member, "chosen": args.chosen or previous.get("source", {}).get("chosen", CHOSEN_BEFORE)},
         "training": {**origin, "seeds": run_summary(args.run)},
         "over_seeds": over_seeds,
     }

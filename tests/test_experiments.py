@@ -263,3 +263,14 @@ def test_a_model_card_of_a_shipped_policy(generalist, monkeypatch, capsys, tmp_p
     assert "a mixture of teams of 3-5 agents in six shapes" in card and "its 4 nearest neighbours within 1.8" in card
     assert "`seed_0` is the shipped policy, chosen before any evaluation." in card
     assert (tmp_path / "tiny" / "actor.onnx").is_file() and not (tmp_path / "tiny" / "actor.pt2").exists()
+    # rows measured again (--only) leave the others at their own commit, and the card keeps how its seed was chosen
+    data["source"]["chosen"] = "chosen by hand"
+    for row in data["scenarios"]:
+        row["commit"] = "0ld"
+    (tmp_path / "tiny" / "card.json").write_text(json.dumps(data))
+    run_script("model_card", "tiny", "--run", str(generalist), "--episodes", "4", "--only", "v-3", monkeypatch=monkeypatch, capsys=capsys)
+    again = json.loads((tmp_path / "tiny" / "card.json").read_text())
+    commits = {r["label"]: r["commit"] for r in again["scenarios"]}
+    assert commits["diamond-10"] == commits["v-15"] == "0ld" != commits["v-3"] and again["source"]["chosen"] == "chosen by hand"
+    card = (tmp_path / "tiny" / "card.md").read_text()
+    assert f"at commits `{commits['v-3']}`, `0ld` (each row's in card.json)" in card and "chosen by hand" in card
