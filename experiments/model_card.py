@@ -39,8 +39,8 @@ from formation.runs.provenance import cpu_name, git_commit  # noqa: E402
 
 #: (group, label, overrides): the trained teams, unseen sizes and shapes, scripted and failing agents, 100 agents
 SCENARIOS = [(group, label, ALL_SCENARIOS[label]) for group, label in CARD]
-#: the scenarios tests/test_policies.py replays on 100 episodes
 CHOSEN_BEFORE = "chosen before any evaluation"  # how a shipped seed was chosen, unless --chosen (or the card) says otherwise
+#: the scenarios tests/test_policies.py replays on 100 episodes
 TESTED = ("diamond-10", "circle-30", "Fig. 7: diamond-10, agents 8, 9 non-cooperative")
 #: issue 37's bar (>= 90 % strict) on these: unseen sizes up to 50, unseen shapes, the paper's Fig. 7; each seed of the run
 TARGETS = (

@@ -115,7 +115,7 @@ def test_greedy_assignment_is_a_permutation_of_the_active_agents_nearest_first()
     starts = torch.tensor([[[0.0, 0.0], [10.0, 0.0], [5.0, 5.0]]])
     slots = torch.tensor([[[9.0, 0.0], [5.0, 4.0], [1.0, 0.0]]])
     assert greedy_assignment(starts, slots, torch.ones(3, dtype=torch.bool)).tolist() == [[2, 0, 1]]
-    # an inactive agent (non-cooperative, failing, absent) keeps its own slot, the others share the rest
+    # an agent outside the mask (non-cooperative, absent) keeps its own slot, the others share the rest
     assert greedy_assignment(starts, slots, torch.tensor([True, False, True])).tolist() == [[2, 1, 0]]
     many = greedy_assignment(torch.randn(64, 12, 2), torch.randn(64, 12, 2), torch.ones(12, dtype=torch.bool))
     assert (many.sort(-1).values == torch.arange(12)).all()
