@@ -154,7 +154,7 @@ def policy_description(config: dict) -> str:
 
 def at_commits(card: dict) -> str:
     """Where the card's rows were measured: one commit, or each of several (``--only`` measures some rows again)."""
-    commits = list(dict.fromkeys(row.get("commit", card["commit"]) for row in card["scenarios"]))
+    commits = list(dict.fromkeys(row["commit"] for row in card["scenarios"]))
     if len(commits) == 1:
         return f"at commit `{commits[0]}`"
     return "at commits " + ", ".join(f"`{c}`" for c in commits) + " (each row's in card.json)"
@@ -241,13 +241,14 @@ def main() -> None:
     kept = {r["label"]: r for r in previous.get("scenarios", [])}
 
     state = load_checkpoint(folder / "policy.pt")
+    commit = git_commit()
     rows = []
     for group, label, overrides in SCENARIOS:
         if args.only is not None and label not in args.only:
             if label in kept:  # measured before, at its own commit (a card before per-row commits: the card's)
                 rows.append({"commit": previous.get("commit"), **kept[label]})
             continue
-        row = {"group": group, "label": label, "overrides": overrides, "commit": git_commit(), **evaluate_row(args.name, overrides, args.episodes)}
+        row = {"group": group, "label": label, "overrides": overrides, "commit": commit, **evaluate_row(args.name, overrides, args.episodes)}
         print(f"{label}: {100 * row['success']:.1f} % ({row['seconds']:.0f} s, {row['peak_gib']:.2f} GiB)", flush=True)
         rows.append(row)
     tested = {
@@ -262,7 +263,7 @@ def main() -> None:
     card = {
         "episodes": args.episodes,
         "tested_episodes": args.tested_episodes,
-        "commit": git_commit(),
+        "commit": commit,
         "cpu": cpu_name(),
         "scenarios": rows,
         "tested_on_100": tested,
