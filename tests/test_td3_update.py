@@ -1,11 +1,13 @@
 """The batched TD3 update (formation.algorithms.td3_update) is TorchRL's TD3Loss: the same loss values, the same
 parameter gradients, the same parameters after whole updates (critic, actor, targets), one seed and seed-stacked."""
 
+import math
+
 import pytest
 import torch
 from tensordict import TensorDict
 
-from formation.algorithms.td3 import UPDATE_KEYS
+from formation.algorithms.td3 import TRAINS, UPDATE_KEYS
 from formation.training.trainer import Trainer
 from tests.test_train import TINY, compose_config
 
@@ -182,3 +184,76 @@ def test_matmul_precision_null_takes_medium_from_600_rows_of_all_seeds(tmp_path)
     assert resolved_matmul_precision("highest", 3 * 516) == "highest"
     seeds = Trainer(compose_config(TINY + ["logger=none", "run.seeds=3", "algo.batch_size=256"]), tmp_path).algorithm
     assert seeds.n_seeds * seeds.batch_env_steps * 3 == 3 * 258 and seeds.matmul_precision == "medium"
+
+
+def masked_reference(td3, loss_fn, batch):
+    """TD3Loss's elementwise loss under its loss mask (reduction "none": the masked rows zero), each seed's mean over
+    its own rows that train, the seeds' mean: with one seed TD3Loss's own masked mean."""
+    td3.loss.reduction = "none"
+    try:
+        elementwise = loss_fn(batch)[0]  # (K * B, N)
+    finally:
+        td3.loss.reduction = "mean"
+    k, trains = td3.n_seeds, batch.get(TRAINS)
+    return (elementwise.reshape(k, -1).sum(-1) / trains.reshape(k, -1).sum(-1).clamp_min(1)).mean()
+
+
+@pytest.mark.parametrize("seeds", [1, 3])
+@pytest.mark.parametrize("masked_share", [0.0, 0.3])
+def test_the_masked_losses_are_td3loss_under_its_loss_mask(tmp_path, seeds, masked_share):
+    """Where an action can be replaced (env.failure_prob), the rows that do not train (stopped, scripted) leave both
+    losses: TD3Loss's own masked mean (loss_mask_key) per seed, its values and gradients; with nothing masked, the
+    unmasked TD3Loss's."""
+    trainer = Trainer(compose_config(TINY + ["logger=none", "env.failure_prob=0.5", f"run.seeds={seeds}"]), tmp_path)
+    td3 = trainer.algorithm
+    assert td3.masked and TRAINS in td3.update_keys
+    batches = iter(trainer.collector)
+    for _ in range(4):
+        batch = next(batches)
+        overridden = ("next", "agents", "overridden")
+        batch.set(overridden, torch.rand(batch.get(overridden).shape) < masked_share)
+        td3.store(batch)
+    trainer.collector.shutdown()
+    batch = td3.sample(1)[0]
+    obs, action, next_obs, reward, terminated, trains = (batch.get(key).clone() for key in td3.update_keys)
+    assert trains.dtype == torch.bool and trains.shape == obs.shape[:-1]
+    assert trains.all() if masked_share == 0 else (0.5 < trains.float().mean() < 0.9)
+    reference = batch.clone()
+    reference.set(("next", "agents", "reward"), reference.get(("next", "agents", "reward")) * td3.config.algo.reward_scale)
+    unmasked = reference.exclude(TRAINS)
+    for ours, theirs, params in [
+        (lambda: td3.fast.value_loss(obs, action, next_obs, reward, terminated, trains), td3.loss.value_loss, td3.critic_params),
+        (lambda: td3.fast.actor_loss(obs, trains), td3.loss.actor_loss, td3.actor_params),
+    ]:
+        loss, grads = hand_loss_and_grads(ours, params)
+        expected, expected_grads = autograd_loss_and_grads(lambda: masked_reference(td3, theirs, reference), params, td3.n_seeds)  # noqa: B023
+        torch.testing.assert_close(loss, expected, rtol=1e-5, atol=1e-6)
+        for grad, expected_grad in zip(grads, expected_grads, strict=True):
+            torch.testing.assert_close(grad, expected_grad, rtol=1e-4, atol=1e-6)
+        if seeds == 1:  # TorchRL's own reduction under the mask
+            torch.testing.assert_close(loss, autograd_loss_and_grads(lambda: theirs(reference)[0], params, 1)[0], rtol=1e-5, atol=1e-6)  # noqa: B023
+        if masked_share == 0:  # nothing masked: the unmasked loss
+            torch.testing.assert_close(loss, autograd_loss_and_grads(lambda: theirs(unmasked)[0], params, 1)[0], rtol=1e-5, atol=1e-6)  # noqa: B023
+        else:
+            assert not torch.allclose(loss, autograd_loss_and_grads(lambda: theirs(unmasked)[0], params, 1)[0])  # noqa: B023
+
+
+def test_runs_without_replaced_actions_store_and_train_unmasked(tmp_path):
+    """A run where no action can be replaced (the defaults, the generalist) keeps the unmasked update: no mask key."""
+    td3 = filled_trainer(tmp_path, [])[1]
+    assert not td3.masked and TRAINS not in td3.buffer.storage[:1].keys(True) and td3.update_keys == UPDATE_KEYS
+
+
+def test_a_buffer_written_before_the_mask_resumes_with_every_row_training(tmp_path):
+    """A checkpoint's buffer without the mask key (written before it) loads with every row training, and the run
+    stores and learns on."""
+    state = filled_trainer(tmp_path / "a", ["env.failure_prob=0.5"])[1].state_dict(with_buffer=True)
+    del state["buffer"]["data"]["agents"]["trains"]
+    trainer = Trainer(compose_config(TINY + ["logger=none", "seed=0", "env.failure_prob=0.5"]), tmp_path / "b")
+    td3 = trainer.algorithm
+    td3.load_state_dict(state)
+    stored = len(td3.buffer)
+    assert stored > 0 and td3.buffer.storage[:stored].get(TRAINS).all()
+    losses = td3.learn(next(iter(trainer.collector)), frames=10**6)
+    trainer.collector.shutdown()
+    assert len(td3.buffer) > stored and losses["loss_qvalue"] and all(math.isfinite(x) for x in losses["loss_qvalue"])

@@ -298,6 +298,10 @@ def test_random_roles_one_scripted_and_one_failing_agent_per_episode():
     stopped = steps.unsqueeze(0) >= env._fail_at.unsqueeze(1)
     assert (env._fail_at >= 0).all() and (env._fail_at < 20).all()
     assert (failing[stopped] == 0).all() and (failing[~stopped] > 0).float().mean() > 0.9
+    # whose action each step replaced: the scripted agent every step, the failing one from its failure step on
+    overridden = rollout["next", "agents", "overridden"].transpose(1, 2)  # (E, N, T)
+    assert overridden[roles == 1].all() and (overridden[roles == 2] == stopped).all() and not overridden[roles == 0].any()
+    assert not rollout["agents", "overridden"][:, 0].any(), "a reset's: nobody has flown yet"
     # the episodes' success ignores both: the metrics read the roles
     team = env.task.episode_team(None, None, roles)
     assert (team.active.sum(-1) == 3).all()

@@ -43,7 +43,7 @@ from formation.algorithms.td3_update import TD3Update
 from formation.config.schema import AlgoConfig, Config, DeployedActor, require
 from formation.envs.native import FormationEnv
 
-__all__ = ["TD3", "TD3Config", "BUFFER_KEYS", "make_exploration", "make_td3_loss", "make_replay_buffer"]
+__all__ = ["TD3", "TD3Config", "BUFFER_KEYS", "TRAINS", "make_exploration", "make_td3_loss", "make_replay_buffer"]
 
 # Keys the loss reads; the buffer stores nothing else.
 BUFFER_KEYS = [
@@ -54,6 +54,9 @@ BUFFER_KEYS = [
     ("next", "agents", "done"),
     ("next", "agents", "terminated"),
 ]
+# Where an agent's action can be replaced (env.failure_prob, env.noncooperative, ...): the rows whose own action moved
+# the agent, TD3Loss's loss mask (``loss_mask_key``); a stopped or scripted agent's transition says nothing about its action
+TRAINS = ("agents", "trains")
 # What an update reads, in TD3Update's argument order (done is the collector's; TD(0) reads terminated)
 UPDATE_KEYS = [
     ("agents", "observation"),
@@ -136,6 +139,10 @@ class TD3(Algorithm):
         self._policy = TensorDictSequential(self._actor, self.exploration)
 
         self.loss = make_td3_loss(self._actor, critic, action_spec, algo, v_max)
+        # the masked losses only where an action can be replaced: elsewhere the update is the unmasked one, bit for bit
+        self.masked = bool(getattr(getattr(env, "task", None), "overrides_actions", False))
+        self.buffer_keys = BUFFER_KEYS + [TRAINS] if self.masked else BUFFER_KEYS
+        self.update_keys = UPDATE_KEYS + [TRAINS] if self.masked else UPDATE_KEYS
         # the loss's target updater (TorchRL warns about a loss without one); the update runs its step as one
         # _foreach_lerp_ (TD3Update.soft_update), and the tests run this one beside it
         self.target_updater = SoftUpdate(self.loss, eps=algo.polyak)
@@ -227,6 +234,8 @@ class TD3(Algorithm):
         """Copy the keys the loss reads of a collected batch ``(E, T)`` (``(K * E, T)`` seed-major
         for K seeds) into the replay buffer: one item per env step, ``(K,)`` per item for K seeds."""
         data = batch.select(*BUFFER_KEYS)
+        if self.masked:
+            data.set(TRAINS, ~batch.get(("next", "agents", "overridden")))
         self.buffer.extend(self.seeds.items(data))
 
     def sample(self, n_updates: int = 1) -> TensorDictBase:
@@ -247,7 +256,7 @@ class TD3(Algorithm):
             n_updates, self._update_credit = int(self._update_credit), self._update_credit % 1
             if n_updates:
                 data = self.sample(n_updates)
-                columns = [data.get(key) for key in UPDATE_KEYS]
+                columns = [data.get(key) for key in self.update_keys]
                 with matmul_precision(self.matmul_precision):
                     for u in range(n_updates):
                         out = self.fast_update(*(c[u] for c in columns))
@@ -258,14 +267,15 @@ class TD3(Algorithm):
 
     def update(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
         """One update on a batch ``(B,)`` (``(K * B,)`` seed-major)."""
-        return self.fast_update(*(batch.get(key) for key in UPDATE_KEYS))
+        return self.fast_update(*(batch.get(key) for key in self.update_keys))
 
-    def fast_update(self, obs, action, next_obs, reward, terminated) -> dict[str, torch.Tensor]:
-        """One critic step, and every ``policy_delay``-th an actor step plus the target update (``td3_update``)."""
-        out = {"loss_qvalue": self.fast.critic_step(obs, action, next_obs, reward, terminated)}
+    def fast_update(self, obs, action, next_obs, reward, terminated, trains=None) -> dict[str, torch.Tensor]:
+        """One critic step, and every ``policy_delay``-th an actor step plus the target update (``td3_update``);
+        ``trains`` ``(K * B, N)``: the loss mask (None: every row)."""
+        out = {"loss_qvalue": self.fast.critic_step(obs, action, next_obs, reward, terminated, trains)}
         self.updates += 1
         if self.updates % self.config.algo.policy_delay == 0:
-            out["loss_actor"] = self.fast.actor_step(obs)
+            out["loss_actor"] = self.fast.actor_step(obs, trains)
         return out
 
     def log_values(self) -> dict[str, float]:
@@ -311,6 +321,9 @@ class TD3(Algorithm):
     def _load_buffer(self, state: dict[str, Any]) -> None:
         if state["data"] is not None:
             data = TensorDict(state["data"]).auto_batch_size_(batch_dims=1 if self.n_seeds == 1 else 2).to(self.device)
+            if self.masked and TRAINS not in data.keys(True):  # written before the loss mask: every row trained then
+                data.set(TRAINS, torch.ones(data.get(("agents", "observation")).shape[:-1], dtype=torch.bool, device=self.device))
+            data = data.select(*self.buffer_keys)
             self.buffer.extend(data)  # fills slots 0..len-1 in their saved order
         self.buffer._writer.load_state_dict(state["writer"])
 
@@ -350,6 +363,7 @@ def make_td3_loss(actor, critic, action_spec, algo: TD3Config, v_max: float) -> 
         priority=("agents", "td_error"),
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=algo.gamma)
+    loss.loss_mask_key = TRAINS  # a batch without it is reduced over every row
     return loss
 
 

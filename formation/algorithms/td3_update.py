@@ -13,6 +13,9 @@ views of the loss's parameters, and every layer of every network of a kind is on
   into the ``.grad`` buffers the optimizers read: autograd's graph was the largest part of a default run
   left after the batched forward (``docs/notes/training-speed.md``);
 * the target update ``torch._foreach_lerp_`` over all parameters at once (``SoftUpdate`` loops over them);
+* a loss mask (``trains``, TD3Loss's ``loss_mask_key``) as a per-seed weighted mean: each seed's loss is the mean
+  over its own rows that train, as K separate TD3Losses would take it (one mean over all seeds would weigh a seed
+  by its share of the rows); without one, the unmasked operators, bit for bit;
 * no host sync: the losses come back as tensors, read once per collected batch.
 
 Written by hand because no library computes TorchRL's TD3 losses without its per-call overhead; it covers
@@ -181,11 +184,17 @@ class TD3Update:
     # ---------------------------------------------------------------------------------- losses and gradients
     # each loss forward, then its parameters' gradients backward by hand (tests: TD3Loss's autograd gradients of K
     # times the same loss; to the last bit in every case measured)
+    def row_weights(self, trains: torch.Tensor) -> torch.Tensor:
+        """``(K * B, N)`` bool, the rows that train -> ``(K * B, N)`` each one's weight in its seed's mean (1 / the
+        seed's rows that train, 0 where it does not)."""
+        w = trains.reshape(self.k, -1).to(self.critics[0][0].dtype)
+        return (w / w.sum(-1, keepdim=True).clamp_min(1)).view(trains.shape)
+
     @torch.no_grad()
-    def value_loss(self, obs, action, next_obs, reward, terminated) -> torch.Tensor:
-        """``TD3Loss.value_loss``: the twins' squared TD(0) errors, summed over the twins, mean over the rows;
-        the critics' gradients of K times it land in their ``.grad``. Inputs ``(K * B, N, ...)``; ``reward`` and
-        ``terminated`` ``(K * B, N, 1)``."""
+    def value_loss(self, obs, action, next_obs, reward, terminated, trains=None) -> torch.Tensor:
+        """``TD3Loss.value_loss``: the twins' squared TD(0) errors, summed over the twins, mean over the rows
+        (``trains`` ``(K * B, N)``: over each seed's rows that train); the critics' gradients of K times it land in
+        their ``.grad``. Inputs ``(K * B, N, ...)``; ``reward`` and ``terminated`` ``(K * B, N, 1)``."""
         noise = (torch.randn_like(action) * self.policy_noise).clamp(-self.noise_clip, self.noise_clip)  # TD3Loss's draw
         next_action = (self.act(self.target_actor, next_obs)[0] + noise).clamp(self.min_action, self.max_action)
         next_value = self.q(self.target_critics, next_obs, next_action).min(0)[0].unsqueeze(-1)
@@ -195,44 +204,53 @@ class TD3Update:
         inputs: list[torch.Tensor] = []
         value = self.q(self.critics, obs, action, inputs)
         error = value - target
-        self.critic_backward(error, inputs)
-        return error.square().sum(0).mean()  # TD3Loss's l2 distance
+        weights = None if trains is None else self.row_weights(trains)
+        self.critic_backward(error, inputs, weights)
+        if weights is None:
+            return error.square().sum(0).mean()  # TD3Loss's l2 distance
+        return (error.square().sum(0) * weights).sum() / self.k
 
-    def critic_backward(self, error: torch.Tensor, inputs: list[torch.Tensor]) -> None:
+    def critic_backward(self, error: torch.Tensor, inputs: list[torch.Tensor], weights: torch.Tensor | None = None) -> None:
         """The twin critics' gradients of K times the value loss from its TD errors ``(T, K * B, N)`` and the
-        critics' layer inputs: mse_loss's backward, 2 (value - target) times the mean's K / rows."""
-        d_value = error * (2 * (self.k_tensor / error[0].numel()))
+        critics' layer inputs: mse_loss's backward, 2 (value - target) times the mean's K / rows (``weights``
+        ``(K * B, N)``: times each row's weight in its seed's mean)."""
+        d_value = error * (2 * (self.k_tensor / error[0].numel())) if weights is None else error * (2 * weights)
         stacked_mlp_backward(d_value.reshape(inputs[-1].shape[0], -1, 1), inputs, self.critics, self.critic_grads)
 
     @torch.no_grad()
-    def actor_loss(self, obs: torch.Tensor) -> torch.Tensor:
-        """``TD3Loss.actor_loss``: minus the first critic's value of the actor's actions (critic detached); the
-        actor's gradients of K times it land in its ``.grad``."""
+    def actor_loss(self, obs: torch.Tensor, trains: torch.Tensor | None = None) -> torch.Tensor:
+        """``TD3Loss.actor_loss``: minus the first critic's value of the actor's actions (critic detached), mean over
+        the rows (``trains``: as ``value_loss``'s); the actor's gradients of K times it land in its ``.grad``."""
         actor_inputs: list[torch.Tensor] = []
         action, t = self.act(self.actor, obs, actor_inputs)
         critic_inputs: list[torch.Tensor] = []
         value = self.q(self.first_critic, obs, action, critic_inputs)[0]
-        self.actor_backward(obs, t, actor_inputs, critic_inputs)
-        return -value.mean()
+        weights = None if trains is None else self.row_weights(trains)
+        self.actor_backward(obs, t, actor_inputs, critic_inputs, weights)
+        return -value.mean() if weights is None else -(value * weights).sum() / self.k
 
-    def actor_backward(self, obs: torch.Tensor, t: torch.Tensor, actor_inputs: list, critic_inputs: list) -> None:
-        """The actor's gradients of K times the actor loss: the mean's -K / rows, through the first critic to its
-        input's action columns, then the bounds' map and the tanh ``t`` ``(K * B, N, 2)``, then the actor."""
+    def actor_backward(self, obs: torch.Tensor, t: torch.Tensor, actor_inputs: list, critic_inputs: list, weights: torch.Tensor | None = None) -> None:
+        """The actor's gradients of K times the actor loss: the mean's -K / rows (``weights`` ``(K * B, N)``: minus each
+        row's weight in its seed's mean), through the first critic to its input's action columns, then the bounds'
+        map and the tanh ``t`` ``(K * B, N, 2)``, then the actor."""
         rows = critic_inputs[-1].shape[:-1]
-        d_value = (-self.k_tensor / rows.numel()).expand(*rows, 1)
+        if weights is None:
+            d_value = (-self.k_tensor / rows.numel()).expand(*rows, 1)
+        else:
+            d_value = -weights.reshape(*rows, 1)
         d_input = stacked_mlp_backward(d_value, critic_inputs, self.first_critic, input_grad=True)
         d_action = d_input.reshape(*obs.shape[:-1], -1)[..., obs.shape[-1] :]
         d_u = torch.ops.aten.tanh_backward(d_action / 2 * (self.action_high - self.action_low), t)
         stacked_mlp_backward(d_u.reshape(len(actor_inputs[0]), -1, d_u.shape[-1]), actor_inputs, self.actor, self.actor_grads)
 
     # ---------------------------------------------------------------------------------- steps
-    def critic_step(self, obs, action, next_obs, reward, terminated) -> torch.Tensor:
+    def critic_step(self, obs, action, next_obs, reward, terminated, trains=None) -> torch.Tensor:
         """One Adam step of the twin critics; returns the loss (a tensor, per seed's mean: no host sync)."""
-        return self._run(self._critic_step, self.critic_pairs, obs, action, next_obs, reward, terminated)
+        return self._run(self._critic_step, self.critic_pairs, obs, action, next_obs, reward, terminated, trains)
 
-    def actor_step(self, obs: torch.Tensor) -> torch.Tensor:
+    def actor_step(self, obs: torch.Tensor, trains: torch.Tensor | None = None) -> torch.Tensor:
         """One Adam step of the actor, then the Polyak update of every target parameter; returns the loss."""
-        return self._run(self._actor_step, self.actor_pairs, obs)
+        return self._run(self._actor_step, self.actor_pairs, obs, trains)
 
     def _run(self, step, pairs, *args) -> torch.Tensor:
         for p, grad in pairs:  # the buffers the gradients are written into, should anything have reset .grad
@@ -243,13 +261,13 @@ class TD3Update:
         torch.compiler.cudagraph_mark_step_begin()
         return step(*args).clone()  # a graph's output is overwritten by its next replay
 
-    def _critic_step(self, obs, action, next_obs, reward, terminated) -> torch.Tensor:
-        loss = self.value_loss(obs, action, next_obs, reward, terminated)
+    def _critic_step(self, obs, action, next_obs, reward, terminated, trains=None) -> torch.Tensor:
+        loss = self.value_loss(obs, action, next_obs, reward, terminated, trains)
         self.optim_critic.step()
         return loss
 
-    def _actor_step(self, obs: torch.Tensor) -> torch.Tensor:
-        loss = self.actor_loss(obs)
+    def _actor_step(self, obs: torch.Tensor, trains: torch.Tensor | None = None) -> torch.Tensor:
+        loss = self.actor_loss(obs, trains)
         self.optim_actor.step()
         self.soft_update()
         return loss

@@ -96,6 +96,8 @@ class FormationEnv(TaskView, EnvBase):
             agents_obs["slot"] = Categorical(n, shape=(e, n), dtype=torch.long, device=dev)
         if self.draws_roles:  # teams.ROLE_*: cooperative, non-cooperative or failing this episode
             agents_obs["role"] = Categorical(3, shape=(e, n), dtype=torch.long, device=dev)
+        if self.task.overrides_actions:  # whose action the last step replaced (scripted, stopped): TD3's losses leave them out
+            agents_obs["overridden"] = Categorical(2, shape=(e, n), dtype=torch.bool, device=dev)
         observation = {
             "agents": agents_obs,
             "goal": Unbounded(shape=(e, 2), device=dev),
@@ -135,7 +137,7 @@ class FormationEnv(TaskView, EnvBase):
             self._team_key, self._team = key, self.task.episode_team(*key)
         return self._team
 
-    def _output(self, info, rings, formation, observation) -> TensorDict:
+    def _output(self, info, rings, formation, observation, overridden: Tensor | None = None) -> TensorDict:
         e, n = self.batch_size[0], self.n_agents
         self._observation = observation  # the resume state keeps it (its noise is drawn)
         agents = TensorDict(
@@ -164,6 +166,8 @@ class FormationEnv(TaskView, EnvBase):
             out["agents", "slot"] = self._slot_of
         if self.draws_roles:
             out["agents", "role"] = self._roles
+        if self.task.overrides_actions:  # a reset's: nobody has flown yet
+            out["agents", "overridden"] = torch.zeros(e, n, dtype=torch.bool, device=self.device) if overridden is None else overridden
         return out
 
     # ------------------------------------------------------------------------------ checkpoints
@@ -242,6 +246,7 @@ class FormationEnv(TaskView, EnvBase):
             )
         team = self.team
         velocity = self.task.velocities(tensordict.get(("agents", "action")), self._positions, self._goal, self._steps, team, self._fail_at)
+        overridden = self.task.overridden(self._steps, team, self._fail_at) if self.task.overrides_actions else None
         self._positions = self._positions + velocity * self.config.dt
         self._steps = self._steps + 1
 
@@ -249,7 +254,7 @@ class FormationEnv(TaskView, EnvBase):
         terminated = measured.terminated
         truncated = (self._steps >= self.config.max_steps) & ~terminated
 
-        out = self._output(measured.info, measured.rings, measured.formation, observation)
+        out = self._output(measured.info, measured.rings, measured.formation, observation, overridden)
         out.set(("agents", "reward"), measured.reward.unsqueeze(-1))
         out.update(
             {

@@ -93,6 +93,8 @@ class FormationVmasEnv(TaskView, VmasEnv):
             obs["agents", "slot"] = Categorical(n, shape=(n,), dtype=torch.long, device=dev)
         if self.draws_roles:
             obs["agents", "role"] = Categorical(3, shape=(n,), dtype=torch.long, device=dev)
+        if self.task.overrides_actions:  # as FormationEnv's
+            obs["agents", "overridden"] = Categorical(2, shape=(n,), dtype=torch.bool, device=dev)
         self.full_observation_spec_unbatched = obs
         self.full_done_spec_unbatched = Composite(done=flag(), terminated=flag(), truncated=flag(), device=dev)
 
@@ -116,6 +118,8 @@ class FormationVmasEnv(TaskView, VmasEnv):
             agents["slot"] = episodes.slot_of
         if self.draws_roles:
             agents["role"] = episodes.roles
+        if self.task.overrides_actions:  # a reset's: nobody has flown yet
+            agents["overridden"] = scenario.overridden if with_reward else torch.zeros_like(scenario.overridden)
         out = {
             "agents": TensorDict(agents, batch_size=(e, n)),
             "goal": episodes.goal,

@@ -97,6 +97,7 @@ class FormationScenario(BaseScenario):
                 Landmark(name=f"obstacle_{j}", collide=physics.collisions, movable=False, shape=Sphere(obstacle_radius), color=(0.4, 0.4, 0.4))
             )
         self.steps = torch.zeros(batch_dim, dtype=torch.long, device=device)
+        self.overridden = torch.zeros(batch_dim, task.n_agents, dtype=torch.bool, device=device)  # whose action the last step replaced
         self.episodes: Episodes | None = None
         self._cache: tuple[Measurement, Tensor] | None = None
         return world
@@ -159,6 +160,8 @@ class FormationScenario(BaseScenario):
         if agent is agents[0]:
             action = torch.stack([a.action.u for a in agents], dim=1)
             self._velocity = self.task.velocities(action, self.positions, self.episodes.goal, self.steps, self.team, self.episodes.fail_at)
+            if self.task.overrides_actions:
+                self.overridden = self.task.overridden(self.steps, self.team, self.episodes.fail_at)
         velocity = self._velocity[:, self._index[agent.name]]
         if self.dynamics is VmasDynamics.kinematic:
             agent.action.u = velocity * agent.mass / self.world.dt  # drag 1 zeroes the old velocity first

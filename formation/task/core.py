@@ -100,6 +100,8 @@ class FormationTask:
         # env.reassign_on_failure where an agent can fail: elsewhere (the generalist preset trains without
         # failures) the per-step check of failure_slots would be work for nothing
         self.reassigns = config.reassign_on_failure and (config.failure_prob > 0 or (bool(config.failed_agents) and config.fail_step >= 0))
+        #: whether an agent's action can be replaced (a script, a failure): the envs then say whose was (``overridden``)
+        self.overrides_actions = self.draws_roles or bool(config.noncooperative) or (bool(config.failed_agents) and config.fail_step >= 0)
 
     # ------------------------------------------------------------------------------ description
     @property
@@ -149,6 +151,10 @@ class FormationTask:
     ) -> Tensor:
         """``(E, N, 2)`` the velocities flown (``Dynamics.velocities``); ``team``: the episodes' (default: the run's one)."""
         return self.dynamics.velocities(action, positions, goal, steps, self.team if team is None else team, fail_at)
+
+    def overridden(self, steps: Tensor, team: Team | None = None, fail_at: Tensor | None = None) -> Tensor:
+        """``(E, N)`` bool: the present agents whose action ``velocities`` replaces at step ``steps`` (``Dynamics.overridden``)."""
+        return self.dynamics.overridden(steps, self.team if team is None else team, fail_at)
 
     def measure(self, positions: Tensor, goal: Tensor, obstacles: Tensor, pair_dist: Tensor, team: Team | None = None) -> Measurement:
         """Reward, diagnostics, team conditions and termination of the state ``positions`` ``(E, N, 2)``,

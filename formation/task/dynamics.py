@@ -65,13 +65,23 @@ class Dynamics:
             scripted = self.scripted_velocity(positions, goal)
             velocity = torch.where(team.noncooperative.unsqueeze(-1), scripted, velocity)
         if team.failing.any():
-            if fail_at is None:
-                fail_at = torch.full_like(steps, self.config.fail_step)
-            stopped = ((steps >= fail_at) & (fail_at >= 0))[:, None] & team.failing  # (E, N)
-            velocity = velocity.masked_fill(stopped.unsqueeze(-1), 0.0)
+            velocity = velocity.masked_fill(self.stopped(steps, team, fail_at).unsqueeze(-1), 0.0)
         if self.mixed:
             velocity = velocity * team.present.unsqueeze(-1)
         return velocity
+
+    def stopped(self, steps: Tensor, team: Team, fail_at: Tensor | None = None) -> Tensor:
+        """``(E, N)`` bool: the failing agents that have stopped by step ``steps`` ``(E,)`` (``env.fail_step``; random
+        roles: ``fail_at`` ``(E,)``)."""
+        if fail_at is None:
+            fail_at = torch.full_like(steps, self.config.fail_step)
+        return ((steps >= fail_at) & (fail_at >= 0))[:, None] & team.failing
+
+    def overridden(self, steps: Tensor, team: Team, fail_at: Tensor | None = None) -> Tensor:
+        """``(E, N)`` bool: the present agents whose action ``velocities`` replaces at step ``steps`` (the scripted and
+        the stopped ones): their transitions say nothing about what their action does."""
+        replaced = team.noncooperative | self.stopped(steps, team, fail_at)
+        return replaced & team.present if self.mixed else replaced
 
     def scripted_velocity(self, positions: Tensor, goal: Tensor) -> Tensor:
         """``(E, N, 2)`` the non-cooperative script: straight to the goal at constant speed, stopping there."""
