@@ -486,6 +486,25 @@ def test_obstacles_are_placed_clear_of_starts_and_penalised():
     assert (out["agents", "info", "r_obstacle"][placed[:, 0], 0] <= -50).all()
 
 
+def test_a_near_miss_with_an_obstacle_costs_its_ramp_and_contact_the_penalty_beside():
+    """env.obstacles.near_penalty: per obstacle, times the ramp on the clearance (reward.d_near - env.d_safe = 0.5 at
+    the defaults); env.obstacles.penalty on contact; an agent far from every obstacle pays neither."""
+    obstacles = ObstacleConfig(count=1, radius_min=0.5, radius_max=0.5, penalty=-50.0, near_penalty=-10.0)
+    env = v3_env(num_envs=4, goal_distance_min=8, goal_distance_max=10, obstacles=obstacles)
+    env.reset()
+    place(env, env._positions)
+    centre = env._obstacles[:, 0, :2]
+    env._positions = env._positions.clone()
+    env._positions[:, 0] = centre + torch.tensor([1.2, 0.0])  # 0.2 from contact: the ramp's 0.6
+    env._positions[:, 1] = centre + torch.tensor([0.0, 0.9])  # in contact: the ramp's 1 and the penalty
+    far = (env._positions[:, 2] - centre).norm(dim=-1) > 1.5 + 1e-3
+    out = env.step(zero_action(env))["next"]
+    r_obstacle = out["agents", "info", "r_obstacle"][..., 0]  # (E, N)
+    torch.testing.assert_close(r_obstacle[:, 0], torch.full((4,), -6.0))
+    torch.testing.assert_close(r_obstacle[:, 1], torch.full((4,), -60.0))
+    assert far.all() and (r_obstacle[:, 2] == 0).all()
+
+
 @pytest.mark.parametrize(
     "overrides, message",
     [

@@ -31,6 +31,7 @@ __all__ = [
     "slot_targets",
     "slot_errors",
     "proximity_sums",
+    "obstacle_proximity_sums",
 ]
 
 
@@ -308,3 +309,11 @@ def proximity_sums(pair_dist: Tensor, d_safe: float = 1.0, d_near: float = 1.5) 
     others = ~torch.eye(n, dtype=torch.bool, device=pair_dist.device)
     ramp = ((d_near - pair_dist) / (d_near - d_safe)).clamp(0.0, 1.0)
     return (ramp * others).sum(-1)
+
+
+def obstacle_proximity_sums(obstacle_dist: Tensor, radii: Tensor, d_safe: float = 1.0, d_near: float = 1.5) -> Tensor:
+    """``(E, N, M)`` agent-to-obstacle centre distances and ``(E, M)`` radii -> ``(E, N)`` sum over the obstacles of
+    ``proximity_sums``'s ramp on the clearance: 0 at d_near - d_safe from contact (an agent, a disc of diameter
+    d_safe, touches an obstacle within its radius + d_safe / 2), 1 at contact and inside."""
+    contact = radii.unsqueeze(1) + d_safe / 2
+    return ((contact + (d_near - d_safe) - obstacle_dist) / (d_near - d_safe)).clamp(0.0, 1.0).sum(-1)

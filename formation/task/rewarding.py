@@ -3,7 +3,7 @@
 The paper's eq. 4-7 (``formation.task.reward``: the ring bonus, the formation and goal terms, the collision
 penalty) or the team variant (``reward.goal_bonus: team``), plus what the research kept beyond it: each
 agent's distance to its slot (``reward.c_slot``), a bonus for holding it (``reward.slot_bonus``), a
-near-miss ramp before the collision cliff (``reward.c_near``) and an obstacle penalty. The episode ends
+near-miss ramp before the collision cliff (``reward.c_near``) and an obstacle penalty, on contact and on a near miss. The episode ends
 on the rings, on rings and formation, or never (``reward.termination``).
 """
 
@@ -33,6 +33,10 @@ class Rewarder:
                 not reward.c_near or reward.d_near > env.d_safe,
                 f"reward.d_near = {reward.d_near} must exceed env.d_safe = {env.d_safe} when reward.c_near != 0",
             ),
+            (
+                not env.obstacles.near_penalty or reward.d_near > env.d_safe,
+                f"reward.d_near = {reward.d_near} must exceed env.d_safe = {env.d_safe} when env.obstacles.near_penalty != 0",
+            ),
             (math.isfinite(reward.slot_bonus) and reward.slot_bonus >= 0, f"reward.slot_bonus = {reward.slot_bonus}: need a bonus >= 0 (0 = off)"),
         )
         for key in ("c_slot", "slot_bonus"):  # the terms measured from each agent's slot
@@ -48,6 +52,7 @@ class Rewarder:
     def __init__(self, reward: RewardConfig, env: EnvConfig, mixed: bool) -> None:
         self.config, self.mixed = reward, mixed
         self.obstacle_penalty = env.obstacles.penalty if env.obstacles.count else 0.0
+        self.obstacle_near_penalty = env.obstacles.near_penalty if env.obstacles.count else 0.0
         self.termination = Termination(reward.termination)
         self.goal_bonus = GoalBonus(reward.goal_bonus)
         self.slot_frame = SlotFrame(reward.slot_frame)
@@ -87,9 +92,13 @@ class Rewarder:
         reward = terms.total()
 
         r_obstacle = torch.zeros_like(reward)
-        if self.obstacle_penalty:
-            touching = obstacle_distances(positions, obstacles) < obstacles[..., 2].unsqueeze(1) + self.d_safe / 2
-            r_obstacle = self.obstacle_penalty * touching.sum(-1).to(reward.dtype)
+        if self.obstacle_penalty or self.obstacle_near_penalty:
+            distance = obstacle_distances(positions, obstacles)  # (E, N, M)
+            if self.obstacle_penalty:
+                touching = distance < obstacles[..., 2].unsqueeze(1) + self.d_safe / 2
+                r_obstacle = r_obstacle + self.obstacle_penalty * touching.sum(-1).to(reward.dtype)
+            if self.obstacle_near_penalty:  # the agents' near-miss ramp (reward.c_near), toward obstacles
+                r_obstacle = r_obstacle + self.obstacle_near_penalty * R.obstacle_proximity_sums(distance, obstacles[..., 2], self.d_safe, rc.d_near)
             reward = reward + r_obstacle
         if self.mixed:  # absent agents: no reward
             reward = reward * team.present
