@@ -229,7 +229,7 @@ class TD3Update:
         self.actor_backward(obs, t, actor_inputs, critic_inputs, weights)
         return -value.mean() if weights is None else -(value * weights).sum() / self.k
 
-    def actor_backward(self, obs: torch.Tensor, t: torch.Tensor, actor_inputs: list, critic_inputs: list, weights: torch.Tensor | None = None) -> None:
+    def actor_backward(self, obs: torch.Tensor, t: torch.Tensor, actor_inputs: list, critic_inputs: list, weights: torch.Tensor | None = None):
         """The actor's gradients of K times the actor loss: the mean's -K / rows (``weights`` ``(K * B, N)``: minus each
         row's weight in its seed's mean), through the first critic to its input's action columns, then the bounds'
         map and the tanh ``t`` ``(K * B, N, 2)``, then the actor."""
