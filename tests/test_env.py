@@ -486,6 +486,29 @@ def test_obstacles_are_placed_clear_of_starts_and_penalised():
     assert (out["agents", "info", "r_obstacle"][placed[:, 0], 0] <= -50).all()
 
 
+@pytest.mark.parametrize("team", [["formation=diamond", "formation.n_agents=10"], ["experiment=generalist"]], ids=["diamond-10", "mixture"])
+def test_every_obstacle_finds_room_around_a_large_team_and_a_mixtures_episodes(team):
+    """The obstacles' disk reaches past the formation's clearance around the goal (it did not: diamond-10 placed 1.9
+    of 4), around the episode's own present agents (a mixture's parked agents pulled it 900 m away); each placed
+    obstacle clears its episode's starts and slots."""
+    from formation.envs.native import make_env
+    from tests.test_train import compose_config
+
+    env = make_env(compose_config([*team, "env.obstacles.count=4", "env.obstacles.observed=4"]), num_envs=500, seed=0)
+    td = env.reset()
+    obstacles, goal, starts = td["obstacles"], td["goal"], td["agents", "position"]
+    placed = obstacles[..., 0].abs() < 1e3
+    assert placed.float().mean() > 0.98
+    team_of = env.team
+    present = team_of.present.expand(starts.shape[:2])
+    to_start = torch.cdist(obstacles[..., :2], starts).masked_fill(~present.unsqueeze(1), math.inf)  # (E, M, N)
+    assert (to_start - obstacles[..., 2:] > env.config.d_safe)[placed].all()
+    farthest_slot = team_of.a_gfm.expand(starts.shape[:2]).amax(-1, keepdim=True)  # (E, 1)
+    to_goal = (obstacles[..., :2] - goal.unsqueeze(1)).norm(dim=-1)
+    assert (to_goal > obstacles[..., 2] + farthest_slot + env.config.d_safe)[placed].all()
+    assert (to_goal[placed] < 40).all(), "around the episode's own team"
+
+
 def test_a_near_miss_with_an_obstacle_costs_its_ramp_and_contact_the_penalty_beside():
     """env.obstacles.near_penalty: per obstacle, times the ramp on the clearance (reward.d_near - env.d_safe = 0.5 at
     the defaults); env.obstacles.penalty on contact; an agent far from every obstacle pays neither."""

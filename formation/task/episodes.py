@@ -162,7 +162,7 @@ class EpisodeSampler:
         else:
             goal = self.sample_goals(rng, starts)
         if self.n_obstacles:
-            obstacles = self.sample_obstacles(rng, starts, goal)
+            obstacles = self.sample_obstacles(rng, starts, goal, None if team_index is None else self.episode_team(team_index))
         else:
             obstacles = torch.zeros(e, 0, 3, device=self.device)
         slot_of = None
@@ -248,21 +248,27 @@ class EpisodeSampler:
             [_FAR_AWAY + 10.0 * torch.arange(self.n_agents, device=self.device), torch.full((self.n_agents,), _FAR_AWAY, device=self.device)], dim=-1
         )
 
-    def sample_obstacles(self, rng: torch.Generator, starts: Tensor, goal: Tensor, tries: int = 16) -> Tensor:
-        """``(E, M, 3)`` obstacles ``(x, y, radius)`` in a disk around the start-goal midpoint.
+    def sample_obstacles(self, rng: torch.Generator, starts: Tensor, goal: Tensor, team: Team | None = None, tries: int = 16) -> Tensor:
+        """``(E, M, 3)`` obstacles ``(x, y, radius)`` in a disk around the midpoint of the goal and the start centroid
+        (of ``team``'s present agents: a mixture's episodes; default the run's one team).
 
-        The disk's radius is half the start-goal distance plus 2 d_safe. An obstacle must clear
-        every start by d_safe and the formation around the goal; positions are redrawn (masked,
-        vectorized) up to ``tries`` times, and an obstacle that still found no free spot is parked
-        far away.
+        The disk's radius is half the start-goal distance plus the formation's clearance around the goal plus
+        2 d_safe: an obstacle must clear every start by d_safe and the formation around the goal (its farthest
+        slot plus d_safe), and a disk that did not reach past that clearance left no room for a large team's
+        obstacles (diamond-10 placed 1.9 of 4). Positions are redrawn (masked, vectorized) up to ``tries`` times,
+        and an obstacle that still found no free spot is parked far away.
         """
         e, m = starts.shape[0], self.n_obstacles
         cfg, d_safe = self.config.obstacles, self.d_safe
         radius = cfg.radius_min + (cfg.radius_max - cfg.radius_min) * self._rand(rng, e, m)
-        centroid = starts.mean(dim=1)
+        if team is None:
+            centroid, farthest_slot = starts.mean(dim=1), self.formation.a_gfm.max().expand(e)
+        else:  # the episode's own team: parked agents are not where it starts, and its slots are its own
+            weight = team.present.to(starts.dtype).unsqueeze(-1)
+            centroid, farthest_slot = (starts * weight).sum(1) / weight.sum(1), team.a_gfm.amax(-1)  # a_gfm (E, N)
+        goal_clearance = (farthest_slot + d_safe).unsqueeze(-1)  # (E, 1)
         middle = ((centroid + goal) / 2).unsqueeze(1)
-        reach = (torch.linalg.vector_norm(goal - centroid, dim=-1) / 2 + 2 * d_safe)[:, None, None]
-        goal_clearance = self.formation.a_gfm.max() + d_safe
+        reach = (torch.linalg.vector_norm(goal - centroid, dim=-1, keepdim=True) / 2 + goal_clearance + 2 * d_safe).unsqueeze(-1)  # (E, 1, 1)
         xy = torch.full((e, m, 2), _FAR_AWAY, device=self.device)
         placed = torch.zeros(e, m, dtype=torch.bool, device=self.device)
         for _ in range(tries):
