@@ -509,6 +509,24 @@ def test_every_obstacle_finds_room_around_a_large_team_and_a_mixtures_episodes(t
     assert (to_goal[placed] < 40).all(), "around the episode's own team"
 
 
+@pytest.mark.parametrize("count", [0, 1])
+def test_an_obstacle_that_is_not_there_is_observed_as_zeros(count):
+    """More obstacles observed than there are (none: a policy that sees obstacles, flying without), or one parked far
+    away for want of room: its row is zeros, as an absent neighbour's (clipped, it looked like one 4 m away)."""
+    env = v3_env(num_envs=8, observation="slot", obstacles=ObstacleConfig(count=count, observed=2))
+    check_env_specs(env)
+    obs = env.reset()["agents", "observation"]
+    assert obs.shape[-1] == 4 + 3 * 2
+    rows = obs[..., 4:].unflatten(-1, (2, 3))  # (E, N, 2, 3), nearest first
+    assert (rows[..., count:, :] == 0).all()
+    if count:
+        assert (rows[..., 0, 2] > 0).all(), "the placed obstacle is seen with its radius"
+        env._obstacles = env._obstacles.clone()
+        env._obstacles[:, 0, :2] = 1.0e4  # parked
+        obs = env.step(zero_action(env))["next", "agents", "observation"]
+        assert (obs[..., 4:] == 0).all()
+
+
 def test_a_near_miss_with_an_obstacle_costs_its_ramp_and_contact_the_penalty_beside():
     """env.obstacles.near_penalty: per obstacle, times the ramp on the clearance (reward.d_near - env.d_safe = 0.5 at
     the defaults); env.obstacles.penalty on contact; an agent far from every obstacle pays neither."""
@@ -535,7 +553,7 @@ def test_a_near_miss_with_an_obstacle_costs_its_ramp_and_contact_the_penalty_bes
         (dict(noncooperative=[0, 1, 2]), "at least one agent must be cooperative"),
         (dict(num_envs=0), "env.num_envs must be >= 1, got 0"),
         (dict(goal_distance_min=5.0, goal_distance_max=1.0), "goal_distance_min <= env.goal_distance_max"),
-        (dict(obstacles=ObstacleConfig(count=1, observed=2)), "env.obstacles.observed = 2 must lie in 0..obstacles.count = 1"),
+        (dict(obstacles=ObstacleConfig(count=1, observed=-1)), "env.obstacles.observed = -1 must be >= 0"),
         (dict(reward=paper_reward(c_near=-1.0, d_near=0.5)), "reward.d_near = 0.5 must exceed env.d_safe = 1.0"),
     ],
 )

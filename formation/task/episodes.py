@@ -29,6 +29,18 @@ from formation.task.teams import (
 __all__ = ["Episodes", "EpisodeSampler", "time_limit", "with_time_limit"]
 
 _FAR_AWAY = 1.0e4  # where obstacles that found no free spot are parked (effectively absent)
+
+
+def placed_obstacles(obstacles: Tensor) -> Tensor:
+    """``(E, M, 3)`` obstacles -> ``(E, M)`` bool: placed, not parked far away for want of a free spot."""
+    return obstacles[..., 0].abs() < _FAR_AWAY / 10
+
+
+def parked_obstacles(e: int, m: int, device) -> Tensor:
+    """``(E, M, 3)`` obstacles that are not there: parked far away, radius 0."""
+    return torch.tensor([_FAR_AWAY, _FAR_AWAY, 0.0], device=device).expand(e, m, 3)
+
+
 #: the time limit of ``env.max_steps: null`` never falls below the recipe's 150 steps, which every team of up to
 #: 12 agents trained and was measured with (diamond-10's longest trip takes 94 steps at v_max)
 MIN_STEPS = 150

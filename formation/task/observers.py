@@ -19,6 +19,7 @@ from torch import Tensor
 
 import formation.task.reward as R
 from formation.config.schema import AgentFrame, EnvConfig, ObservationMode, RewardConfig, SlotFrame, require
+from formation.task.episodes import parked_obstacles, placed_obstacles
 from formation.task.frames import agent_axes, to_agent_frame
 from formation.task.measuring import obstacle_distances
 from formation.task.shapes import Formation
@@ -105,10 +106,7 @@ class Observer:
                 f"env.observation = slot (got {mode.value}) and reward.slot_frame = world "
                 f"(got {SlotFrame(reward.slot_frame).value}){HINT if mode is not ObservationMode.slot else ''}",
             ),
-            (
-                0 <= config.obstacles.observed <= config.obstacles.count,
-                f"env.obstacles.observed = {config.obstacles.observed} must lie in 0..obstacles.count = {config.obstacles.count}",
-            ),
+            (config.obstacles.observed >= 0, f"env.obstacles.observed = {config.obstacles.observed} must be >= 0"),
         )
 
     def __init__(self, config: EnvConfig, reward: RewardConfig, n_agents: int, mixed: bool, device: torch.device) -> None:
@@ -180,6 +178,8 @@ class Observer:
         e, n = positions.shape[:2]
         k = self.config.obstacles.observed
         if k:
+            if obstacles.shape[1] < k:  # fewer obstacles than observed (none: a policy that sees obstacles flying without)
+                obstacles = torch.cat([obstacles, parked_obstacles(e, k - obstacles.shape[1], obstacles.device)], dim=1)
             dist = obstacle_distances(positions, obstacles)  # (E, N, M)
             nearest = dist.topk(k, dim=-1, largest=False).indices  # (E, N, k)
             expanded = obstacles.unsqueeze(1).expand(e, n, -1, 3)
@@ -189,6 +189,9 @@ class Observer:
             if axes is not None:
                 offset = to_agent_frame(offset, axes.unsqueeze(2))
             relative = torch.cat([offset, chosen[..., 2:]], dim=-1)
+            # an obstacle that is not there (parked, or missing) is a row of zeros, as an absent neighbour is: clipped,
+            # it would look like one 4 m away
+            relative = relative * placed_obstacles(chosen.flatten(1, 2)).view(e, n, k, 1)
             parts.append(relative.flatten(-2))
         observed = torch.cat(parts, dim=-1)
         if self.config.obs_noise > 0:  # on the observed positions only (not the one-hot, flags or obstacles)
