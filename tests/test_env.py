@@ -528,8 +528,8 @@ def test_an_obstacle_that_is_not_there_is_observed_as_zeros(count):
 
 
 def test_a_near_miss_with_an_obstacle_costs_its_ramp_and_contact_the_penalty_beside():
-    """env.obstacles.near_penalty: per obstacle, times the ramp on the clearance (reward.d_near - env.d_safe = 0.5 at
-    the defaults); env.obstacles.penalty on contact; an agent far from every obstacle pays neither."""
+    """env.obstacles.near_penalty: per obstacle, times the ramp on the clearance (from env.obstacles.near_margin, 0.5
+    at the defaults); env.obstacles.penalty on contact; an agent far from every obstacle pays neither."""
     obstacles = ObstacleConfig(count=1, radius_min=0.5, radius_max=0.5, penalty=-50.0, near_penalty=-10.0)
     env = v3_env(num_envs=4, goal_distance_min=8, goal_distance_max=10, obstacles=obstacles)
     env.reset()
@@ -555,6 +555,7 @@ def test_a_near_miss_with_an_obstacle_costs_its_ramp_and_contact_the_penalty_bes
         (dict(goal_distance_min=5.0, goal_distance_max=1.0), "goal_distance_min <= env.goal_distance_max"),
         (dict(obstacles=ObstacleConfig(count=1, observed=-1)), "env.obstacles.observed = -1 must be >= 0"),
         (dict(reward=paper_reward(c_near=-1.0, d_near=0.5)), "reward.d_near = 0.5 must exceed env.d_safe = 1.0"),
+        (dict(obstacles=ObstacleConfig(count=1, near_penalty=-1.0, near_margin=0.0)), "env.obstacles.near_margin = 0.0 must be > 0"),
     ],
 )
 def test_bad_env_configs_raise_clear_errors(overrides, message):

@@ -162,7 +162,7 @@ def test_near_miss_ramp_is_zero_outside_d_near_one_at_d_safe_and_linear_between(
 
 
 def test_the_obstacle_ramp_is_zero_beyond_the_margin_one_at_contact_and_linear_between():
-    # one obstacle of radius 0.5 at the origin: contact below 0.5 + d_safe / 2 = 1.0, the ramp from 1.5 (d_near - d_safe = 0.5 more)
+    # one obstacle of radius 0.5 at the origin: contact below 0.5 + d_safe / 2 = 1.0, the ramp from 1.5 (the margin, 0.5, more)
     distance = torch.tensor([[[0.8], [1.2], [1.5], [3.0]]])  # (E, N, M): inside, on the ramp, at its edge, far
-    near = obstacle_proximity_sums(distance, torch.tensor([[0.5]]), d_safe=1.0, d_near=1.5)
+    near = obstacle_proximity_sums(distance, torch.tensor([[0.5]]), d_safe=1.0, margin=0.5)
     torch.testing.assert_close(near, torch.tensor([[1.0, 0.6, 0.0, 0.0]]))

@@ -40,5 +40,6 @@ obstacles:
   radius_max: 0.8
   observed: 0             # k nearest obstacles appended to each observation as (dx, dy, radius); zeros where there is none
   penalty: 0.0            # reward per step per touched obstacle (0 = not penalised; e.g. -50)
-  near_penalty: 0.0       # per step per obstacle, times the near-miss ramp: 0 at reward.d_near - env.d_safe of clearance, 1 at contact
+  near_penalty: 0.0       # per step per obstacle, times the near-miss ramp: 0 at near_margin of clearance, 1 at contact
+  near_margin: 0.5        # the clearance at which the ramp begins
 compile: false            # torch.compile the per-step maths (~1.6x on it at E = 1024; ~20 s to compile)

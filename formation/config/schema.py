@@ -135,7 +135,8 @@ class ObstacleConfig:
     radius_max: float = 0.8  # ... the largest radius
     observed: int = 0  # k nearest obstacles in each agent's observation (relative x, y, radius)
     penalty: float = 0.0  # reward per step per obstacle an agent touches (0 = not penalised)
-    near_penalty: float = 0.0  # reward per step per obstacle times its near-miss ramp (0 at reward.d_near - env.d_safe of clearance, 1 at contact)
+    near_penalty: float = 0.0  # reward per step per obstacle times its near-miss ramp (0 at near_margin of clearance, 1 at contact)
+    near_margin: float = 0.5  # the clearance at which that ramp begins (the agents' reward.d_near - env.d_safe at the defaults)
 
 
 @dataclass

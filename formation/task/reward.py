@@ -311,9 +311,9 @@ def proximity_sums(pair_dist: Tensor, d_safe: float = 1.0, d_near: float = 1.5) 
     return (ramp * others).sum(-1)
 
 
-def obstacle_proximity_sums(obstacle_dist: Tensor, radii: Tensor, d_safe: float = 1.0, d_near: float = 1.5) -> Tensor:
+def obstacle_proximity_sums(obstacle_dist: Tensor, radii: Tensor, d_safe: float = 1.0, margin: float = 0.5) -> Tensor:
     """``(E, N, M)`` agent-to-obstacle centre distances and ``(E, M)`` radii -> ``(E, N)`` sum over the obstacles of
-    ``proximity_sums``'s ramp on the clearance: 0 at d_near - d_safe from contact (an agent, a disc of diameter
-    d_safe, touches an obstacle within its radius + d_safe / 2), 1 at contact and inside."""
+    ``proximity_sums``'s ramp on the clearance: 0 at ``margin`` from contact (an agent, a disc of diameter d_safe,
+    touches an obstacle within its radius + d_safe / 2), 1 at contact and inside."""
     contact = radii.unsqueeze(1) + d_safe / 2
-    return ((contact + (d_near - d_safe) - obstacle_dist) / (d_near - d_safe)).clamp(0.0, 1.0).sum(-1)
+    return ((contact + margin - obstacle_dist) / margin).clamp(0.0, 1.0).sum(-1)

@@ -34,8 +34,8 @@ class Rewarder:
                 f"reward.d_near = {reward.d_near} must exceed env.d_safe = {env.d_safe} when reward.c_near != 0",
             ),
             (
-                not env.obstacles.near_penalty or reward.d_near > env.d_safe,
-                f"reward.d_near = {reward.d_near} must exceed env.d_safe = {env.d_safe} when env.obstacles.near_penalty != 0",
+                not env.obstacles.near_penalty or env.obstacles.near_margin > 0,
+                f"env.obstacles.near_margin = {env.obstacles.near_margin} must be > 0 when env.obstacles.near_penalty != 0",
             ),
             (math.isfinite(reward.slot_bonus) and reward.slot_bonus >= 0, f"reward.slot_bonus = {reward.slot_bonus}: need a bonus >= 0 (0 = off)"),
         )
@@ -53,6 +53,7 @@ class Rewarder:
         self.config, self.mixed = reward, mixed
         self.obstacle_penalty = env.obstacles.penalty if env.obstacles.count else 0.0
         self.obstacle_near_penalty = env.obstacles.near_penalty if env.obstacles.count else 0.0
+        self.obstacle_near_margin = env.obstacles.near_margin
         self.termination = Termination(reward.termination)
         self.goal_bonus = GoalBonus(reward.goal_bonus)
         self.slot_frame = SlotFrame(reward.slot_frame)
@@ -97,8 +98,9 @@ class Rewarder:
             if self.obstacle_penalty:
                 touching = distance < obstacles[..., 2].unsqueeze(1) + self.d_safe / 2
                 r_obstacle = r_obstacle + self.obstacle_penalty * touching.sum(-1).to(reward.dtype)
-            if self.obstacle_near_penalty:  # the agents' near-miss ramp (reward.c_near), toward obstacles
-                r_obstacle = r_obstacle + self.obstacle_near_penalty * R.obstacle_proximity_sums(distance, obstacles[..., 2], self.d_safe, rc.d_near)
+            if self.obstacle_near_penalty:  # a near-miss ramp as the agents' (reward.c_near), toward obstacles
+                near = R.obstacle_proximity_sums(distance, obstacles[..., 2], self.d_safe, self.obstacle_near_margin)
+                r_obstacle = r_obstacle + self.obstacle_near_penalty * near
             reward = reward + r_obstacle
         if self.mixed:  # absent agents: no reward
             reward = reward * team.present
