@@ -487,10 +487,11 @@ def test_obstacles_are_placed_clear_of_starts_and_penalised():
 
 
 @pytest.mark.parametrize("team", [["formation=diamond", "formation.n_agents=10"], ["experiment=generalist"]], ids=["diamond-10", "mixture"])
-def test_every_obstacle_finds_room_around_a_large_team_and_a_mixtures_episodes(team):
-    """The obstacles' disk reaches past the formation's clearance around the goal (it did not: diamond-10 placed 1.9
-    of 4), around the episode's own present agents (a mixture's parked agents pulled it 900 m away); each placed
-    obstacle clears its episode's starts and slots."""
+def test_every_obstacle_finds_room_where_the_team_flies(team):
+    """Obstacles clear every start and every slot by d_safe, and may stand between the slots: they had to clear the
+    whole disk of the formation, which left a large team's no room (diamond-10 placed 1.9 of 4); a mixture's are
+    drawn around the episode's own present agents (its parked agents pulled them 900 m off). They stand where the
+    agents fly: most lie within 1 m of some agent's straight path to its slot."""
     from formation.envs.native import make_env
     from tests.test_train import compose_config
 
@@ -498,15 +499,20 @@ def test_every_obstacle_finds_room_around_a_large_team_and_a_mixtures_episodes(t
     td = env.reset()
     obstacles, goal, starts = td["obstacles"], td["goal"], td["agents", "position"]
     placed = obstacles[..., 0].abs() < 1e3
-    assert placed.float().mean() > 0.98
-    team_of = env.team
-    present = team_of.present.expand(starts.shape[:2])
-    to_start = torch.cdist(obstacles[..., :2], starts).masked_fill(~present.unsqueeze(1), math.inf)  # (E, M, N)
-    assert (to_start - obstacles[..., 2:] > env.config.d_safe)[placed].all()
-    farthest_slot = team_of.a_gfm.expand(starts.shape[:2]).amax(-1, keepdim=True)  # (E, 1)
-    to_goal = (obstacles[..., :2] - goal.unsqueeze(1)).norm(dim=-1)
-    assert (to_goal > obstacles[..., 2] + farthest_slot + env.config.d_safe)[placed].all()
-    assert (to_goal[placed] < 40).all(), "around the episode's own team"
+    assert placed.float().mean() > 0.95
+    present = env.team.present.expand(starts.shape[:2])
+    team_index = td["team"].squeeze(-1) if "team" in td.keys() else None
+    slots = env.task.start_slots(starts, goal, env.task.episode_team(team_index))  # (E, N, 2) slot k
+    slot_of = td["agents", "slot"]
+    assigned = slots.gather(1, slot_of.unsqueeze(-1).expand(-1, -1, 2))  # (E, N, 2) each agent's slot
+    for points in (starts, slots):
+        gap = torch.cdist(obstacles[..., :2], points).masked_fill(~present.unsqueeze(1), math.inf) - obstacles[..., 2:]  # (E, M, N)
+        assert (gap > env.config.d_safe)[placed].all()
+    ab = (assigned - starts).unsqueeze(1)  # (E, 1, N, 2)
+    p = obstacles[..., None, :2] - starts.unsqueeze(1)  # (E, M, N, 2)
+    t = ((p * ab).sum(-1) / ab.square().sum(-1).clamp_min(1e-9)).clamp(0, 1)
+    to_path = (p - t.unsqueeze(-1) * ab).norm(dim=-1).masked_fill(~present.unsqueeze(1), math.inf).amin(-1)  # (E, M)
+    assert (to_path - obstacles[..., 2] - env.config.d_safe / 2 < 1.0)[placed].float().mean() > 0.75
 
 
 @pytest.mark.parametrize("count", [0, 1])

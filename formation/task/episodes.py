@@ -262,33 +262,33 @@ class EpisodeSampler:
 
     def sample_obstacles(self, rng: torch.Generator, starts: Tensor, goal: Tensor, team: Team | None = None, tries: int = 16) -> Tensor:
         """``(E, M, 3)`` obstacles ``(x, y, radius)`` in a disk around the midpoint of the goal and the start centroid
-        (of ``team``'s present agents: a mixture's episodes; default the run's one team).
+        (of ``team``'s present agents: a mixture's episodes; default the run's one team), where the agents fly.
 
-        The disk's radius is half the start-goal distance plus the formation's clearance around the goal plus
-        2 d_safe: an obstacle must clear every start by d_safe and the formation around the goal (its farthest
-        slot plus d_safe), and a disk that did not reach past that clearance left no room for a large team's
-        obstacles (diamond-10 placed 1.9 of 4). Positions are redrawn (masked, vectorized) up to ``tries`` times,
-        and an obstacle that still found no free spot is parked far away.
+        The disk's radius is half the start-goal distance plus 2 d_safe. An obstacle must clear every start and
+        every slot of the formation about the goal (``start_slots``) by d_safe; it may stand between the slots.
+        (It had to clear the whole disk of the formation: for a large team that is most of the disk, so diamond-10
+        placed 1.9 of 4 and grid-25 1.3; parked agents pulled a mixture's disk 900 m off.) Positions are redrawn
+        (masked, vectorized) up to ``tries`` times, and an obstacle that still found no free spot is parked far away.
         """
         e, m = starts.shape[0], self.n_obstacles
         cfg, d_safe = self.config.obstacles, self.d_safe
         radius = cfg.radius_min + (cfg.radius_max - cfg.radius_min) * self._rand(rng, e, m)
-        if team is None:
-            centroid, farthest_slot = starts.mean(dim=1), self.formation.a_gfm.max().expand(e)
-        else:  # the episode's own team: parked agents are not where it starts, and its slots are its own
-            weight = team.present.to(starts.dtype).unsqueeze(-1)
-            centroid, farthest_slot = (starts * weight).sum(1) / weight.sum(1), team.a_gfm.amax(-1)  # a_gfm (E, N)
-        goal_clearance = (farthest_slot + d_safe).unsqueeze(-1)  # (E, 1)
+        team = self.team if team is None else team
+        present = team.present.expand(starts.shape[:2])
+        weight = present.to(starts.dtype).unsqueeze(-1)
+        centroid = (starts * weight).sum(1) / weight.sum(1)  # of the present agents: parked ones stand far away
+        slots = self.start_slots(starts, goal, team)  # (E, N, 2)
+        keep_clear = torch.cat([starts, slots], dim=1)  # (E, 2N, 2)
+        counted = torch.cat([present, present], dim=1)  # (E, 2N)
         middle = ((centroid + goal) / 2).unsqueeze(1)
-        reach = (torch.linalg.vector_norm(goal - centroid, dim=-1, keepdim=True) / 2 + goal_clearance + 2 * d_safe).unsqueeze(-1)  # (E, 1, 1)
+        reach = (torch.linalg.vector_norm(goal - centroid, dim=-1) / 2 + 2 * d_safe)[:, None, None]
         xy = torch.full((e, m, 2), _FAR_AWAY, device=self.device)
         placed = torch.zeros(e, m, dtype=torch.bool, device=self.device)
         for _ in range(tries):
             angle = 2 * math.pi * self._rand(rng, e, m, 1)
             candidate = middle + reach * self._rand(rng, e, m, 1).sqrt() * torch.cat([angle.cos(), angle.sin()], dim=-1)
-            to_starts = torch.linalg.vector_norm(candidate.unsqueeze(2) - starts.unsqueeze(1), dim=-1)  # (E, M, N)
-            to_goal = torch.linalg.vector_norm(candidate - goal.unsqueeze(1), dim=-1)
-            free = (to_starts > (radius + d_safe).unsqueeze(-1)).all(-1) & (to_goal > radius + goal_clearance)
+            gap = torch.linalg.vector_norm(candidate.unsqueeze(2) - keep_clear.unsqueeze(1), dim=-1)  # (E, M, 2N)
+            free = ((gap > (radius + d_safe).unsqueeze(-1)) | ~counted.unsqueeze(1)).all(-1)
             take = free & ~placed
             xy = torch.where(take.unsqueeze(-1), candidate, xy)
             placed |= take
