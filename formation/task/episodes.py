@@ -26,7 +26,7 @@ from formation.task.teams import (
     swap_refined_assignment,
 )
 
-__all__ = ["Episodes", "EpisodeSampler", "time_limit", "with_time_limit"]
+__all__ = ["Episodes", "EpisodeSampler", "parked_obstacles", "placed_obstacles", "time_limit", "with_time_limit"]
 
 _FAR_AWAY = 1.0e4  # where obstacles that found no free spot are parked (effectively absent)
 
