@@ -19,6 +19,7 @@ from matplotlib.patches import Circle  # noqa: E402
 from torch import Tensor  # noqa: E402
 
 from formation.evaluation.metrics import first_episode_mask  # noqa: E402
+from formation.task.episodes import placed_obstacles  # noqa: E402
 from formation.task.shapes import Formation  # noqa: E402
 
 __all__ = ["plot_trajectories", "animate_episode", "plot_error_histogram", "plot_formation", "drawn_edges", "DRAWN_GRAPH_UP_TO"]
@@ -30,7 +31,7 @@ def _episode(rollout, index: int):
     length = int(mask.sum())
     path = torch.cat([rollout["agents", "position"][index, :1], rollout["next", "agents", "position"][index, :length]])
     obstacles = rollout["obstacles"][index, 0] if "obstacles" in rollout.keys() else torch.zeros(0, 3)
-    return path.cpu(), rollout["goal"][index, 0].cpu(), obstacles.cpu()
+    return path.cpu(), rollout["goal"][index, 0].cpu(), obstacles[placed_obstacles(obstacles)].cpu()
 
 
 #: beyond this many agents a picture draws each agent's edges to its 3 nearest partners, not the whole graph
@@ -52,7 +53,7 @@ def drawn_edges(final: Tensor, edges: Tensor, cooperative: Tensor) -> Tensor:
 
 
 def _draw_scene(ax, path, goal, obstacles, formation: Formation, noncooperative: Sequence[int], d_safe: float, upto: int | None = None):
-    """One episode on ``ax``: ``path`` ``(T + 1, N, 2)``, ``goal`` ``(2,)``, ``obstacles`` ``(M, 3)``; the agents' paths,
+    """One episode on ``ax``: ``path`` ``(T + 1, N, 2)``, ``goal`` ``(2,)``, ``obstacles`` ``(M, 3)`` (the placed ones); the agents' paths,
     final markers, d_safe discs and the final formation's edges as one collection each (1,000 agents draw in a second)."""
     t = path.shape[0] - 1 if upto is None else upto
     path = path if isinstance(path, torch.Tensor) else torch.as_tensor(path)
@@ -62,8 +63,7 @@ def _draw_scene(ax, path, goal, obstacles, formation: Formation, noncooperative:
     scripted[list(noncooperative)] = True
     ax.add_patch(Circle(goal.tolist(), 0.25, color="red", zorder=3))
     for x, y, r in obstacles.tolist():
-        if abs(x) < 1e3:
-            ax.add_patch(Circle((x, y), r, color="black", zorder=2))
+        ax.add_patch(Circle((x, y), r, color="black", zorder=2))
     pairs = drawn_edges(final, formation.edge_mask.cpu(), ~scripted)
     ax.add_collection(LineCollection(final[pairs].numpy(), colors="tab:gray", linewidths=0.6, alpha=0.6, zorder=1))
     colours = ["tab:orange" if s else "tab:blue" for s in scripted.tolist()]

@@ -23,6 +23,7 @@ import formation.task.reward as R
 from formation.config.schema import SlotFrame
 from formation.evaluation.metrics import METRIC_DEFINITIONS, first_episode_mask
 from formation.evaluation.plots import drawn_edges
+from formation.task.episodes import placed_obstacles
 
 __all__ = ["episodes_for_player", "fitted_slots", "write_report", "PLAYER_NUMBERS"]
 
@@ -94,7 +95,7 @@ def episodes_for_player(rollout, task, metrics: dict | None = None, fit_slots: b
         "goal": rounded(goal.cpu()),
         "slots": None if slots is None else rounded(slots),
         "edges": [drawn_edges(final[e].cpu(), edges[e], active[e].cpu()).tolist() for e in range(count)],
-        "obstacles": [[o for o in rounded(obstacles[e]) if abs(o[0]) < 1e3] for e in range(count)],
+        "obstacles": [rounded(obstacles[e][placed_obstacles(obstacles[e])]) for e in range(count)],
         "present": present.tolist(),
         "scripted": scripted.tolist(),
         "outcome": outcome,

@@ -32,7 +32,7 @@ _FAR_AWAY = 1.0e4  # where obstacles that found no free spot are parked (effecti
 
 
 def placed_obstacles(obstacles: Tensor) -> Tensor:
-    """``(E, M, 3)`` obstacles -> ``(E, M)`` bool: placed, not parked far away for want of a free spot."""
+    """``(..., M, 3)`` obstacles -> ``(..., M)`` bool: placed, not parked far away for want of a free spot."""
     return obstacles[..., 0].abs() < _FAR_AWAY / 10
 
 
