@@ -85,6 +85,28 @@ def test_slot_observation_layout_and_any_team_size():
         assert other.obs_dim == env.obs_dim
 
 
+def test_observed_velocities_are_the_neighbours_last_step_after_the_flags():
+    world = paper_reward(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
+    kw = dict(num_envs=2, seed=0, observation="slot", observed_neighbours=3, observed_velocities=True)
+    env = FormationEnv(make_formation("v"), paper_env(), reward=world, **kw)
+    check_env_specs(env)
+    assert env.obs_dim == observation_dim(3, "slot", observed_neighbours=3, observed_velocities=True) == 4 + 5 * 3
+    assert (env.reset()["agents", "observation"][..., 13:] == 0).all()  # a start: everyone at rest
+    place(env, [[0.0, 0.0], [3.0, 0.0], [0.0, -4.0]], goal=[1.0, 1.0])
+    action = zero_action(env)
+    action["agents", "action"][:, 0] = torch.tensor([0.5, -1.0])  # agent 0 flies, the others hold
+    obs = env.step(action)["next", "agents", "observation"][0]
+    # agent 2 (0, -4): nearest agent 0, now at (0.05, -0.1), then agent 1 (3, 0), a third absent; after the flags
+    # their velocities (0.5, -1) and (0, 0), and zeros for the absent one
+    torch.testing.assert_close(obs[2, 4:10], torch.tensor([0.05, 3.9, 3.0, 4.0, 0.0, 0.0]))
+    torch.testing.assert_close(obs[2, 10:], torch.tensor([1.0, 1.0, 0.0, 0.5, -1.0, 0.0, 0.0, 0.0, 0.0]))
+    torch.testing.assert_close(obs[1, 13:15], torch.tensor([0.5, -1.0]))  # agent 1's nearest: agent 0 too
+    reset = env.reset(TensorDict({"_reset": torch.tensor([[True], [False]])}, [2]))["agents", "observation"]
+    assert (reset[0, :, 13:] == 0).all()
+    velocities = env.get_state()["velocities"]  # only the new episodes are at rest
+    assert (velocities[0] == 0).all() and (velocities[1, 0] == torch.tensor([0.5, -1.0])).all()
+
+
 def test_neighbour_radius_hides_the_others_beyond_it():
     world = paper_reward(**{**TEAM.__dict__, "c_slot": -1.0, "slot_frame": "world"})
     env = FormationEnv(
@@ -562,6 +584,8 @@ def test_a_near_miss_with_an_obstacle_costs_its_ramp_and_contact_the_penalty_bes
         (dict(obstacles=ObstacleConfig(count=1, observed=-1)), "env.obstacles.observed = -1 must be >= 0"),
         (dict(reward=paper_reward(c_near=-1.0, d_near=0.5)), "reward.d_near = 0.5 must exceed env.d_safe = 1.0"),
         (dict(obstacles=ObstacleConfig(count=1, near_penalty=-1.0, near_margin=0.0)), "env.obstacles.near_margin = 0.0 must be > 0"),
+        (dict(observed_velocities=True), "env.observed_velocities = true needs env.observation = slot"),
+        (dict(observation="slot", observed_neighbours=0, observed_velocities=True), "env.observed_neighbours is 0"),
     ],
 )
 def test_bad_env_configs_raise_clear_errors(overrides, message):

@@ -50,7 +50,14 @@ def test_exported_actors_give_the_eager_actions(tmp_path, overrides):
     assert eager.abs().max() <= config.env.v_max
 
 
-@pytest.mark.parametrize("overrides", [[], ["formation=diamond", "formation.n_agents=10", "env.obstacles.count=2", "env.obstacles.observed=1"]])
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        [],
+        ["formation=diamond", "formation.n_agents=10", "env.obstacles.count=2", "env.obstacles.observed=1"],
+        ["formation=diamond", "formation.n_agents=10", "env.observed_velocities=true", "env.obstacles.count=2", "env.obstacles.observed=1"],
+    ],
+)
 def test_an_own_axes_export_takes_world_vectors_and_gives_the_world_velocity_the_env_flies(tmp_path, overrides):
     """The onboard contract: the env's observation in world axes (the same config with env.agent_frame=world) and
     the agent's slot offset in, the world velocity that the env flies for the policy out."""
@@ -63,6 +70,12 @@ def test_an_own_axes_export_takes_world_vectors_and_gives_the_world_velocity_the
     actor = make_actor(env.n_agents, env.obs_dim, env.full_action_spec_unbatched["agents", "action"], config.model)
     save_checkpoint({"actor": actor.state_dict(), "config": to_dict(config)}, tmp_path / "checkpoints" / "last.pt")
     state, world_state = env.reset(), world_env.reset()
+    # a first step, so that the agents move (and their velocities are observed): random own-axes commands, and the
+    # world velocities they flew as the world env's commands (within v_max on each axis: none is clipped)
+    state["agents", "action"] = 2 * torch.rand(state["agents", "position"].shape, generator=torch.Generator().manual_seed(1)) - 1
+    state = env.step(state)["next"]
+    world_state["agents", "action"] = (state["agents", "position"] - world_state["agents", "position"]) / config.env.dt
+    world_state = world_env.step(world_state)["next"]
     torch.testing.assert_close(state["agents", "position"], world_state["agents", "position"])
     offsets = env.task.formation.offsets[state["agents", "slot"]]  # (E, N, 2): each agent's assigned slot - the goal
     with torch.no_grad():

@@ -72,9 +72,10 @@ def test_kinematic_without_contacts_is_the_native_env_step_for_step():
 
 
 def test_kinematic_in_the_agents_own_axes_is_the_native_env_step_for_step():
-    """env.agent_frame = slot turns observations and commands in the task core: VMAS flies the same steps."""
+    """env.agent_frame = slot turns observations and commands in the task core: VMAS flies the same steps (and its
+    bodies' velocities are the native env's observed ones)."""
     world, circle = paper_reward(slot_frame="world"), make_formation("circle", n_agents=6)
-    kw = dict(num_envs=8, observation="slot", observed_neighbours=2, agent_frame="slot")
+    kw = dict(num_envs=8, observation="slot", observed_neighbours=2, observed_velocities=True, agent_frame="slot")
     vmas = vmas_env(circle, world, seed=1, vmas=VmasConfig(collisions=False), **kw)
     native = FormationEnv(circle, dataclasses.replace(paper_env(), **kw), world, seed=1)
     generator = torch.Generator().manual_seed(0)

@@ -157,6 +157,7 @@ class EnvConfig:
     d_safe: float = 1.0  # collision distance: eq. 7's contact, the start grid's spacing, VMAS's disc diameter (paper)
     observation: ObservationMode = ObservationMode.slot  # what each agent observes (ObservationMode)
     observed_neighbours: int = 4  # beyond the paper: the k nearest other agents, nearest first (x, y)
+    observed_velocities: bool = False  # slot observation only: each observed neighbour's velocity of the last step too
     slot_assignment: SlotAssignment = SlotAssignment.swap  # beyond the paper: which agent flies which slot
     train_slot_assignment: Optional[SlotAssignment] = None  # the training episodes' assignment where it is another (null: slot_assignment's)
     goal_clip: float = 4.0  # slot observation only: the observed goal shortened to at most this norm, direction kept (0: no limit)

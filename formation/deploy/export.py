@@ -53,14 +53,21 @@ class _ScaledTanh(nn.Module):
 class InWorldAxes(nn.Module):
     """An own-axes actor (``env.agent_frame=slot``) that takes and gives world-frame vectors: ``(observation (B, D),
     slot_offset (B, 2))`` -> ``(B, 2)``. Each 2-vector of the observation (to the goal, to its slot, to each observed
-    neighbour and obstacle) is turned into the agent's axes, the actor decides there, and its command is turned
+    neighbour, each neighbour's velocity and each obstacle) is turned into the agent's axes, the actor decides there, and its command is turned
     back, as the env does (``formation.task.frames``). The turn is a fixed placement matrix and two products, so
     ``torch.export`` and ONNX take it without a scatter."""
 
-    def __init__(self, actor: nn.Module, obs_dim: int, neighbours: int, obstacles: int) -> None:
+    def __init__(self, actor: nn.Module, obs_dim: int, neighbours: int, obstacles: int, velocities: bool = False) -> None:
         super().__init__()
         self.actor = actor
-        starts = [0, 2, *(4 + 2 * j for j in range(neighbours)), *(4 + 3 * neighbours + 3 * j for j in range(obstacles))]
+        speeds = neighbours if velocities else 0  # the observation's layout: formation.task.observers
+        starts = [
+            0,
+            2,
+            *(4 + 2 * j for j in range(neighbours)),
+            *(4 + 3 * neighbours + 2 * j for j in range(speeds)),
+            *(4 + 3 * neighbours + 2 * speeds + 3 * j for j in range(obstacles)),
+        ]
         xs = torch.tensor(starts)
         place_x, place_y = torch.zeros(len(starts), obs_dim), torch.zeros(len(starts), obs_dim)
         place_x[torch.arange(len(starts)), xs] = 1.0
@@ -102,7 +109,8 @@ def onboard_actor(state: dict) -> tuple[nn.Module, int]:
     layers[-1] = _ScaledTanh(env.config.v_max)  # the head: no activation after the last layer, tanh scaling instead
     module = nn.Sequential(*layers)
     if AgentFrame(config.env.agent_frame) is AgentFrame.slot:
-        module = InWorldAxes(module, env.obs_dim, config.env.observed_neighbours, config.env.obstacles.observed)
+        e = config.env
+        module = InWorldAxes(module, env.obs_dim, e.observed_neighbours, e.obstacles.observed, e.observed_velocities)
     return module.eval(), env.obs_dim
 
 

@@ -69,6 +69,7 @@ class FormationEnv(TaskView, EnvBase):
         self._goal = torch.zeros(e, 2, device=dev)
         self._obstacles = torch.zeros(e, self.n_obstacles, 3, device=dev)
         self._steps = torch.zeros(e, dtype=torch.long, device=dev)
+        self._velocities = torch.zeros(e, n, 2, device=dev)  # flown in the last step (env.observed_velocities observes them)
         self._observation: Tensor | None = None  # the last one returned
         self._team_key = None  # what self.team was built from
         self.mixed = self.task.pool is not None
@@ -125,7 +126,7 @@ class FormationEnv(TaskView, EnvBase):
 
     def _observe(self, positions: Tensor, goal: Tensor) -> Tensor:
         """``(E, N, obs_dim)`` what the agents would observe in the state ``positions``, ``goal``."""
-        return self.task.observe(positions, goal, self._obstacles, self._rng, team=self.team)
+        return self.task.observe(positions, goal, self._obstacles, self._rng, team=self.team, velocities=self._velocities)
 
     @property
     def team(self):
@@ -178,6 +179,7 @@ class FormationEnv(TaskView, EnvBase):
             "goal": self._goal,
             "obstacles": self._obstacles,
             "steps": self._steps,
+            "velocities": self._velocities,
             "rng": self._rng.get_state(),
             "observation": self._observation,
         }
@@ -207,7 +209,7 @@ class FormationEnv(TaskView, EnvBase):
         else:
             pending = None
             self._start_episodes(None if reset is None else reset.reshape(-1))
-        measured, observation = self._compute(self._positions, self._goal, self._obstacles, self._rng, self.team)
+        measured, observation = self._compute(self._positions, self._goal, self._obstacles, self._rng, self.team, self._velocities)
         if pending is not None and pending.get("observation") is not None:  # what the stopped run's policy would have seen next
             observation = pending["observation"].to(self.device)
             self._rng.set_state(pending["rng"])  # its observation noise was drawn before the stop
@@ -220,6 +222,7 @@ class FormationEnv(TaskView, EnvBase):
         dev = self.device
         self._positions, self._goal = state["positions"].to(dev), state["goal"].to(dev)
         self._obstacles, self._steps = state["obstacles"].to(dev), state["steps"].to(dev)
+        self._velocities = state["velocities"].to(dev) if "velocities" in state else torch.zeros_like(self._positions)  # older runs
         if self.mixed:
             self._team_index = state["team_index"].to(dev)
         if self.assigned:
@@ -235,8 +238,10 @@ class FormationEnv(TaskView, EnvBase):
             current = Episodes(self._positions, self._goal, self._obstacles, self._team_index, self._slot_of, self._roles, self._fail_at)
             episodes = episodes.where(mask, current)
             self._steps = torch.where(mask, 0, self._steps)
+            self._velocities = torch.where(mask.view(-1, 1, 1), 0.0, self._velocities)
         else:
             self._steps = torch.zeros_like(self._steps)
+            self._velocities = torch.zeros_like(self._velocities)
         (self._positions, self._goal, self._obstacles, self._team_index, self._slot_of, self._roles, self._fail_at) = episodes
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -248,9 +253,9 @@ class FormationEnv(TaskView, EnvBase):
         velocity = self.task.velocities(tensordict.get(("agents", "action")), self._positions, self._goal, self._steps, team, self._fail_at)
         overridden = self.task.overridden(self._steps, team, self._fail_at) if self.task.overrides_actions else None
         self._positions = self._positions + velocity * self.config.dt
-        self._steps = self._steps + 1
+        self._steps, self._velocities = self._steps + 1, velocity
 
-        measured, observation = self._compute(self._positions, self._goal, self._obstacles, self._rng, team)
+        measured, observation = self._compute(self._positions, self._goal, self._obstacles, self._rng, team, self._velocities)
         terminated = measured.terminated
         truncated = (self._steps >= self.config.max_steps) & ~terminated
 

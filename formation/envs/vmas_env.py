@@ -162,7 +162,7 @@ class FormationVmasEnv(TaskView, VmasEnv):
         episodes = scenario.episodes
         state = {
             "positions": scenario.positions,
-            "velocities": torch.stack([a.state.vel for a in scenario.world.agents], 1),
+            "velocities": scenario.velocities,
             "goal": episodes.goal,
             "obstacles": episodes.obstacles,
             "steps": scenario.steps,

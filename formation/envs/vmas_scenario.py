@@ -109,6 +109,11 @@ class FormationScenario(BaseScenario):
         return torch.stack([agent.state.pos for agent in self.world.agents], dim=1)
 
     @property
+    def velocities(self) -> Tensor:
+        """``(E, N, 2)`` the agents' velocities (after a step: the last step's)."""
+        return torch.stack([agent.state.vel for agent in self.world.agents], dim=1)
+
+    @property
     def team(self):
         """The current episodes' ``teams.Team`` (as ``FormationEnv.team``)."""
         _, _, _, team_index, slot_of, roles, _ = self.episodes
@@ -150,7 +155,8 @@ class FormationScenario(BaseScenario):
 
     def _refresh(self) -> None:
         goal, obstacles = self.episodes.goal, self.episodes.obstacles
-        self._cache = self.task.measure_and_observe(self.positions, goal, obstacles, self.rng, self.team)
+        velocities = self.velocities if self.task.config.observed_velocities else None
+        self._cache = self.task.measure_and_observe(self.positions, goal, obstacles, self.rng, self.team, velocities)
 
     # ------------------------------------------------------------------------------ step
     def process_action(self, agent: Agent) -> None:

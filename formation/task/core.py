@@ -185,17 +185,26 @@ class FormationTask:
         return Measurement(info, reward, errors.rings, errors.formation, rewarder.terminated(errors))
 
     def observe(
-        self, positions: Tensor, goal: Tensor, obstacles: Tensor, rng: torch.Generator, pair_dist: Tensor | None = None, team: Team | None = None
+        self,
+        positions: Tensor,
+        goal: Tensor,
+        obstacles: Tensor,
+        rng: torch.Generator,
+        pair_dist: Tensor | None = None,
+        team: Team | None = None,
+        velocities: Tensor | None = None,
     ) -> Tensor:
-        """``(E, N, obs_dim)`` observation of every agent (``Observer.observe``); ``team``: the episodes' (default: the run's one)."""
-        return self.observer.observe(positions, goal, obstacles, rng, pair_dist, self.team if team is None else team)
+        """``(E, N, obs_dim)`` observation of every agent (``Observer.observe``); ``team``: the episodes' (default: the run's
+        one); ``velocities`` ``(E, N, 2)``: the last step's (None: at rest)."""
+        return self.observer.observe(positions, goal, obstacles, rng, pair_dist, self.team if team is None else team, velocities)
 
     def measure_and_observe(
-        self, positions: Tensor, goal: Tensor, obstacles: Tensor, rng: torch.Generator, team: Team | None = None
+        self, positions: Tensor, goal: Tensor, obstacles: Tensor, rng: torch.Generator, team: Team | None = None, velocities: Tensor | None = None
     ) -> tuple[Measurement, Tensor]:
         """Everything a step computes from the new state: its ``Measurement`` and the observation ``(E, N, obs_dim)``."""
         pair_dist = R.pairwise_distances(positions)  # (E, N, N), shared by the reward and the observation
-        return (self.measure(positions, goal, obstacles, pair_dist, team), self.observe(positions, goal, obstacles, rng, pair_dist, team))
+        measured = self.measure(positions, goal, obstacles, pair_dist, team)
+        return measured, self.observe(positions, goal, obstacles, rng, pair_dist, team, velocities)
 
 
 class TaskView:

@@ -14,6 +14,7 @@ TASK_KEYS = (
     "formation.n_agents",
     "env.observation",
     "env.observed_neighbours",
+    "env.observed_velocities",
     "env.obstacles.observed",
     "env.goal_clip",
     "env.neighbour_radius",
@@ -26,6 +27,7 @@ TASK_KEYS = (
 ANY_TEAM_KEYS = (
     "env.observation",
     "env.observed_neighbours",
+    "env.observed_velocities",
     "env.obstacles.observed",
     "env.goal_clip",
     "env.neighbour_radius",

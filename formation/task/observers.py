@@ -5,9 +5,10 @@
   the same positions and could not tell which slot is its own;
 * ``slot``: the goal, its own slot and its k nearest others, relative to it: no index, so any N.
 
-Composed after each: the k nearest agents again (``env.observed_neighbours``), the k nearest obstacles
-(``env.obstacles.observed``), each agent's own axes (``env.agent_frame=slot``) and Gaussian noise on the
-observed positions (``env.obs_noise``).
+Composed after each: the k nearest agents again (``env.observed_neighbours``; in ``slot`` mode with their
+velocities of the last step, ``env.observed_velocities``), the k nearest obstacles (``env.obstacles.observed``),
+each agent's own axes (``env.agent_frame=slot``) and Gaussian noise on the observed positions (``env.obs_noise``;
+not on velocities).
 """
 
 from __future__ import annotations
@@ -36,11 +37,13 @@ def shortened(vectors: Tensor, length: float) -> Tensor:
     return vectors * (length / norm.clamp_min(1e-12)).clamp(max=1.0)
 
 
-def observation_dim(n_agents: int, mode: ObservationMode, observed_obstacles: int = 0, observed_neighbours: int = 0) -> int:
+def observation_dim(
+    n_agents: int, mode: ObservationMode, observed_obstacles: int = 0, observed_neighbours: int = 0, observed_velocities: bool = False
+) -> int:
     """Length of one agent's observation vector (in ``slot`` mode independent of ``n_agents``)."""
     mode = ObservationMode(mode)
-    if mode is ObservationMode.slot:  # goal, slot, k x (dx, dy), k x present
-        return 4 + 3 * observed_neighbours + 3 * observed_obstacles
+    if mode is ObservationMode.slot:  # goal, slot, k x (dx, dy), k x present, [k x (vx, vy)], m x (dx, dy, r)
+        return 4 + (5 if observed_velocities else 3) * observed_neighbours + 3 * observed_obstacles
     return 2 * (n_agents + 1) + 2 * observed_neighbours + n_agents + 3 * observed_obstacles  # paper: p_i, p_g, p_j (j != i), one-hot
 
 
@@ -79,6 +82,10 @@ class Observer:
                     f"env.neighbour_radius = {config.neighbour_radius} limits the observed neighbours, and env.observed_neighbours is 0",
                 ),
                 (
+                    not config.observed_velocities or config.observed_neighbours,
+                    "env.observed_velocities = true observes the neighbours' velocities, and env.observed_neighbours is 0",
+                ),
+                (
                     offsets is not None,
                     f"env.observation = slot needs slot offsets, and formation {name!r} was given only by its "
                     "matrices: give formation.points, or use env=paper (the paper's task, which needs none)",
@@ -93,6 +100,10 @@ class Observer:
                     f"got {mode.value}{HINT}",
                 ),
                 (not config.goal_clip, f"env.goal_clip = {config.goal_clip} needs env.observation = slot, got {mode.value}{HINT}"),
+                (
+                    not config.observed_velocities,
+                    f"env.observed_velocities = true needs env.observation = slot (whose neighbours are relative), got {mode.value}{HINT}",
+                ),
                 (
                     0 <= config.observed_neighbours <= n_agents - 1,
                     f"env.observed_neighbours = {config.observed_neighbours} must lie in 0..{n_agents - 1} (the other agents){HINT}",
@@ -121,15 +132,26 @@ class Observer:
 
     @property
     def obs_dim(self) -> int:
-        return observation_dim(self.n_agents, self.mode, self.config.obstacles.observed, self.config.observed_neighbours)
+        c = self.config
+        return observation_dim(self.n_agents, self.mode, c.obstacles.observed, c.observed_neighbours, c.observed_velocities)
 
-    def observe(self, positions: Tensor, goal: Tensor, obstacles: Tensor, rng: torch.Generator, pair_dist: Tensor | None, team: Team) -> Tensor:
+    def observe(
+        self,
+        positions: Tensor,
+        goal: Tensor,
+        obstacles: Tensor,
+        rng: torch.Generator,
+        pair_dist: Tensor | None,
+        team: Team,
+        velocities: Tensor | None = None,
+    ) -> Tensor:
         """``(E, N, obs_dim)`` observation of every agent at ``positions`` ``(E, N, 2)``, ``goal`` ``(E, 2)``,
-        ``obstacles`` ``(E, M, 3)``; ``pair_dist`` ``(E, N, N)``: the state's pairwise distances, if already computed."""
+        ``obstacles`` ``(E, M, 3)``; ``pair_dist`` ``(E, N, N)``: the state's pairwise distances, if already computed;
+        ``velocities`` ``(E, N, 2)``: what each agent flew in the last step (None: a start, at rest)."""
         e, n = positions.shape[:2]
         goal_b = goal.unsqueeze(1).expand(e, n, 2)
         if self.mode is ObservationMode.slot:
-            return self._observe_slots(positions, goal_b, obstacles, rng, pair_dist, team)
+            return self._observe_slots(positions, goal_b, obstacles, rng, pair_dist, team, velocities)
         parts = [positions, goal_b, _drop_diagonal(positions.unsqueeze(1).expand(e, n, n, 2)).flatten(-2)]
         if self.config.observed_neighbours:
             pair_dist = R.pairwise_distances(positions) if pair_dist is None else pair_dist
@@ -138,10 +160,19 @@ class Observer:
         return self._with_obstacles_and_noise(parts, positions, obstacles, rng)
 
     def _observe_slots(
-        self, positions: Tensor, goal_b: Tensor, obstacles: Tensor, rng: torch.Generator, pair_dist: Tensor | None, team: Team
+        self,
+        positions: Tensor,
+        goal_b: Tensor,
+        obstacles: Tensor,
+        rng: torch.Generator,
+        pair_dist: Tensor | None,
+        team: Team,
+        velocities: Tensor | None,
     ) -> Tensor:
         """``slot`` mode, ``(E, N, 4 + 3k + 3m)``: [g - p_i, s_i - p_i, the k nearest others - p_i (nearest
-        first), k present flags, obstacles]. No agent index and no index-ordered block, so one policy runs
+        first), k present flags, obstacles]; with ``env.observed_velocities`` (``(E, N, 4 + 5k + 3m)``) the k
+        neighbours' ``velocities`` follow the flags (a neighbour that flies past looks unlike one that holds its
+        slot: intruders, stopped agents). No agent index and no index-ordered block, so one policy runs
         on any team: the slot s_i (``reward.slot_frame``, as in the slot term) carries agent i's role.
         Absent agents are nobody's neighbour, and observe zeros. ``env.goal_clip`` c > 0 keeps the direction
         of g - p_i and shortens it to at most c, so that a slot farther from the goal than any trained one (a
@@ -163,10 +194,15 @@ class Observer:
                 pair_dist = pair_dist.masked_fill(~team.present.unsqueeze(-2), math.inf)
             if self.config.neighbour_radius:
                 pair_dist = pair_dist.masked_fill(pair_dist > self.config.neighbour_radius, math.inf)
-            neighbours, present = self.nearest_neighbours(positions, pair_dist, with_presence=True)
+            nearest, present = self.nearest(pair_dist)
+            per_neighbour = [gather_agents(positions, nearest) - positions.unsqueeze(2)]  # (E, N, f, 2) each
+            if self.config.observed_velocities:
+                per_neighbour.append(gather_agents(torch.zeros_like(positions) if velocities is None else velocities, nearest))
+            per_neighbour = [self.padded(v * present.unsqueeze(-1)) for v in per_neighbour]
             if axes is not None:
-                neighbours = to_agent_frame(neighbours, axes.unsqueeze(2))
-            parts += [neighbours.flatten(-2), present]
+                per_neighbour = [to_agent_frame(v, axes.unsqueeze(2)) for v in per_neighbour]
+            offsets, *neighbour_velocities = (v.flatten(-2) for v in per_neighbour)
+            parts += [offsets, self.padded(present), *neighbour_velocities]
         observed = self._with_obstacles_and_noise(parts, positions, obstacles, rng, axes)
         return observed * team.present.unsqueeze(-1) if self.mixed else observed
 
@@ -200,24 +236,32 @@ class Observer:
             observed[..., : self._observed_positions] = p + self.config.obs_noise * noise
         return observed
 
-    def nearest_neighbours(self, positions: Tensor, pair_dist: Tensor, with_presence: bool = False):
-        """``(E, N, 2)`` -> ``(E, N, k, 2)`` the k nearest other agents of each agent, nearest first: absolute
-        (``paper`` mode) or relative to it (the others). A collision is a matter of one's nearest
-        neighbours, which the index-ordered block hides behind a min over N - 1 entries.
+    def nearest(self, pair_dist: Tensor) -> tuple[Tensor, Tensor]:
+        """``(E, N, N)`` distances -> ``(E, N, f)`` the indices of each agent's f = min(k, N - 1) nearest others,
+        nearest first, and ``(E, N, f)`` 1.0 / 0.0 present flags (0: an absent agent, at distance inf)."""
+        n = pair_dist.shape[-1]
+        found = min(self.config.observed_neighbours, n - 1)
+        dist = pair_dist.masked_fill(torch.eye(n, dtype=torch.bool, device=pair_dist.device), math.inf)
+        nearest_dist, nearest = dist.topk(found, dim=-1, largest=False)
+        return nearest, nearest_dist.isfinite().to(pair_dist.dtype)
 
-        With ``with_presence`` also ``(E, N, k)`` 1.0 / 0.0 flags: with fewer than k others (``slot`` mode
-        lets k exceed N - 1) the missing entries are (0, 0) with flag 0."""
-        e, n = positions.shape[:2]
-        k = self.config.observed_neighbours
-        found = min(k, n - 1)
-        dist = pair_dist.masked_fill(torch.eye(n, dtype=torch.bool, device=positions.device), math.inf)
-        nearest_dist, nearest = dist.topk(found, dim=-1, largest=False)  # (E, N, found)
-        chosen = positions.unsqueeze(1).expand(e, n, n, 2).gather(2, nearest.unsqueeze(-1).expand(e, n, found, 2))
-        if self.mode is not ObservationMode.paper:
-            chosen = chosen - positions.unsqueeze(2)
-        present = nearest_dist.isfinite().to(positions.dtype)  # inf: an absent agent (teams of a mixture)
-        chosen = chosen * present.unsqueeze(-1)
-        if found < k:
-            chosen = torch.cat([chosen, chosen.new_zeros(e, n, k - found, 2)], dim=2)
-            present = torch.cat([present, present.new_zeros(e, n, k - found)], dim=2)
-        return (chosen, present) if with_presence else chosen
+    def padded(self, per_neighbour: Tensor) -> Tensor:
+        """``(E, N, f, ...)`` -> ``(E, N, k, ...)``: zeros for the neighbours missing where N - 1 < k (``slot`` mode)."""
+        e, n, found = per_neighbour.shape[:3]
+        missing = self.config.observed_neighbours - found
+        if not missing:
+            return per_neighbour
+        return torch.cat([per_neighbour, per_neighbour.new_zeros(e, n, missing, *per_neighbour.shape[3:])], dim=2)
+
+    def nearest_neighbours(self, positions: Tensor, pair_dist: Tensor) -> Tensor:
+        """``paper`` mode: ``(E, N, 2)`` -> ``(E, N, k, 2)`` the absolute positions of the k nearest other agents of
+        each agent, nearest first. A collision is a matter of one's nearest neighbours, which the index-ordered
+        block hides behind a min over N - 1 entries. (``slot`` mode observes them relative, with present flags.)"""
+        nearest, _ = self.nearest(pair_dist)  # every agent of a paper team is present, and k <= N - 1
+        return gather_agents(positions, nearest)
+
+
+def gather_agents(values: Tensor, indices: Tensor) -> Tensor:
+    """``(E, N, D)`` per-agent values, ``(E, N, f)`` agent indices -> ``(E, N, f, D)``: row i holds the values of the agents it names."""
+    e, n, d = values.shape
+    return values.unsqueeze(1).expand(e, n, n, d).gather(2, indices.unsqueeze(-1).expand(*indices.shape, d))
