@@ -144,7 +144,8 @@ def policy_description(config: dict) -> str:
     return (
         f"One TD3 actor shared by every agent (decentralized execution), trained on a mixture of teams of {sizes} agents in "
         f"{_COUNTS.get(len(shapes), len(shapes))} shapes ({', '.join(shapes)}), each agent observing its goal, its own slot "
-        f"and its {e['observed_neighbours']} nearest neighbours within {e['neighbour_radius']:g}, in its own axes; trained on "
+        f"and its {e['observed_neighbours']} nearest neighbours within {e['neighbour_radius']:g}"
+        f"{' with their velocities' if e.get('observed_velocities') else ''}, in its own axes; trained on "
         f"{trained_slots} slot assignments, evaluated and deployed on {e['slot_assignment']} "
         "assignments (its config says so: no override). `policy.pt` holds the deployed actor's weights and the config it was "
         "trained with; `actor.onnx` takes the observation and the slot offset in world axes and gives the world "

@@ -21,6 +21,7 @@ d_wp: 0.5                 # d_wap (paper): tolerance on goal distances and forma
 d_safe: 1.0               # d_safe (paper): collision distance: eq. 7's contact, the start grid's spacing, VMAS's disc diameter
 observation: slot         # slot: [goal, own slot, k nearest others] - p_i, nothing depends on N (any team) | paper: absolute positions [p_i, p_g, p_j...] + one-hot (section 4.1.1)
 observed_neighbours: 4    # beyond the paper: the k nearest other agents, nearest first (fewer: marked absent; 0: none)
+observed_velocities: false  # slot observation only: each observed neighbour's velocity of the last step too (2k more entries, after the flags)
 slot_assignment: swap     # beyond the paper: fixed (agent i flies slot i, the paper's A_FM / A_GFM rows) | greedy (slots from the starts, nearest pairs first) | swap (greedy, then pair swaps that uncross paths)
 train_slot_assignment: null  # the training episodes' slot assignment where it is another (null: slot_assignment's)
 goal_clip: 4.0            # slot observation only: the observed goal shortened to at most this norm, direction kept (0: no limit): a slot 16 from the goal looks like a trained one
