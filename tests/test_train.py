@@ -385,6 +385,9 @@ def test_experiment_presets_win_over_the_root_config():
     crowds = compose_config(["experiment=generalist_crowds"])  # the generalist's recipe on teams of up to 30
     assert (crowds.formation.n_agents, crowds.env.max_steps, crowds.env.observed_neighbours, crowds.run.total_frames) == (30, None, 6, 1_400_000)
     assert crowds.reward == generalist.reward and crowds.env.train_slot_assignment.value == "greedy"
+    failures = compose_config(["experiment=generalist_failures"])  # the generalist's recipe with failing agents, velocities seen
+    assert dataclasses.replace(failures.env, failure_prob=0.0, observed_velocities=False) == generalist.env
+    assert (failures.env.failure_prob, failures.env.observed_velocities, failures.algo, failures.run) == (0.3, True, generalist.algo, generalist.run)
     # the shipped generalist's collection (24 envs x 10 steps x 2 updates), trained to its whole budget
     assert (generalist.env.num_envs, generalist.run.steps_per_batch, generalist.algo.updates_per_step, generalist.run.stop_success) == (
         24,
