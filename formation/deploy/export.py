@@ -53,9 +53,9 @@ class _ScaledTanh(nn.Module):
 class InWorldAxes(nn.Module):
     """An own-axes actor (``env.agent_frame=slot``) that takes and gives world-frame vectors: ``(observation (B, D),
     slot_offset (B, 2))`` -> ``(B, 2)``. Each 2-vector of the observation (to the goal, to its slot, to each observed
-    neighbour, each neighbour's velocity and each obstacle) is turned into the agent's axes, the actor decides there, and its command is turned
-    back, as the env does (``formation.task.frames``). The turn is a fixed placement matrix and two products, so
-    ``torch.export`` and ONNX take it without a scatter."""
+    neighbour, each neighbour's velocity and each obstacle) is turned into the agent's axes, the actor decides there,
+    and its command is turned back, as the env does (``formation.task.frames``). The turn is a fixed placement matrix
+    and two products, so ``torch.export`` and ONNX take it without a scatter."""
 
     def __init__(self, actor: nn.Module, obs_dim: int, neighbours: int, obstacles: int, velocities: bool = False) -> None:
         super().__init__()
