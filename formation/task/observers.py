@@ -197,7 +197,8 @@ class Observer:
             nearest, present = self.nearest(pair_dist)
             per_neighbour = [gather_agents(positions, nearest) - positions.unsqueeze(2)]  # (E, N, f, 2) each
             if self.config.observed_velocities:
-                per_neighbour.append(gather_agents(torch.zeros_like(positions) if velocities is None else velocities, nearest))
+                at_rest = velocities is None  # a start: nothing to gather
+                per_neighbour.append(torch.zeros_like(per_neighbour[0]) if at_rest else gather_agents(velocities, nearest))
             per_neighbour = [self.padded(v * present.unsqueeze(-1)) for v in per_neighbour]
             if axes is not None:
                 per_neighbour = [to_agent_frame(v, axes.unsqueeze(2)) for v in per_neighbour]
