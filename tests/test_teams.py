@@ -15,7 +15,7 @@ from formation.envs.native import FormationEnv
 from formation.evaluation.evaluate import run_episodes
 from formation.evaluation.metrics import task_metrics
 from formation.task.shapes import make_formation
-from formation.task.teams import TeamPool, failure_reassignment, greedy_assignment, swap_refined_assignment
+from formation.task.teams import TeamPool, greedy_assignment, swap_refined_assignment
 
 TEAM_SLOT = paper_reward(name="team_slot", c_f=-1.0, c_g=-1.0, goal_bonus="team", termination="ring_and_formation", c_slot=-1.0)
 SLOT_OBS = paper_env(observation="slot", observed_neighbours=4)
@@ -208,17 +208,6 @@ def test_swap_refinement_is_a_permutation_no_pair_swap_improves_and_inactive_age
                 other = swapped.clone()
                 other[:, [i, j]] = other[:, [j, i]]
                 assert (squared_cost(starts, slots, other) >= after - 1e-4).all()
-
-
-def test_a_stopped_agent_takes_the_slot_it_stands_on_and_the_others_share_the_rest():
-    slots = torch.tensor([[[0.0, 0.0], [2.0, 0.0], [4.0, 0.0], [6.0, 0.0]]])
-    # agent 0 stopped on slot 2; agent 1 scripted; agents 2, 3 fly, beside slots 0 and 1 (their own: 2 and 3)
-    positions = torch.tensor([[[4.1, 0.0], [9.0, 9.0], [0.2, 1.0], [2.2, 1.0]]])
-    cooperative = torch.tensor([[True, False, True, True]])
-    stopped = torch.tensor([[True, False, False, False]])
-    slot_of = failure_reassignment(positions, slots, cooperative, stopped)
-    # the scripted agent keeps slot 1, so slots 0, 2, 3 are shared: the stopped agent on 2, the flying ones 0 and 3
-    assert slot_of.tolist() == [[2, 1, 0, 3]]
 
 
 def test_reassign_on_failure_frees_the_slot_a_stopped_agent_blocks():

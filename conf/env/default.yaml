@@ -32,7 +32,7 @@ noncooperative: []        # agent indices flown by the paper's script (straight 
 noncoop_speed: 1.0        # speed of non-cooperative agents
 failed_agents: []         # agent indices that stop for good at `fail_step`
 fail_step: -1             # step of the failure; -1 = never
-reassign_on_failure: true  # beyond the paper: when an agent stops, slots are assigned again (needs slot_assignment greedy or swap)
+reassign_on_failure: true  # beyond the paper: when an agent stops, slots are assigned again, the ones beside it left empty (needs slot_assignment greedy or swap)
 noncooperative_prob: 0.0  # training with random roles: per episode, one random agent is non-cooperative with this probability
 failure_prob: 0.0         # ... and one other stops for good at a random step in [0, max_steps / 2)
 obstacles:

@@ -168,7 +168,7 @@ class EnvConfig:
     noncoop_speed: float = 1.0
     failed_agents: List[int] = field(default_factory=list)
     fail_step: int = -1  # step at which failed_agents stop for good (-1 = never)
-    reassign_on_failure: bool = True  # beyond the paper: when an agent stops, slots are assigned again (teams.failure_reassignment)
+    reassign_on_failure: bool = True  # beyond the paper: when an agent stops, slots are assigned again (task.reassignment)
     noncooperative_prob: float = 0.0  # beyond the paper: per episode, one random agent is non-cooperative with this probability
     failure_prob: float = 0.0  # ... and one other stops for good at a random step in [0, max_steps / 2)
     obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)

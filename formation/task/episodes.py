@@ -14,12 +14,12 @@ import torch
 from torch import Tensor
 
 from formation.config.schema import EnvConfig, RewardConfig, SlotAssignment, SlotFrame, require
+from formation.task.reassignment import failure_reassignment
 from formation.task.shapes import Formation
 from formation.task.teams import (
     MIXED,
     Team,
     TeamPool,
-    failure_reassignment,
     greedy_assignment,
     parked_slots_to_intruders,
     random_roles,
@@ -154,6 +154,8 @@ class EpisodeSampler:
         self.formation, self.pool, self.team = formation, pool, team
         self.n_agents, self.n_obstacles = formation.n_agents, config.obstacles.count
         self.d_safe = config.d_safe
+        #: how close a flying agent passes a stopped one on its way to a new slot: where the near-miss ramp begins
+        self.clearance = reward.d_near if reward.c_near else config.d_safe
         self.slot_frame = SlotFrame(reward.slot_frame)
         self.slot_assignment = SlotAssignment(config.slot_assignment)
         self.draws_roles = config.noncooperative_prob > 0 or config.failure_prob > 0
@@ -211,7 +213,7 @@ class EpisodeSampler:
         self, positions: Tensor, goal: Tensor, steps: Tensor, team_index: Tensor | None, slot_of: Tensor, roles: Tensor | None, fail_at: Tensor | None
     ) -> Tensor:
         """``(E, N)`` the slots of ``env.reassign_on_failure``: ``slot_of`` ``(E, N)``, assigned again
-        (:func:`formation.task.teams.failure_reassignment`, from ``positions`` ``(E, N, 2)``) in the episodes whose
+        (:func:`formation.task.reassignment.failure_reassignment`, from ``positions`` ``(E, N, 2)``) in the episodes whose
         failing agents stop at this step, ``steps`` ``(E,)`` (``fail_at`` ``(E,)``, or ``env.fail_step``)."""
         fail_at = torch.full_like(steps, self.config.fail_step) if fail_at is None else fail_at
         now = (steps == fail_at) & (fail_at >= 0)  # (E,)
@@ -219,7 +221,8 @@ class EpisodeSampler:
             return slot_of
         team = self.episode_team(team_index, roles=roles)
         e, n = positions.shape[:2]
-        new = failure_reassignment(positions, self.start_slots(positions, goal, team), team.cooperative.expand(e, n), team.failing.expand(e, n))
+        slots = self.start_slots(positions, goal, team)
+        new = failure_reassignment(positions, slots, team.cooperative.expand(e, n), team.failing.expand(e, n), self.clearance)
         return torch.where(now.unsqueeze(-1), new, slot_of)
 
     def _rand(self, rng: torch.Generator, *shape: int) -> Tensor:

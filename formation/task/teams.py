@@ -11,8 +11,8 @@ never moving, never observed, never rewarded (their reward is 0, their observati
 ``sample`` draws a shape uniformly, then one of its sizes uniformly, for each sub-env.
 
 Slot assignment (``env.slot_assignment``): ``greedy_assignment`` hands out slots nearest pair first,
-``swap_refined_assignment`` then swaps pairs until no swap shortens the summed squared flight, and
-``failure_reassignment`` hands them out again when agents stop (``env.reassign_on_failure``).
+``swap_refined_assignment`` then swaps pairs until no swap shortens the summed squared flight
+(``formation.task.reassignment`` hands them out again when agents stop: ``env.reassign_on_failure``).
 """
 
 from __future__ import annotations
@@ -29,7 +29,6 @@ __all__ = [
     "Team",
     "TeamPool",
     "fixed_team",
-    "failure_reassignment",
     "greedy_assignment",
     "parked_slots_to_intruders",
     "random_roles",
@@ -232,10 +231,13 @@ def _greedy_rounds(cost: Tensor) -> Tensor:
 SEQUENTIAL_SWAPS_UP_TO = 64
 
 
-def swap_refined_assignment(starts: Tensor, slots: Tensor, active: Tensor, slot_of: Tensor, max_rounds: int | None = None) -> Tensor:
+def swap_refined_assignment(
+    starts: Tensor, slots: Tensor, active: Tensor, slot_of: Tensor, max_rounds: int | None = None, cost: Tensor | None = None
+) -> Tensor:
     """``(E, N)`` long: ``slot_of`` ``(E, N)`` (e.g. :func:`greedy_assignment`) improved by swapping the slots
     of two active agents while a swap lowers the summed squared distance from ``starts`` ``(E, N, 2)`` to
-    ``slots`` ``(E, N, 2)`` (slot k at ``slots[:, k]``): per round the best swap of each episode, or beyond
+    ``slots`` ``(E, N, 2)`` (slot k at ``slots[:, k]``), or the summed ``cost`` ``(E, agent, slot)`` where one is
+    given: per round the best swap of each episode, or beyond
     ``SEQUENTIAL_SWAPS_UP_TO`` agents every pair that is each other's best swap (disjoint, so their gains add).
 
     At the end no swap of two agents lowers that sum. That pairwise condition is all the collision
@@ -248,7 +250,7 @@ def swap_refined_assignment(starts: Tensor, slots: Tensor, active: Tensor, slot_
     e, n = starts.shape[:2]
     active = active.expand(e, n)
     pair = active.unsqueeze(-1) & active.unsqueeze(-2) & ~torch.eye(n, dtype=torch.bool, device=starts.device)
-    cost = torch.cdist(starts, slots).square()  # (E, agent, slot)
+    cost = torch.cdist(starts, slots).square() if cost is None else cost  # (E, agent, slot)
     tolerance = 1e-9
     if n > SEQUENTIAL_SWAPS_UP_TO:  # float32's rounding of a 1,000-agent circle's squared trips (~1e5) swaps back and forth
         cost = cost.double()
@@ -303,25 +305,6 @@ def parked_slots_to_intruders(slot_of: Tensor, a_gfm: Tensor, noncooperative: Te
         slot_h, slot_q = slot_of[r, h], slot_of[r, q]
         slot_of[r, h], slot_of[r, q] = slot_q, slot_h
     return slot_of
-
-
-def failure_reassignment(positions: Tensor, slots: Tensor, cooperative: Tensor, stopped: Tensor) -> Tensor:
-    """``(E, N)`` long: the slots assigned again when agents stop, from where the agents are now,
-    ``positions`` ``(E, N, 2)``; slot k at ``slots[:, k]``, ``cooperative`` ``(E, N)`` the agents that fly a
-    slot (present, not scripted: their slots are the ones shared), ``stopped`` ``(E, N)`` those of them that
-    have stopped.
-
-    A stopped agent stands where it stopped, maybe on or beside another agent's slot; so the stopped
-    agents take the slots nearest to them first (nearest pairs first), and the flying agents share the
-    slots left (greedy, then :func:`swap_refined_assignment`). Scripted agents keep their own slot.
-    """
-    e, n = positions.shape[:2]
-    cooperative, stopped = cooperative.expand(e, n), stopped.expand(e, n) & cooperative.expand(e, n)
-    cost = torch.cdist(positions, slots)  # (E, agent, slot)
-    first = cost.amax((-1, -2), keepdim=True) + 1.0  # stopped agents' pairs rank before every flying agent's
-    cost = torch.where(stopped.unsqueeze(-1), cost, cost + first)
-    cost = cost.masked_fill(~(cooperative.unsqueeze(-1) & cooperative.unsqueeze(-2)), float("inf"))
-    return swap_refined_assignment(positions, slots, cooperative & ~stopped, _greedy_rounds(cost))
 
 
 def random_roles(rng: torch.Generator, team: Team, e: int, noncooperative_prob: float, failure_prob: float, max_steps: int) -> tuple[Tensor, Tensor]:
