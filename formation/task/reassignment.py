@@ -2,8 +2,9 @@
 
 A stopped agent stands where it stopped: on a slot, beside one, or between a flying agent and its slot. Success counts
 the flying agents only, so the slots the stopped agents take are the ones the formation leaves empty, and which ones
-is free to choose: ``failure_reassignment`` leaves empty the slots whose straight path passes a stopped agent too
-closely (``blocked_paths``), then the farthest ones, by pair swaps batched over episodes.
+is free to choose: ``failure_reassignment`` leaves empty the slots beside a stopped agent (``slots_beside``), then
+those whose straight path passes one too closely (``blocked_paths``), then the farthest ones, by pair swaps batched
+over episodes.
 """
 
 from __future__ import annotations
@@ -56,13 +57,14 @@ def failure_reassignment(positions: Tensor, slots: Tensor, cooperative: Tensor, 
     scripted: their slots are the ones shared; scripted agents keep their own), ``stopped`` ``(E, N)`` those of them
     that have stopped.
 
-    A flying agent's cost of a slot is, first, whether its straight path passes a stopped agent closer than
-    ``clearance`` (``blocked_paths``: a policy gives way to a neighbour from that distance on, so it would wait
-    behind it, or stop short of a slot beside it), then its distance; a stopped agent's slot is one the formation
-    leaves empty. The stopped agents take the slots nearest to them first (a slot one stands on or beside is blocked
-    for everyone), the flying agents the rest by that cost (greedy); then two cooperative agents swap slots while
-    that lowers the flying agents' summed cost, the squared distance in place of the distance
-    (:func:`swap_refined_assignment`, a stopped agent costing nothing on any slot).
+    A flying agent's cost of a slot is, first, whether the slot lies within ``clearance`` of a stopped agent
+    (``slots_beside``, weight 3) and whether its straight path passes one that closely (``blocked_paths``, weight 1):
+    a policy gives way to a neighbour from that distance on, so it would stop short of such a slot, or wait behind
+    the stopped agent; then its distance. A stopped agent's slot is one the formation leaves empty.
+
+    The stopped agents take the slots nearest to them first, the flying agents the rest by that cost (greedy); then
+    two cooperative agents swap slots while that lowers the flying agents' summed cost, the squared distance in place
+    of the distance (:func:`swap_refined_assignment`, a stopped agent costing nothing on any slot).
     """
     e, n = positions.shape[:2]
     cooperative, stopped = cooperative.expand(e, n), stopped.expand(e, n) & cooperative.expand(e, n)
