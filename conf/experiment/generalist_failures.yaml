@@ -1,9 +1,10 @@
 # @package _global_
 # The generalist trained with failing agents (docs/notes/crowds.md): experiment=generalist where, in 30 % of the training
 # episodes, one agent stops for good at a random step (its rows leave TD3's losses), and each agent also observes its
-# neighbours' velocities of the last step (a stopped neighbour looks unlike one that flies). Five seeds against the
-# generalist's recipe, IQM / worst: Fig. 7 95.1 / 94.5 (93.1 / 88.2), grid-49 91.3 / 85.5 (90.7 / 75.0), grid-25
-# 95.8 / 93.3 (96.1 / 88.5). Not shipped: no model card yet.
+# neighbours' velocities of the last step (a stopped neighbour looks unlike one that flies). Five seeds, IQM / worst
+# (docs/notes/crowds.md): Fig. 7 95.6 / 91.1, grid-25 94.6 / 90.6, two failing on diamond-10 98.1 / 97.3 (1,000
+# episodes); grid-49 85.8 / 81.0, three of fifteen failing 92.7 / 90.0, ten of fifty 72.2 / 65.0 (200). Not shipped:
+# it misses the failure bars, and the generalist's own three seeds fly those rows about as well (89.5-91.5, 58.0-81.5 %).
 defaults:
   - generalist
 env:
