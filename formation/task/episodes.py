@@ -220,9 +220,8 @@ class EpisodeSampler:
         if not now.any():  # once per failure: no assignment rounds on the other steps
             return slot_of
         team = self.episode_team(team_index, roles=roles)
-        e, n = positions.shape[:2]
         slots = self.start_slots(positions, goal, team)
-        new = failure_reassignment(positions, slots, team.cooperative.expand(e, n), team.failing.expand(e, n), self.clearance)
+        new = failure_reassignment(positions, slots, team.cooperative, team.failing, self.clearance)  # it expands the roles to (E, N)
         return torch.where(now.unsqueeze(-1), new, slot_of)
 
     def _rand(self, rng: torch.Generator, *shape: int) -> Tensor:
