@@ -21,6 +21,10 @@ stop_at_once_on_signals("during evaluation: stopped; the results written so far 
 
 os.environ.setdefault("WANDB_MODE", "offline")
 
+from formation.runs.allocator import keep_large_allocations_on_heap
+
+keep_large_allocations_on_heap()  # before torch allocates: large tensors from the heap, not the kernel
+
 import hydra
 from omegaconf import DictConfig
 

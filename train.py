@@ -20,6 +20,10 @@ stop_at_once_on_signals("during start-up: stopped before training, no checkpoint
 
 os.environ.setdefault("WANDB_MODE", "offline")  # nothing needs the internet unless asked
 
+from formation.runs.allocator import keep_large_allocations_on_heap  # noqa: E402
+
+keep_large_allocations_on_heap()  # before torch allocates: large tensors from the heap, not the kernel
+
 import hydra  # noqa: E402
 from omegaconf import DictConfig  # noqa: E402
 
