@@ -85,3 +85,17 @@ def test_no_more_flying_agents_beside_stopped_ones_than_nearest_first_and_every_
     flying = cooperative & ~stopped
     on_beside = lambda slot_of: (beside.gather(1, slot_of) & flying).sum(-1)  # noqa: E731
     assert (on_beside(new) <= on_beside(old)).all() and (on_beside(new) < on_beside(old)).any()
+
+
+def test_a_flying_agent_on_a_slot_within_d_safe_of_a_stopped_agent_counts_as_infeasible():
+    """A line of five slots, agents 1, 2 and 4 stopped 0.5 beside slots 1 and 2 and on slot 4. Where flying agent 0
+    holds slot 1 (episode 0) no one can: the metrics count it; where the stopped agents hold the slots beside them
+    (episode 1, the reassignment's choice) nothing is counted."""
+    from formation.evaluation.metrics import slots_beside_stopped
+
+    slots = torch.tensor([[0.0, 0.0], [2.0, 0.0], [4.0, 0.0], [6.0, 0.0], [8.0, 0.0]]).expand(2, 5, 2)
+    positions = torch.tensor([[0.0, 3.0], [2.0, 0.5], [4.0, 0.5], [6.0, 3.0], [8.0, 0.0]]).expand(2, 5, 2)
+    stopped = torch.tensor([False, True, True, False, True]).expand(2, 5)
+    slot_of = torch.tensor([[1, 0, 2, 3, 4], [0, 1, 2, 3, 4]])
+    ends = slots.gather(1, slot_of.unsqueeze(-1).expand(2, 5, 2))  # (E, N, 2) each agent's slot
+    assert slots_beside_stopped(ends, positions, ~stopped, stopped, d_safe=1.0).tolist() == [1.0, 0.0]

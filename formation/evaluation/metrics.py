@@ -24,8 +24,10 @@ Per-episode metrics (each ``(E,)``):
 * ``obstacle_contacts`` (with obstacles in the rollout): a cooperative agent (a disc of diameter
   d_safe) touching an obstacle, counted once per contact like ``collisions``. With obstacles present, an
   episode with one is no ``success`` (the paper's success has no obstacles; its episodes draw them).
-* ``infeasible_slots`` (where the env has non-cooperative agents: ``env.noncooperative``, ``env.noncooperative_prob``):
-  cooperative agents whose slot lies within d_safe of the goal, where those agents park (:func:`infeasible_slots`).
+* ``infeasible_slots`` (where the env has non-cooperative agents: ``env.noncooperative``, ``env.noncooperative_prob``;
+  or failing ones: ``env.failed_agents``, ``env.failure_prob``): cooperative agents whose slot lies within d_safe of
+  the goal, where those agents park (:func:`infeasible_slots`), and flying agents whose slot lies within d_safe of
+  a stopped agent at the episode's end (:func:`slots_beside_stopped`).
 """
 
 from __future__ import annotations
@@ -36,13 +38,15 @@ import torch
 from tensordict import TensorDictBase
 from torch import Tensor
 
-from formation.task.reward import pairwise_distances
+from formation.config.schema import SlotFrame
+from formation.task.reward import pairwise_distances, slot_targets
 
 __all__ = [
     "first_episode_mask",
     "episode_metrics",
     "scenario_metrics",
     "task_metrics",
+    "slots_beside_stopped",
     "METRIC_CHUNK_ELEMENTS",
     "summarize",
     "iqm",
@@ -81,7 +85,10 @@ METRIC_DEFINITIONS = {
     "episode_return": ("reward", "sum over steps of the mean per-agent reward"),
     "final_worst_error": ("m", "the largest ring or edge error at the last step; success needs it below d_wp"),
     "obstacle_contacts": ("contacts per episode", "a cooperative agent touching an obstacle (one fails the episode's success)"),
-    "infeasible_slots": ("agents per episode", "cooperative agents whose slot lies within d_safe of the goal, where non-cooperative agents park"),
+    "infeasible_slots": (
+        "agents per episode",
+        "cooperative agents whose slot lies within d_safe of the goal, where non-cooperative agents park, or of a stopped agent",
+    ),
     "scenario_done": ("share of episodes", "the episode ended by the scenario's own termination, not the time limit"),
     "episode_length": ("steps", "steps the episode lasted"),
 }
@@ -326,10 +333,28 @@ def _task_metrics(rollout: TensorDictBase, task, chunk_elements: int, compiled: 
         metrics = episode_metrics(
             rollout, task.a_fm, task.active, task.d_safe, task.edges, task.formation.a_gfm, chunk_elements=chunk_elements, compiled=compiled
         )
+    e = rollout.batch_size[0]
+    infeasible = torch.zeros(e, device=metrics["success"].device)
     if task.config.noncooperative or task.config.noncooperative_prob > 0:  # intruders possible: the key in every chunk
-        intruders = (team.present & team.noncooperative).expand(rollout.batch_size[0], -1)  # (E, N)
-        metrics["infeasible_slots"] = infeasible_slots(team.a_gfm, team.active, intruders, task.d_safe)
+        intruders = (team.present & team.noncooperative).expand(e, -1)  # (E, N)
+        metrics["infeasible_slots"] = infeasible = infeasible_slots(team.a_gfm, team.active, intruders, task.d_safe)
+    if (task.config.failed_agents or task.config.failure_prob > 0) and team.offsets is not None:  # failures possible
+        last = first_episode_mask(rollout["next", "done"].squeeze(-1)).sum(-1) - 1
+        positions, goal = _take_last(rollout["next", "agents", "position"], last), _take_last(rollout["goal"], last)
+        fit = task.rewarder.slot_frame is SlotFrame.fit
+        slots = slot_targets(positions, goal, team.offsets, team.active, fit)  # (E, N, 2) each agent's slot at the end
+        stopped = (team.present & team.failing).expand(e, -1)  # every failure step falls inside the episode
+        metrics["infeasible_slots"] = infeasible + slots_beside_stopped(slots, positions, team.active.expand(e, -1), stopped, task.d_safe)
     return metrics
+
+
+def slots_beside_stopped(slots: Tensor, positions: Tensor, active: Tensor, stopped: Tensor, d_safe: float) -> Tensor:
+    """``(E,)`` float: the ``active`` ``(E, N)`` agents whose slot, ``slots`` ``(E, N, 2)`` (agent-indexed), lies closer
+    than ``d_safe`` to a ``stopped`` ``(E, N)`` agent standing at ``positions`` ``(E, N, 2)``. The reassignment gives
+    such slots to the stopped agents while there are enough of them (``formation.task.reassignment``); beyond that no
+    one can hold them, and the episode was infeasible, not failed by the policy."""
+    beside = (torch.cdist(slots, positions) < d_safe) & stopped.unsqueeze(-2)  # (E, agent's slot, stopped agent)
+    return (beside.any(-1) & active).sum(-1).float()
 
 
 def infeasible_slots(a_gfm: Tensor, active: Tensor, intruders: Tensor, d_safe: float) -> Tensor:

@@ -93,7 +93,8 @@ class Rewarder:
         if rc.c_near:
             spared = None
             if rc.near_spares_held:
-                spared = R.held_beside_still(errors.slot_error, torch.zeros_like(positions) if velocities is None else velocities, self.slot_bonus_radius)
+                flown = torch.zeros_like(positions) if velocities is None else velocities
+                spared = R.held_beside_still(errors.slot_error, flown, self.slot_bonus_radius)
             near = R.proximity_sums(pair_dist, self.d_safe, rc.d_near, spared)
             terms = terms._replace(collision=terms.collision + rc.c_near * near)
         reward = terms.total()
