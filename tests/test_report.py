@@ -103,3 +103,22 @@ def test_the_player_lists_outcomes_and_draws_the_slots_the_controller_flies(clas
         assert page.evaluate("() => document.getElementById('player').getBoundingClientRect().width") <= 390
         browser.close()
     assert errors == []
+
+
+def test_an_episode_larger_than_the_players_budget_plays_every_few_steps_and_its_last():
+    """A 1,000-agent episode is more numbers than the page embeds: the player gets every k-th step and the last one,
+    each frame labelled with its step, instead of a page too large to open."""
+    from formation.envs.native import make_env
+    from formation.evaluation.report import episodes_for_player
+    from formation.evaluation.rollout import run_episodes
+
+    env = make_env(compose_config(["formation=v", "formation.n_agents=3", "env.max_steps=9"]), num_envs=2, seed=0)
+    rollout = run_episodes(env, None, seed=0)
+    whole = episodes_for_player(rollout, env.task)
+    assert whole["playable"] == 2 and whole["stride"] == 1 and whole["steps"][0] == list(range(10))
+    per_episode = 10 * 3 * 2  # (steps + 1) x agents x 2 coordinates
+    strided = episodes_for_player(rollout, env.task, limit=per_episode // 3)
+    assert strided["playable"] == 1 and strided["stride"] == 3 and strided["steps"] == [[0, 3, 6, 9]]
+    assert strided["paths"][0] == [whole["paths"][0][t] for t in (0, 3, 6, 9)]
+    odd = episodes_for_player(rollout, env.task, limit=per_episode // 4)  # stride 4: 0, 4, 8 and the last, 9
+    assert odd["steps"] == [[0, 4, 8, 9]] and len(odd["paths"][0]) == 4

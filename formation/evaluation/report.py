@@ -27,8 +27,17 @@ from formation.task.episodes import placed_obstacles
 
 __all__ = ["episodes_for_player", "fitted_slots", "write_report", "PLAYER_NUMBERS"]
 
-#: at most this many coordinates are embedded (about 8 MB of JSON): a large team plays its first episodes only
+#: at most this many coordinates are embedded (about 8 MB of JSON): a large team plays its first episodes only, and
+#: an episode larger than that every few steps (circle-1000's 2,001 steps: every third)
 PLAYER_NUMBERS = 1_500_000
+
+
+def played_steps(length: int, stride: int) -> list[int]:
+    """The steps of an episode of ``length`` steps that the player shows: every ``stride``-th from 0, and the last."""
+    steps = list(range(0, length + 1, stride))
+    return steps if steps[-1] == length else [*steps, length]
+
+
 _PAGE = Path(__file__).with_name("report_page.html")
 
 
@@ -49,10 +58,13 @@ def episodes_for_player(rollout, task, metrics: dict | None = None, fit_slots: b
     the policy's slot frame, or with ``fit_slots`` the best-fitting turned or mirrored formation, what a distance-only
     controller aims at; None for a formation given by its matrices), ``edges`` ``[e] = [[i, j], ...]``, ``obstacles``
     ``[e][m] = (x, y, r)``, ``present``, ``scripted`` ``[e][i]`` (bool) and, from ``metrics`` (``(E,)`` tensors),
-    ``outcome`` ``[e] = {success, collisions, final_worst_error}``. Only as many episodes as fit ``limit`` coordinates."""
+    ``outcome`` ``[e] = {success, collisions, final_worst_error}``, ``steps`` ``[e]`` (the step of each frame of
+    ``paths``). Only as many episodes as fit ``limit`` coordinates; where one does not, every few steps of it."""
     e_total, t_max = rollout.batch_size[:2]
     n = task.n_agents
-    count = max(1, min(e_total, limit // max(1, (t_max + 1) * n * 2)))
+    per_episode = max(1, (t_max + 1) * n * 2)
+    count = max(1, min(e_total, limit // per_episode))
+    stride = -(-per_episode // limit)  # ceil: 1 wherever one episode fits
     done = rollout["next", "done"][:count].squeeze(-1)
     lengths = [int(first_episode_mask(done[e]).sum()) for e in range(count)]
     start = rollout["agents", "position"][:count, :1]
@@ -91,7 +103,9 @@ def episodes_for_player(rollout, task, metrics: dict | None = None, fit_slots: b
         "dt": float(task.config.dt),
         "d_safe": float(task.d_safe),
         "d_wp": float(task.config.d_wp),
-        "paths": [rounded(paths[e, : lengths[e] + 1]) for e in range(count)],
+        "paths": [rounded(paths[e, played_steps(lengths[e], stride)]) for e in range(count)],
+        "steps": [played_steps(lengths[e], stride) for e in range(count)],
+        "stride": stride,
         "goal": rounded(goal.cpu()),
         "slots": None if slots is None else rounded(slots),
         "edges": [drawn_edges(final[e].cpu(), edges[e], active[e].cpu()).tolist() for e in range(count)],
