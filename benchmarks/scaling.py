@@ -7,7 +7,8 @@ the default reward) on a circle of N agents, E sub-envs, the time limit from the
 Per N, in a process of its own (so that its peak resident memory is its own): the reset (random starts and the
 swap slot assignment), the median of ``--steps`` env steps with the policy's actions (after 3 warm-up steps;
 ``--compile``: ``env.compile=true``, the per-step maths through ``torch.compile``), the policy's forward pass, and
-the process's peak RSS. Prints a Markdown table. Run it on an idle machine.
+the process's peak RSS. Prints a Markdown table. Run it on an idle machine. Each child keeps large tensors on
+glibc's heap as ``evaluate.py`` does (``formation.runs.allocator``); ``MALLOC_PERTURB_=0`` gives glibc's defaults.
 
 What stays O(N^2) per step: the formation term and success over the complete formation graph (eq. 6, A_FM is
 N x N), collisions and the near-miss ramp from the dense distance matrix. At E = 20 one (E, N, N) float
@@ -78,6 +79,9 @@ def main() -> None:
     parser.add_argument("--one", type=int, help=argparse.SUPPRESS)  # one N, in a child process
     args = parser.parse_args()
     if args.one:
+        from formation.runs.allocator import keep_large_allocations_on_heap
+
+        keep_large_allocations_on_heap()  # as the entry points: large tensors from the heap, not the kernel
         print(json.dumps(measure(args.one, args.envs, args.steps, args.compile)))
         return
     step = "env step, compiled (ms)" if args.compile else "env step (ms)"
