@@ -303,28 +303,6 @@ def test_near_miss_ramp_adds_to_the_collision_term():
     torch.testing.assert_close(info["r_collision"][0].squeeze(-1), torch.tensor([-6.0, -6.0, 0.0]))
 
 
-def test_the_ramp_spares_an_agent_on_its_slot_beside_one_that_stands_still():
-    """``reward.near_spares_held``: agent 0 holds its slot, agent 1 stands 1.2 from it. Standing still, agent 1
-    costs agent 0 nothing (a stopped agent beside a free slot), and agent 1 itself, off its slot, pays the ramp;
-    once agent 1 flies, agent 0 pays it too (a holder gives way to one that passes)."""
-    spared = paper_reward(c_near=-10.0, d_near=1.5, slot_frame="world", near_spares_held=True)
-    env = v3_env(reward=spared)
-    goal = torch.tensor([9.0, 9.0])
-    slot_0 = goal + env.team.offsets[0]
-    place(env, torch.stack([slot_0, slot_0 + torch.tensor([1.2, 0.0]), goal + 20.0]), goal=goal)
-    info = env.step(zero_action(env))["next", "agents", "info"]
-    torch.testing.assert_close(info["r_collision"][0].squeeze(-1), torch.tensor([0.0, -6.0, 0.0]))
-
-    place(env, torch.stack([slot_0, slot_0 + torch.tensor([1.2, -0.5]), goal + 20.0]), goal=goal)
-    fly = zero_action(env)
-    fly["agents", "action"][:, 1] = torch.tensor([0.0, 1.0])  # agent 1 flies up, past agent 0
-    td = env.step(fly)["next"]
-    distance = torch.linalg.vector_norm(td["agents", "position"][0, 1] - td["agents", "position"][0, 0])
-    ramp = -10.0 * float(((1.5 - distance) / 0.5).clamp(0, 1))
-    assert ramp < 0
-    torch.testing.assert_close(td["agents", "info", "r_collision"][0].squeeze(-1), torch.tensor([ramp, ramp, 0.0]))
-
-
 def test_slot_shaping_needs_slot_offsets():
     formation = make_formation("v")
     no_offsets = type(formation)("custom", formation.a_fm, formation.a_gfm, formation.edge_mask, None)

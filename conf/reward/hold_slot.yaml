@@ -19,4 +19,3 @@ slot_bonus: 1.0           # per agent, per step it is within d_wp / 2 of its own
 slot_frame: world         # slots at goal + offset: one orientation, one rest point (fit: rotated about the goal to best fit the agents)
 c_near: -25.0             # per pair, ramping from 0 at d_near to c_near at d_safe: a warning before the collision cliff (the bonus makes paths bolder)
 d_near: 1.5               # where the near-miss ramp starts (> env.d_safe)
-near_spares_held: false   # true: no ramp for an agent on its slot (d_wp / 2) toward one that stands still (a stopped agent, a parked intruder)

@@ -51,6 +51,7 @@ REMOVED_KEYS: dict[str, Removed] = {
     "algo.max_grad_norm": Removed(None, _SECOND, algo="td3"),
     "env.start_grid": Removed(0, _SECOND),
     "formation.edges": Removed(None, _SECOND),
+    "reward.near_spares_held": Removed(False, "982b648"),  # a probe of issue 45 (docs/notes/crowds.md)
 }
 
 

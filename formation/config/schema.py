@@ -189,7 +189,6 @@ class RewardConfig:
     slot_frame: SlotFrame = SlotFrame.world
     c_near: float = -25.0  # beyond the paper: per pair, times the near-miss ramp (0 at d_near, 1 at d_safe); 0 = off
     d_near: float = 1.5  # where the near-miss ramp starts (> d_safe)
-    near_spares_held: bool = False  # beyond the paper: no ramp for an agent on its slot (within d_wp / 2) toward one that stands still
 
 
 class CriticKind(str, Enum):  # PPO's value (TD3's critic is the paper's local Q(o_i, a_i))

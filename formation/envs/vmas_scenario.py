@@ -155,8 +155,8 @@ class FormationScenario(BaseScenario):
 
     def _refresh(self) -> None:
         goal, obstacles = self.episodes.goal, self.episodes.obstacles
-        # the reward reads the velocities (reward.near_spares_held); the observation only with env.observed_velocities
-        self._cache = self.task.measure_and_observe(self.positions, goal, obstacles, self.rng, self.team, self.velocities)
+        velocities = self.velocities if self.task.config.observed_velocities else None
+        self._cache = self.task.measure_and_observe(self.positions, goal, obstacles, self.rng, self.team, velocities)
 
     # ------------------------------------------------------------------------------ step
     def process_action(self, agent: Agent) -> None:

@@ -156,13 +156,10 @@ class FormationTask:
         """``(E, N)`` bool: the present agents whose action ``velocities`` replaces at step ``steps`` (``Dynamics.overridden``)."""
         return self.dynamics.overridden(steps, self.team if team is None else team, fail_at)
 
-    def measure(
-        self, positions: Tensor, goal: Tensor, obstacles: Tensor, pair_dist: Tensor, team: Team | None = None, velocities: Tensor | None = None
-    ) -> Measurement:
+    def measure(self, positions: Tensor, goal: Tensor, obstacles: Tensor, pair_dist: Tensor, team: Team | None = None) -> Measurement:
         """Reward, diagnostics, team conditions and termination of the state ``positions`` ``(E, N, 2)``,
         ``goal`` ``(E, 2)``, ``obstacles`` ``(E, M, 3)``; ``pair_dist`` ``(E, N, N)`` its pairwise distances;
-        ``team`` the episodes' (default: the run's one team); ``velocities`` ``(E, N, 2)`` the last step's (None: at
-        rest). Absent agents get reward 0."""
+        ``team`` the episodes' (default: the run's one team). Absent agents get reward 0."""
         team = self.team if team is None else team
         rewarder = self.rewarder
         errors = measure_errors(
@@ -175,7 +172,7 @@ class FormationTask:
             with_slots=rewarder.needs_slot_errors,
             fit_slots=rewarder.slot_frame is SlotFrame.fit,
         )
-        reward, terms, r_obstacle = rewarder.reward(errors, pair_dist, positions, obstacles, team, velocities)
+        reward, terms, r_obstacle = rewarder.reward(errors, pair_dist, positions, obstacles, team)
         info = {
             "goal_error": errors.ring_error,
             "formation_error": errors.edge_error_sum / team.edges.sum(-1, dtype=errors.edge_error_sum.dtype).clamp_min(1),
@@ -206,7 +203,7 @@ class FormationTask:
     ) -> tuple[Measurement, Tensor]:
         """Everything a step computes from the new state: its ``Measurement`` and the observation ``(E, N, obs_dim)``."""
         pair_dist = R.pairwise_distances(positions)  # (E, N, N), shared by the reward and the observation
-        measured = self.measure(positions, goal, obstacles, pair_dist, team, velocities)
+        measured = self.measure(positions, goal, obstacles, pair_dist, team)
         return measured, self.observe(positions, goal, obstacles, rng, pair_dist, team, velocities)
 
 

@@ -32,7 +32,6 @@ __all__ = [
     "slot_errors",
     "proximity_sums",
     "obstacle_proximity_sums",
-    "held_beside_still",
 ]
 
 
@@ -298,10 +297,9 @@ def slot_bonus_shares(slot_error: Tensor, radius: float) -> Tensor:
     return (slot_error < radius).to(slot_error.dtype)
 
 
-def proximity_sums(pair_dist: Tensor, d_safe: float = 1.0, d_near: float = 1.5, spared: Tensor | None = None) -> Tensor:
+def proximity_sums(pair_dist: Tensor, d_safe: float = 1.0, d_near: float = 1.5) -> Tensor:
     """``(..., N, N)`` pairwise distances -> ``(..., N)`` sum over others j of how far inside the
-    margin d_near agent j is, as a fraction of the margin: clamp((d_near - d_ij) / (d_near - d_safe), 0, 1);
-    ``spared`` ``(..., N, N)`` bool: the pairs (i, j) left out of agent i's sum (:func:`held_beside_still`).
+    margin d_near agent j is, as a fraction of the margin: clamp((d_near - d_ij) / (d_near - d_safe), 0, 1).
 
     A shaping signal beyond the paper: eq. 7 is a cliff at d_safe that a critic must learn
     exactly; this ramp starts before it, so the action gradient points away from a collision
@@ -310,25 +308,7 @@ def proximity_sums(pair_dist: Tensor, d_safe: float = 1.0, d_near: float = 1.5, 
     n = pair_dist.shape[-1]
     others = ~torch.eye(n, dtype=torch.bool, device=pair_dist.device)
     ramp = ((d_near - pair_dist) / (d_near - d_safe)).clamp(0.0, 1.0)
-    counted = others if spared is None else others & ~spared
-    return (ramp * counted).sum(-1)
-
-
-#: below this speed an agent stands still (a stopped agent or a parked intruder flies 0; v_max is 2)
-STILL_SPEED = 0.1
-
-
-def held_beside_still(slot_error: Tensor, velocities: Tensor, radius: float) -> Tensor:
-    """``(..., N)`` slot errors and ``(..., N, 2)`` last-step velocities -> ``(..., N, N)`` bool: agent i holds its
-    slot (within ``radius``) and agent j stands still (below ``STILL_SPEED``).
-
-    Such pairs are spared the near-miss ramp (``reward.near_spares_held``): a slot 1.0-1.5 from a stopped agent
-    leaves d_safe of room, yet the ramp taxed holding it every step, so policies stopped at 1.6-1.8, short of it.
-    An agent that flies past a held slot still costs its holder, who should give way.
-    """
-    held = slot_error < radius
-    still = torch.linalg.vector_norm(velocities, dim=-1) < STILL_SPEED
-    return held.unsqueeze(-1) & still.unsqueeze(-2)
+    return (ramp * others).sum(-1)
 
 
 def obstacle_proximity_sums(obstacle_dist: Tensor, radii: Tensor, d_safe: float = 1.0, margin: float = 0.5) -> Tensor:

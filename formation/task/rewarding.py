@@ -63,14 +63,11 @@ class Rewarder:
 
     @property
     def needs_slot_errors(self) -> bool:
-        return bool(self.config.c_slot or self.config.slot_bonus or self.config.near_spares_held)
+        return bool(self.config.c_slot or self.config.slot_bonus)
 
-    def reward(
-        self, errors: Errors, pair_dist: Tensor, positions: Tensor, obstacles: Tensor, team: Team, velocities: Tensor | None = None
-    ) -> tuple[Tensor, R.RewardTerms, Tensor]:
+    def reward(self, errors: Errors, pair_dist: Tensor, positions: Tensor, obstacles: Tensor, team: Team) -> tuple[Tensor, R.RewardTerms, Tensor]:
         """``(E, N)`` each agent's reward, its terms (goal, formation, collision) and the obstacle penalty ``(E, N)``.
-        ``pair_dist`` ``(E, N, N)``, ``positions`` ``(E, N, 2)``, ``obstacles`` ``(E, M, 3)``, ``velocities`` ``(E, N, 2)``
-        the last step's (None: at rest); absent agents get 0."""
+        ``pair_dist`` ``(E, N, N)``, ``positions`` ``(E, N, 2)``, ``obstacles`` ``(E, M, 3)``; absent agents get 0."""
         rc = self.config
         terms = R.reward_terms_from_sums(
             errors.ring_error,
@@ -91,11 +88,7 @@ class Rewarder:
             paid = R.slot_bonus_shares(errors.slot_error, self.slot_bonus_radius)
             terms = terms._replace(goal=terms.goal + rc.slot_bonus * paid)
         if rc.c_near:
-            spared = None
-            if rc.near_spares_held:
-                flown = torch.zeros_like(positions) if velocities is None else velocities
-                spared = R.held_beside_still(errors.slot_error, flown, self.slot_bonus_radius)
-            near = R.proximity_sums(pair_dist, self.d_safe, rc.d_near, spared)
+            near = R.proximity_sums(pair_dist, self.d_safe, rc.d_near)
             terms = terms._replace(collision=terms.collision + rc.c_near * near)
         reward = terms.total()
 
