@@ -91,7 +91,7 @@ def test_a_flying_agent_on_a_slot_within_d_safe_of_a_stopped_agent_counts_as_inf
     """A line of five slots, agents 1, 2 and 4 stopped 0.5 beside slots 1 and 2 and on slot 4. Where flying agent 0
     holds slot 1 (episode 0) no one can: the metrics count it; where the stopped agents hold the slots beside them
     (episode 1, the reassignment's choice) nothing is counted."""
-    from formation.evaluation.metrics import slots_beside_stopped
+    from formation.evaluation.feasibility import slots_beside_stopped
 
     slots = torch.tensor([[0.0, 0.0], [2.0, 0.0], [4.0, 0.0], [6.0, 0.0], [8.0, 0.0]]).expand(2, 5, 2)
     positions = torch.tensor([[0.0, 3.0], [2.0, 0.5], [4.0, 0.5], [6.0, 3.0], [8.0, 0.0]]).expand(2, 5, 2)

@@ -313,7 +313,7 @@ def test_a_slot_where_the_intruders_park_goes_to_an_intruder():
     assert fixed[0, 4] == 0 and fixed[1, 5] == slot_of[1, 8]  # the two swapped their slots
     assert all(sorted(row.tolist()) == list(range(9)) for row in fixed)
     # the metric: with the swap no slot is infeasible; on fixed slots (no swap) the centre's holder is counted
-    from formation.evaluation.metrics import infeasible_slots
+    from formation.evaluation.feasibility import infeasible_slots
 
     a_gfm_of = lambda s: grid.a_gfm[s]  # noqa: E731  (each agent's slot's A_GFM)
     assert infeasible_slots(a_gfm_of(fixed), active, intruders, 1.0).tolist() == [0.0, 0.0, 0.0]

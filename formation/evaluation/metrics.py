@@ -26,8 +26,8 @@ Per-episode metrics (each ``(E,)``):
   episode with one is no ``success`` (the paper's success has no obstacles; its episodes draw them).
 * ``infeasible_slots`` (where the env has non-cooperative agents: ``env.noncooperative``, ``env.noncooperative_prob``;
   or failing ones: ``env.failed_agents``, ``env.failure_prob``): cooperative agents whose slot lies within d_safe of
-  the goal, where those agents park (:func:`infeasible_slots`), and flying agents whose slot lies within d_safe of
-  a stopped agent at the episode's end (:func:`slots_beside_stopped`).
+  the goal, where those agents park (``feasibility.infeasible_slots``), and flying agents whose slot lies within d_safe of
+  a stopped agent at the episode's end (``feasibility.slots_beside_stopped``).
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ from tensordict import TensorDictBase
 from torch import Tensor
 
 from formation.config.schema import SlotFrame
+from formation.evaluation.feasibility import infeasible_slots, slots_beside_stopped
 from formation.task.reward import pairwise_distances, slot_targets
 
 __all__ = [
@@ -46,7 +47,6 @@ __all__ = [
     "episode_metrics",
     "scenario_metrics",
     "task_metrics",
-    "slots_beside_stopped",
     "METRIC_CHUNK_ELEMENTS",
     "summarize",
     "iqm",
@@ -346,25 +346,6 @@ def _task_metrics(rollout: TensorDictBase, task, chunk_elements: int, compiled: 
         stopped = (team.present & team.failing).expand(e, -1)  # every failure step falls inside the episode
         metrics["infeasible_slots"] = infeasible + slots_beside_stopped(slots, positions, team.active.expand(e, -1), stopped, task.d_safe)
     return metrics
-
-
-def slots_beside_stopped(slots: Tensor, positions: Tensor, active: Tensor, stopped: Tensor, d_safe: float) -> Tensor:
-    """``(E,)`` float: the ``active`` ``(E, N)`` agents whose slot, ``slots`` ``(E, N, 2)`` (agent-indexed), lies closer
-    than ``d_safe`` to a ``stopped`` ``(E, N)`` agent standing at ``positions`` ``(E, N, 2)``. The reassignment gives
-    such slots to the stopped agents while there are enough of them (``formation.task.reassignment``); beyond that no
-    one can hold them, and the episode was infeasible, not failed by the policy."""
-    beside = (torch.cdist(slots, positions) < d_safe) & stopped.unsqueeze(-2)  # (E, agent's slot, stopped agent)
-    return (beside.any(-1) & active).sum(-1).float()
-
-
-def infeasible_slots(a_gfm: Tensor, active: Tensor, intruders: Tensor, d_safe: float) -> Tensor:
-    """``(E,)`` float: the cooperative agents whose slot no one can take, for ``a_gfm`` ``(..., N)`` (agent-indexed: each
-    agent's slot), ``active`` ``(..., N)`` and ``intruders`` ``(E, N)`` bool (present non-cooperative agents): a slot
-    closer than d_safe to the goal, where the intruders park. Swap and greedy slots give such slots to the intruders
-    (``teams.parked_slots_to_intruders``): a count above 0 says an episode was infeasible, not that the policy failed."""
-    e, n = intruders.shape
-    blocked = (active.expand(e, n) & (a_gfm.expand(e, n) < d_safe)).sum(-1)
-    return (blocked * intruders.any(-1)).float()
 
 
 def summarize(metrics: dict[str, Tensor], n_boot: int = 1000, seed: int = 0) -> dict[str, dict[str, float]]:
