@@ -312,8 +312,8 @@ def task_metrics(rollout: TensorDictBase, task, chunk_elements: int = METRIC_CHU
 def _task_metrics(rollout: TensorDictBase, task, chunk_elements: int, compiled: bool) -> dict[str, Tensor]:
     team_index = rollout["team"][:, 0, 0] if "team" in rollout.keys() else None
     slot_of = None
+    last = first_episode_mask(rollout["next", "done"].squeeze(-1)).sum(-1) - 1  # (E,) each episode's last step
     if ("agents", "slot") in rollout.keys(True):  # the slots at the episode's end (env.reassign_on_failure changes them)
-        last = first_episode_mask(rollout["next", "done"].squeeze(-1)).sum(-1) - 1
         slot_of = _take_last(rollout["next", "agents", "slot"], last)
     roles = rollout["agents", "role"][:, 0] if ("agents", "role") in rollout.keys(True) else None
     team = task.episode_team(team_index, slot_of, roles)  # all None: the run's one team
@@ -333,18 +333,18 @@ def _task_metrics(rollout: TensorDictBase, task, chunk_elements: int, compiled: 
         metrics = episode_metrics(
             rollout, task.a_fm, task.active, task.d_safe, task.edges, task.formation.a_gfm, chunk_elements=chunk_elements, compiled=compiled
         )
-    e = rollout.batch_size[0]
-    infeasible = torch.zeros(e, device=metrics["success"].device)
-    if task.config.noncooperative or task.config.noncooperative_prob > 0:  # intruders possible: the key in every chunk
+    e, infeasible = rollout.batch_size[0], []  # the key in every chunk where intruders or failures are possible
+    if task.config.noncooperative or task.config.noncooperative_prob > 0:
         intruders = (team.present & team.noncooperative).expand(e, -1)  # (E, N)
-        metrics["infeasible_slots"] = infeasible = infeasible_slots(team.a_gfm, team.active, intruders, task.d_safe)
-    if (task.config.failed_agents or task.config.failure_prob > 0) and team.offsets is not None:  # failures possible
-        last = first_episode_mask(rollout["next", "done"].squeeze(-1)).sum(-1) - 1
+        infeasible.append(infeasible_slots(team.a_gfm, team.active, intruders, task.d_safe))
+    if (task.config.failed_agents or task.config.failure_prob > 0) and team.offsets is not None:
         positions, goal = _take_last(rollout["next", "agents", "position"], last), _take_last(rollout["goal"], last)
         fit = task.rewarder.slot_frame is SlotFrame.fit
         slots = slot_targets(positions, goal, team.offsets, team.active, fit)  # (E, N, 2) each agent's slot at the end
         stopped = (team.present & team.failing).expand(e, -1)  # every failure step falls inside the episode
-        metrics["infeasible_slots"] = infeasible + slots_beside_stopped(slots, positions, team.active.expand(e, -1), stopped, task.d_safe)
+        infeasible.append(slots_beside_stopped(slots, positions, team.active.expand(e, -1), stopped, task.d_safe))
+    if infeasible:
+        metrics["infeasible_slots"] = sum(infeasible)
     return metrics
 
 

@@ -67,6 +67,7 @@ def episodes_for_player(rollout, task, metrics: dict | None = None, fit_slots: b
     stride = -(-per_episode // limit)  # ceil: 1 wherever one episode fits
     done = rollout["next", "done"][:count].squeeze(-1)
     lengths = [int(first_episode_mask(done[e]).sum()) for e in range(count)]
+    frames = [played_steps(length, stride) for length in lengths]  # the steps each episode's frames show
     start = rollout["agents", "position"][:count, :1]
     paths = torch.cat([start, rollout["next", "agents", "position"][:count]], dim=1).cpu()  # (E, T + 1, N, 2)
     keys = rollout.keys(True)
@@ -103,8 +104,8 @@ def episodes_for_player(rollout, task, metrics: dict | None = None, fit_slots: b
         "dt": float(task.config.dt),
         "d_safe": float(task.d_safe),
         "d_wp": float(task.config.d_wp),
-        "paths": [rounded(paths[e, played_steps(lengths[e], stride)]) for e in range(count)],
-        "steps": [played_steps(lengths[e], stride) for e in range(count)],
+        "paths": [rounded(paths[e, frames[e]]) for e in range(count)],
+        "steps": frames,
         "stride": stride,
         "goal": rounded(goal.cpu()),
         "slots": None if slots is None else rounded(slots),
